@@ -1,0 +1,16 @@
+# State of the two-degree-of-freedom brake model (disc torsion X, pad normal Y)
+# at header.stamp, plus a summary of the pad normal velocity Ydot over the
+# most recent window of length window_s. SI units throughout.
+
+std_msgs/Header header         # stamp = simulated time of the state [s]; frame_id unused
+float64 x                      # X: disc torsional displacement [m]
+float64 y                      # Y: pad normal displacement [m]
+float64 x_dot                  # Xdot: disc torsional velocity [m/s]
+float64 y_dot                  # Ydot: pad normal velocity [m/s]
+float64 friction_coefficient   # mu at the current sliding speed [-]
+float64 sliding_speed          # disc sliding speed v [m/s]
+float64 brake_force            # F_brake [N]
+float64 window_s               # length of the summary window [s]
+float64 y_dot_peak             # peak |Ydot| over the window [m/s]
+float64 y_dot_rms              # RMS of Ydot over the window [m/s]
+float64 dominant_freq_hz       # dominant frequency of Ydot over the window [Hz]

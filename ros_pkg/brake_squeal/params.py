@@ -1,0 +1,305 @@
+"""Model parameters of the 2-DoF brake squeal model and their ROS parameter YAML form.
+
+The YAML layout is the one ``ros2 run ... --ros-args --params-file`` reads::
+
+    brake_squeal_node:
+      ros__parameters:
+        m1: 1.2
+        ...
+
+so the same file configures the node and the command-line tools.
+"""
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import yaml
+
+from .errors import ParameterError, ParameterFileError
+from .validation import check_finite, check_range
+
+__all__ = [
+    "ModelParams",
+    "PARAM_SPECS",
+    "NODE_NAME",
+    "PAPER_PARAMS_FILE",
+    "FITTED_PARAMS_FILE",
+    "read_ros_parameters",
+    "write_ros_parameters",
+    "load_params",
+    "save_params",
+    "parse_assignments",
+    "register_node_keys",
+]
+
+#: Node name under which parameters are stored in ROS parameter YAML files.
+NODE_NAME = "brake_squeal_node"
+
+
+
+def _params_dir():
+    """Directory of the shipped parameter files: the source tree (editable
+    install) or ``<prefix>/share/brake_squeal/params`` (ament install)."""
+    here = Path(__file__).resolve().parent.parent / "params"
+    if here.is_dir():
+        return here
+    return Path(sys.prefix) / "share" / "brake_squeal" / "params"
+
+
+#: Published final parameters of the paper (Sec. 3), the default.
+PAPER_PARAMS_FILE = _params_dir() / "paper.yaml"
+#: Parameters from ``brake-squeal fit --method direct``.
+FITTED_PARAMS_FILE = _params_dir() / "fitted.yaml"
+
+
+def _spec(default, unit, description, low=None, high=None, *, low_open=False, high_open=False):
+    meta = dict(unit=unit, description=description, low=low, high=high,
+                low_open=low_open, high_open=high_open)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Parameters of the 2-DoF minimal model (paper Sec. 2.2 and 4), SI units.
+
+    Attributes
+    ----------
+    m1 : float
+        Generalised mass of the two pads (normal mode, Y) [kg].
+    m2 : float
+        Generalised mass of the disc (torsional mode, X) [kg].
+    k1 : float
+        Contact stiffness [N/m].
+    k2 : float
+        Disc torsional stiffness [N/m].
+    theta : float
+        Angle between friction surface and horizontal [rad], ``|theta| < pi/2``.
+    c1, c2 : float
+        Modal damping of pad and disc [N s/m]; the paper gives none, default 0.
+    mu_s : float
+        Static friction coefficient of the negative-slope law (Eq. 23) [-].
+    mu_k : float
+        Negative slope of the friction law [s/m] (mu drops by mu_k per m/s).
+    F_brake : float
+        Brake force on the pads [N].
+    """
+
+    m1: float = _spec(1.2, "kg", "generalised pad mass (normal mode Y)", 0.0, None, low_open=True)
+    m2: float = _spec(1.0, "kg", "generalised disc mass (torsional mode X)", 0.0, None, low_open=True)
+    k1: float = _spec(2.3658e9, "N/m", "contact stiffness", 0.0, None, low_open=True)
+    k2: float = _spec(2.0858e9, "N/m", "disc torsional stiffness", 0.0, None, low_open=True)
+    theta: float = _spec(0.0018, "rad", "friction surface angle",
+                         -math.pi / 2, math.pi / 2, low_open=True, high_open=True)
+    c1: float = _spec(0.0, "N s/m", "pad modal damping", 0.0, None)
+    c2: float = _spec(0.0, "N s/m", "disc modal damping", 0.0, None)
+    mu_s: float = _spec(0.4625, "-", "static friction coefficient (Eq. 23)", 0.0, None)
+    mu_k: float = _spec(0.025, "s/m", "negative friction-velocity slope (Eq. 23)", 0.0, None)
+    F_brake: float = _spec(100.0, "N", "brake force on the pads", 0.0, None)
+
+    def __post_init__(self):
+        for f in fields(self):
+            m = f.metadata
+            value = check_range(f.name, getattr(self, f.name), m["low"], m["high"],
+                                low_open=m["low_open"], high_open=m["high_open"])
+            object.__setattr__(self, f.name, value)
+
+    @property
+    def undamped(self):
+        """bool: True when c1 == c2 == 0 (closed-form CEA applies)."""
+        return self.c1 == 0.0 and self.c2 == 0.0
+
+    def replace(self, **changes):
+        """Return a copy with ``changes`` applied (validated; unknown names raise).
+
+        Parameters
+        ----------
+        **changes : float
+            New values by parameter name.
+
+        Returns
+        -------
+        ModelParams
+        """
+        unknown = sorted(set(changes) - set(PARAM_SPECS))
+        if unknown:
+            raise ParameterError(f"unknown parameter(s): {', '.join(unknown)}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self):
+        """Return ``{name: value}`` in SI units, in declaration order."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, values, *, base=None):
+        """Build parameters from a mapping; missing names keep ``base`` values.
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Parameter values; unknown names raise :class:`ParameterError`.
+        base : ModelParams, optional
+            Values for names not in ``values`` (default: the paper's parameters).
+
+        Returns
+        -------
+        ModelParams
+        """
+        base = cls() if base is None else base
+        return base.replace(**dict(values))
+
+
+#: Field metadata by parameter name: unit, description, low, high, low_open, high_open.
+PARAM_SPECS = {f.name: dict(f.metadata, default=f.default) for f in fields(ModelParams)}
+
+
+def read_ros_parameters(path, node_name=NODE_NAME):
+    """Read the ``ros__parameters`` mapping of one node from a ROS parameter YAML file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        YAML file.
+    node_name : str
+        Node whose parameters are read; ``/**`` wildcard sections are merged first.
+
+    Returns
+    -------
+    dict
+        Parameter name to value.
+
+    Raises
+    ------
+    ParameterFileError
+        Missing or unreadable file, malformed YAML, or no such node section.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ParameterFileError(f"parameter file not found: {path}") from None
+    except OSError as exc:
+        raise ParameterFileError(f"cannot read parameter file {path}: {exc.strerror}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        at = f" at line {where.line + 1}" if where is not None else ""
+        raise ParameterFileError(f"malformed YAML in {path}{at}") from None
+    if not isinstance(doc, dict):
+        raise ParameterFileError(f"{path}: expected a mapping '{node_name}: ros__parameters: ...'")
+    merged = {}
+    for key in ("/**", node_name, "/" + node_name):
+        section = doc.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+            raise ParameterFileError(f"{path}: section '{key}' has no 'ros__parameters' mapping")
+        merged.update(section["ros__parameters"])
+    if not merged and not any(k in doc for k in ("/**", node_name, "/" + node_name)):
+        raise ParameterFileError(f"{path}: no '{node_name}' section")
+    return merged
+
+
+def write_ros_parameters(path, values, node_name=NODE_NAME, header=None):
+    """Write ``values`` as a ROS parameter YAML file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file (parent directories are created).
+    values : mapping of str to scalar
+        Parameters.
+    node_name : str
+        Node section name.
+    header : str, optional
+        Comment lines written at the top.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = yaml.safe_dump({node_name: {"ros__parameters": dict(values)}}, sort_keys=False)
+    lines = [f"# {line}" for line in (header or "").splitlines()]
+    path.write_text("\n".join(lines + [body]) if lines else body)
+
+
+def load_params(path=None, overrides=None):
+    """Load :class:`ModelParams` from a ROS parameter YAML file.
+
+    Keys that are not model parameters are rejected unless they are node
+    parameters declared by the node module (passed through ``read_ros_parameters``
+    by the node itself).
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        YAML file; default :data:`PAPER_PARAMS_FILE`.
+    overrides : mapping of str to float, optional
+        Values applied on top of the file (e.g. from ``--set``).
+
+    Returns
+    -------
+    ModelParams
+    """
+    values = read_ros_parameters(PAPER_PARAMS_FILE if path is None else path)
+    model_values = {k: v for k, v in values.items() if k in PARAM_SPECS}
+    unknown = sorted(k for k in values if k not in PARAM_SPECS and k not in _NODE_KEYS)
+    if unknown:
+        raise ParameterError(f"unknown parameter(s) in {path}: {', '.join(unknown)}")
+    model_values.update(overrides or {})
+    return ModelParams.from_dict(model_values)
+
+
+#: Non-model keys a parameter file may hold (node and ROS settings); the node module
+#: registers its parameters here so one YAML file serves both.
+_NODE_KEYS = {"use_sim_time"}
+
+
+def register_node_keys(names):
+    """Allow ``names`` (node parameters) in files read by :func:`load_params`."""
+    _NODE_KEYS.update(names)
+
+
+def save_params(path, params, header=None):
+    """Save :class:`ModelParams` as a ROS parameter YAML file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file.
+    params : ModelParams
+        Parameters to write (SI units).
+    header : str, optional
+        Comment written at the top of the file.
+    """
+    write_ros_parameters(path, params.to_dict(), header=header)
+
+
+def parse_assignments(items):
+    """Parse ``NAME=VALUE`` strings (``--set``) into a dict of floats.
+
+    Parameters
+    ----------
+    items : iterable of str
+        Assignments such as ``"k1=2.4e9"``.
+
+    Returns
+    -------
+    dict of str to float
+
+    Raises
+    ------
+    ParameterError
+        Malformed assignment, unknown name or non-numeric value.
+    """
+    out = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
+        if name not in PARAM_SPECS:
+            raise ParameterError(f"unknown parameter {name!r} in --set")
+        out[name] = check_finite(name, value)
+    return out

@@ -1,0 +1,189 @@
+"""Figure-quality plots (matplotlib, non-interactive Agg backend).
+
+Every function writes one PNG and returns its path. Axes carry units.
+"""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_scans"]
+
+_DPI = 130
+
+
+def _save(fig, path):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _mark_hopf(axes, hopf):
+    if hopf is not None:
+        for ax in axes:
+            ax.axvline(hopf.mu, color="0.4", ls=":", lw=1)
+        axes[0].annotate(f"Hopf point mu0 = {hopf.mu:.4f}", (hopf.mu, 0), xytext=(6, 8),
+                         textcoords="offset points", fontsize=8)
+
+
+def plot_cea(sweep, hopf, path, title="Complex eigenvalue analysis"):
+    """Real part and frequency of the tracked eigenvalues versus mu (Figure 4a, b / 9).
+
+    Parameters
+    ----------
+    sweep : MuSweep
+    hopf : HopfPoint or None
+    path : str or Path
+        Output PNG.
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    fig, (ax_re, ax_f) = plt.subplots(1, 2, figsize=(11, 4.2))
+    upper = np.imag(sweep.eigenvalues).mean(axis=0) > 0
+    for j in np.flatnonzero(upper):
+        ax_re.plot(sweep.mu, sweep.real_part[:, j], lw=1.6)
+        ax_f.plot(sweep.mu, sweep.freq_hz[:, j], lw=1.6)
+    ax_re.axhline(0.0, color="k", lw=0.6)
+    ax_re.set(xlabel="friction coefficient mu [-]", ylabel="real part Re(lambda) [1/s]",
+              title="real part")
+    ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency Im(lambda)/2pi [Hz]",
+             title="frequency")
+    _mark_hopf((ax_re, ax_f), hopf)
+    for ax in (ax_re, ax_f):
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_cea_3d(sweep, path, title="Coalescence pattern"):
+    """3D plot of real part and frequency versus mu (Figure 4c / 9a).
+
+    Parameters
+    ----------
+    sweep : MuSweep
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    fig = plt.figure(figsize=(6.5, 5))
+    ax = fig.add_subplot(projection="3d")
+    upper = np.imag(sweep.eigenvalues).mean(axis=0) > 0
+    for j in np.flatnonzero(upper):
+        re = sweep.real_part[:, j]
+        color = "tab:red" if re.max() > 1e-6 else "tab:blue"
+        ax.plot(sweep.mu, sweep.freq_hz[:, j], re, color=color, lw=1.6)
+    ax.set_xlabel("mu [-]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_zlabel("real part [1/s]")
+    ax.set_title(title)
+    return _save(fig, path)
+
+
+def plot_fit_comparison(sweeps, targets, path):
+    """Paper versus ours (Figure 9b, c): CEA of several parameter sets with the FE targets.
+
+    Parameters
+    ----------
+    sweeps : dict of str to MuSweep
+        Label to sweep (e.g. paper's printed parameters, RSM fit, direct fit).
+    targets : FitTargets
+        Finite-element targets, drawn as markers.
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    fig, (ax_re, ax_f) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for (label, sw), style in zip(sweeps.items(), ("-", "--", "-.", ":")):
+        upper = np.imag(sw.eigenvalues).mean(axis=0) > 0
+        cols = np.flatnonzero(upper)
+        ax_re.plot(sw.mu, sw.real_part[:, cols].max(axis=1), style, lw=1.5, label=label)
+        lines = ax_f.plot(sw.mu, sw.freq_hz[:, cols[0]], style, lw=1.5, label=label)
+        ax_f.plot(sw.mu, sw.freq_hz[:, cols[1]], style, lw=1.5, color=lines[0].get_color())
+    ax_re.plot([targets.mu0, targets.mu_re], [0.0, targets.re], "ks", ms=6,
+               label="FE targets (mu0, real part)")
+    ax_f.plot([targets.mu0], [targets.freq_hz], "ks", ms=6, label="FE target (coalescence)")
+    ax_re.set(xlabel="friction coefficient mu [-]", ylabel="max real part [1/s]",
+              title="real part: paper vs ours")
+    ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency [Hz]",
+             title="frequency: paper vs ours")
+    for ax in (ax_re, ax_f):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_response_surfaces(surfaces, design, path):
+    """Response surfaces of real part, frequency and theta over (k1, k2) (Figure 8).
+
+    Parameters
+    ----------
+    surfaces : dict of str to ResponseSurface
+        Keys ``real_part``, ``freq_hz``, ``theta``.
+    design : list of DesignPoint
+        Table 3 points, drawn as markers.
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    labels = {"real_part": "real part at mu=0.9 [1/s]", "freq_hz": "coalescence frequency [Hz]",
+              "theta": "theta for mu0=0.4 [rad]"}
+    attr = {"real_part": "re", "freq_hz": "freq_hz", "theta": "theta"}
+    fig = plt.figure(figsize=(15, 4.6))
+    for i, (name, s) in enumerate(surfaces.items()):
+        ax = fig.add_subplot(1, 3, i + 1, projection="3d")
+        k1 = np.linspace(s.k1_center - 1.2 * s.delta, s.k1_center + 1.2 * s.delta, 30)
+        k2 = np.linspace(s.k2_center - 1.2 * s.delta, s.k2_center + 1.2 * s.delta, 30)
+        g1, g2 = np.meshgrid(k1, k2)
+        ax.plot_surface(g1 / 1e9, g2 / 1e9, s(g1, g2), cmap="viridis", alpha=0.8)
+        ax.scatter([d.k1 / 1e9 for d in design], [d.k2 / 1e9 for d in design],
+                   [getattr(d, attr[name]) for d in design], color="k", s=12)
+        ax.set_xlabel("k1 [1e9 N/m]")
+        ax.set_ylabel("k2 [1e9 N/m]")
+        ax.set_title(labels[name], fontsize=9)
+    return _save(fig, path)
+
+
+def plot_scans(scans, path):
+    """Initialisation scans: frequency error versus k1 (Figure 6), mu0 versus theta (Figure 7).
+
+    Parameters
+    ----------
+    scans : dict
+        ``tables["scans"]`` of an RSM :class:`FitResult`.
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    f, t = scans["frequency_vs_k1"], scans["hopf_vs_theta"]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    a.plot(np.asarray(f["k1"]) / 1e9, np.abs(f["error_pct"]), "o-", ms=3)
+    a.axvline(f["k1_best"] / 1e9, color="tab:green", ls="--", label=f"ours {f['k1_best'] / 1e9:.4f}")
+    a.axvline(f["paper_k1_best"] / 1e9, color="tab:red", ls=":", label=f"paper {f['paper_k1_best'] / 1e9:.2f}")
+    a.set(xlabel="k1 [1e9 N/m]", ylabel="|frequency error| [%]", title="Fig. 6: coalescence frequency error")
+    mu = np.array([np.nan if m is None else m for m in t["hopf_mu"]], dtype=float)
+    b.semilogx(t["theta"], mu, "o-", ms=3)
+    b.axvline(t["theta_at_target"], color="tab:green", ls="--", label=f"ours {t['theta_at_target']:.5f}")
+    b.axvline(t["paper_theta_at_target"], color="tab:red", ls=":", label=f"paper {t['paper_theta_at_target']}")
+    b.axhline(0.4, color="0.5", lw=0.7)
+    b.set(xlabel="theta [rad]", ylabel="Hopf point mu0 [-]", title="Fig. 7: Hopf point versus theta")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, path)

@@ -1,0 +1,34 @@
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: long-running variant (scripts/test -m slow)")
+    config.addinivalue_line("markers", "ros: needs rclpy and DDS (runs in separate processes)")
+
+
+@pytest.fixture
+def paper():
+    from brake_squeal import ModelParams
+    return ModelParams()
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run the brake-squeal CLI in-process; returns (exit code, stdout, stderr)."""
+    from brake_squeal.cli import main
+
+    def run(*argv):
+        try:
+            code = main(list(argv))
+        except SystemExit as exc:  # argparse
+            code = exc.code
+        out, err = capsys.readouterr()
+        return code, out, err
+    return run
