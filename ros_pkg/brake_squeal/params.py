@@ -85,6 +85,20 @@ class ModelParams:
         Negative slope of the friction law [s/m] (mu drops by mu_k per m/s).
     F_brake : float
         Brake force on the pads [N].
+    friction_law : str
+        ``"paper"``: Eq. 23, ``mu = mu_s - mu_k |v - X'/cos(theta)|`` (reproduces
+        the paper); ``"signed"``: the same magnitude times
+        ``tanh(v_rel / v_reg)``, so the friction force follows the sign of the
+        relative sliding velocity ``v_rel = v - X'/cos(theta)``.
+    v_reg : float
+        Regularisation speed of the signed law [m/s].
+    v_stop : float
+        Disc speeds below ``v_stop`` fade the friction coefficient linearly to 0
+        [m/s]: at v = 0 the disc is stopped, the pad does not slide and the
+        structure is the stable frictionless 2-DoF system.
+    f_contact : float
+        Brake forces below ``f_contact`` fade friction the same way [N]: a
+        released brake has no contact friction.
     """
 
     m1: float = _spec(1.2, "kg", "generalised pad mass (normal mode Y)", 0.0, None, low_open=True)
@@ -98,10 +112,26 @@ class ModelParams:
     mu_s: float = _spec(0.4625, "-", "static friction coefficient (Eq. 23)", 0.0, None)
     mu_k: float = _spec(0.025, "s/m", "negative friction-velocity slope (Eq. 23)", 0.0, None)
     F_brake: float = _spec(100.0, "N", "brake force on the pads", 0.0, None)
+    friction_law: str = field(default="paper", metadata=dict(
+        unit="", description="friction law: 'paper' (Eq. 23, |v_rel|, one direction) or "
+        "'signed' (follows the sign of v_rel, tanh-regularised)", choices=("paper", "signed")))
+    v_reg: float = _spec(0.01, "m/s", "regularisation speed of the signed law's tanh",
+                         0.0, None, low_open=True)
+    v_stop: float = _spec(0.01, "m/s", "below this disc speed friction fades out linearly "
+                          "(disc stopped: no sliding, no friction excitation)", 0.0, None,
+                          low_open=True)
+    f_contact: float = _spec(1.0, "N", "below this brake force friction fades out linearly "
+                             "(brake released: no contact friction)", 0.0, None, low_open=True)
 
     def __post_init__(self):
         for f in fields(self):
             m = f.metadata
+            if "choices" in m:
+                value = getattr(self, f.name)
+                if value not in m["choices"]:
+                    raise ParameterError(f"{f.name} must be one of {', '.join(m['choices'])}, "
+                                         f"got {value!r}")
+                continue
             value = check_range(f.name, getattr(self, f.name), m["low"], m["high"],
                                 low_open=m["low_open"], high_open=m["high_open"])
             object.__setattr__(self, f.name, value)
@@ -277,7 +307,7 @@ def save_params(path, params, header=None):
 
 
 def parse_assignments(items):
-    """Parse ``NAME=VALUE`` strings (``--set``) into a dict of floats.
+    """Parse ``NAME=VALUE`` strings (``--set``) into a dict of values.
 
     Parameters
     ----------
@@ -286,7 +316,7 @@ def parse_assignments(items):
 
     Returns
     -------
-    dict of str to float
+    dict of str to float or str
 
     Raises
     ------
@@ -301,5 +331,6 @@ def parse_assignments(items):
             raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
         if name not in PARAM_SPECS:
             raise ParameterError(f"unknown parameter {name!r} in --set")
-        out[name] = check_finite(name, value)
+        spec = PARAM_SPECS[name]
+        out[name] = value.strip() if "choices" in spec else check_finite(name, value)
     return out

@@ -13,3 +13,7 @@ brake_squeal_node:
     mu_s: 0.4625
     mu_k: 0.025
     F_brake: 100.0
+    friction_law: paper
+    v_reg: 0.01
+    v_stop: 0.01
+    f_contact: 1.0

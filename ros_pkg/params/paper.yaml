@@ -12,3 +12,7 @@ brake_squeal_node:
     mu_s: 0.4625      # -, static friction coefficient (Eq. 23)
     mu_k: 0.025       # s/m, negative friction-velocity slope (Eq. 23)
     F_brake: 100.0    # N, brake force
+    friction_law: paper  # Eq. 23 as published (alternative: signed)
+    v_reg: 0.01       # m/s, tanh regularisation of the signed law
+    v_stop: 0.01      # m/s, friction fades out below this disc speed (disc stopped)
+    f_contact: 1.0    # N, friction fades out below this brake force (brake released)

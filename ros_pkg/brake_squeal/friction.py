@@ -1,0 +1,105 @@
+"""Velocity-dependent friction laws (paper Sec. 4, Eq. 23) and their slope.
+
+``v_rel = v - X'/cos(theta)`` is the relative sliding velocity [m/s].
+
+``paper``
+    ``mu = mu_s - mu_k |v_rel|`` (Eq. 23): the friction force always pushes the
+    same way, even when the disc's torsional velocity X'/cos(theta) exceeds v
+    and the contact actually slides backwards.
+``signed``
+    ``mu = (mu_s - mu_k |v_rel|) tanh(v_rel / v_reg)``: the force follows the
+    sign of v_rel, smoothed over the regularisation speed ``v_reg``.
+
+Both are multiplied by the contact factor ``min(1, |v|/v_stop) min(1, F/f_contact)``
+so that a stopped disc (v = 0) or a released brake (F = 0) has no friction.
+"""
+
+import enum
+
+import numpy as np
+
+__all__ = ["FrictionLaw", "contact_factor", "friction_coefficient", "friction_slope"]
+
+
+class FrictionLaw(str, enum.Enum):
+    """Friction law selector (ModelParams.friction_law)."""
+
+    PAPER = "paper"
+    SIGNED = "signed"
+
+    @property
+    def code(self):
+        """int: code used by the compiled kernels (0 paper, 1 signed)."""
+        return 0 if self is FrictionLaw.PAPER else 1
+
+
+def contact_factor(p, v, force):
+    """Fade factor of friction for a stopped disc or released brake.
+
+    Parameters
+    ----------
+    p : ModelParams
+    v : float or ndarray
+        Disc sliding speed [m/s].
+    force : float or ndarray
+        Brake force [N].
+
+    Returns
+    -------
+    float or ndarray
+        In [0, 1].
+    """
+    return np.minimum(1.0, np.abs(v) / p.v_stop) * np.minimum(1.0, np.maximum(force, 0.0) / p.f_contact)
+
+
+def friction_coefficient(p, v, x_dot, force=None):
+    """Friction coefficient of the selected law.
+
+    Parameters
+    ----------
+    p : ModelParams
+    v : float or ndarray
+        Disc sliding speed [m/s].
+    x_dot : float or ndarray
+        Disc torsional velocity X' [m/s].
+    force : float or ndarray, optional
+        Brake force [N] (default ``p.F_brake``).
+
+    Returns
+    -------
+    float or ndarray
+        mu [-] (signed for the signed law).
+    """
+    force = p.F_brake if force is None else force
+    v_rel = v - x_dot / np.cos(p.theta)
+    mag = p.mu_s - p.mu_k * np.abs(v_rel)
+    if FrictionLaw(p.friction_law) is FrictionLaw.SIGNED:
+        mag = mag * np.tanh(v_rel / p.v_reg)
+    return mag * contact_factor(p, v, force)
+
+
+def friction_slope(p, v, force=None):
+    """Derivative d mu / d X' at steady sliding (X' = 0) [s/m].
+
+    Parameters
+    ----------
+    p : ModelParams
+    v : float
+        Disc sliding speed [m/s].
+    force : float, optional
+        Brake force [N] (default ``p.F_brake``).
+
+    Returns
+    -------
+    float
+        For the paper law and v > 0: ``+mu_k / cos(theta)``; at v = 0 the law
+        is not differentiable and the contact factor is 0, so the slope is 0.
+    """
+    force = p.F_brake if force is None else force
+    c = np.cos(p.theta)
+    if FrictionLaw(p.friction_law) is FrictionLaw.SIGNED:
+        th = np.tanh(v / p.v_reg)
+        dg = -p.mu_k * np.sign(v) * th + (p.mu_s - p.mu_k * abs(v)) * (1.0 - th * th) / p.v_reg
+    else:
+        dg = -p.mu_k * np.sign(v)
+    return float(-dg / c * contact_factor(p, v, force))
