@@ -79,3 +79,58 @@ def test_malformed_yaml_from_installed_command(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert "malformed YAML" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_simulate_json_and_outputs(cli, tmp_path):
+    npz, png = tmp_path / "run.npz", tmp_path / "run.png"
+    code, out, err = cli("simulate", "--speed", "2.5", "--duration", "0.2", "--out", str(npz),
+                         "--plot", str(png), "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    for key in ("speed", "duration", "steps", "wall_s", "realtime_factor", "max_abs_Ydot_last_0_1s",
+                "max_abs_Xdot_last_0_1s", "final_state", "dominant_freq_hz"):
+        assert key in d
+    assert len(d["final_state"]) == 4 and 7100 < d["dominant_freq_hz"] < 7300
+    import numpy as np
+    data = np.load(npz)
+    assert data["Ydot"].size == d["samples"] and png.stat().st_size > 10_000
+    code, out, _ = cli("simulate", "--speed", "1", "--duration", "0.01", "--out", str(tmp_path / "r.csv"))
+    assert code == 0 and (tmp_path / "r.csv").read_text().startswith("t_s,X_m")
+
+
+def test_simulate_divergence_exits_1_with_data(cli, tmp_path):
+    f = tmp_path / "div.npz"
+    code, out, err = cli("simulate", "--speed", "1", "--duration", "0.2", "--set", "mu_k=0",
+                         "--set", "mu_s=0.9", "--out", str(f), "--json")
+    assert code == 1 and "diverged" in err
+    assert json.loads(out)["diverged"] is True and f.exists()
+
+
+def test_sweep_and_stability_json(cli, tmp_path):
+    code, out, err = cli("sweep", "--speed", "0.5:3.5:1.5", "--duration", "0.3", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert len(d["amplitude_y_dot"]) == 3 and d["amplitude_y_dot"][0] > d["amplitude_y_dot"][-1]
+    code, out, err = cli("stability", "--speed", "2.8:3.4:0.2", "--duration", "0.4",
+                         "--damping", "5", "--plot", str(tmp_path / "s.png"), "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["critical_speed_linear"] == pytest.approx(3.127, abs=0.01)
+    assert "critical_speed_transient" in d and len(d["growth_rate_linear"]) == 4
+    assert d["damping"]["5.0"]["critical_speed_linear"] < d["critical_speed_linear"]
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["simulate", "--speed", "nan"], "--speed must be finite"),
+    (["simulate", "--speed", "1", "--duration", "-1"], "--duration must be >= 0"),
+    (["simulate", "--speed", "1", "--force", "inf"], "--force must be finite"),
+    (["simulate", "--speed", "1", "--dt-per-period", "1e9"], "steps_per_period must be <= 100000"),
+    (["simulate", "--speed", "1", "--duration", "1e7"], "more than"),
+    (["simulate", "--speed", "1", "--out", "x.txt"], "--out must end in .npz or .csv"),
+    (["sweep", "--speed", "3:1:0.5"], "empty"),
+    (["stability", "--speed", "1"], "at least 2 speeds"),
+    (["stability", "--threshold", "-1"], "--threshold must be > 0"),
+])
+def test_transient_bad_input(cli, argv, match):
+    code, _, err = cli(*argv)
+    assert code == 2 and match in err and len(err.strip().splitlines()) == 1

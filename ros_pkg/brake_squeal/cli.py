@@ -259,6 +259,237 @@ def _fit_plots(rsm, result, base, targets, out_dir):
     ]
 
 
+# --------------------------------------------------------------- transient
+_AUTO_SAMPLES = 2_000_000
+
+
+def _progress_bar(total, desc):
+    """tqdm bar on a terminal (stderr), None otherwise."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="speed", file=sys.stderr, leave=False)
+
+
+def _run_summary(r, speed, force, duration, tail_s=0.1):
+    tail = r.t >= r.t[-1] - tail_s if r.t.size else np.zeros(0, dtype=bool)
+    from . import signals
+    return {
+        "speed": speed, "force": force, "duration": duration, "steps": r.steps, "dt": r.dt,
+        "wall_s": r.wall_s, "realtime_factor": _finite_or_none(r.realtime_factor),
+        "max_abs_Ydot_last_0_1s": float(np.abs(r.states[tail, 3]).max()) if tail.any() else None,
+        "max_abs_Xdot_last_0_1s": float(np.abs(r.states[tail, 2]).max()) if tail.any() else None,
+        "final_state": r.final_state.tolist(),
+        "dominant_freq_hz": signals.dominant_frequency_hz(r.states[tail, 3], 1.0 / r.sample_dt)
+        if tail.sum() > 4 else None,
+        "mu_range": [float(r.mu.min()), float(r.mu.max())] if r.mu.size else None,
+        "samples": int(r.t.size), "sample_dt": r.sample_dt, "diverged": r.diverged,
+    }
+
+
+def _write_run(path, r):
+    path = Path(path)
+    if path.suffix == ".npz":
+        np.savez_compressed(path, t=r.t, X=r.states[:, 0], Y=r.states[:, 1], Xdot=r.states[:, 2],
+                            Ydot=r.states[:, 3], mu=r.mu, speed=r.speed, force=r.force)
+    elif path.suffix == ".csv":
+        data = np.column_stack([r.t, r.states, r.mu, r.speed, r.force])
+        np.savetxt(path, data, delimiter=",", fmt="%.10g",
+                   header="t_s,X_m,Y_m,Xdot_m_per_s,Ydot_m_per_s,mu,speed_m_per_s,force_N",
+                   comments="")
+    else:
+        raise ParameterError(f"--out must end in .npz or .csv, got {path.name!r}")
+
+
+def _cmd_simulate(args):
+    from . import transient
+    from .errors import DivergenceError
+    from .validation import check_finite as _cf, check_nonnegative as _cnn
+    p = _params_from_args(args)
+    speed = _cf("--speed", args.speed)
+    force = _cnn("--force", p.F_brake if args.force is None else args.force)
+    duration = _cnn("--duration", args.duration)
+    if duration == 0:
+        raise ParameterError("--duration must be > 0")
+    if args.out and Path(args.out).suffix not in (".npz", ".csv"):
+        raise ParameterError(f"--out must end in .npz or .csv, got {Path(args.out).name!r}")
+    dt = transient.default_dt(p, args.dt_per_period)
+    steps = int(round(duration / dt))
+    decimation = args.decimation or max(1, -(-steps // _AUTO_SAMPLES))
+    try:
+        r = transient.simulate(p, speed, force, duration, dt=dt, decimation=decimation,
+                               initial=args.initial)
+        status = 0
+    except DivergenceError as exc:
+        r, status = exc.result, 1
+        print(f"brake-squeal simulate: {exc}", file=sys.stderr)
+    summary = _run_summary(r, speed, force, duration)
+    summary["steps_per_period"] = args.dt_per_period
+    if args.out:
+        _write_run(args.out, r)
+        summary["out"] = args.out
+    if args.plot and r.t.size:
+        from . import plots
+        plots.plot_transient(r, args.plot, title=f"v = {speed:g} m/s, F = {force:g} N, "
+                             f"friction law {p.friction_law}")
+        summary["plot"] = args.plot
+    if args.phase_plot and r.t.size:
+        from . import plots
+        plots.plot_limit_cycles({speed: r}, args.phase_plot)
+        summary["phase_plot"] = args.phase_plot
+    if args.json:
+        _emit_json(summary)
+        return status
+    print(f"v = {speed:g} m/s, F = {force:g} N, {duration:g} s in {r.steps} steps "
+          f"(dt = {r.dt * 1e6:.3f} us), wall {r.wall_s * 1e3:.1f} ms, "
+          f"real-time factor {r.realtime_factor:.1f}")
+    if summary["max_abs_Ydot_last_0_1s"] is not None:
+        print(f"last 0.1 s: max |Ydot| = {summary['max_abs_Ydot_last_0_1s']:.4g} m/s, "
+              f"max |Xdot| = {summary['max_abs_Xdot_last_0_1s']:.4g} m/s, "
+              f"dominant frequency {summary['dominant_freq_hz'] or 0:.1f} Hz")
+    for key in ("out", "plot", "phase_plot"):
+        if key in summary:
+            print(f"{key}: {summary[key]}")
+    return status
+
+
+def _cmd_sweep(args):
+    from . import analysis
+    p = _params_from_args(args)
+    speeds = parse_range(args.speed, "--speed")
+    if not args.duration > 0.1:
+        raise ParameterError(f"--duration must be > 0.1 s, got {args.duration:g}")
+    bar = _progress_bar(speeds.size, "sweep")
+    sw = analysis.speed_sweep(p, speeds, args.duration, args.force,
+                              progress=(lambda k: bar.update(k - bar.n)) if bar else None)
+    if bar:
+        bar.close()
+    v_lin = None
+    from . import stability
+    v_lin = stability.critical_speed_exact(p, args.force)
+    bif = analysis.classify_bifurcation(sw, v_lin)
+    if args.plot:
+        from . import plots
+        plots.plot_sweep(sw, args.plot, v_lin)
+    if args.phase_plot:
+        from . import plots, transient
+        chosen = speeds[:6]
+        runs = transient.simulate_ensemble(p, chosen, args.force, args.duration, decimation=2)
+        plots.plot_limit_cycles({float(v): r for v, r in zip(chosen, runs)}, args.phase_plot)
+    out = {"speed": sw.speed.tolist(), "amplitude_y_dot": sw.amplitude_y_dot.tolist(),
+           "amplitude_x_dot": sw.amplitude_x_dot.tolist(), "growth_rate": sw.growth_rate.tolist(),
+           "linear_growth_rate": sw.linear_growth_rate.tolist(),
+           "dominant_freq_hz": sw.dominant_freq_hz.tolist(), "duration": sw.duration,
+           "tail_s": sw.tail_s, "critical_speed_linear": v_lin, "bifurcation": bif,
+           "params": p.to_dict(), "plot": args.plot, "phase_plot": args.phase_plot}
+    if args.json:
+        _emit_json(out)
+        return 0
+    print(f"{'v [m/s]':>8} {'max|Ydot|':>10} {'max|Xdot|':>10} {'growth':>9} {'linear':>9} {'f [Hz]':>8}")
+    for i in range(sw.speed.size):
+        print(f"{sw.speed[i]:8.3f} {sw.amplitude_y_dot[i]:10.4g} {sw.amplitude_x_dot[i]:10.4g} "
+              f"{sw.growth_rate[i]:9.2f} {sw.linear_growth_rate[i]:9.2f} {sw.dominant_freq_hz[i]:8.1f}")
+    print(f"critical speed (linear, {stability.DEFAULT_GROWTH_THRESHOLD:g} 1/s): "
+          f"{_num(v_lin)} m/s; Hopf bifurcation: {bif or 'undetermined'}")
+    for key in ("plot", "phase_plot"):
+        if out[key]:
+            print(f"{key}: {out[key]}")
+    return 0
+
+
+def _cmd_stability(args):
+    from . import analysis, stability
+    from .validation import check_positive as _cp
+    p = _params_from_args(args)
+    speeds = parse_range(args.speed, "--speed")
+    threshold = _cp("--threshold", args.threshold)
+    if speeds.size < 2:
+        raise ParameterError("--speed needs at least 2 speeds")
+    bar = _progress_bar(speeds.size, "stability")
+    b = analysis.stability_boundary(p, speeds, args.duration, args.force, threshold,
+                                    progress=(lambda k: bar.update(k - bar.n)) if bar else None)
+    if bar:
+        bar.close()
+    damped = {}
+    for c in args.damping:
+        q = p.replace(c1=c, c2=c)
+        damped[c] = {"growth": [stability.operating_point(q, v, args.force).max_real_part
+                                for v in speeds],
+                     "critical_speed_linear": stability.critical_speed_exact(q, args.force, threshold),
+                     "critical_speed_coupling": stability.coupling_critical_speed(q, args.force)}
+    if args.plot:
+        from . import plots
+        plots.plot_stability(b, args.plot, {f"linear, c1=c2={c:g} N s/m": (speeds, d["growth"])
+                                            for c, d in damped.items()})
+    sw = b.sweep
+    out = {"critical_speed_linear": b.critical_speed_linear,
+           "critical_speed_transient": b.critical_speed_transient,
+           "critical_speed_coupling": b.critical_speed_coupling,
+           "threshold": threshold, "paper_critical_speed": 3.1,
+           "speed": sw.speed.tolist(), "growth_rate_linear": sw.linear_growth_rate.tolist(),
+           "growth_rate_transient": sw.growth_rate.tolist(),
+           "amplitude_y_dot": sw.amplitude_y_dot.tolist(), "duration": sw.duration,
+           "damping": {str(c): d for c, d in damped.items()}, "params": p.to_dict(),
+           "plot": args.plot}
+    if args.json:
+        _emit_json(out)
+        return 0
+    print(f"{'v [m/s]':>8} {'linear [1/s]':>13} {'transient [1/s]':>16} {'max|Ydot| [m/s]':>16}")
+    for i in range(sw.speed.size):
+        print(f"{sw.speed[i]:8.3f} {sw.linear_growth_rate[i]:13.2f} {sw.growth_rate[i]:16.2f} "
+              f"{sw.amplitude_y_dot[i]:16.4g}")
+    print(f"critical speed, growth rate {threshold:g} 1/s: linear {_num(b.critical_speed_linear)} m/s, "
+          f"transient {_num(b.critical_speed_transient)} m/s; mu(v) = mu0 at "
+          f"{_num(b.critical_speed_coupling)} m/s; paper: about 3.1 m/s")
+    for c, d in damped.items():
+        print(f"with c1 = c2 = {c:g} N s/m: linear {_num(d['critical_speed_linear'])} m/s, "
+              f"mu(v) = mu0 at {_num(d['critical_speed_coupling'])} m/s")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
+def _register_transient(sub):
+    p = sub.add_parser("simulate", help="transient simulation at one disc speed")
+    _add_param_options(p)
+    p.add_argument("--speed", type=float, required=True, metavar="V", help="disc speed [m/s]")
+    p.add_argument("--force", type=float, metavar="F", help="brake force [N] (default F_brake)")
+    p.add_argument("--duration", type=float, default=0.5, metavar="S", help="simulated time [s]")
+    p.add_argument("--dt-per-period", type=float, default=40, metavar="N",
+                   help="RK4 steps per coalescence period (default 40)")
+    p.add_argument("--decimation", type=int, metavar="K", help="keep every K-th step (default: auto)")
+    p.add_argument("--initial", choices=["rest", "equilibrium"], default="rest")
+    p.add_argument("--out", metavar="FILE.npz|.csv")
+    p.add_argument("--plot", metavar="PNG", help="Ydot time history and mu (Figure 10)")
+    p.add_argument("--phase-plot", metavar="PNG", help="phase portraits (Figure 11)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("sweep", help="limit-cycle amplitude and growth versus disc speed")
+    _add_param_options(p)
+    p.add_argument("--speed", required=True, metavar="START:STOP:STEP|LIST")
+    p.add_argument("--duration", type=float, default=0.5, metavar="S")
+    p.add_argument("--force", type=float, metavar="F")
+    p.add_argument("--plot", metavar="PNG")
+    p.add_argument("--phase-plot", metavar="PNG", help="phase portraits of the first 6 speeds")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("stability", help="critical speed: linearised vs transient criterion")
+    _add_param_options(p)
+    p.add_argument("--speed", default="0.5:5:0.1", metavar="START:STOP:STEP|LIST")
+    p.add_argument("--duration", type=float, default=1.0, metavar="S",
+                   help="simulated time per speed for the transient criterion")
+    p.add_argument("--force", type=float, metavar="F")
+    p.add_argument("--threshold", type=float, default=6.0, metavar="1/S",
+                   help="growth rate that counts as squeal (default 6)")
+    p.add_argument("--damping", type=float, nargs="*", default=[], metavar="C",
+                   help="also report the linear boundary with c1 = c2 = C [N s/m]")
+    p.add_argument("--plot", metavar="PNG")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_stability)
+
+
 # --------------------------------------------------------------------- main
 def build_parser():
     """Build the ``brake-squeal`` argument parser.
@@ -297,7 +528,7 @@ def build_parser():
 
 
 #: Callables ``register(subparsers)`` adding further subcommands (transient, node, ...).
-_EXTRA_COMMANDS = []
+_EXTRA_COMMANDS = [_register_transient]
 
 
 def main(argv=None):

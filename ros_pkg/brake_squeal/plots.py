@@ -11,7 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_scans"]
+__all__ = ["plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_scans",
+           "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_stability"]
 
 _DPI = 130
 
@@ -186,4 +187,133 @@ def plot_scans(scans, path):
     for ax in (a, b):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_transient(result, path, title=None, zoom_s=0.003):
+    """Time history of Y' (full and zoomed) and mu (Figure 10).
+
+    Parameters
+    ----------
+    result : SimResult
+    path : str or Path
+    title : str, optional
+    zoom_s : float
+        Length of the zoom window at the end [s].
+
+    Returns
+    -------
+    Path
+    """
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8))
+    t, yd = result.t, result.states[:, 3]
+    axes[0].plot(t, yd, lw=0.4)
+    axes[0].set(xlabel="time [s]", ylabel="Y' [m/s]", title="pad velocity Y'")
+    z = t >= t[-1] - zoom_s
+    axes[1].plot(t[z] * 1e3, yd[z], lw=1.0)
+    axes[1].set(xlabel="time [ms]", ylabel="Y' [m/s]", title=f"zoom: last {zoom_s * 1e3:g} ms")
+    axes[2].plot(t, result.mu, lw=0.4, color="tab:orange")
+    axes[2].set(xlabel="time [s]", ylabel="mu [-]", title="friction coefficient")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_limit_cycles(results, path, tail_s=0.05):
+    """Phase portraits X-X' and Y-Y' per speed (Figure 11).
+
+    Parameters
+    ----------
+    results : dict of float to SimResult
+        Speed [m/s] to its simulation.
+    path : str or Path
+    tail_s : float
+        Plotted window at the end of each run [s].
+
+    Returns
+    -------
+    Path
+    """
+    n = len(results)
+    fig, axes = plt.subplots(2, n, figsize=(3.4 * n, 6.4), squeeze=False)
+    for j, (v, r) in enumerate(results.items()):
+        z = r.t >= r.t[-1] - tail_s
+        s = r.states[z]
+        axes[0, j].plot(s[:, 0] * 1e6, s[:, 2], lw=0.3)
+        axes[0, j].set(xlabel="X [um]", ylabel="X' [m/s]", title=f"v = {v:g} m/s")
+        axes[1, j].plot(s[:, 1] * 1e6, s[:, 3], lw=0.3, color="tab:red")
+        axes[1, j].set(xlabel="Y [um]", ylabel="Y' [m/s]")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_sweep(sweep, path, v_c=None):
+    """Limit-cycle amplitude and growth rate versus speed.
+
+    Parameters
+    ----------
+    sweep : SpeedSweep
+    path : str or Path
+    v_c : float, optional
+        Critical speed to mark [m/s].
+
+    Returns
+    -------
+    Path
+    """
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    a.plot(sweep.speed, sweep.amplitude_y_dot, "o-", ms=3, label="max |Y'|")
+    a.plot(sweep.speed, sweep.amplitude_x_dot, "s-", ms=3, label="max |X'|")
+    a.set(xlabel="disc speed v [m/s]", ylabel=f"amplitude, last {sweep.tail_s:g} s [m/s]",
+          title=f"limit-cycle amplitude after {sweep.duration:g} s")
+    b.plot(sweep.speed, sweep.growth_rate, "o-", ms=3, label="transient (envelope fit)")
+    b.plot(sweep.speed, sweep.linear_growth_rate, "-", label="linearised steady sliding")
+    b.set(xlabel="disc speed v [m/s]", ylabel="growth rate [1/s]", title="growth rate")
+    b.set_yscale("symlog", linthresh=10)
+    for ax in (a, b):
+        if v_c is not None:
+            ax.axvline(v_c, color="0.4", ls=":", lw=1)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_stability(boundary, path, extra=None):
+    """Growth rate versus speed by both criteria, with the critical speeds.
+
+    Parameters
+    ----------
+    boundary : StabilityBoundary
+    path : str or Path
+    extra : dict of str to (speeds, growth), optional
+        More linear growth curves (e.g. with damping) to overlay.
+
+    Returns
+    -------
+    Path
+    """
+    sw = boundary.sweep
+    fig, ax = plt.subplots(figsize=(8, 4.6))
+    ax.plot(sw.speed, sw.linear_growth_rate, "-", lw=1.8, label="linear (steady sliding)")
+    ax.plot(sw.speed, sw.growth_rate, "o", ms=4, label="transient (envelope fit)")
+    for label, (v, g) in (extra or {}).items():
+        ax.plot(v, g, "--", lw=1.2, label=label)
+    ax.axhline(boundary.threshold, color="k", lw=0.8, ls="--",
+               label=f"threshold {boundary.threshold:g} 1/s")
+    for name, v, color in (("linear", boundary.critical_speed_linear, "tab:blue"),
+                           ("transient", boundary.critical_speed_transient, "tab:orange"),
+                           ("mu(v) = mu0", boundary.critical_speed_coupling, "tab:green")):
+        if v is not None:
+            ax.axvline(v, color=color, ls=":", label=f"{name}: {v:.3f} m/s")
+    ax.axvline(3.1, color="tab:red", lw=0.8, alpha=0.6, label="paper: about 3.1 m/s")
+    ax.set_yscale("symlog", linthresh=10)
+    ax.set(xlabel="disc speed v [m/s]", ylabel="growth rate [1/s]",
+           title="stability boundary of steady sliding")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
     return _save(fig, path)

@@ -40,6 +40,7 @@ __all__ = [
     "default_dt",
     "initial_state",
     "rhs",
+    "warm_up",
     "simulate",
     "simulate_series",
     "simulate_ensemble",
@@ -50,7 +51,7 @@ DEFAULT_STEPS_PER_PERIOD = 40
 #: Upper bound on the steps of one run (memory and time guard).
 MAX_STEPS = 2_000_000_000
 #: Upper bound on stored output samples of one run (each 5 float64).
-MAX_SAMPLES = 50_000_000
+MAX_SAMPLES = 20_000_000
 #: |state| above this counts as diverged [m or m/s].
 _BLOWUP = 1e6
 
@@ -152,6 +153,12 @@ def _rk4_ensemble(states, pvs, dts, seg_v, seg_f, seg_steps, decim, out, out_mu,
         _n, _d, _p, st = _rk4_segments(states[i], pvs[i], dts[i], seg_v[i], seg_f[i], seg_steps[i],
                                        decim, 0, out[i], out_mu[i])
         status[i] = st
+
+
+def warm_up():
+    """Load (or compile) the kernel so that timings exclude it (~0.3-2 s once per process)."""
+    _rk4_segments(np.zeros(4), np.ones(14), 1e-6, np.zeros(1), np.zeros(1),
+                  np.zeros(1, dtype=np.int64), 1, 0, np.empty((1, 4)), np.empty(1))
 
 
 def rhs(p, s, v, force=None):
@@ -453,6 +460,7 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
     m = n_steps // decimation
     out, out_mu = np.empty((m, 4)), np.empty(m)
     pv = _param_vector(p)
+    warm_up()
     t0 = time.perf_counter()
     n, done, _, status = _rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decimation, 0,
                                        out, out_mu)
@@ -535,6 +543,8 @@ def simulate_ensemble(params, speeds, forces=None, duration=0.5, steps_per_perio
     pvs = np.stack([_param_vector(q) for q in plist])
     out, out_mu = np.zeros((n, m, 4)), np.zeros((n, m))
     status = np.zeros(n, dtype=np.int64)
+    _rk4_ensemble(states[:1].copy(), pvs[:1], dts[:1], speeds[:1, None], forces[:1, None],
+                  np.zeros((1, 1), dtype=np.int64), decimation, out[:1], out_mu[:1], status[:1])
     t0 = time.perf_counter()
     _rk4_ensemble(states, pvs, dts, speeds[:, None], forces[:, None], steps[:, None], decimation,
                   out, out_mu, status)

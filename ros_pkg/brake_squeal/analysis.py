@@ -1,0 +1,221 @@
+"""Speed sweeps and stability boundaries from transient simulations (paper Sec. 4).
+
+Two criteria for the critical braking speed, side by side:
+
+linear
+    growth rate (max Re lambda) of the model linearised about steady sliding,
+    including the friction-slope term (:mod:`brake_squeal.stability`); the
+    critical speed is where it falls below a growth-rate threshold.
+transient
+    the envelope growth rate fitted from simulations from rest (the paper's
+    method, made quantitative), with the same threshold.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import cea, signals, stability, transient
+from .errors import ParameterError
+
+__all__ = ["SpeedSweep", "speed_sweep", "StabilityBoundary", "stability_boundary",
+           "classify_bifurcation"]
+
+#: Output decimation of sweep simulations (~36 samples per period at 40 steps/period).
+_SWEEP_DECIMATION = 4
+#: Members integrated per ensemble call (progress granularity).
+_BATCH = 2
+
+
+@dataclass
+class SpeedSweep:
+    """Transient results versus disc speed.
+
+    Attributes
+    ----------
+    speed : ndarray, shape (n,)
+        [m/s].
+    amplitude_y_dot : ndarray, shape (n,)
+        max |Y'| over the last ``tail_s`` of each run [m/s].
+    amplitude_x_dot : ndarray, shape (n,)
+        max |X'| over the same window [m/s].
+    growth_rate : ndarray, shape (n,)
+        Envelope growth rate fitted from the run [1/s].
+    linear_growth_rate : ndarray, shape (n,)
+        max Re(lambda) of the steady-sliding linearisation [1/s].
+    dominant_freq_hz : ndarray, shape (n,)
+        Of Y' over the last ``tail_s`` [Hz].
+    duration, tail_s : float
+        Simulated time and evaluation window [s].
+    diverged : ndarray of bool, shape (n,)
+    """
+
+    speed: np.ndarray
+    amplitude_y_dot: np.ndarray
+    amplitude_x_dot: np.ndarray
+    growth_rate: np.ndarray
+    linear_growth_rate: np.ndarray
+    dominant_freq_hz: np.ndarray
+    duration: float
+    tail_s: float
+    diverged: np.ndarray
+
+
+def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
+    """Simulate from rest at each speed (in parallel batches) and summarise.
+
+    Parameters
+    ----------
+    p : ModelParams
+    speeds : array_like, shape (n,)
+        Disc speeds [m/s], n >= 1.
+    duration : float
+        Simulated time per speed [s] (> tail_s).
+    force : float, optional
+        Brake force [N] (default ``p.F_brake``).
+    tail_s : float
+        Window at the end for amplitudes and frequency [s].
+    progress : callable, optional
+        Called with the number of speeds finished after each batch.
+
+    Returns
+    -------
+    SpeedSweep
+    """
+    speeds = np.asarray(speeds, dtype=float).ravel()
+    if speeds.size == 0:
+        raise ParameterError("speed range is empty")
+    if not duration > tail_s:
+        raise ParameterError(f"duration must be > {tail_s:g} s, got {duration:g}")
+    force = p.F_brake if force is None else force
+    hopf = cea.hopf_point(p, 0.0, 5.0)
+    n = speeds.size
+    amp_y, amp_x, growth, lin, freq = (np.full(n, math.nan) for _ in range(5))
+    div = np.zeros(n, dtype=bool)
+    for start in range(0, n, _BATCH):
+        batch = speeds[start:start + _BATCH]
+        results = transient.simulate_ensemble(p, batch, force, duration,
+                                              decimation=_SWEEP_DECIMATION)
+        for j, (v, r) in enumerate(zip(batch, results)):
+            i = start + j
+            op = stability.operating_point(p, v, force, hopf)
+            lin[i] = op.max_real_part
+            div[i] = r.diverged
+            tail = r.t >= r.t[-1] - tail_s
+            amp_y[i] = np.abs(r.states[tail, 3]).max()
+            amp_x[i] = np.abs(r.states[tail, 2]).max()
+            freq[i] = signals.dominant_frequency_hz(r.states[tail, 3], 1.0 / r.sample_dt)
+            growth[i] = transient_growth_rate(p, r, op)
+        if progress:
+            progress(min(n, start + _BATCH))
+    return SpeedSweep(speeds, amp_y, amp_x, growth, lin, freq, float(duration), float(tail_s), div)
+
+
+def transient_growth_rate(p, result, op):
+    """Envelope growth rate of a simulation from rest [1/s].
+
+    The amplitude measure is the vibration energy about steady sliding
+    (:func:`signals.energy`); the envelope window is 1 ms for a flutter pair
+    (fast growth) and one beat period of the two modes otherwise.
+
+    Parameters
+    ----------
+    p : ModelParams
+    result : SimResult
+    op : OperatingPoint
+        Linearisation at the run's speed (for the steady state and beat period).
+
+    Returns
+    -------
+    float
+        [1/s].
+    """
+    xs, _ = stability.steady_state(p, op.speed, op.force)
+    e = signals.energy(p, result.states, xs[:2])
+    fast = op.max_real_part > 2.0 * stability.DEFAULT_GROWTH_THRESHOLD
+    window = 1e-3 if fast else max(1e-3, stability.beat_period_s(op))
+    return signals.envelope_growth_rate(result.t, e, window_s=window)
+
+
+@dataclass
+class StabilityBoundary:
+    """Critical speeds from both criteria.
+
+    Attributes
+    ----------
+    sweep : SpeedSweep
+    threshold : float
+        Growth-rate threshold [1/s].
+    critical_speed_linear : float or None
+        Where the linearised growth rate crosses the threshold (Brent root) [m/s].
+    critical_speed_transient : float or None
+        Where the fitted envelope growth rate crosses it (grid interpolation) [m/s].
+    critical_speed_coupling : float or None
+        Where mu(v) = mu0: mode-coupling onset without the slope term [m/s].
+    """
+
+    sweep: SpeedSweep
+    threshold: float
+    critical_speed_linear: float
+    critical_speed_transient: float
+    critical_speed_coupling: float
+
+
+def stability_boundary(p, speeds, duration=1.0, force=None,
+                       threshold=stability.DEFAULT_GROWTH_THRESHOLD, progress=None):
+    """Critical braking speed by the linear and the transient criterion.
+
+    Parameters
+    ----------
+    p : ModelParams
+    speeds : array_like, shape (n,)
+        Increasing disc speeds [m/s].
+    duration : float
+        Simulated time per speed [s].
+    force : float, optional
+        Brake force [N].
+    threshold : float
+        Growth rate that counts as squeal [1/s].
+    progress : callable, optional
+
+    Returns
+    -------
+    StabilityBoundary
+    """
+    sw = speed_sweep(p, speeds, duration, force, progress=progress)
+    lin = stability.critical_speed_exact(p, force, threshold, v_max=max(20.0, float(np.max(sw.speed))))
+    return StabilityBoundary(
+        sweep=sw, threshold=threshold, critical_speed_linear=lin,
+        critical_speed_transient=stability.critical_speed(sw.speed, sw.growth_rate, threshold),
+        critical_speed_coupling=stability.coupling_critical_speed(p, force))
+
+
+def classify_bifurcation(sweep, v_c):
+    """Super- or subcritical Hopf from limit-cycle amplitude versus speed near v_c.
+
+    Supercritical: the amplitude grows continuously from small values as v
+    drops below v_c (A^2 roughly linear in v_c - v); subcritical: a finite
+    amplitude appears at once (the first unstable speed already carries more
+    than half the low-speed amplitude).
+
+    Parameters
+    ----------
+    sweep : SpeedSweep
+    v_c : float
+        Critical speed [m/s].
+
+    Returns
+    -------
+    str or None
+        ``"supercritical"``, ``"subcritical"`` or None (not enough points).
+    """
+    if v_c is None:
+        return None
+    below = sweep.speed < v_c
+    if below.sum() < 2:
+        return None
+    v = sweep.speed[below]
+    a = sweep.amplitude_y_dot[below]
+    nearest = a[np.argmax(v)]
+    return "subcritical" if nearest > 0.5 * np.nanmax(a) and np.max(v) > v_c - 0.15 else "supercritical"

@@ -1,0 +1,45 @@
+"""Signal summaries against exact answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from brake_squeal import signals as G
+from brake_squeal.errors import ParameterError
+
+
+def test_dominant_frequency_of_a_sine():
+    fs = 100_000.0
+    t = np.arange(4000) / fs
+    assert G.dominant_frequency_hz(np.sin(2 * np.pi * 7168.6 * t), fs) == pytest.approx(7168.6, abs=2.0)
+    assert G.dominant_frequency_hz(np.ones(10), fs) == 0.0
+    assert G.dominant_frequency_hz([1.0, 2.0], fs) == 0.0
+
+
+def test_window_summary_of_a_sine():
+    fs = 1e5
+    t = np.arange(10000) / fs
+    peak, rms, f = G.window_summary(0.3 * np.sin(2 * np.pi * 1000 * t), fs)
+    assert peak == pytest.approx(0.3, rel=1e-3)
+    assert rms == pytest.approx(0.3 / math.sqrt(2), rel=1e-3)
+    assert f == pytest.approx(1000, abs=1)
+    assert G.window_summary([], fs) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("rate", [-20.0, 3.0, 150.0])
+def test_envelope_growth_rate_recovers_exponential(rate):
+    t = np.arange(200_000) / 200_000.0 * 0.5
+    amp = np.exp(rate * t)
+    e = (amp * np.sin(2 * np.pi * 7000 * t)) ** 2 + (amp * np.cos(2 * np.pi * 7000 * t)) ** 2
+    assert G.envelope_growth_rate(t, e) == pytest.approx(rate, rel=0.02)
+    with pytest.raises(ParameterError, match="at least 2 samples"):
+        G.envelope_growth_rate(t[:1], e[:1])
+
+
+def test_energy_is_conserved_for_free_undamped_vibration(paper):
+    from brake_squeal import transient as T
+    x0 = T.initial_state(paper, "equilibrium", v=0.0)
+    r = T.simulate(paper, 0.0, duration=0.01, initial=x0 + [0, 0, 0.01, 0.0])
+    e = G.energy(paper, r.states, x0[:2])
+    assert e.max() / e.min() == pytest.approx(1.0, abs=1e-3)
