@@ -20,10 +20,15 @@ want="$(_stamp)"
 have="$(cat "$VENV/.brake_squeal_deps" 2>/dev/null || true)"
 if [ "$want" != "$have" ]; then
   echo "setup: installing pinned dependencies (scripts/requirements.lock)" >&2
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-      -r "$ROOT/scripts/requirements.lock" 2> >(grep -v "^WARNING: Location" >&2)
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
-      -e "$ROOT/ros_pkg" 2> >(grep -v -e "^WARNING: Location" -e "^ *!!" >&2)
+  log="$VENV/pip-install.log"
+  if ! { "$VENV/bin/python" -m pip install --disable-pip-version-check \
+           -r "$ROOT/scripts/requirements.lock" &&
+         "$VENV/bin/python" -m pip install --disable-pip-version-check --no-deps \
+           -e "$ROOT/ros_pkg"; } > "$log" 2>&1; then
+    grep -v "^WARNING: Location" "$log" >&2
+    echo "setup: pip install failed (log: $log)" >&2
+    exit 1
+  fi
   echo "$want" > "$VENV/.brake_squeal_deps"
 fi
 if [ -x "$ROOT/scripts/build_msgs" ]; then

@@ -20,7 +20,22 @@ def test_sweep_amplitude_grows_as_speed_drops(paper):
     sw = analysis.speed_sweep(paper, [0.5, 1.5, 2.5, 3.5], duration=0.5)
     assert list(sw.amplitude_y_dot) == sorted(sw.amplitude_y_dot, reverse=True)
     assert all(7100 < f < 7300 for f in sw.dominant_freq_hz)
-    assert analysis.classify_bifurcation(sw, 3.13) in ("supercritical", "subcritical")
+    assert not sw.diverged.any()
+
+
+def test_hopf_criticality(paper):
+    none = analysis.hopf_criticality(paper)          # c = 0: slope term unstable at all speeds
+    assert none.kind == "none" and "every speed" in none.reason
+    sup = analysis.hopf_criticality(paper.replace(c1=20.0, c2=20.0))
+    assert sup.kind == "supercritical"
+    assert sup.speed_hopf == pytest.approx(2.917, abs=0.01)
+    assert sup.amplitude_above < 1e-3 * sup.amplitude_below
+
+
+def test_signed_law_diverges_at_low_speed(paper):
+    """With the sign-consistent law friction no longer saturates the flutter at low speed."""
+    sw = analysis.speed_sweep(paper.replace(friction_law="signed"), [0.5, 3.5], duration=0.5)
+    assert sw.diverged[0] and not sw.diverged[1]
 
 
 def test_sweep_bad_input(paper):

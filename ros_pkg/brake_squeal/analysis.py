@@ -20,7 +20,7 @@ from . import cea, signals, stability, transient
 from .errors import ParameterError
 
 __all__ = ["SpeedSweep", "speed_sweep", "StabilityBoundary", "stability_boundary",
-           "classify_bifurcation"]
+           "HopfCriticality", "hopf_criticality", "transient_growth_rate"]
 
 #: Output decimation of sweep simulations (~36 samples per period at 40 steps/period).
 _SWEEP_DECIMATION = 4
@@ -102,6 +102,9 @@ def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
             op = stability.operating_point(p, v, force, hopf)
             lin[i] = op.max_real_part
             div[i] = r.diverged
+            if r.diverged:          # unbounded growth: no limit cycle, amplitudes undefined
+                growth[i] = transient_growth_rate(p, r, op) if r.t.size > 10 else math.nan
+                continue
             tail = r.t >= r.t[-1] - tail_s
             amp_y[i] = np.abs(r.states[tail, 3]).max()
             amp_x[i] = np.abs(r.states[tail, 2]).max()
@@ -191,31 +194,88 @@ def stability_boundary(p, speeds, duration=1.0, force=None,
         critical_speed_coupling=stability.coupling_critical_speed(p, force))
 
 
-def classify_bifurcation(sweep, v_c):
-    """Super- or subcritical Hopf from limit-cycle amplitude versus speed near v_c.
+@dataclass
+class HopfCriticality:
+    """Super- or subcritical character of the Hopf bifurcation in disc speed.
 
-    Supercritical: the amplitude grows continuously from small values as v
-    drops below v_c (A^2 roughly linear in v_c - v); subcritical: a finite
-    amplitude appears at once (the first unstable speed already carries more
-    than half the low-speed amplitude).
+    Attributes
+    ----------
+    speed_hopf : float or None
+        Speed where the linearised growth rate crosses zero [m/s].
+    kind : str
+        ``"supercritical"``, ``"subcritical"``, ``"none"`` (steady sliding
+        unstable or stable at every speed in range) or ``"undetermined"`` (no
+        limit cycle reached within the duration).
+    amplitude_below : float
+        Limit-cycle max |Y'| at ``speed_hopf - delta`` from rest [m/s].
+    amplitude_above : float
+        max |Y'| at ``speed_hopf + delta`` continued from that limit cycle [m/s].
+    delta : float
+        Speed offset [m/s].
+    reason : str
+    """
+
+    speed_hopf: float
+    kind: str
+    amplitude_below: float
+    amplitude_above: float
+    delta: float
+    reason: str
+
+
+def hopf_criticality(p, force=None, delta=0.1, duration=2.0, v_max=20.0):
+    """Classify the Hopf bifurcation by continuation across the zero-growth speed.
+
+    A limit cycle grown at ``v_h - delta`` is continued at ``v_h + delta``,
+    where steady sliding is linearly stable: if the vibration persists there
+    (bistability: a stable limit cycle coexists with stable sliding) the
+    bifurcation is subcritical; if it dies out it is supercritical.
 
     Parameters
     ----------
-    sweep : SpeedSweep
-    v_c : float
-        Critical speed [m/s].
+    p : ModelParams
+    force : float, optional
+        Brake force [N].
+    delta : float
+        Speed offset either side of the bifurcation [m/s].
+    duration : float
+        Simulated time on each side [s].
+    v_max : float
+        Search limit for the zero-growth speed [m/s].
 
     Returns
     -------
-    str or None
-        ``"supercritical"``, ``"subcritical"`` or None (not enough points).
+    HopfCriticality
     """
-    if v_c is None:
-        return None
-    below = sweep.speed < v_c
-    if below.sum() < 2:
-        return None
-    v = sweep.speed[below]
-    a = sweep.amplitude_y_dot[below]
-    nearest = a[np.argmax(v)]
-    return "subcritical" if nearest > 0.5 * np.nanmax(a) and np.max(v) > v_c - 0.15 else "supercritical"
+    force = p.F_brake if force is None else force
+    v_h = stability.critical_speed_exact(p, force, threshold=0.0, v_max=v_max)
+    if v_h is None:
+        unstable = stability.operating_point(p, v_max, force).max_real_part > 0
+        why = ("steady sliding is unstable at every speed up to "
+               f"{v_max:g} m/s: the friction-slope negative damping exceeds the structural damping"
+               if unstable else "steady sliding is stable at every speed")
+        return HopfCriticality(None, "none", math.nan, math.nan, delta, why)
+    below = transient.simulate(p, v_h - delta, force, duration, decimation=_SWEEP_DECIMATION)
+    above = transient.simulate(p, v_h + delta, force, duration, decimation=_SWEEP_DECIMATION,
+                               initial=below.final_state)
+    tail_b = below.t >= below.t[-1] - 0.1
+    tail_a = above.t >= above.t[-1] - 0.1
+    a_below = float(np.abs(below.states[tail_b, 3]).max())
+    a_above = float(np.abs(above.states[tail_a, 3]).max())
+    prev_b = (below.t >= below.t[-1] - 0.2) & ~tail_b
+    a_prev = float(np.abs(below.states[prev_b, 3]).max())
+    if a_below > 1.05 * a_prev:
+        return HopfCriticality(v_h, "undetermined", a_below, a_above, delta,
+                               f"no limit cycle within {duration:g} s at {v_h - delta:.3f} m/s "
+                               "(still growing): use a longer duration or larger delta")
+    decay = math.exp(stability.operating_point(p, v_h + delta, force).max_real_part * duration)
+    if decay > 0.25:
+        return HopfCriticality(v_h, "undetermined", a_below, a_above, delta,
+                               f"steady sliding at {v_h + delta:.3f} m/s is too weakly stable to "
+                               f"tell within {duration:g} s (linear decay factor {decay:.2f})")
+    sub = a_above > 0.5 * a_below
+    kind = "subcritical" if sub else "supercritical"
+    reason = (f"limit cycle of {a_below:.3g} m/s at {v_h - delta:.3f} m/s "
+              + ("persists" if sub else "decays") + f" ({a_above:.3g} m/s) at {v_h + delta:.3f} m/s "
+              "where steady sliding is linearly stable")
+    return HopfCriticality(v_h, kind, a_below, a_above, delta, reason)

@@ -66,8 +66,60 @@ def _bench_fit():
     }
 
 
+def _bench_transient():
+    import numpy as np
+    from scipy.integrate import solve_ivp
+    from . import transient as T
+    from .params import ModelParams
+    p = ModelParams()
+    v, duration = 2.5, 1.0
+    T.warm_up()
+    runs = [T.simulate(p, v, duration=duration, decimation=10) for _ in range(7)]
+    rtf = statistics.median(r.realtime_factor for r in runs)
+    ns_per_step = statistics.median(r.wall_s / r.steps for r in runs) * 1e9
+    runs80 = [T.simulate(p, v, duration=duration, steps_per_period=80, decimation=10) for _ in range(5)]
+    rtf80 = statistics.median(r.realtime_factor for r in runs80)
+
+    # accuracy over 0.05 s against DOP853 at rtol 1e-10, and DOP853 at equal accuracy
+    t_acc = 0.05
+    r40 = T.simulate(p, v, duration=t_acc)
+    t_eval = r40.t[::25]
+    f = lambda t, s: T.rhs(p, s, v)  # noqa: E731
+    ref = solve_ivp(f, (0, t_eval[-1]), np.zeros(4), method="DOP853", rtol=1e-10, atol=1e-14,
+                    t_eval=t_eval).y[3]
+    scale = np.abs(ref).max()
+    err40 = float(np.abs(r40.states[::25, 3] - ref).max() / scale)
+    r80 = T.simulate(p, v, duration=t_acc, steps_per_period=80)
+    err80 = float(np.abs(r80.states[1::50, 3] - ref).max() / scale)   # same times: 2x steps
+    chosen = None
+    for rtol in (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
+        t0 = time.perf_counter()
+        sol = solve_ivp(f, (0, t_eval[-1]), np.zeros(4), method="DOP853", rtol=rtol,
+                        atol=rtol * 1e-4, t_eval=t_eval)
+        wall = time.perf_counter() - t0
+        err = float(np.abs(sol.y[3] - ref).max() / scale)
+        if err <= err40:
+            chosen = {"rtol": rtol, "error": err, "wall_s": wall, "nfev": int(sol.nfev)}
+            break
+    rk4_wall = median_time(lambda: T.simulate(p, v, duration=t_acc, decimation=10), repeats=7)
+    ens = median_time(lambda: T.simulate_ensemble(p, np.linspace(0.5, 5.0, 8), duration=0.1,
+                                                   decimation=10), repeats=3)
+    return {
+        "realtime_factor_rk4_40": rtf, "realtime_factor_target": 50.0,
+        "ns_per_step": ns_per_step, "realtime_factor_rk4_80": rtf80,
+        "rel_error_0_05s_rk4_40": err40, "rel_error_0_05s_rk4_80": err80,
+        "dop853_equal_accuracy": chosen,
+        "ratio_to_dop853_equal_accuracy": (chosen["wall_s"] / rk4_wall) if chosen else None,
+        "ratio_target": 500.0,
+        "ensemble_8_speeds_0_1s_wall_s": ens,
+        "method": "median of 7 runs of 1 s simulated at v = 2.5 m/s (decimation 10); error = max "
+                  "|Ydot - ref| / max |ref| over 0.05 s vs DOP853 rtol 1e-10; DOP853 at the loosest "
+                  "rtol in 1e-3..1e-9 matching RK4's error, one run (python RHS) vs RK4 median",
+    }
+
+
 #: Benchmark sections by name; later modules add theirs.
-SECTIONS = {"fit": _bench_fit}
+SECTIONS = {"fit": _bench_fit, "transient": _bench_transient}
 
 
 def _machine():

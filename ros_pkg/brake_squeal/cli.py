@@ -364,10 +364,12 @@ def _cmd_sweep(args):
                               progress=(lambda k: bar.update(k - bar.n)) if bar else None)
     if bar:
         bar.close()
-    v_lin = None
     from . import stability
     v_lin = stability.critical_speed_exact(p, args.force)
-    bif = analysis.classify_bifurcation(sw, v_lin)
+    hopf = analysis.hopf_criticality(p, args.force)
+    bif = {"kind": hopf.kind, "speed_hopf": hopf.speed_hopf, "reason": hopf.reason,
+           "amplitude_below": _finite_or_none(hopf.amplitude_below),
+           "amplitude_above": _finite_or_none(hopf.amplitude_above)}
     if args.plot:
         from . import plots
         plots.plot_sweep(sw, args.plot, v_lin)
@@ -379,7 +381,8 @@ def _cmd_sweep(args):
     out = {"speed": sw.speed.tolist(), "amplitude_y_dot": sw.amplitude_y_dot.tolist(),
            "amplitude_x_dot": sw.amplitude_x_dot.tolist(), "growth_rate": sw.growth_rate.tolist(),
            "linear_growth_rate": sw.linear_growth_rate.tolist(),
-           "dominant_freq_hz": sw.dominant_freq_hz.tolist(), "duration": sw.duration,
+           "dominant_freq_hz": sw.dominant_freq_hz.tolist(), "diverged": sw.diverged.tolist(),
+           "duration": sw.duration,
            "tail_s": sw.tail_s, "critical_speed_linear": v_lin, "bifurcation": bif,
            "params": p.to_dict(), "plot": args.plot, "phase_plot": args.phase_plot}
     if args.json:
@@ -387,10 +390,11 @@ def _cmd_sweep(args):
         return 0
     print(f"{'v [m/s]':>8} {'max|Ydot|':>10} {'max|Xdot|':>10} {'growth':>9} {'linear':>9} {'f [Hz]':>8}")
     for i in range(sw.speed.size):
+        note = "  diverged (no bounded limit cycle)" if sw.diverged[i] else ""
         print(f"{sw.speed[i]:8.3f} {sw.amplitude_y_dot[i]:10.4g} {sw.amplitude_x_dot[i]:10.4g} "
-              f"{sw.growth_rate[i]:9.2f} {sw.linear_growth_rate[i]:9.2f} {sw.dominant_freq_hz[i]:8.1f}")
-    print(f"critical speed (linear, {stability.DEFAULT_GROWTH_THRESHOLD:g} 1/s): "
-          f"{_num(v_lin)} m/s; Hopf bifurcation: {bif or 'undetermined'}")
+              f"{sw.growth_rate[i]:9.2f} {sw.linear_growth_rate[i]:9.2f} {sw.dominant_freq_hz[i]:8.1f}{note}")
+    print(f"critical speed (linear, {stability.DEFAULT_GROWTH_THRESHOLD:g} 1/s): {_num(v_lin)} m/s")
+    print(f"Hopf bifurcation in v: {hopf.kind}: {hopf.reason}")
     for key in ("plot", "phase_plot"):
         if out[key]:
             print(f"{key}: {out[key]}")
