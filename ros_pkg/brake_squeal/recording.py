@@ -1,0 +1,413 @@
+"""MCAP recording in the ROS 2 profile, as rosbag2_storage_mcap writes it.
+
+Profile ``ros2``; one schema per message type, encoding ``ros2msg``, holding the
+complete definition with its dependencies appended (each after a line of 80
+``=`` and ``MSG: pkg/msg/Type``), so Foxglove and other readers decode custom
+messages with no workspace; message encoding ``cdr`` (bytes from rclpy's own
+``serialize_message``); channel metadata ``offered_qos_profiles`` (YAML) and
+``topic_type_hash``; a ``rosbag2`` metadata record whose
+``serialized_metadata`` is the bag's metadata YAML (``ros_distro: jazzy``).
+A directory path gives a rosbag2 bag directory (``metadata.yaml`` + ``<name>_0.mcap``).
+
+The writer finishes a chunk and flushes the file at least every
+``flush_period_s``, so a crash loses at most that much: the file then lacks
+its summary (``info`` and readers fall back to a linear scan), not its data.
+No rclpy import: callers pass serialised bytes.
+"""
+
+import enum
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .errors import BrakeSquealError, ParameterError
+
+__all__ = [
+    "PROFILE",
+    "SCHEMA_ENCODING",
+    "MESSAGE_ENCODING",
+    "ROS_DISTRO",
+    "Compression",
+    "QosSpec",
+    "QOS_SENSOR_DATA",
+    "QOS_RELIABLE",
+    "QOS_LATCHED",
+    "RecordingError",
+    "message_definition",
+    "type_description_hash",
+    "BagWriter",
+]
+
+#: MCAP profile of ROS 2 recordings.
+PROFILE = "ros2"
+#: Schema encoding: .msg text with dependencies.
+SCHEMA_ENCODING = "ros2msg"
+#: Message encoding: CDR as rmw serialises it.
+MESSAGE_ENCODING = "cdr"
+#: ROS distribution written into the rosbag2 metadata.
+ROS_DISTRO = "jazzy"
+#: Version of the rosbag2 metadata format of Jazzy.
+ROSBAG2_METADATA_VERSION = 9
+_SEPARATOR = "=" * 80
+_INFINITE = {"sec": 9223372036, "nsec": 854775807}
+_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+               "int32", "uint32", "int64", "uint64", "string", "wstring"}
+
+
+class RecordingError(BrakeSquealError, OSError):
+    """The recording cannot be written (path, permissions, disk full, closed writer)."""
+
+
+class Compression(str, enum.Enum):
+    """Chunk compression."""
+
+    NONE = "none"
+    ZSTD = "zstd"
+    LZ4 = "lz4"
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """Offered QoS of a recorded topic (the policies that matter for matching).
+
+    Attributes
+    ----------
+    reliability : str
+        ``reliable`` or ``best_effort``.
+    durability : str
+        ``volatile`` or ``transient_local``.
+    history : str
+        ``keep_last`` or ``keep_all``.
+    depth : int
+        History depth.
+    """
+
+    reliability: str = "reliable"
+    durability: str = "volatile"
+    history: str = "keep_last"
+    depth: int = 10
+
+    def to_dict(self):
+        """Return the rosbag2 (metadata version 9) form of this profile."""
+        return {"history": self.history, "depth": self.depth, "reliability": self.reliability,
+                "durability": self.durability, "deadline": dict(_INFINITE),
+                "lifespan": dict(_INFINITE), "liveliness": "automatic",
+                "liveliness_lease_duration": dict(_INFINITE),
+                "avoid_ros_namespace_conventions": False}
+
+    @classmethod
+    def from_dict(cls, d):
+        """Build from a rosbag2 profile mapping (unknown or numeric values -> defaults)."""
+        def pick(key, allowed, default):
+            v = d.get(key, default)
+            return v if v in allowed else default
+        return cls(reliability=pick("reliability", ("reliable", "best_effort"), "reliable"),
+                   durability=pick("durability", ("volatile", "transient_local"), "volatile"),
+                   history=pick("history", ("keep_last", "keep_all"), "keep_last"),
+                   depth=int(d.get("depth", 10) or 10))
+
+
+#: Sensor-data QoS (inputs): best effort, volatile, depth 5.
+QOS_SENSOR_DATA = QosSpec("best_effort", "volatile", "keep_last", 5)
+#: Reliable volatile, depth 10 (outputs).
+QOS_RELIABLE = QosSpec()
+#: Latched state: reliable, transient local, depth 1.
+QOS_LATCHED = QosSpec("reliable", "transient_local", "keep_last", 1)
+
+
+def _share_dirs():
+    dirs = [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    dirs.append(Path(sys.prefix) / "share")
+    return dirs
+
+
+def _interface_file(type_name, suffix):
+    try:
+        pkg, kind, name = type_name.split("/")
+    except ValueError:
+        raise ParameterError(f"type name must be pkg/msg/Type, got {type_name!r}") from None
+    for share in _share_dirs():
+        f = share / pkg / kind / f"{name}{suffix}"
+        if f.is_file():
+            return f
+    raise ParameterError(f"unknown message type {type_name!r}: no {pkg}/{kind}/{name}{suffix} "
+                         "in the ament prefix path")
+
+
+def _dependencies(pkg, text):
+    """Nested message types referenced by the fields of a .msg text, in order."""
+    deps = []
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        tokens = line.split()
+        if len(tokens) < 2 or "=" in line:          # blank, comment or constant
+            continue
+        base = tokens[0].split("[", 1)[0].split("<", 1)[0]
+        if base in _PRIMITIVES:
+            continue
+        if base == "Header":
+            base = "std_msgs/Header"
+        parts = base.split("/")
+        deps.append(f"{parts[0]}/msg/{parts[-1]}" if len(parts) > 1 else f"{pkg}/msg/{base}")
+    return deps
+
+
+def message_definition(type_name):
+    """Full ``ros2msg`` schema text of a message type, dependencies appended.
+
+    Parameters
+    ----------
+    type_name : str
+        ``pkg/msg/Type``.
+
+    Returns
+    -------
+    str
+        The type's .msg text, then for every nested type (depth first, once
+        each) a line of 80 ``=``, ``MSG: pkg/msg/Type`` and its .msg text.
+    """
+    seen, order = set(), []
+
+    def visit(name):
+        text = _interface_file(name, ".msg").read_text()
+        for dep in _dependencies(name.split("/")[0], text):
+            if dep not in seen:
+                seen.add(dep)
+                order.append((dep, None))
+                visit(dep)
+        return text
+
+    root = visit(type_name)
+    parts = [root.rstrip("\n")]
+    for dep, _ in order:
+        parts.append(f"{_SEPARATOR}\nMSG: {dep}\n" + _interface_file(dep, ".msg").read_text().rstrip("\n"))
+    return "\n".join(parts) + "\n"
+
+
+def type_description_hash(type_name):
+    """RIHS01 type hash of a message type from its installed ``.json`` description.
+
+    Parameters
+    ----------
+    type_name : str
+        ``pkg/msg/Type``.
+
+    Returns
+    -------
+    str
+        ``RIHS01_<hex>``, or ``""`` when the description is not installed.
+    """
+    try:
+        doc = json.loads(_interface_file(type_name, ".json").read_text())
+    except (ParameterError, ValueError, OSError):
+        return ""
+    for entry in doc.get("type_hashes", []):
+        if entry.get("type_name") == type_name:
+            return entry.get("hash_string", "")
+    return ""
+
+
+class BagWriter:
+    """Writes one recording in the rosbag2 MCAP layout.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``*.mcap`` for a single file; any other path is a rosbag2 bag
+        directory (created) holding ``<dirname>_0.mcap`` and ``metadata.yaml``.
+    compression : Compression or str
+        Chunk compression.
+    chunk_size : int
+        Chunk size before it is finished anyway [bytes].
+    flush_period_s : float
+        Longest time between chunk flushes [s] (checked on every write).
+    overwrite : bool
+        Replace an existing recording (default: refuse).
+    metadata : dict of str to dict, optional
+        Metadata records written at the start (e.g. parameters, version).
+
+    Raises
+    ------
+    RecordingError
+        The path exists (without ``overwrite``) or cannot be written.
+    """
+
+    def __init__(self, path, compression=Compression.ZSTD, chunk_size=1 << 20, flush_period_s=1.0,
+                 overwrite=False, metadata=None):
+        from mcap.writer import CompressionType, Writer
+        try:
+            compression = Compression(compression)
+        except ValueError:
+            raise ParameterError(f"compression must be one of none, zstd, lz4, got {compression!r}") from None
+        if not flush_period_s > 0:
+            raise ParameterError(f"flush_period_s must be > 0, got {flush_period_s!r}")
+        path = Path(path)
+        self.is_directory = path.suffix != ".mcap"
+        self.bag_dir = path if self.is_directory else None
+        self.mcap_path = path / f"{path.name}_0.mcap" if self.is_directory else path
+        if (path.exists()) and not overwrite:
+            raise RecordingError(f"recording {path} exists; refusing to overwrite")
+        try:
+            if self.is_directory:
+                path.mkdir(parents=True, exist_ok=True)
+                (path / "metadata.yaml").unlink(missing_ok=True)
+            else:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.mcap_path, "wb")
+        except OSError as exc:
+            raise RecordingError(f"cannot write recording {path}: {exc.strerror or exc}") from None
+        ctype = {Compression.NONE: CompressionType.NONE, Compression.ZSTD: CompressionType.ZSTD,
+                 Compression.LZ4: CompressionType.LZ4}[compression]
+        self.compression = compression
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=ctype)
+        self._guard(lambda: self._writer.start(profile=PROFILE, library="brake_squeal"))
+        self._schemas, self._channels, self._topics = {}, {}, {}
+        self.message_counts = {}
+        self.start_ns, self.end_ns = None, None
+        self.flush_period_s = float(flush_period_s)
+        self._last_flush = time.monotonic()
+        self.bytes_written = 0
+        self.closed = False
+        for name, data in (metadata or {}).items():
+            self.add_metadata(name, data)
+
+    def _guard(self, fn):
+        try:
+            return fn()
+        except OSError as exc:
+            raise RecordingError(f"writing {self.mcap_path} failed: {exc.strerror or exc}") from None
+
+    def add_topic(self, topic, type_name, qos=QOS_RELIABLE):
+        """Register a topic (once); returns its channel id.
+
+        Parameters
+        ----------
+        topic : str
+            Topic name.
+        type_name : str
+            ``pkg/msg/Type``.
+        qos : QosSpec
+            Offered QoS written into the channel metadata.
+
+        Returns
+        -------
+        int
+        """
+        if topic in self._channels:
+            return self._channels[topic]
+        if type_name not in self._schemas:
+            text = message_definition(type_name).encode()
+            self._schemas[type_name] = self._guard(
+                lambda: self._writer.register_schema(type_name, SCHEMA_ENCODING, text))
+        qos_yaml = yaml.safe_dump([qos.to_dict()], sort_keys=False).strip()
+        meta = {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_description_hash(type_name)}
+        cid = self._guard(lambda: self._writer.register_channel(
+            topic, MESSAGE_ENCODING, self._schemas[type_name], meta))
+        self._channels[topic] = cid
+        self._topics[topic] = (type_name, qos)
+        self.message_counts[topic] = 0
+        return cid
+
+    def write(self, topic, data, log_time_ns, publish_time_ns=None):
+        """Write one serialised message.
+
+        Parameters
+        ----------
+        topic : str
+            A topic registered with :meth:`add_topic`.
+        data : bytes
+            CDR bytes.
+        log_time_ns : int
+            Receive/log time [ns since epoch, node clock].
+        publish_time_ns : int, optional
+            Publish time [ns] (default ``log_time_ns``).
+        """
+        if self.closed:
+            raise RecordingError(f"recording {self.mcap_path} is closed")
+        cid = self._channels[topic]
+        log_time_ns = int(log_time_ns)
+        pub = log_time_ns if publish_time_ns is None else int(publish_time_ns)
+        self._guard(lambda: self._writer.add_message(cid, log_time=log_time_ns, data=data,
+                                                      publish_time=pub, sequence=self.message_counts[topic]))
+        self.message_counts[topic] += 1
+        self.bytes_written += len(data)
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+        self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+        if time.monotonic() - self._last_flush >= self.flush_period_s:
+            self.flush()
+
+    def add_metadata(self, name, data):
+        """Write a metadata record (string keys and values).
+
+        Parameters
+        ----------
+        name : str
+        data : dict
+            Values are converted with ``str``.
+        """
+        self._guard(lambda: self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()}))
+
+    def flush(self):
+        """Finish the current chunk and flush it to disk."""
+        self._guard(self._writer.flush)
+        self._last_flush = time.monotonic()
+
+    def rosbag2_metadata(self):
+        """The rosbag2 metadata mapping (``rosbag2_bagfile_information`` content).
+
+        Returns
+        -------
+        dict
+        """
+        start = self.start_ns or 0
+        duration = (self.end_ns - start) if self.end_ns is not None else 0
+        count = sum(self.message_counts.values())
+        comp = "" if self.compression is Compression.NONE else self.compression.value
+        return {
+            "version": ROSBAG2_METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": t, "type": ty, "serialization_format": MESSAGE_ENCODING,
+                                    "offered_qos_profiles": [q.to_dict()],
+                                    "type_description_hash": type_description_hash(ty)},
+                 "message_count": self.message_counts[t]}
+                for t, (ty, q) in self._topics.items()],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [self.mcap_path.name],
+            "files": [{"path": self.mcap_path.name,
+                       "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration}, "message_count": count}],
+            "custom_data": {"chunk_compression": comp} if comp else None,
+            "ros_distro": ROS_DISTRO,
+        }
+
+    def close(self):
+        """Write the rosbag2 metadata record and the summary; close the file."""
+        if self.closed:
+            return
+        self.closed = True
+        meta = self.rosbag2_metadata()
+        try:
+            self._writer.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(meta, sort_keys=False)})
+            self._writer.finish()
+            self._file.close()
+            if self.is_directory:
+                (self.bag_dir / "metadata.yaml").write_text(
+                    yaml.safe_dump({"rosbag2_bagfile_information": meta}, sort_keys=False))
+        except OSError as exc:
+            raise RecordingError(f"closing {self.mcap_path} failed: {exc.strerror or exc}") from None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
