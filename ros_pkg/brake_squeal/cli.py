@@ -494,6 +494,198 @@ def _register_transient(sub):
     p.set_defaults(func=_cmd_stability)
 
 
+# --------------------------------------------------------------- recordings
+def _fmt_time(ns):
+    import datetime
+    if ns is None:
+        return "-"
+    dt = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
+    return f"{dt:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} ({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})"
+
+
+def _damage_exit(damage):
+    """Exit code 1 with a one-line error when a recording was damaged (partial result)."""
+    if damage:
+        print(f"brake-squeal: error: recording damaged, used the readable part: {damage}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_info(args):
+    from .bagfile import Bag
+    bag = Bag(args.file)
+    info = bag.info()
+    ros = info.metadata.get("rosbag2", {})
+    distro = ""
+    if ros.get("serialized_metadata"):
+        import yaml
+        try:
+            distro = (yaml.safe_load(ros["serialized_metadata"]) or {}).get("ros_distro", "")
+        except yaml.YAMLError:
+            distro = ""
+    out = {"files": [str(f) for f in info.files], "size_bytes": info.size_bytes, "storage_id": "mcap",
+           "profile": info.profile, "library": info.library, "ros_distro": distro,
+           "duration_s": info.duration_s, "start_ns": info.start_ns, "end_ns": info.end_ns,
+           "message_count": info.message_count,
+           "topics": [{"name": t.name, "type": t.type_name, "count": t.count,
+                       "serialization_format": "cdr"} for t in info.topics],
+           "compression": [c or "none" for c in info.compression], "has_summary": info.has_summary,
+           "damage": info.damage, "metadata": sorted(info.metadata)}
+    if args.json:
+        _emit_json(out)
+        return _damage_exit(info.damage)
+    w = 19
+    print(f"{'Files:':{w}}{', '.join(out['files'])}")
+    print(f"{'Bag size:':{w}}{info.size_bytes / 1024:.1f} KiB")
+    print(f"{'Storage id:':{w}}mcap (profile {info.profile or '-'}, library {info.library or '-'})")
+    print(f"{'ROS Distro:':{w}}{distro or '-'}")
+    print(f"{'Duration:':{w}}{info.duration_s:.9f}s")
+    print(f"{'Start:':{w}}{_fmt_time(info.start_ns)}")
+    print(f"{'End:':{w}}{_fmt_time(info.end_ns)}")
+    print(f"{'Messages:':{w}}{info.message_count}")
+    print(f"{'Chunk compression:':{w}}{', '.join(out['compression']) or 'none'}")
+    lines = [f"Topic: {t.name} | Type: {t.type_name} | Count: {t.count} | Serialization Format: cdr"
+             for t in info.topics]
+    print(f"{'Topic information:':{w}}" + f"\n{'':{w}}".join(lines or ["-"]))
+    if info.metadata:
+        print(f"{'Metadata:':{w}}{', '.join(sorted(info.metadata))}")
+    if not info.has_summary:
+        print(f"{'Summary:':{w}}missing (the writer did not finish the file)")
+    return _damage_exit(info.damage)
+
+
+def _cmd_analyze(args):
+    from . import report
+    run = report.load_run(args.file)
+    summary = report.summarize(run)
+    if args.out:
+        out_dir = Path(args.out)
+        summary["plots"] = [str(pth) for pth in report.plot_report(run, summary, out_dir)]
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=_json_default))
+        summary["summary_json"] = str(out_dir / "summary.json")
+    if args.json:
+        _emit_json(summary)
+        return _damage_exit(summary.get("damage"))
+    print(f"duration {summary['duration_s']:.3f} s; messages: " +
+          ", ".join(f"{k} {v}" for k, v in summary["message_counts"].items()))
+    for topic, st in summary["inputs"].items():
+        if st["count"]:
+            print(f"input {topic}: {st['count']} messages, {st['rate_hz'] or 0:.1f} Hz, "
+                  f"max gap {1e3 * (st['max_gap_s'] or 0):.1f} ms, {st['gaps_over_10ms']} gaps > 10 ms")
+    print(f"squeal episodes: {len(summary['squeal_episodes'])} "
+          f"({summary['squeal_time_s']:.3f} s in total)")
+    for e in summary["squeal_episodes"]:
+        sp = e["speed_range"] or [math.nan, math.nan]
+        print(f"  {e['start_s']:8.3f}-{e['end_s']:8.3f} s  v {sp[0]:.2f}-{sp[1]:.2f} m/s  "
+              f"f {e['freq_hz']:.0f} Hz  max Re {e['max_real_part']:.1f} 1/s")
+    print(f"critical speed observed: {_num(summary['critical_speed_observed'])} m/s")
+    for pth in summary.get("plots", []):
+        print(f"plot: {pth}")
+    return _damage_exit(summary.get("damage"))
+
+
+def _ros_context():
+    """Initialise rclpy with ROS arguments from the command line; returns rclpy."""
+    from .ros_util import ensure_ros_home
+    ensure_ros_home()
+    import rclpy
+    rclpy.init(args=sys.argv)
+    return rclpy
+
+
+def _stop_flag():
+    import signal
+    flag = {"stop": False}
+
+    def handler(signum, frame):
+        flag["stop"] = True
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return lambda: flag["stop"]
+
+
+def _cmd_record(args):
+    from . import recorder
+    from .recording import Compression
+    topics = args.topics or list(recorder.DEFAULT_TOPICS)
+    if args.duration is not None and not args.duration > 0:
+        raise ParameterError(f"--duration must be > 0, got {args.duration:g}")
+    if Path(args.file).exists() and not args.force:
+        raise ParameterError(f"recording {args.file} exists; pass --force to overwrite")
+    rclpy = _ros_context()
+    try:
+        stats = recorder.record(args.file, topics, args.duration, Compression(args.compression),
+                                overwrite=args.force, should_stop=_stop_flag())
+    finally:
+        rclpy.try_shutdown()
+    out = {"path": stats.path, "counts": stats.counts, "missing": stats.missing, "wall_s": stats.wall_s}
+    if args.json:
+        _emit_json(out)
+    else:
+        print(f"recorded {sum(stats.counts.values())} messages in {stats.wall_s:.1f} s to {stats.path}: "
+              + ", ".join(f"{k} {v}" for k, v in stats.counts.items()))
+        if stats.missing:
+            print("never seen: " + ", ".join(stats.missing))
+    return 0
+
+
+def _cmd_replay(args):
+    from . import replay
+    if not args.rate > 0:
+        raise ParameterError(f"--rate must be > 0, got {args.rate:g}")
+    from .bagfile import Bag
+    Bag(args.file).info()           # bad files fail before any ROS set-up
+    rclpy = _ros_context()
+    try:
+        stats = replay.replay(args.file, args.rate, args.loop, args.clock, args.topics,
+                              should_stop=_stop_flag(),
+                              progress=(lambda t, span: print(f"\rreplay {t:8.2f} / {span:.2f} s", end="",
+                                                              file=sys.stderr, flush=True))
+                              if sys.stderr.isatty() else None)
+    finally:
+        rclpy.try_shutdown()
+    out = {"published": stats.published, "loops": stats.loops, "wall_s": stats.wall_s,
+           "recording_s": stats.recording_s, "max_lateness_s": stats.max_lateness_s,
+           "clock_messages": stats.clock_messages, "damage": stats.damage}
+    if args.json:
+        _emit_json(out)
+    else:
+        print(f"replayed {sum(stats.published.values())} messages ({stats.loops} loop(s)) in "
+              f"{stats.wall_s:.2f} s; max lateness {stats.max_lateness_s * 1e3:.2f} ms")
+    return _damage_exit(stats.damage)
+
+
+def _register_recording(sub):
+    p = sub.add_parser("info", help="what `ros2 bag info` shows for an MCAP recording")
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("analyze", help="report on a recorded run: squeal episodes, critical speed")
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--out", metavar="DIR", help="write plots and summary.json")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser("record", help="record topics to MCAP (rosbag2 layout)")
+    p.add_argument("file", metavar="FILE.mcap|BAGDIR")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: inputs and outputs of the node")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    p.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
+    p.add_argument("--force", action="store_true", help="overwrite an existing recording")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_record)
+
+    p = sub.add_parser("replay", help="republish a recording with its timing")
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--rate", type=float, default=1.0, help="time scale (default 1 = real time)")
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--clock", action="store_true", help="publish /clock from the recorded times")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_replay)
+
+
 # --------------------------------------------------------------------- main
 def build_parser():
     """Build the ``brake-squeal`` argument parser.
@@ -532,7 +724,7 @@ def build_parser():
 
 
 #: Callables ``register(subparsers)`` adding further subcommands (transient, node, ...).
-_EXTRA_COMMANDS = [_register_transient]
+_EXTRA_COMMANDS = [_register_transient, _register_recording]
 
 
 def main(argv=None):

@@ -11,13 +11,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_scans",
+__all__ = ["save_figure", "plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_scans",
            "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_stability"]
 
 _DPI = 130
 
 
-def _save(fig, path):
+def save_figure(fig, path):
+    """Save ``fig`` as PNG at ``path`` (parents created), close it and return the Path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=_DPI, bbox_inches="tight")
@@ -62,7 +63,7 @@ def plot_cea(sweep, hopf, path, title="Complex eigenvalue analysis"):
     for ax in (ax_re, ax_f):
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_cea_3d(sweep, path, title="Coalescence pattern"):
@@ -88,7 +89,7 @@ def plot_cea_3d(sweep, path, title="Coalescence pattern"):
     ax.set_ylabel("frequency [Hz]")
     ax.set_zlabel("real part [1/s]")
     ax.set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_fit_comparison(sweeps, targets, path):
@@ -123,7 +124,7 @@ def plot_fit_comparison(sweeps, targets, path):
     for ax in (ax_re, ax_f):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_response_surfaces(surfaces, design, path):
@@ -156,7 +157,7 @@ def plot_response_surfaces(surfaces, design, path):
         ax.set_xlabel("k1 [1e9 N/m]")
         ax.set_ylabel("k2 [1e9 N/m]")
         ax.set_title(labels[name], fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_scans(scans, path):
@@ -187,7 +188,7 @@ def plot_scans(scans, path):
     for ax in (a, b):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_transient(result, path, title=None, zoom_s=0.003):
@@ -219,7 +220,7 @@ def plot_transient(result, path, title=None, zoom_s=0.003):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_limit_cycles(results, path, tail_s=0.05):
@@ -249,7 +250,7 @@ def plot_limit_cycles(results, path, tail_s=0.05):
         for ax in axes[:, j]:
             ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sweep(sweep, path, v_c=None):
@@ -280,7 +281,7 @@ def plot_sweep(sweep, path, v_c=None):
             ax.axvline(v_c, color="0.4", ls=":", lw=1)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_stability(boundary, path, extra=None):
@@ -316,4 +317,4 @@ def plot_stability(boundary, path, extra=None):
            title="stability boundary of steady sliding")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
