@@ -118,8 +118,44 @@ def _bench_transient():
     }
 
 
+def _bench_recording():
+    import tempfile
+    from pathlib import Path
+
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from . import recording as R
+    from .bagfile import Bag
+    type_name = "brake_squeal_msgs/msg/VibrationState"
+    enc = serialize_dynamic(type_name, R.message_definition(type_name))[type_name]
+    data = enc({"header": {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "disc"}, "x": 1e-4, "y": 2e-6,
+                "x_dot": 3.0, "y_dot": 0.3, "friction_coefficient": 0.4, "sliding_speed": 2.5,
+                "brake_force": 100.0, "window_s": 0.01, "y_dot_peak": 0.4, "y_dot_rms": 0.3,
+                "dominant_freq_hz": 7180.0})
+    n = 100_000
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        for comp in ("zstd", "lz4", "none"):
+            path = Path(d) / f"b_{comp}.mcap"
+
+            def write():
+                w = R.BagWriter(path, compression=comp, overwrite=True)
+                w.add_topic("/brake_squeal/vibration", type_name)
+                for i in range(n):
+                    w.write("/brake_squeal/vibration", data, i * 1_000_000)
+                w.close()
+            wall = median_time(write, repeats=3)
+            out[comp] = {"messages_per_s": n / wall, "MB_per_s": n * len(data) / wall / 1e6,
+                         "file_MB": path.stat().st_size / 1e6}
+        read = median_time(lambda: sum(1 for _ in Bag(Path(d) / "b_zstd.mcap").messages()), repeats=3)
+        out["read_messages_per_s"] = n / read
+    out["method"] = (f"{n} VibrationState messages ({len(data)} B CDR each) through BagWriter "
+                     "(1 MiB chunks, flush every 1 s), median of 3; read = bagfile linear scan")
+    return out
+
+
 #: Benchmark sections by name; later modules add theirs.
-SECTIONS = {"fit": _bench_fit, "transient": _bench_transient}
+SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "recording": _bench_recording}
 
 
 def _machine():
