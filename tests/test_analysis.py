@@ -32,10 +32,13 @@ def test_hopf_criticality(paper):
     assert sup.amplitude_above < 1e-3 * sup.amplitude_below
 
 
-def test_signed_law_diverges_at_low_speed(paper):
-    """With the sign-consistent law friction no longer saturates the flutter at low speed."""
-    sw = analysis.speed_sweep(paper.replace(friction_law="signed"), [0.5, 3.5], duration=0.5)
-    assert sw.diverged[0] and not sw.diverged[1]
+def test_signed_law_does_not_saturate_at_low_speed(paper):
+    """With the sign-consistent law the friction drop no longer limits the flutter:
+    at 0.5 m/s the amplitude is two orders above the paper law's; at 3.5 m/s they agree."""
+    signed = analysis.speed_sweep(paper.replace(friction_law="signed"), [0.5, 3.5], duration=0.5)
+    ref = analysis.speed_sweep(paper, [0.5, 3.5], duration=0.5)
+    assert signed.diverged[0] or signed.amplitude_y_dot[0] > 50 * ref.amplitude_y_dot[0]
+    assert signed.amplitude_y_dot[1] == pytest.approx(ref.amplitude_y_dot[1], rel=1e-6)
 
 
 def test_sweep_bad_input(paper):

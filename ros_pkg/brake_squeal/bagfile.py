@@ -6,6 +6,8 @@ damage; :attr:`Bag.damage` then says what stopped the scan. Files that are
 empty, not MCAP, or hold no ROS 2 channels raise :class:`BagReadError`.
 """
 
+import contextlib
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -304,18 +306,26 @@ class Bag:
                 if entry.encoding != SCHEMA_ENCODING:
                     raise BagReadError(f"unsupported schema encoding {entry.encoding!r} for {m.type_name}")
                 try:
-                    fn = factory.decoder_for(MESSAGE_ENCODING, entry)
+                    with _quiet():   # the vendored .msg parser prints on errors
+                        fn = factory.decoder_for(MESSAGE_ENCODING, entry)
                 except Exception as exc:  # noqa: BLE001
                     raise BagReadError(f"cannot parse schema of {m.type_name}: {_describe(exc)}") from None
                 if fn is None:
                     raise BagReadError(f"no decoder for {m.type_name}")
                 cache[m.type_name] = fn
             try:
-                return fn(m.data)
+                with _quiet():
+                    return fn(m.data)
             except Exception as exc:  # noqa: BLE001
                 raise BagReadError(f"cannot decode a {m.type_name} message on {m.topic} at "
                                    f"{m.log_time_ns} ns: {_describe(exc)}") from None
         return decode
+
+
+@contextlib.contextmanager
+def _quiet():
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        yield
 
 
 def _schema_texts(f):

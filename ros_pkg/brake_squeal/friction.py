@@ -5,7 +5,10 @@
 ``paper``
     ``mu = mu_s - mu_k |v_rel|`` (Eq. 23): the friction force always pushes the
     same way, even when the disc's torsional velocity X'/cos(theta) exceeds v
-    and the contact actually slides backwards.
+    and the contact actually slides backwards. The linear law reaches zero at
+    ``|v_rel| = mu_s / mu_k`` (18.5 m/s for the defaults); it is clipped there
+    (friction never turns negative). The paper's limit cycles stay below
+    ~12 m/s of relative velocity, where the clip has no effect.
 ``signed``
     ``mu = (mu_s - mu_k |v_rel|) tanh(v_rel / v_reg)``: the force follows the
     sign of v_rel, smoothed over the regularisation speed ``v_reg``.
@@ -18,7 +21,38 @@ import enum
 
 import numpy as np
 
-__all__ = ["FrictionLaw", "contact_factor", "friction_coefficient", "friction_slope"]
+from .validation import check_range
+
+__all__ = ["FrictionLaw", "MAX_SPEED", "MAX_FORCE", "check_inputs", "contact_factor",
+           "friction_coefficient", "friction_slope"]
+
+#: Largest accepted |disc sliding speed| [m/s] (a wheel at ~1000 km/h).
+MAX_SPEED = 300.0
+#: Largest accepted brake force [N].
+MAX_FORCE = 1e6
+
+
+def check_inputs(speed, force):
+    """Validate operating inputs; returns ``(speed, force)`` as floats.
+
+    Parameters
+    ----------
+    speed : float
+        Disc sliding speed [m/s], ``|speed| <= MAX_SPEED``.
+    force : float
+        Brake force [N], ``0 <= force <= MAX_FORCE``.
+
+    Returns
+    -------
+    (float, float)
+
+    Raises
+    ------
+    ParameterError
+        Non-finite or out-of-range value (the message names it).
+    """
+    return (check_range("speed", speed, -MAX_SPEED, MAX_SPEED),
+            check_range("force", force, 0.0, MAX_FORCE))
 
 
 class FrictionLaw(str, enum.Enum):
@@ -72,7 +106,7 @@ def friction_coefficient(p, v, x_dot, force=None):
     """
     force = p.F_brake if force is None else force
     v_rel = v - x_dot / np.cos(p.theta)
-    mag = p.mu_s - p.mu_k * np.abs(v_rel)
+    mag = np.maximum(p.mu_s - p.mu_k * np.abs(v_rel), 0.0)
     if FrictionLaw(p.friction_law) is FrictionLaw.SIGNED:
         mag = mag * np.tanh(v_rel / p.v_reg)
     return mag * contact_factor(p, v, force)
@@ -97,6 +131,8 @@ def friction_slope(p, v, force=None):
     """
     force = p.F_brake if force is None else force
     c = np.cos(p.theta)
+    if p.mu_s - p.mu_k * abs(v) <= 0.0:
+        return 0.0                       # clipped: friction is zero and flat
     if FrictionLaw(p.friction_law) is FrictionLaw.SIGNED:
         th = np.tanh(v / p.v_reg)
         dg = -p.mu_k * np.sign(v) * th + (p.mu_s - p.mu_k * abs(v)) * (1.0 - th * th) / p.v_reg

@@ -23,8 +23,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import cea, model
-from .friction import contact_factor, friction_coefficient, friction_slope
-from .validation import check_finite, check_nonnegative
+from .friction import check_inputs, contact_factor, friction_coefficient, friction_slope
 
 __all__ = [
     "DEFAULT_GROWTH_THRESHOLD",
@@ -143,8 +142,7 @@ def operating_point(p, v, force=None, hopf=None):
     -------
     OperatingPoint
     """
-    v = check_finite("speed", v)
-    force = check_nonnegative("force", p.F_brake if force is None else force)
+    v, force = check_inputs(v, p.F_brake if force is None else force)
     hopf = cea.hopf_point(p, 0.0, 5.0) if hopf is None else hopf
     lam = np.linalg.eigvals(jacobian(p, v, force))
     i = int(np.argmax(lam.real))

@@ -26,8 +26,8 @@ import numpy as np
 
 from . import cea, model
 from .errors import DivergenceError, ParameterError
-from .friction import FrictionLaw
-from .validation import check_finite, check_nonnegative, check_positive
+from .friction import FrictionLaw, check_inputs
+from .validation import check_nonnegative, check_positive
 
 __all__ = [
     "Method",
@@ -93,7 +93,7 @@ def _coeffs(pv, v, force):
 def _accel(k, x, y, xd, yd):
     """Accelerations (X'', Y'') and mu for the constants ``k`` from :func:`_coeffs`."""
     v_rel = k[12] - xd * k[13]
-    mu = k[14] - k[15] * abs(v_rel)
+    mu = max(k[14] - k[15] * abs(v_rel), 0.0)
     if k[17]:
         mu *= math.tanh(v_rel * k[16])
     xdd = -(k[0] * xd + k[1] * yd + k[2] * x + k[3] * y) - mu * (k[4] * xd + k[5] * yd + k[6] * x + k[7] * y)
@@ -385,7 +385,7 @@ class Integrator:
 
 
 def _check_inputs(speed, force):
-    return check_finite("speed", speed), check_nonnegative("force", force)
+    return check_inputs(speed, force)
 
 
 def _steps_for(duration, dt):
