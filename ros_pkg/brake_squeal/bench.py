@@ -138,7 +138,7 @@ def _bench_recording():
         for comp in ("zstd", "lz4", "none"):
             path = Path(d) / f"b_{comp}.mcap"
 
-            def write():
+            def write(path=path, comp=comp):
                 w = R.BagWriter(path, compression=comp, overwrite=True)
                 w.add_topic("/brake_squeal/vibration", type_name)
                 for i in range(n):

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cea, fitting, model
+from . import cea, fitting
 from .errors import BrakeSquealError, ParameterError
-from .params import ModelParams, load_params, parse_assignments, save_params
+from .params import load_params, parse_assignments, save_params
 from .validation import check_finite
 
 __all__ = ["main", "parse_range", "build_parser", "EXIT_BAD_INPUT"]
