@@ -155,7 +155,13 @@ def _bench_recording():
 
 
 #: Benchmark sections by name; later modules add theirs.
-SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "recording": _bench_recording}
+def _bench_node():
+    from .node_bench import bench_node
+    return bench_node()
+
+
+SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "recording": _bench_recording,
+            "node": _bench_node}
 
 
 def _machine():

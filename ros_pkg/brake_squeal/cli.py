@@ -723,8 +723,13 @@ def build_parser():
     return parser
 
 
+def _register_ros(sub):
+    from . import ros_cli      # registers node, bench, monitor; rclpy is imported by their handlers
+    ros_cli.register(sub)
+
+
 #: Callables ``register(subparsers)`` adding further subcommands (transient, node, ...).
-_EXTRA_COMMANDS = [_register_transient, _register_recording]
+_EXTRA_COMMANDS = [_register_transient, _register_recording, _register_ros]
 
 
 def main(argv=None):
