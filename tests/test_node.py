@@ -251,8 +251,8 @@ def test_cdr_fast_paths_match_rclpy_serialization():
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import FluidPressure, JointState
     from brake_squeal_msgs.msg import VibrationState
-    from brake_squeal.node import (pack_fluid_pressure, pack_joint_state, pack_vibration,
-                                   parse_fluid_pressure, parse_joint_state)
+    from brake_squeal.cdr import (pack_fluid_pressure, pack_joint_state, pack_vibration,
+                                  parse_fluid_pressure, parse_joint_state)
     vals = tuple(float(i) * 1.5 - 3 for i in range(11))
     m = deserialize_message(pack_vibration(7, 9, vals), VibrationState)
     assert (m.header.stamp.sec, m.header.stamp.nanosec) == (7, 9)
@@ -274,17 +274,6 @@ def test_cdr_fast_paths_match_rclpy_serialization():
     assert parse_fluid_pressure(serialize_message(fp)) == (0, -2.5)
     with pytest.raises(ValueError):
         parse_joint_state(b"\x00\x01\x00\x00\x01", False)
-
-
-def test_window_summary_matches_signals():
-    from brake_squeal import signals
-    from brake_squeal.node import BrakeSquealNode
-    n = BrakeSquealNode.__new__(BrakeSquealNode)
-    n._ring = np.sin(2 * np.pi * 7168.0 * np.arange(573) / 57346.0) * 0.3
-    n._ring_i, n._ring_n, n._hann, n.sample_rate_hz = 100, 573, None, 57346.0
-    ref = signals.window_summary(n.window(), 57346.0)
-    assert n._window_summary() == pytest.approx(ref, rel=1e-12)
-    assert ref[2] == pytest.approx(7168.0, rel=2e-3)
 
 
 def test_descriptors_cover_all_parameters():

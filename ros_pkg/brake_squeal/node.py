@@ -50,7 +50,6 @@ Nothing non-finite is ever published.
 import argparse
 import math
 import resource
-import struct
 import sys
 import threading
 import time
@@ -71,118 +70,20 @@ from std_msgs.msg import Bool
 
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 
-from . import cea, diagnostics, signals, stability
-from .errors import BrakeSquealError, DivergenceError, ParameterError
+from . import diagnostics
+from .cdr import CdrError, pack_fluid_pressure, pack_joint_state, pack_vibration  # noqa: F401
+from .cdr import parse_fluid_pressure, parse_joint_state
+from .engine import Engine, _fin
+from .errors import BrakeSquealError, ParameterError
 from .node_config import NODE_PARAM_SPECS, NodeConfig, split_values
 from .params import NODE_NAME, PARAM_SPECS, ModelParams, read_ros_parameters
-from .risk import RiskClassifier, RiskLevel
-from .transient import Integrator, default_dt
+from .risk import RiskLevel
+from .transient import default_dt
 
 __all__ = ["BrakeSquealNode", "main", "run", "NODE_NAME"]
 
-#: Output samples per period of the coalescence frequency (resolves ~7.2 kHz).
-_SAMPLES_PER_PERIOD = 8
 #: Input queue depth (samples kept between two ticks; 1 kHz x 2 ms = 2).
 _INPUT_DEPTH = 50
-#: Stamps may go back by this much before the clock counts as jumped [ns].
-_CLOCK_JUMP_NS = 1_000_000
-
-
-# ---------------------------------------------------------------- CDR fast paths
-# rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
-# input and 1 kHz of output that alone would eat the CPU budget. The hot topics
-# are therefore taken and published as serialized CDR (XCDR1 little endian, the
-# RMW default), with a checked fallback to rclpy's (de)serialisation for
-# anything unexpected. tests/test_node.py checks both against rclpy.serialization.
-_CDR_LE = b"\x00\x01\x00\x00"
-_HDR = struct.Struct("<iII")                      # stamp.sec, stamp.nanosec, len(frame_id)
-_U32 = struct.Struct("<I")
-_F64 = struct.Struct("<d")
-#: VibrationState with an empty frame_id: header, 11 float64 (aligned to 8).
-_VIB = struct.Struct("<4siII1s3x11d")
-#: FluidPressure with an empty frame_id: header, fluid_pressure, variance.
-_FP = struct.Struct("<4siII1s3x2d")
-
-
-def pack_vibration(sec, nanosec, values):
-    """Serialized VibrationState (empty frame_id); ``values`` = the 11 float64 fields in order."""
-    return _VIB.pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values)
-
-
-def pack_fluid_pressure(sec, nanosec, pressure, variance=0.0):
-    """Serialized sensor_msgs/FluidPressure with an empty frame_id."""
-    return _FP.pack(_CDR_LE, sec, nanosec, 1, b"\x00", pressure, variance)
-
-
-def pack_joint_state(sec, nanosec, name, velocity):
-    """Serialized sensor_msgs/JointState: one joint ``name`` with one velocity [rad/s],
-    empty position and effort, empty frame_id."""
-    nb = name.encode() + b"\x00"
-    out = bytearray(_CDR_LE + _HDR.pack(sec, nanosec, 1) + b"\x00")
-    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(1) + _U32.pack(len(nb)) + nb
-    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(0)          # position: empty
-    out += _U32.pack(1)                                                 # velocity: 1 entry
-    out += b"\x00" * ((-(len(out) - 4)) % 8) + _F64.pack(velocity)
-    out += _U32.pack(0)                                                 # effort: empty
-    return bytes(out)
-
-
-def _align(off, n):
-    # CDR alignment is relative to the payload after the 4-byte encapsulation header
-    return 4 + ((off - 4 + n - 1) & ~(n - 1))
-
-
-def _parse_header(b):
-    if len(b) < 16 or b[0] != 0 or b[1] != 1:
-        raise ValueError("not CDR little endian")
-    sec, nsec, slen = _HDR.unpack_from(b, 4)
-    return sec * 1_000_000_000 + nsec, 16 + slen
-
-
-def parse_fluid_pressure(b):
-    """(stamp [ns], fluid_pressure [Pa]) from serialized sensor_msgs/FluidPressure."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 8)
-    if off + 16 > len(b):
-        raise ValueError("truncated FluidPressure")
-    return stamp, _F64.unpack_from(b, off)[0]
-
-
-def _f64_seq(b, off):
-    off = _align(off, 4)
-    n = _U32.unpack_from(b, off)[0]
-    off += 4
-    if n:
-        off = _align(off, 8)
-    end = off + 8 * n
-    if end > len(b):
-        raise ValueError("truncated sequence")
-    return off, n, end
-
-
-def parse_joint_state(b, want_names):
-    """(stamp [ns], names or None, velocity list) from serialized sensor_msgs/JointState."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 4)
-    n = _U32.unpack_from(b, off)[0]
-    off += 4
-    names = [] if want_names else None
-    for _ in range(n):
-        off = _align(off, 4)
-        ln = _U32.unpack_from(b, off)[0]
-        off += 4
-        if want_names:
-            names.append(b[off:off + ln - 1].decode("utf-8", "replace"))
-        off += ln
-        if off > len(b):
-            raise ValueError("truncated name")
-    _o, _n, off = _f64_seq(b, off)                      # position
-    vo, nv, off = _f64_seq(b, off)                      # velocity
-    _o, _n, off = _f64_seq(b, off)                      # effort
-    if off > len(b):   # rclpy/RMW buffers may carry trailing padding
-        raise ValueError("truncated JointState")
-    vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
-    return stamp, (names if want_names else n), vel
 
 
 def _check_vibration_packer():
@@ -198,49 +99,9 @@ def _check_vibration_packer():
         return False
 
 
-def _fin(x, default=0.0):
-    x = float(x)
-    return x if math.isfinite(x) else default
-
-
 def _stamp(ns):
     ns = int(ns)
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-class _Input:
-    """Counters and held value of one input topic (owned by the real-time thread)."""
-
-    def __init__(self, topic, msg_type, handle, depth):
-        self.topic, self.msg_type, self.handle, self.depth = topic, msg_type, handle, depth
-        self.received = 0
-        self.accepted = 0
-        self.rejected = {}
-        self.queue_full = 0
-        self.value = None            # last good value (Pa or rad/s)
-        self.last_accept_ns = None   # node clock at the last accepted sample
-        self.last_stamp_ns = None    # header stamp of the last accepted sample
-        self.last_reject = ""
-
-    @property
-    def rejected_total(self):
-        return sum(self.rejected.values())
-
-    def reject(self, reason, detail=""):
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-        self.last_reject = f"{reason}{': ' + detail if detail else ''}"
-
-    def check_stamp(self, st):
-        """False (and counted) if the header stamp ``st`` [ns] goes backwards; 0 = unstamped."""
-        if st and self.last_stamp_ns is not None and st < self.last_stamp_ns:
-            self.reject("stamp_backwards", f"{(self.last_stamp_ns - st) * 1e-9:.3g} s back")
-            return False
-        if st:
-            self.last_stamp_ns = st
-        return True
-
-    def age_s(self, now_ns):
-        return math.inf if self.last_accept_ns is None else (now_ns - self.last_accept_ns) * 1e-9
 
 
 def _descriptor(name, spec):
@@ -329,58 +190,31 @@ class BrakeSquealNode(Node):
                                      qos.get_c_qos_profile())
             hw = _rclpy.Subscription(self.handle, JointState, "wheel/speed",
                                      qos.get_c_qos_profile())
-        self.in_pressure = _Input(self.resolve_topic_name("brake/pressure"), FluidPressure, hp,
-                                  qos.depth)
-        self.in_wheel = _Input(self.resolve_topic_name("wheel/speed"), JointState, hw, qos.depth)
-        self._inputs = (self.in_pressure, self.in_wheel)
+        # --- the simulation engine (pure core) and its output callbacks
+        self.engine = Engine(self.params, self.config,
+                             self.resolve_topic_name("brake/pressure"),
+                             self.resolve_topic_name("wheel/speed"),
+                             on_state=self._publish_state, on_risk=self._publish_risk,
+                             on_squeal=self._publish_squeal)
+        self.engine.warm_up()
+        self.in_pressure, self.in_wheel = self.engine.in_pressure, self.engine.in_wheel
+        self._inputs = ((hp, FluidPressure, self.in_pressure, self._on_pressure),
+                        (hw, JointState, self.in_wheel, self._on_wheel))
+        self._input_depth = qos.depth
 
-        # --- model state
-        self.speed = 0.0
-        self.force = self.params.F_brake
-        self.classifier = RiskClassifier(self.config.thresholds)
-        self.assessment = self.classifier.stale("no input yet")
-        self.op = None
-        self.level_changes = 0
-        self._last_squeal = None
-        self._v_eval = self._f_eval = None
-        self._crit = None          # (force, threshold, critical speed)
-        self.critical_speed = 0.0
-        self._setup_model(self.params, self.config, first=True)
-        self.integrator.advance(10, 2.5, 100.0, self._dec, self._out, self._out_mu)  # compile/load
-        self.integrator.state[:] = 0.0
-        stability.operating_point(self.params, 2.5, 100.0, self.hopf)
-
-        # --- real-time bookkeeping (written by the RT thread, read by diagnostics)
-        self._origin_ns = None
-        self._steps = 0
-        self._next_state_step = 0.0
-        self._next_risk_ns = None
-        self.sim_ns = 0
-        self.overruns = 0
-        self.capped_ticks = 0
-        self.skipped_s = 0.0
-        self.clock_jumps = 0
-        self.divergences = 0
-        self.last_divergence = ""
-        self.nonfinite_skipped = 0
+        # --- real-time bookkeeping of the thread (read by diagnostics)
         self.loop_errors = 0
         self.last_loop_error = ""
         self.ticks = 0
-        self.step_wall_s = 0.0
         self.tick_wall_max_s = 0.0
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()
-        self.published_states = 0
-        self.published_risks = 0
-        self.summary = (0.0, 0.0, 0.0)
-        self._next_summary_ns = 0
-        self._hann = None
         self._raw_ok = _check_vibration_packer()
 
         # --- diagnostics (executor thread)
         self.updater = diagnostics.Updater(self, self.config.hardware_id)
         self.updater.add("squeal risk", self._diag_risk)
-        for inp in self._inputs:
+        for inp in self.engine.inputs:
             self.updater.add(f"input {inp.topic}", lambda st, inp=inp: self._diag_input(st, inp))
         self.updater.add("real-time", self._diag_realtime)
         self.updater.add("integrator", self._diag_integrator)
@@ -395,44 +229,11 @@ class BrakeSquealNode(Node):
             self.start()
 
     # ------------------------------------------------------------ set-up
-    def _setup_model(self, p, c, first=False):
-        """(Re)build everything derived from parameters; RT thread or constructor only."""
-        model_changed = first or p != self.params
-        dt_new = default_dt(p, c.steps_per_period)
-        if first:
-            self.integrator = Integrator(p, dt=dt_new)
-        elif model_changed:
-            self.integrator.set_params(p)
-        if model_changed:
-            self.hopf = cea.hopf_point(p, 0.0, 5.0)
-            self._crit = None
-        if first or dt_new != self.integrator.dt:
-            if not first and self._origin_ns is not None:
-                self._origin_ns = self.sim_ns        # re-base the step count on the new dt
-                self._steps = 0
-                self._next_state_step = 0.0
-            self.integrator.dt = dt_new
-        if first or c.thresholds != self.config.thresholds:
-            self.classifier.set_thresholds(c.thresholds)
-            self._crit = None
+    def _setup_model(self, p, c):
+        """Apply new parameters between blocks (real-time thread)."""
+        self.engine.configure(p, c)
         self.params, self.config = p, c
-        dt = self.integrator.dt
-        self._dec = max(1, int(round(c.steps_per_period / _SAMPLES_PER_PERIOD)))
-        self.sample_rate_hz = 1.0 / (self._dec * dt)
-        self._cap_steps = max(1, int(4 * c.block_period / dt))
-        self._block_steps = max(1, int(c.block_period / dt))
-        self._state_steps = 1.0 / (c.state_rate_hz * dt)
-        self._risk_period_ns = int(1e9 / c.risk_rate_hz)
-        m = self._cap_steps // self._dec + 2
-        if first or self._out.shape[0] < m:
-            self._out, self._out_mu = np.empty((m, 4)), np.empty(m)
-        w = max(8, int(round(c.summary_window * self.sample_rate_hz)))
-        if first or w != self._ring.size:
-            self._ring = np.zeros(w)
-            self._ring_i = 0
-            self._ring_n = 0
-        if not first and hasattr(self, "updater"):
-            self.updater.hardware_id = c.hardware_id
+        self.updater.hardware_id = c.hardware_id
 
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, params):
@@ -469,7 +270,6 @@ class BrakeSquealNode(Node):
         if self._diag_timer.timer_period_ns != int(c.diagnostic_period * 1e9):
             self._diag_timer.timer_period_ns = int(c.diagnostic_period * 1e9)
             self._diag_timer.reset()
-        self._v_eval = None   # re-evaluate the risk with the new parameters
 
     # ------------------------------------------------------------ thread
     def start(self):
@@ -491,9 +291,9 @@ class BrakeSquealNode(Node):
 
     def destroy_node(self):
         self.stop()
-        for inp in self._inputs:
+        for handle, *_ in self._inputs:
             try:
-                inp.handle.destroy_when_not_in_use()
+                handle.destroy_when_not_in_use()
             except Exception:  # pragma: no cover - best effort at shutdown
                 pass
         return super().destroy_node()
@@ -527,93 +327,49 @@ class BrakeSquealNode(Node):
     # ------------------------------------------------------------ inputs
     def _drain(self, now):
         moved = False
-        for inp in self._inputs:
+        depth = self._input_depth
+        for handle, msg_type, track, on_raw in self._inputs:
             k = 0
-            while k < 4 * inp.depth:
-                with inp.handle:
-                    r = inp.handle.take_message(inp.msg_type, True)
+            while k < 4 * depth:
+                with handle:
+                    r = handle.take_message(msg_type, True)
                 if r is None:
                     break
                 k += 1
-                inp.received += 1
-                if inp is self.in_pressure:
-                    moved |= self._on_pressure(r[0], now)
-                else:
-                    moved |= self._on_wheel(r[0], now)
-            if k >= inp.depth:
-                inp.queue_full += 1
+                track.received += 1
+                moved |= on_raw(r[0], now)
+            if k >= depth:
+                track.queue_full += 1
         if moved:
-            self._maybe_assess(now)
+            self.engine.maybe_assess(now)
 
     def _on_pressure(self, raw, now):
-        inp, c = self.in_pressure, self.config
         try:
             st, pa = parse_fluid_pressure(raw)
-        except (ValueError, struct.error):
+        except CdrError:
             try:
                 msg = deserialize_message(raw, FluidPressure)
             except Exception:
-                inp.reject("undecodable")
+                self.in_pressure.reject("undecodable")
                 return False
             st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             pa = msg.fluid_pressure
-        if not math.isfinite(pa):
-            inp.reject("non_finite", repr(pa))
-            return False
-        if pa < 0.0:
-            inp.reject("negative", f"{pa:g} Pa")
-            return False
-        if pa > c.max_pressure:
-            inp.reject("out_of_range", f"{pa:g} Pa > max_pressure")
-            return False
-        if not inp.check_stamp(st):
-            return False
-        inp.value, inp.last_accept_ns, inp.accepted = pa, now, inp.accepted + 1
-        self.force = pa * c.force_per_pascal
-        return True
+        return self.engine.accept_pressure(st, pa, now)
 
     def _on_wheel(self, raw, now):
-        inp, c = self.in_wheel, self.config
-        want = bool(c.wheel_joint)
+        want = bool(self.config.wheel_joint)
         try:
             st, names, vel = parse_joint_state(raw, want)
-        except (ValueError, struct.error, UnicodeError):
+        except CdrError:
             try:
                 msg = deserialize_message(raw, JointState)
             except Exception:
-                inp.reject("undecodable")
+                self.in_wheel.reject("undecodable")
                 return False
             st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             names = list(msg.name) if want else len(msg.name)
             vel = list(msg.velocity)
-        if len(vel) == 0:
-            n_names = len(names) if want else names
-            inp.reject("empty" if n_names == 0 else "no_velocity")
-            return False
-        if want:
-            try:
-                i = names.index(c.wheel_joint)
-            except ValueError:
-                inp.reject("joint_not_found", repr(c.wheel_joint))
-                return False
-            if i >= len(vel):
-                inp.reject("no_velocity", f"{c.wheel_joint!r} has no velocity entry")
-                return False
-        else:
-            i = 0
-        w = vel[i]
-        if not math.isfinite(w):
-            inp.reject("non_finite", repr(w))
-            return False
-        v = w * c.pad_radius
-        if abs(v) > c.max_sliding_speed:
-            inp.reject("out_of_range", f"|v| = {abs(v):g} m/s > max_sliding_speed")
-            return False
-        if not inp.check_stamp(st):
-            return False
-        inp.value, inp.last_accept_ns, inp.accepted = w, now, inp.accepted + 1
-        self.speed = v
-        return True
+        return self.engine.accept_wheel(st, names, vel, now)
 
     # ------------------------------------------------------------ real-time tick
     def _tick(self, mono):
@@ -621,15 +377,9 @@ class BrakeSquealNode(Node):
         self._apply_pending()
         now = self._clock_handle.get_now().nanoseconds   # node clock [ns] (sim time aware), no Time object
         if now > 0:
-            self._integrate_to(now)
+            self.engine.integrate_to(now)
             self._drain(now)
-            if self._next_risk_ns is None or now < self._next_risk_ns - 10 * self._risk_period_ns:
-                self._next_risk_ns = now
-            if now >= self._next_risk_ns:
-                self._assess(now, periodic=True)
-                self._next_risk_ns += self._risk_period_ns
-                if self._next_risk_ns <= now:
-                    self._next_risk_ns = now + self._risk_period_ns
+            self.engine.periodic_risk(now)
         dtw = time.perf_counter() - t0
         self.ticks += 1
         self.tick_wall_sum_s += dtw
@@ -637,227 +387,47 @@ class BrakeSquealNode(Node):
             self.tick_wall_max_s = dtw
         self.last_tick_mono = mono
 
-    def _integrate_to(self, now):
-        dt = self.integrator.dt
-        if self._origin_ns is None or now < self.sim_ns - _CLOCK_JUMP_NS:
-            if self._origin_ns is not None:
-                self.clock_jumps += 1
-                for inp in self._inputs:
-                    if inp.last_accept_ns is not None and inp.last_accept_ns > now:
-                        inp.last_accept_ns = now
-            self._origin_ns, self._steps, self._next_state_step = now, 0, 0.0
-            self.sim_ns = now
-            return
-        target = int((now - self._origin_ns) * 1e-9 / dt)
-        behind = target - self._steps
-        if behind <= 0:
-            return
-        if behind * dt > self.config.max_lag:
-            skip = behind - self._block_steps
-            self._steps += skip
-            self.skipped_s += skip * dt
-            self.overruns += 1
-            behind = self._block_steps
-            if self._next_state_step < self._steps:
-                self._next_state_step = float(self._steps)
-        n = behind
-        if n > self._cap_steps:
-            n = self._cap_steps
-            self.capped_ticks += 1
-        self._advance(n)
-
-    def _advance(self, n):
-        """Integrate ``n`` steps (rounded down to whole output samples) in one kernel call
-        and publish the states that fall due, from the decimated samples."""
-        dec = self._dec
-        n -= n % dec        # whole samples: the kernel's decimation phase stays 0 at call ends
-        if n <= 0:
-            return
-        integ, dt = self.integrator, self.integrator.dt
-        t0 = time.perf_counter()
-        steps0 = self._steps
-        try:
-            states, mus = integ.advance(n, self.speed, self.force, dec, self._out, self._out_mu)
-        except DivergenceError as exc:
-            self.divergences += 1
-            self.last_divergence = str(exc)
-            integ.state[:] = 0.0   # restart from rest; the state is never published non-finite
-            states = self._out[:0]
-        k = states.shape[0]
-        if k:
-            self._push(states[:, 3])
-        self._steps = steps0 + n
-        self.sim_ns = self._origin_ns + int(round(self._steps * dt * 1e9))
-        while self._next_state_step <= self._steps:
-            j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)
-            if j < k:
-                ns = self._origin_ns + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
-                self._publish_state(states[j], float(mus[j]), ns)
-            self._next_state_step += self._state_steps
-        self.step_wall_s += time.perf_counter() - t0
-
-    def _push(self, y):
-        ring, w = self._ring, self._ring.size
-        k = y.size
-        if k >= w:
-            ring[:] = y[-w:]
-            self._ring_i, self._ring_n = 0, w
-            return
-        i = self._ring_i
-        first = min(k, w - i)
-        ring[i:i + first] = y[:first]
-        if k > first:
-            ring[:k - first] = y[first:]
-        self._ring_i = (i + k) % w
-        self._ring_n = min(w, self._ring_n + k)
-
-    def window(self):
-        """Ydot samples of the summary window, oldest first [m/s]."""
-        if self._ring_n < self._ring.size:
-            return self._ring[:self._ring_n]
-        i = self._ring_i
-        return np.concatenate((self._ring[i:], self._ring[:i]))
-
-    def _publish_state(self, s, mu, ns):
-        x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
-        if ns >= self._next_summary_ns:
-            # the window summary is refreshed once per window, not per message
-            self.summary = self._window_summary()
-            self._next_summary_ns = ns + int(1e9 * self.config.summary_window)
-        peak, rms, freq = self.summary
-        vals = (x, y, xd, yd, mu, self.speed, self.force, self._ring_n / self.sample_rate_hz,
-                peak, rms, freq)
-        if not math.isfinite(math.fsum(vals)):
-            self.nonfinite_skipped += 1
-            return
+    # ------------------------------------------------------------ outputs
+    def _publish_state(self, ns, vals):
         if self._raw_ok:
             self._pub_state.publish(pack_vibration(ns // 1_000_000_000, ns % 1_000_000_000, vals))
-        else:
-            m = VibrationState()
-            m.header.stamp = _stamp(ns)
-            (m.x, m.y, m.x_dot, m.y_dot, m.friction_coefficient, m.sliding_speed, m.brake_force,
-             m.window_s, m.y_dot_peak, m.y_dot_rms, m.dominant_freq_hz) = vals
-            self._pub_state.publish(m)
-        self.published_states += 1
-
-    def _window_summary(self):
-        """:func:`brake_squeal.signals.window_summary` of the window, with a cached Hann
-        window (tests check the two agree)."""
-        y = self.window()
-        if y.size < 4:
-            return signals.window_summary(y, self.sample_rate_hz)
-        if self._hann is None or self._hann.size != y.size:
-            self._hann = np.hanning(y.size)
-        peak = float(np.max(np.abs(y)))
-        rms = math.sqrt(float(np.dot(y, y)) / y.size)
-        x = y - y.mean()
-        if not np.any(x):
-            return peak, rms, 0.0
-        spec = np.abs(np.fft.rfft(x * self._hann))
-        k = int(np.argmax(spec[1:])) + 1
-        delta = 0.0
-        if 1 <= k < spec.size - 1:
-            a, b, c = (math.log(spec[k - 1] + 1e-300), math.log(spec[k] + 1e-300),
-                       math.log(spec[k + 1] + 1e-300))
-            den = a - 2 * b + c
-            delta = 0.5 * (a - c) / den if den != 0 else 0.0
-        return peak, rms, float((k + delta) * self.sample_rate_hz / y.size)
-
-    # ------------------------------------------------------------ risk
-    def _stale_reason(self, now):
-        timeout = self.config.input_timeout
-        for inp in self._inputs:
-            age = inp.age_s(now)
-            if age == math.inf:
-                return f"no valid sample on {inp.topic} yet"
-            if age > timeout:
-                return f"{inp.topic} silent for {age:.2f} s (> input_timeout {timeout:g} s)"
-        return ""
-
-    def _maybe_assess(self, now):
-        c = self.config
-        if self.assessment.level is RiskLevel.STALE or self._v_eval is None:
-            self._assess(now, periodic=False)
             return
-        if (abs(self.speed - self._v_eval) > c.risk_speed_step
-                or abs(self.force - self._f_eval) > c.risk_force_step * max(self._f_eval,
-                                                                           self.params.f_contact)):
-            self._assess(now, periodic=False)
+        m = VibrationState()
+        m.header.stamp = _stamp(ns)
+        (m.x, m.y, m.x_dot, m.y_dot, m.friction_coefficient, m.sliding_speed, m.brake_force,
+         m.window_s, m.y_dot_peak, m.y_dot_rms, m.dominant_freq_hz) = vals
+        self._pub_state.publish(m)
 
-    def _critical_speed(self, force, refresh):
-        th = self.classifier.thresholds.squeal_on
-        cached = self._crit
-        if cached is not None and cached[1] == th and (
-                not refresh or abs(force - cached[0]) <= 0.02 * max(force, 1.0) + 0.5):
-            return cached[2]
-        if cached is not None and not refresh:
-            return cached[2]
-        try:
-            vc = stability.critical_speed_exact(self.params, force, threshold=th)
-            if vc is None:
-                g = stability.operating_point(self.params, 20.0, force, self.hopf).max_real_part
-                vc = 20.0 if g > th else 0.0
-        except (BrakeSquealError, ValueError, ArithmeticError):
-            vc = 0.0
-        self._crit = (force, th, float(vc))
-        return float(vc)
-
-    def _assess(self, now, periodic):
-        prev = self.assessment
-        reason = self._stale_reason(now)
-        op = None
-        if reason:
-            a = prev if prev.level is RiskLevel.STALE and prev.reason == reason \
-                else self.classifier.stale(reason)
-        else:
-            v, f = self.speed, self.force
-            try:
-                op = stability.operating_point(self.params, v, f, self.hopf)
-                a = self.classifier.classify(op)
-            except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                self.classifier.reset()
-                from .risk import RiskAssessment
-                a = RiskAssessment(RiskLevel.WARN, False, f"cannot assess: {exc}")
-            self._v_eval, self._f_eval = v, f
-            self.critical_speed = self._critical_speed(f, refresh=periodic)
-        self.assessment, self.op = a, op
-        changed = a.level != prev.level
-        if changed:
-            self.level_changes += 1
-        if periodic or changed:
-            self._publish_risk(now, a, op)
-        if a.squeal != self._last_squeal:
-            self._last_squeal = a.squeal
-            self._pub_squeal.publish(Bool(data=bool(a.squeal)))
-
-    def _publish_risk(self, now, a, op):
+    def _publish_risk(self, now, a, op, speed, force, critical_speed):
         m = SquealRisk()
         m.header.stamp = _stamp(now)
         m.squeal = bool(a.squeal)
         m.level = int(a.level)
-        m.sliding_speed = _fin(self.speed)
-        m.brake_force = _fin(self.force)
+        m.sliding_speed = speed
+        m.brake_force = force
         if op is not None:
             m.max_real_part = _fin(op.max_real_part)
             m.min_damping_ratio = _fin(op.min_damping_ratio)
             m.squeal_freq_hz = _fin(op.freq_hz)
             m.hopf_margin = _fin(op.hopf_margin)
-            m.speed_margin = _fin(abs(self.speed) - self.critical_speed)
+            m.speed_margin = _fin(abs(speed) - critical_speed)
         m.reason = a.reason
         self._pub_risk.publish(m)
-        self.published_risks += 1
+
+    def _publish_squeal(self, flag):
+        self._pub_squeal.publish(Bool(data=flag))
 
     # ------------------------------------------------------------ diagnostics
     def _diag_tick(self):
         now = self.get_clock().now().nanoseconds
         ru = resource.getrusage(resource.RUSAGE_SELF)
         snap = dict(now=now, mono=time.monotonic(), cpu=ru.ru_utime + ru.ru_stime,
-                    sim_ns=self.sim_ns, overruns=self.overruns, ticks=self.ticks,
-                    tick_sum=self.tick_wall_sum_s, step_wall=self.step_wall_s,
-                    steps=self.integrator.steps, divergences=self.divergences,
-                    accepted={inp.topic: inp.accepted for inp in self._inputs},
-                    rejected={inp.topic: inp.rejected_total for inp in self._inputs},
-                    states=self.published_states, risks=self.published_risks)
+                    sim_ns=self.engine.sim_ns, overruns=self.engine.overruns, ticks=self.ticks,
+                    tick_sum=self.tick_wall_sum_s, step_wall=self.engine.step_wall_s,
+                    steps=self.engine.integrator.steps, divergences=self.engine.divergences,
+                    accepted={inp.topic: inp.accepted for inp in self.engine.inputs},
+                    rejected={inp.topic: inp.rejected_total for inp in self.engine.inputs},
+                    states=self.engine.published_states, risks=self.engine.published_risks)
         prev = self._diag_prev or snap
         span = max(1e-9, (snap["now"] - prev["now"]) * 1e-9)
         self._diag_window = (prev, snap, span)
@@ -871,25 +441,25 @@ class BrakeSquealNode(Node):
         return b - a, span
 
     def _diag_risk(self, st):
-        a, op = self.assessment, self.op
+        a, op = self.engine.assessment, self.engine.op
         level = {RiskLevel.OK: diagnostics.OK, RiskLevel.WARN: diagnostics.WARN,
                  RiskLevel.SQUEAL: diagnostics.WARN, RiskLevel.STALE: diagnostics.STALE}[a.level]
         st.summary(level, f"{a.level.name}: {a.reason}")
         st.add("level", a.level.name)
         st.add("squeal", str(bool(a.squeal)).lower())
-        st.add("sliding_speed [m/s]", self.speed)
-        st.add("brake_force [N]", self.force)
+        st.add("sliding_speed [m/s]", self.engine.speed)
+        st.add("brake_force [N]", self.engine.force)
         if op is not None:
             st.add("max_real_part [1/s]", op.max_real_part)
             st.add("squeal_freq [Hz]", op.freq_hz)
             st.add("min_damping_ratio", op.min_damping_ratio)
             st.add("hopf_margin (mu0 - mu)", _fin(op.hopf_margin))
-        st.add("critical_speed [m/s]", self.critical_speed)
-        st.add("speed_margin [m/s]", abs(self.speed) - self.critical_speed)
-        th = self.classifier.thresholds
+        st.add("critical_speed [m/s]", self.engine.critical_speed)
+        st.add("speed_margin [m/s]", abs(self.engine.speed) - self.engine.critical_speed)
+        th = self.engine.classifier.thresholds
         st.add("thresholds [1/s]", f"squeal_on {th.squeal_on:g}, squeal_off {th.squeal_off:g}, "
                                    f"warn_on {th.warn_on:g}, warn_off {th.warn_off:g}")
-        st.add("level_changes", self.level_changes)
+        st.add("level_changes", self.engine.level_changes)
 
     def _diag_input(self, st, inp):
         c = self.config
@@ -928,17 +498,17 @@ class BrakeSquealNode(Node):
         st.add("queue_full_events", inp.queue_full)
         if inp is self.in_pressure:
             st.add("pressure [Pa]", inp.value if inp.value is not None else "none")
-            st.add("brake_force [N]", self.force)
+            st.add("brake_force [N]", self.engine.force)
         else:
             st.add("wheel_speed [rad/s]", inp.value if inp.value is not None else "none")
-            st.add("sliding_speed [m/s]", self.speed)
+            st.add("sliding_speed [m/s]", self.engine.speed)
 
     def _diag_realtime(self, st):
         prev, snap, span = self._diag_window
         c = self.config
         sim_adv = (snap["sim_ns"] - prev["sim_ns"]) * 1e-9
         rtf = sim_adv / span if prev is not snap else 1.0
-        lag = max(0.0, (snap["now"] - self.sim_ns) * 1e-9)
+        lag = max(0.0, (snap["now"] - self.engine.sim_ns) * 1e-9)
         over = snap["overruns"] - prev["overruns"]
         ticks = snap["ticks"] - prev["ticks"]
         steps = snap["steps"] - prev["steps"]
@@ -958,18 +528,18 @@ class BrakeSquealNode(Node):
             st.summary(diagnostics.OK, f"real-time factor {rtf:.3f}, lag {lag * 1e3:.2f} ms")
         st.add("realtime_factor", rtf)
         st.add("lag [ms]", lag * 1e3)
-        st.add("overruns", self.overruns)
+        st.add("overruns", self.engine.overruns)
         st.add("overruns in window", over)
-        st.add("skipped [s]", self.skipped_s)
-        st.add("capped_ticks", self.capped_ticks)
-        st.add("clock_jumps", self.clock_jumps)
+        st.add("skipped [s]", self.engine.skipped_s)
+        st.add("capped_ticks", self.engine.capped_ticks)
+        st.add("clock_jumps", self.engine.clock_jumps)
         st.add("tick_rate [Hz]", ticks / span)
         st.add("tick_time_mean [us]", (snap["tick_sum"] - prev["tick_sum"]) / ticks * 1e6
                if ticks else 0.0)
         st.add("tick_time_max [us]", getattr(self, "tick_wall_max_s_window", 0.0) * 1e6)
         st.add("step_time [ns]", step_ns)
-        st.add("dt [us]", self.integrator.dt * 1e6)
-        st.add("sample_rate [Hz]", self.sample_rate_hz)
+        st.add("dt [us]", self.engine.integrator.dt * 1e6)
+        st.add("sample_rate [Hz]", self.engine.sample_rate_hz)
         st.add("process_cpu [% of one core]", cpu)
         st.add("vibration_rate [Hz]", (snap["states"] - prev["states"]) / span)
         st.add("risk_rate [Hz]", (snap["risks"] - prev["risks"]) / span)
@@ -979,17 +549,17 @@ class BrakeSquealNode(Node):
         st.add("last_parameter_rejection", self.param_last_reject or "none")
 
     def _diag_integrator(self, st):
-        s = self.integrator.state.copy()
+        s = self.engine.integrator.state.copy()
         finite = bool(np.all(np.isfinite(s)))
         div, _ = self._window_delta("divergences")
-        peak, rms, freq = self.summary
+        peak, rms, freq = self.engine.summary
         if not finite:
             st.summary(diagnostics.ERROR, "non-finite state")
         elif div:
             st.summary(diagnostics.ERROR, f"diverged {div} time(s), restarted from rest: "
-                       f"{self.last_divergence}")
-        elif self.nonfinite_skipped:
-            st.summary(diagnostics.WARN, f"{self.nonfinite_skipped} non-finite sample(s) not published")
+                       f"{self.engine.last_divergence}")
+        elif self.engine.nonfinite_skipped:
+            st.summary(diagnostics.WARN, f"{self.engine.nonfinite_skipped} non-finite sample(s) not published")
         else:
             st.summary(diagnostics.OK, f"finite; |Ydot| peak {peak:.3g} m/s at {freq:.0f} Hz")
         st.add("finite", str(finite).lower())
@@ -1000,9 +570,9 @@ class BrakeSquealNode(Node):
         st.add("Ydot_peak [m/s]", peak)
         st.add("Ydot_rms [m/s]", rms)
         st.add("dominant_freq [Hz]", freq)
-        st.add("divergences", self.divergences)
-        st.add("steps", self.integrator.steps)
-        st.add("simulated_time [s]", self.integrator.time_s)
+        st.add("divergences", self.engine.divergences)
+        st.add("steps", self.engine.integrator.steps)
+        st.add("simulated_time [s]", self.engine.integrator.time_s)
 
 
 # ---------------------------------------------------------------- entry points
@@ -1043,7 +613,7 @@ def run(params_file=None, ros_args=None):
         except (rclpy.exceptions.ParameterException, TypeError) as exc:
             raise ParameterError(str(exc).splitlines()[0]) from None
         node.get_logger().info(
-            f"running: dt = {node.integrator.dt * 1e6:.3f} us, state {node.config.state_rate_hz:g} Hz, "
+            f"running: dt = {node.engine.integrator.dt * 1e6:.3f} us, state {node.config.state_rate_hz:g} Hz, "
             f"risk {node.config.risk_rate_hz:g} Hz, inputs {node.in_pressure.topic}, "
             f"{node.in_wheel.topic}")
         ex = SingleThreadedExecutor()

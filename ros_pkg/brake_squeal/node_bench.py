@@ -36,7 +36,7 @@ from rclpy.type_support import check_is_valid_msg_type
 from sensor_msgs.msg import FluidPressure, JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk
-from brake_squeal.node import pack_fluid_pressure, pack_joint_state
+from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
 
 duration, rate = float(sys.argv[1]), float(sys.argv[2])
 rclpy.init()

@@ -9,7 +9,7 @@ from .errors import ParameterError
 __all__ = ["dominant_frequency_hz", "window_summary", "energy", "envelope_growth_rate"]
 
 
-def dominant_frequency_hz(x, sample_rate_hz):
+def dominant_frequency_hz(x, sample_rate_hz, hann=None):
     """Frequency of the largest spectral peak (Hann window, parabolic interpolation).
 
     Parameters
@@ -18,6 +18,8 @@ def dominant_frequency_hz(x, sample_rate_hz):
         Signal (any unit).
     sample_rate_hz : float
         Sampling rate [Hz].
+    hann : ndarray, shape (n,), optional
+        Precomputed ``numpy.hanning(n)`` (saves its cost in loops).
 
     Returns
     -------
@@ -30,7 +32,8 @@ def dominant_frequency_hz(x, sample_rate_hz):
     x = x - x.mean()
     if not np.any(x):
         return 0.0
-    spec = np.abs(np.fft.rfft(x * np.hanning(x.size)))
+    window = hann if hann is not None and hann.size == x.size else np.hanning(x.size)
+    spec = np.abs(np.fft.rfft(x * window))
     k = int(np.argmax(spec[1:])) + 1
     delta = 0.0
     if 1 <= k < spec.size - 1:
@@ -40,7 +43,7 @@ def dominant_frequency_hz(x, sample_rate_hz):
     return float((k + delta) * sample_rate_hz / x.size)
 
 
-def window_summary(y_dot, sample_rate_hz):
+def window_summary(y_dot, sample_rate_hz, hann=None):
     """Peak, RMS and dominant frequency of a window of Y' samples.
 
     Parameters
@@ -49,6 +52,8 @@ def window_summary(y_dot, sample_rate_hz):
         Pad velocity samples [m/s].
     sample_rate_hz : float
         Sampling rate [Hz].
+    hann : ndarray, shape (n,), optional
+        Precomputed Hann window (see :func:`dominant_frequency_hz`).
 
     Returns
     -------
@@ -58,7 +63,8 @@ def window_summary(y_dot, sample_rate_hz):
     y = np.asarray(y_dot, dtype=float)
     if y.size == 0:
         return 0.0, 0.0, 0.0
-    return float(np.max(np.abs(y))), float(np.sqrt(np.mean(y * y))), dominant_frequency_hz(y, sample_rate_hz)
+    return (float(np.max(np.abs(y))), float(np.sqrt(np.dot(y, y) / y.size)),
+            dominant_frequency_hz(y, sample_rate_hz, hann))
 
 
 def energy(p, states, x_ref=None):

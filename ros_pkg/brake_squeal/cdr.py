@@ -1,0 +1,109 @@
+"""CDR fast paths for the node's hot topics (pure ``struct``, no ROS).
+
+rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
+input and 1 kHz of output that alone would eat the CPU budget. The hot topics
+are therefore taken and published as serialized CDR (XCDR1 little endian, the
+RMW default), with a checked fallback to a full decoder for anything
+unexpected. ``resimulate`` parses recorded inputs with the same functions, so
+offline runs see exactly what the node saw. tests/test_node.py checks them
+against rclpy.serialization.
+"""
+
+import struct
+
+__all__ = ["pack_vibration", "pack_fluid_pressure", "pack_joint_state", "parse_fluid_pressure",
+           "parse_joint_state", "CdrError"]
+
+#: What a malformed payload raises.
+CdrError = (ValueError, struct.error, UnicodeError)
+_CDR_LE = b"\x00\x01\x00\x00"
+_HDR = struct.Struct("<iII")                      # stamp.sec, stamp.nanosec, len(frame_id)
+_U32 = struct.Struct("<I")
+_F64 = struct.Struct("<d")
+#: VibrationState with an empty frame_id: header, 11 float64 (aligned to 8).
+_VIB = struct.Struct("<4siII1s3x11d")
+#: FluidPressure with an empty frame_id: header, fluid_pressure, variance.
+_FP = struct.Struct("<4siII1s3x2d")
+
+
+def pack_vibration(sec, nanosec, values):
+    """Serialized VibrationState (empty frame_id); ``values`` = the 11 float64 fields in order."""
+    return _VIB.pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values)
+
+
+def pack_fluid_pressure(sec, nanosec, pressure, variance=0.0):
+    """Serialized sensor_msgs/FluidPressure with an empty frame_id."""
+    return _FP.pack(_CDR_LE, sec, nanosec, 1, b"\x00", pressure, variance)
+
+
+def pack_joint_state(sec, nanosec, name, velocity):
+    """Serialized sensor_msgs/JointState: one joint ``name`` with one velocity [rad/s],
+    empty position and effort, empty frame_id."""
+    nb = name.encode() + b"\x00"
+    out = bytearray(_CDR_LE + _HDR.pack(sec, nanosec, 1) + b"\x00")
+    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(1) + _U32.pack(len(nb)) + nb
+    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(0)          # position: empty
+    out += _U32.pack(1)                                                 # velocity: 1 entry
+    out += b"\x00" * ((-(len(out) - 4)) % 8) + _F64.pack(velocity)
+    out += _U32.pack(0)                                                 # effort: empty
+    return bytes(out)
+
+
+def _align(off, n):
+    # CDR alignment is relative to the payload after the 4-byte encapsulation header
+    return 4 + ((off - 4 + n - 1) & ~(n - 1))
+
+
+def _parse_header(b):
+    if len(b) < 16 or b[0] != 0 or b[1] != 1:
+        raise ValueError("not CDR little endian")
+    sec, nsec, slen = _HDR.unpack_from(b, 4)
+    return sec * 1_000_000_000 + nsec, 16 + slen
+
+
+def parse_fluid_pressure(b):
+    """(stamp [ns], fluid_pressure [Pa]) from serialized sensor_msgs/FluidPressure."""
+    stamp, off = _parse_header(b)
+    off = _align(off, 8)
+    if off + 16 > len(b):
+        raise ValueError("truncated FluidPressure")
+    return stamp, _F64.unpack_from(b, off)[0]
+
+
+def _f64_seq(b, off):
+    off = _align(off, 4)
+    n = _U32.unpack_from(b, off)[0]
+    off += 4
+    if n:
+        off = _align(off, 8)
+    end = off + 8 * n
+    if end > len(b):
+        raise ValueError("truncated sequence")
+    return off, n, end
+
+
+def parse_joint_state(b, want_names):
+    """(stamp [ns], names or None, velocity list) from serialized sensor_msgs/JointState."""
+    stamp, off = _parse_header(b)
+    off = _align(off, 4)
+    n = _U32.unpack_from(b, off)[0]
+    off += 4
+    names = [] if want_names else None
+    for _ in range(n):
+        off = _align(off, 4)
+        ln = _U32.unpack_from(b, off)[0]
+        off += 4
+        if want_names:
+            names.append(b[off:off + ln - 1].decode("utf-8", "replace"))
+        off += ln
+        if off > len(b):
+            raise ValueError("truncated name")
+    _o, _n, off = _f64_seq(b, off)                      # position
+    vo, nv, off = _f64_seq(b, off)                      # velocity
+    _o, _n, off = _f64_seq(b, off)                      # effort
+    if off > len(b):   # rclpy/RMW buffers may carry trailing padding
+        raise ValueError("truncated JointState")
+    vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
+    return stamp, (names if want_names else n), vel
+
+
