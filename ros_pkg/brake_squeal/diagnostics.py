@@ -95,5 +95,7 @@ class Updater:
         return arr
 
     def update(self):
-        """Build and publish."""
-        self._pub.publish(self.build())
+        """Build and publish; returns the published DiagnosticArray."""
+        arr = self.build()
+        self._pub.publish(arr)
+        return arr

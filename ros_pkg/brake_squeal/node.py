@@ -62,7 +62,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.type_support import check_is_valid_msg_type
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import FluidPressure, JointState
@@ -210,6 +210,9 @@ class BrakeSquealNode(Node):
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()
         self._raw_ok = _check_vibration_packer()
+        self.recorder, self.record_error = None, ""
+        if self.config.record_path:
+            self._start_recorder()
 
         # --- diagnostics (executor thread)
         self.updater = diagnostics.Updater(self, self.config.hardware_id)
@@ -218,6 +221,7 @@ class BrakeSquealNode(Node):
             self.updater.add(f"input {inp.topic}", lambda st, inp=inp: self._diag_input(st, inp))
         self.updater.add("real-time", self._diag_realtime)
         self.updater.add("integrator", self._diag_integrator)
+        self.updater.add("recorder", self._diag_recorder)
         self._diag_prev = None
         self._diag_timer = self.create_timer(self.config.diagnostic_period, self._diag_tick)
 
@@ -235,6 +239,35 @@ class BrakeSquealNode(Node):
         self.params, self.config = p, c
         self.updater.hardware_id = c.hardware_id
 
+    def _start_recorder(self):
+        """Open the run recording (record_path); a failure is reported, never fatal."""
+        from . import __version__
+        from .recorder import RunRecorder
+        from .recording import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR_DATA
+        r = self.resolve_topic_name
+        topics = {r("brake/pressure"): ("sensor_msgs/msg/FluidPressure", QOS_SENSOR_DATA),
+                  r("wheel/speed"): ("sensor_msgs/msg/JointState", QOS_SENSOR_DATA),
+                  r("brake_squeal/vibration"): ("brake_squeal_msgs/msg/VibrationState", QOS_RELIABLE),
+                  r("brake_squeal/risk"): ("brake_squeal_msgs/msg/SquealRisk", QOS_RELIABLE),
+                  r("brake_squeal/squeal"): ("std_msgs/msg/Bool", QOS_LATCHED),
+                  "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", QOS_RELIABLE)}
+        self._rec_topics = list(topics)
+        meta = {"brake_squeal_params": {**self.params.to_dict(), **self.config.to_dict()},
+                "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
+                                         "node": self.get_fully_qualified_name(),
+                                         "python": sys.version.split()[0]}}
+        try:
+            self.recorder = RunRecorder(self.config.record_path, topics, meta,
+                                        self.config.record_compression, self.config.record_flush_period)
+        except (BrakeSquealError, OSError) as exc:
+            self.record_error = str(exc)
+            self.get_logger().error(f"recording disabled: {exc}")
+
+    def _record(self, i, data, ns):
+        rec = self.recorder
+        if rec is not None:
+            rec.write(self._rec_topics[i], data, ns)
+
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, params):
         model_ch, node_ch = {}, {}
@@ -245,6 +278,11 @@ class BrakeSquealNode(Node):
                 node_ch[prm.name] = prm.value
         if not model_ch and not node_ch:
             return SetParametersResult(successful=True)
+        fixed = sorted(set(node_ch) & {"record_path", "record_compression"})
+        if fixed and any(node_ch[k] != getattr(self.config, k) for k in fixed):
+            self.param_rejected += 1
+            self.param_last_reject = f"{', '.join(fixed)} can only be set at start"
+            return SetParametersResult(successful=False, reason=self.param_last_reject)
         with self._lock:
             base_p, base_c = self._pending or (self.params, self.config)
         try:
@@ -291,6 +329,8 @@ class BrakeSquealNode(Node):
 
     def destroy_node(self):
         self.stop()
+        if self.recorder is not None:
+            self.recorder.close()
         for handle, *_ in self._inputs:
             try:
                 handle.destroy_when_not_in_use()
@@ -337,6 +377,8 @@ class BrakeSquealNode(Node):
                     break
                 k += 1
                 track.received += 1
+                if self.recorder is not None:
+                    self._record(0 if track is self.in_pressure else 1, r[0], now)
                 moved |= on_raw(r[0], now)
             if k >= depth:
                 track.queue_full += 1
@@ -390,13 +432,17 @@ class BrakeSquealNode(Node):
     # ------------------------------------------------------------ outputs
     def _publish_state(self, ns, vals):
         if self._raw_ok:
-            self._pub_state.publish(pack_vibration(ns // 1_000_000_000, ns % 1_000_000_000, vals))
+            data = pack_vibration(ns // 1_000_000_000, ns % 1_000_000_000, vals)
+            self._pub_state.publish(data)
+            self._record(2, data, ns)
             return
         m = VibrationState()
         m.header.stamp = _stamp(ns)
         (m.x, m.y, m.x_dot, m.y_dot, m.friction_coefficient, m.sliding_speed, m.brake_force,
          m.window_s, m.y_dot_peak, m.y_dot_rms, m.dominant_freq_hz) = vals
         self._pub_state.publish(m)
+        if self.recorder is not None:
+            self._record(2, serialize_message(m), ns)
 
     def _publish_risk(self, now, a, op, speed, force, critical_speed):
         m = SquealRisk()
@@ -413,9 +459,14 @@ class BrakeSquealNode(Node):
             m.speed_margin = _fin(abs(speed) - critical_speed)
         m.reason = a.reason
         self._pub_risk.publish(m)
+        if self.recorder is not None:
+            self._record(3, serialize_message(m), now)
 
     def _publish_squeal(self, flag):
-        self._pub_squeal.publish(Bool(data=flag))
+        m = Bool(data=flag)
+        self._pub_squeal.publish(m)
+        if self.recorder is not None:
+            self._record(4, serialize_message(m), self._clock_handle.get_now().nanoseconds)
 
     # ------------------------------------------------------------ diagnostics
     def _diag_tick(self):
@@ -433,7 +484,9 @@ class BrakeSquealNode(Node):
         self._diag_window = (prev, snap, span)
         self._diag_prev = snap
         self.tick_wall_max_s_window, self.tick_wall_max_s = self.tick_wall_max_s, 0.0
-        self.updater.update()
+        arr = self.updater.update()
+        if self.recorder is not None:
+            self._record(5, serialize_message(arr), now)
 
     def _window_delta(self, key, sub=None):
         prev, snap, span = self._diag_window
@@ -575,6 +628,24 @@ class BrakeSquealNode(Node):
         st.add("simulated_time [s]", self.engine.integrator.time_s)
 
 
+    def _diag_recorder(self, st):
+        rec = self.recorder
+        if rec is None and not self.record_error:
+            st.summary(diagnostics.OK, "not recording (record_path is empty)")
+            return
+        if rec is None or rec.error:
+            st.summary(diagnostics.ERROR, f"recording failed, simulation continues: "
+                       f"{self.record_error or rec.error}")
+        else:
+            st.summary(diagnostics.OK, f"recording to {rec.path}")
+        st.add("path", self.config.record_path)
+        if rec is not None:
+            st.add("messages", rec.written)
+            st.add("bytes", rec.writer.bytes_written)
+            st.add("flush_period [s]", self.config.record_flush_period)
+            st.add("compression", self.config.record_compression)
+
+
 # ---------------------------------------------------------------- entry points
 def _overrides_from_file(path):
     """Parameter values of ``brake_squeal_node`` in ``path`` (validated, one-line errors)."""
@@ -588,7 +659,7 @@ def _overrides_from_file(path):
     return {k: _coerce(k, v) for k, v in values.items()}
 
 
-def run(params_file=None, ros_args=None):
+def run(params_file=None, ros_args=None, record=None):
     """Run the node until shutdown (Ctrl-C).
 
     Parameters
@@ -597,6 +668,8 @@ def run(params_file=None, ros_args=None):
         ROS parameter YAML (e.g. written by ``brake-squeal fit``).
     ros_args : list of str, optional
         Arguments after ``--ros-args`` (remapping, ``-p name:=value``, ...).
+    record : str, optional
+        Record the run to this MCAP file or bag directory (parameter ``record_path``).
 
     Returns
     -------
@@ -604,6 +677,11 @@ def run(params_file=None, ros_args=None):
         Exit code.
     """
     overrides = _overrides_from_file(params_file) if params_file else {}
+    if record:
+        from pathlib import Path
+        if Path(record).exists():
+            raise ParameterError(f"recording {record} exists; refusing to overwrite")
+        overrides["record_path"] = str(record)
     args = [NODE_NAME] + (["--ros-args"] + list(ros_args) if ros_args else [])
     rclpy.init(args=args)
     node = None
@@ -634,6 +712,7 @@ def _build_parser():
     ap = argparse.ArgumentParser(prog="brake_squeal_node",
                                  description="brake_squeal real-time simulation node")
     ap.add_argument("--params-file", metavar="YAML", help="ROS parameter YAML (e.g. from fit)")
+    ap.add_argument("--record", metavar="FILE|DIR", help="record the run to MCAP (or a bag directory)")
     ap.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
                     help="ROS arguments (remapping, -p NAME:=VALUE, --params-file, ...)")
     return ap
@@ -644,7 +723,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     args = _build_parser().parse_args(argv)
     try:
-        return run(args.params_file, args.ros_args)
+        return run(args.params_file, args.ros_args, args.record)
     except (BrakeSquealError, ValueError, OSError) as exc:
         print(f"brake_squeal_node: error: {exc}", file=sys.stderr)
         return 2

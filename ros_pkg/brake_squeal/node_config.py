@@ -58,6 +58,13 @@ NODE_PARAM_SPECS = {
                           "re-evaluation", 0.0, 1.0, low_open=True),
     "hardware_id": dict(type="string", default="brake_squeal_sim", unit="",
                         description="hardware_id of the diagnostic statuses"),
+    "record_path": dict(type="string", default="", unit="", description=
+                        "record the run (inputs, outputs, parameters) to this MCAP file, or a "
+                        "rosbag2 bag directory if it does not end in .mcap ('' = off; set at start)"),
+    "record_compression": dict(type="string", default="zstd", unit="", choices=("zstd", "lz4", "none"),
+                               description="chunk compression of the recording"),
+    "record_flush_period": _f(1.0, "s", "longest time between chunk flushes of the recording "
+                              "(bounds the loss on a crash)", 0.05, 60.0),
 }
 for _name, (_default, _unit, _desc) in THRESHOLD_SPECS.items():
     NODE_PARAM_SPECS[_name] = _f(_default, _unit, _desc, 0.0, None, low_open=True)
@@ -88,6 +95,9 @@ class NodeConfig:
     risk_speed_step: float = 0.02
     risk_force_step: float = 0.01
     hardware_id: str = "brake_squeal_sim"
+    record_path: str = ""
+    record_compression: str = "zstd"
+    record_flush_period: float = 1.0
     squeal_on: float = THRESHOLD_SPECS["squeal_on"][0]
     squeal_off: float = THRESHOLD_SPECS["squeal_off"][0]
     warn_on: float = THRESHOLD_SPECS["warn_on"][0]
@@ -100,6 +110,9 @@ class NodeConfig:
             if spec["type"] == "string":
                 if not isinstance(value, str):
                     raise ParameterError(f"{f.name} must be a string, got {value!r}")
+                if "choices" in spec and value not in spec["choices"]:
+                    raise ParameterError(f"{f.name} must be one of {', '.join(spec['choices'])}, "
+                                         f"got {value!r}")
                 continue
             value = check_range(f.name, value, spec["low"], spec["high"],
                                 low_open=spec["low_open"], high_open=spec["high_open"])

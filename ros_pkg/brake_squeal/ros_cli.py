@@ -30,6 +30,8 @@ def register(sub):
     p = sub.add_parser("node", help="run the ROS 2 node brake_squeal_node")
     p.add_argument("--params-file", metavar="YAML",
                    help="ROS parameter YAML, e.g. written by `brake-squeal fit --out`")
+    p.add_argument("--record", metavar="FILE|DIR",
+                   help="record inputs, outputs and parameters to MCAP (a directory: rosbag2 bag)")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
                    help="ROS arguments: -r __ns:=/rig1, -p NAME:=VALUE, --params-file ...")
     p.set_defaults(func=_cmd_node)
@@ -75,7 +77,7 @@ def _rclpy_init(name, ros_args):
 # ---------------------------------------------------------------- node
 def _cmd_node(args):
     from .node import run
-    return run(args.params_file, args.ros_args)
+    return run(args.params_file, args.ros_args, args.record)
 
 
 # ---------------------------------------------------------------- bench
@@ -89,7 +91,7 @@ def _cmd_bench(args):
     rclpy = _rclpy_init("brake_squeal_bench", args.ros_args)
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import FluidPressure, JointState
-    from .node import pack_fluid_pressure, pack_joint_state
+    from .cdr import pack_fluid_pressure, pack_joint_state
     node = rclpy.create_node("brake_squeal_bench")
     pub_p = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
     pub_w = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
