@@ -11,8 +11,8 @@ against rclpy.serialization.
 
 import struct
 
-__all__ = ["pack_vibration", "pack_fluid_pressure", "pack_joint_state", "parse_fluid_pressure",
-           "parse_joint_state", "CdrError"]
+__all__ = ["pack_vibration", "pack_squeal_risk", "pack_bool", "pack_fluid_pressure",
+           "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "CdrError"]
 
 #: What a malformed payload raises.
 CdrError = (ValueError, struct.error, UnicodeError)
@@ -29,6 +29,25 @@ _FP = struct.Struct("<4siII1s3x2d")
 def pack_vibration(sec, nanosec, values):
     """Serialized VibrationState (empty frame_id); ``values`` = the 11 float64 fields in order."""
     return _VIB.pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values)
+
+
+#: SquealRisk with an empty frame_id: header, squeal, level, 7 float64, reason length.
+_RISK = struct.Struct("<4siII1sBBx7dI")
+
+
+def pack_squeal_risk(sec, nanosec, squeal, level, values, reason):
+    """Serialized SquealRisk (empty frame_id); ``values`` = its 7 float64 fields in order.
+
+    Deterministic bytes (rclpy leaves padding bytes uninitialised), so offline
+    re-simulations compare equal byte for byte.
+    """
+    rb = reason.encode("utf-8") + b"\x00"
+    return _RISK.pack(_CDR_LE, sec, nanosec, 1, b"\x00", bool(squeal), int(level), *values, len(rb)) + rb
+
+
+def pack_bool(flag):
+    """Serialized std_msgs/Bool."""
+    return _CDR_LE + (b"\x01" if flag else b"\x00")
 
 
 def pack_fluid_pressure(sec, nanosec, pressure, variance=0.0):

@@ -655,6 +655,27 @@ def _cmd_replay(args):
     return _damage_exit(stats.damage)
 
 
+def _cmd_resimulate(args):
+    from . import resimulate as R
+    bar = _progress_bar(100, "resimulate") if not args.json else None
+    if bar:
+        bar.unit = "%"
+    stats = R.resimulate(args.file, args.params, args.out, overwrite=args.force,
+                         progress=(lambda f: bar.update(int(100 * f) - bar.n)) if bar else None)
+    if bar:
+        bar.close()
+    out = {"out": stats.out, "inputs": stats.inputs, "outputs": stats.outputs,
+           "recording_s": stats.recording_s, "wall_s": stats.wall_s, "speedup": stats.speedup,
+           "damage": stats.damage}
+    if args.json:
+        _emit_json(out)
+    else:
+        print(f"re-simulated {stats.recording_s:.3f} s of recorded inputs in {stats.wall_s:.2f} s "
+              f"({stats.speedup:.1f}x real time) -> {stats.out}")
+        print("outputs: " + ", ".join(f"{k} {v}" for k, v in stats.outputs.items()))
+    return _damage_exit(stats.damage)
+
+
 def _register_recording(sub):
     p = sub.add_parser("info", help="what `ros2 bag info` shows for an MCAP recording")
     p.add_argument("file", metavar="FILE|BAGDIR")
@@ -666,6 +687,14 @@ def _register_recording(sub):
     p.add_argument("--out", metavar="DIR", help="write plots and summary.json")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser("resimulate", help="re-run the model offline over a recording's inputs")
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--params", metavar="YAML", help="parameters overriding the recorded ones")
+    p.add_argument("--out", metavar="FILE.mcap", help="default: <name>_resim.mcap beside the input")
+    p.add_argument("--force", action="store_true", help="overwrite --out")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_resimulate)
 
     p = sub.add_parser("record", help="record topics to MCAP (rosbag2 layout)")
     p.add_argument("file", metavar="FILE.mcap|BAGDIR")

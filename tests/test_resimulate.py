@@ -1,0 +1,69 @@
+"""Offline re-simulation: deterministic, node-equivalent risk transitions, parameter override."""
+
+import json
+
+import pytest
+
+from brake_squeal import report
+from brake_squeal.bagfile import Bag, BagReadError
+from brake_squeal.resimulate import resimulate
+
+from bagtools import synthetic_run
+
+
+@pytest.fixture(scope="module")
+def decel(tmp_path_factory):
+    """Inputs: 5 -> 1 m/s over 2 s at 1 MPa (1 kHz), plus fake outputs."""
+    f = tmp_path_factory.mktemp("resim") / "decel.mcap"
+    synthetic_run(f, duration_s=2.0)
+    return f
+
+
+def _messages(path, topics):
+    return [(m.topic, m.log_time_ns, m.data) for m in Bag(path).messages(topics)]
+
+
+def test_deterministic_and_flag_at_critical_speed(decel, tmp_path):
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    sa = resimulate(decel, out=a)
+    resimulate(decel, out=b)
+    outs = ["/brake_squeal/vibration", "/brake_squeal/risk", "/brake_squeal/squeal"]
+    assert _messages(a, outs) == _messages(b, outs)
+    assert sa.inputs == {"/brake/pressure": 2000, "/wheel/speed": 2000}
+    assert sa.outputs["/brake_squeal/vibration"] == pytest.approx(2000, abs=3)
+    s = report.summarize(report.load_run(a))
+    # decelerating: the flag turns on where the linearised growth reaches 6 1/s (3.13 m/s)
+    assert len(s["squeal_episodes"]) == 1
+    assert s["critical_speed_observed"] == pytest.approx(3.13, abs=0.03)
+
+
+def test_params_override(decel, tmp_path):
+    y = tmp_path / "damped.yaml"
+    y.write_text("brake_squeal_node:\n  ros__parameters:\n    c1: 5.0\n    c2: 5.0\n")
+    st = resimulate(decel, params_file=y, out=tmp_path / "d.mcap")
+    assert st.params["c1"] == 5.0
+    s = report.summarize(report.load_run(tmp_path / "d.mcap"))
+    assert s["critical_speed_observed"] == pytest.approx(2.98, abs=0.03)     # damping lowers it
+
+
+def test_no_inputs_and_overwrite(tmp_path, decel):
+    from brake_squeal import recording as R
+    w = R.BagWriter(tmp_path / "outputs_only.mcap")
+    w.add_topic("/brake_squeal/risk", "brake_squeal_msgs/msg/SquealRisk")
+    w.close()
+    with pytest.raises(BagReadError, match="no input topics"):
+        resimulate(tmp_path / "outputs_only.mcap")
+    resimulate(decel, out=tmp_path / "x.mcap")
+    with pytest.raises(R.RecordingError, match="refusing to overwrite"):
+        resimulate(decel, out=tmp_path / "x.mcap")
+    with pytest.raises(Exception, match="must differ"):
+        resimulate(decel, out=decel, overwrite=True)
+
+
+def test_cli(cli, decel, tmp_path):
+    code, out, err = cli("resimulate", str(decel), "--out", str(tmp_path / "c.mcap"), "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["speedup"] > 1 and d["outputs"]["/brake_squeal/risk"] > 50
+    code, _, err = cli("resimulate", str(tmp_path / "nope.mcap"))
+    assert code == 2 and "recording not found" in err
