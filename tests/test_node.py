@@ -9,14 +9,8 @@ need another configuration start their own on another domain.
 import importlib.util
 import json
 import math
-import os
-import signal
 import subprocess
-import sys
-import tempfile
-import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +19,7 @@ pytestmark = pytest.mark.ros
 if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
     pytest.skip("rclpy not installed", allow_module_level=True)
 
-PY = sys.executable
+from rostools import PY, NodeProc, ros_env
 DOMAIN_MAIN, DOMAIN_NS, DOMAIN_CLI = 171, 172, 173
 
 # A test-side process: plays phases of inputs at 1 kHz and records what the node publishes.
@@ -177,46 +171,9 @@ rclpy.try_shutdown()
 '''
 
 
-def _env(domain):
-    env = dict(os.environ)
-    env.setdefault("HOME", tempfile.gettempdir())
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               FASTDDS_BUILTIN_TRANSPORTS="UDPv4")
-    return env
-
-
-class _NodeProc:
-    def __init__(self, domain, args):
-        self.env = _env(domain)
-        self.proc = subprocess.Popen([PY, "-m", "brake_squeal.node", *args], env=self.env,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        self.log = []
-        ready = threading.Event()
-
-        def pump():
-            for line in self.proc.stderr:
-                self.log.append(line)
-                if "running" in line:
-                    ready.set()
-            ready.set()
-        threading.Thread(target=pump, daemon=True).start()
-        if not ready.wait(60) or self.proc.poll() is not None:
-            self.stop()
-            raise RuntimeError("node did not start:\n" + "".join(self.log))
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-
-
 @pytest.fixture(scope="module")
 def node():
-    n = _NodeProc(DOMAIN_MAIN, ["--ros-args", "-p", "wheel_joint:=wheel", "-p", "input_timeout:=0.3",
+    n = NodeProc(DOMAIN_MAIN, ["--ros-args", "-p", "wheel_joint:=wheel", "-p", "input_timeout:=0.3",
                                 "-p", "diagnostic_period:=0.25"])
     yield n
     n.stop()
@@ -388,7 +345,7 @@ def test_params_file_and_namespace(tmp_path):
     f = tmp_path / "fitted.yaml"
     save_params(f, ModelParams())
     f.write_text(f.read_text() + "    pad_radius: 0.2\n    hardware_id: rig7\n")
-    n = _NodeProc(DOMAIN_NS, ["--params-file", str(f), "--ros-args", "-r", "__ns:=/rig1"])
+    n = NodeProc(DOMAIN_NS, ["--params-file", str(f), "--ros-args", "-r", "__ns:=/rig1"])
     try:
         out = drive(tmp_path, n.env, [dict(dur=1.0, speed=2.5, pressure=1e6)],
                     extra=["--ros-args", "-r", "__ns:=/rig1"], pad=0.2)
@@ -401,7 +358,7 @@ def test_params_file_and_namespace(tmp_path):
 
 
 def test_cli_errors_are_one_line(tmp_path):
-    env = _env(DOMAIN_CLI)
+    env = ros_env(DOMAIN_CLI)
     r = subprocess.run([PY, "-m", "brake_squeal.node", "--params-file", str(tmp_path / "none.yaml")],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not found" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -419,8 +376,8 @@ def test_cli_errors_are_one_line(tmp_path):
 
 
 def test_bench_and_monitor_commands(tmp_path):
-    env = _env(DOMAIN_CLI)
-    n = _NodeProc(DOMAIN_CLI, [])
+    env = ros_env(DOMAIN_CLI)
+    n = NodeProc(DOMAIN_CLI, [])
     try:
         b = subprocess.Popen([PY, "-m", "brake_squeal.ros_cli", "bench", "--profile", "dwell",
                               "--duration", "7", "--quiet"], env=env, stdout=subprocess.DEVNULL,

@@ -154,6 +154,56 @@ def _bench_recording():
     return out
 
 
+def _synthetic_inputs(path, seconds=10.0, rate_hz=1000.0):
+    """A decelerating bench run (5 -> 0.5 m/s at 1 MPa), inputs only, written with the project's writer."""
+    from . import recording as R
+    from .cdr import pack_fluid_pressure, pack_joint_state
+    w = R.BagWriter(path, overwrite=True)
+    w.add_topic("/brake/pressure", "sensor_msgs/msg/FluidPressure", R.QOS_SENSOR_DATA)
+    w.add_topic("/wheel/speed", "sensor_msgs/msg/JointState", R.QOS_SENSOR_DATA)
+    n = int(seconds * rate_hz)
+    t0 = 1_800_000_000 * 10**9
+    for i in range(n):
+        t = t0 + int(i * 1e9 / rate_hz)
+        sec, nsec = divmod(t, 10**9)
+        v = 5.0 - 4.5 * i / n
+        w.write("/brake/pressure", pack_fluid_pressure(sec, nsec, 1e6), t)
+        w.write("/wheel/speed", pack_joint_state(sec, nsec, "wheel", v / 0.1), t)
+    w.close()
+
+
+def _bench_replay_resim():
+    import tempfile
+    from pathlib import Path
+
+    from .resimulate import resimulate
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        src = Path(d) / "inputs.mcap"
+        _synthetic_inputs(src)
+        runs = [resimulate(src, out=Path(d) / f"r{i}.mcap") for i in range(3)]
+        out["resimulate_x_realtime"] = statistics.median(r.speedup for r in runs)
+        out["resimulate_recording_s"] = runs[0].recording_s
+        try:
+            from .replay import replay
+            from .ros_util import ensure_ros_home
+            ensure_ros_home()
+            import rclpy
+            rclpy.init()
+            try:
+                st = replay(src, rate=1000.0)
+            finally:
+                rclpy.try_shutdown()
+            out["replay_max_x_realtime"] = st.recording_s / st.wall_s
+            out["replay_messages_per_s"] = sum(st.published.values()) / st.wall_s
+        except Exception as exc:  # noqa: BLE001 - report, do not fail the other figures
+            out["replay_error"] = f"{type(exc).__name__}: {exc}"
+    out["method"] = ("10 s of 2 x 1 kHz recorded inputs (5 -> 0.5 m/s at 1 MPa); resimulate: median of 3 "
+                     "(node schedule, 2 ms ticks, outputs written to MCAP); replay: --rate 1000 "
+                     "(as fast as the publisher goes, no subscriber)")
+    return out
+
+
 #: Benchmark sections by name; later modules add theirs.
 def _bench_node():
     from .node_bench import bench_node
@@ -161,7 +211,7 @@ def _bench_node():
 
 
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "recording": _bench_recording,
-            "node": _bench_node}
+            "replay_resimulate": _bench_replay_resim, "node": _bench_node}
 
 
 def _machine():
