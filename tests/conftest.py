@@ -31,3 +31,13 @@ def cli(capsys):
         out, err = capsys.readouterr()
         return code, out, err
     return run
+
+
+def pytest_collection_modifyitems(config, items):
+    """Slow variants run only when asked for: ``scripts/test -m slow``."""
+    if "slow" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="slow variant: run with scripts/test -m slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
