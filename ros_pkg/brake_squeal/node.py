@@ -327,10 +327,24 @@ class BrakeSquealNode(Node):
             self._thread.join(timeout=2.0)
             self._thread = None
 
+    def final_counts(self):
+        """dict: what the run took and published (logged at shutdown as one JSON line)."""
+        e = self.engine
+        out = {"inputs_received": {i.topic: i.received for i in e.inputs},
+               "inputs_accepted": {i.topic: i.accepted for i in e.inputs},
+               "states_published": e.published_states, "risks_published": e.published_risks,
+               "overruns": e.overruns, "sim_s": e.integrator.time_s}
+        if self.recorder is not None:
+            out["recorded"] = dict(self.recorder.writer.message_counts)
+            out["record_error"] = self.recorder.error
+        return out
+
     def destroy_node(self):
         self.stop()
         if self.recorder is not None:
             self.recorder.close()
+        import json
+        self.get_logger().info("final counts: " + json.dumps(self.final_counts()))
         for handle, *_ in self._inputs:
             try:
                 handle.destroy_when_not_in_use()
