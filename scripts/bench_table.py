@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Render the README's benchmark table from `scripts/bench --json` output.
+
+usage: scripts/bench --json > out/bench.json
+       .venv/bin/python scripts/bench_table.py out/bench.json [--write README.md]
+
+With --write, replaces the text between <!-- bench:begin --> and <!-- bench:end -->.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
+
+
+def _f(x, fmt):
+    return "-" if x is None else format(x, fmt)
+
+
+def rows(b):
+    out = []
+    fit = b.get("fit", {})
+    if fit:
+        out += [
+            ("direct fit", f"{_f(fit['fit_direct_s'] * 1e3, '.1f')} ms", "< 1 s", "median of 7"),
+            ("whole RSM pipeline (scans, Tables 2-3, surfaces, Eq. 22)", f"{_f(fit['fit_rsm_pipeline_s'] * 1e3, '.0f')} ms",
+             "< 10 s", "median of 5"),
+            ("CEA evaluations (4x4 eigvals)", f"{_f(fit['cea_evaluations_per_s'], ',.0f')} /s", "", "2000 calls"),
+            ("mu sweep, 201 points with tracking", f"{_f(fit['cea_mu_sweep_201_points_s'] * 1e3, '.1f')} ms", "", ""),
+            ("Hopf point, closed form / numerical",
+             f"{_f(fit['hopf_closed_form_us'], '.1f')} us / {_f(fit['hopf_numerical_ms'], '.1f')} ms", "", ""),
+        ]
+    tr = b.get("transient", {})
+    if tr:
+        d = tr.get("dop853_equal_accuracy") or {}
+        out += [
+            ("RK4 real-time factor, 40 steps/period (simulated s / wall s)",
+             f"{_f(tr['realtime_factor_rk4_40'], '.0f')} ({_f(tr['ns_per_step'], '.0f')} ns/step)", ">= 50",
+             "median of 7 x 1 s at 2.5 m/s"),
+            ("RK4 real-time factor, 80 steps/period", _f(tr["realtime_factor_rk4_80"], ".0f"), "", ""),
+            ("RK4 error over 0.05 s vs DOP853 rtol 1e-10 (40 / 80 steps/period)",
+             f"{_f(100 * tr['rel_error_0_05s_rk4_40'], '.2f')} % / {_f(100 * tr['rel_error_0_05s_rk4_80'], '.3f')} %", "", ""),
+            ("ratio to DOP853 at equal or better accuracy",
+             f"{_f(tr['ratio_to_dop853_equal_accuracy'], '.0f')}x (DOP853 rtol {d.get('rtol', '-')}, "
+             f"error {_f(100 * d.get('error', float('nan')), '.2f')} %)", ">= 500x", "same problem, one run each"),
+        ]
+    rec = b.get("recording", {})
+    if rec:
+        out.append(("recording throughput (zstd / lz4 / none)",
+                    " / ".join(f"{_f(rec[c]['messages_per_s'], ',.0f')} msg/s ({_f(rec[c]['MB_per_s'], '.1f')} MB/s)"
+                               for c in ("zstd", "lz4", "none")), "", "100k VibrationState"))
+    rr = b.get("replay_resimulate", {})
+    if rr:
+        out.append(("resimulate speed", f"{_f(rr.get('resimulate_x_realtime'), '.1f')}x real time", "",
+                    "10 s of 2 x 1 kHz inputs"))
+        out.append(("replay speed, --rate 1000 (publisher bound)",
+                    f"{_f(rr.get('replay_max_x_realtime'), '.0f')}x real time "
+                    f"({_f(rr.get('replay_messages_per_s'), ',.0f')} msg/s)", "", ""))
+    nd = b.get("node", {})
+    if nd and "node_cpu_percent_one_core" in nd:
+        lat = nd.get("latency_ms", {})
+        lag = nd.get("lag_ms", {})
+        out.append(("node CPU at 1 kHz inputs each, default rates",
+                    f"{_f(nd['node_cpu_percent_one_core'], '.1f')} % of one core", "< 30 %",
+                    f"{nd.get('duration_s', '-')} s run, {nd.get('placement', '')}"))
+        out.append(("real-time lag first / last / max", f"{_f(lag.get('first'), '.1f')} / {_f(lag.get('last'), '.1f')} / "
+                    f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
+        out.append(("input-to-risk latency p50 / p99", f"{_f(lat.get('p50'), '.1f')} / {_f(lat.get('p99'), '.1f')} ms",
+                    "p99 < 5 ms", f"n = {lat.get('n', '-')}"))
+    return out
+
+
+def render(b):
+    m = b.get("machine", {})
+    lines = [BEGIN, "",
+             f"Measured by `scripts/bench --json` on {m.get('processor', '?')}, {m.get('cpu_count', '?')} cores, "
+             f"Python {m.get('python', '?')}, {b.get('date', '?')} (one core pinned for the core figures); "
+             "table rendered by `scripts/bench_table.py`.", "",
+             "| figure | value | target | method |", "|---|---|---|---|"]
+    lines += [f"| {a} | {v} | {t} | {meth} |" for a, v, t, meth in rows(b)]
+    lines += ["", END]
+    return "\n".join(lines)
+
+
+def main(argv):
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 2
+    try:
+        b = json.loads(Path(argv[0]).read_text())
+    except (OSError, ValueError) as exc:
+        print(f"bench_table: error: {exc}", file=sys.stderr)
+        return 2
+    table = render(b)
+    if "--write" in argv:
+        readme = Path(argv[argv.index("--write") + 1])
+        text = readme.read_text()
+        if BEGIN in text and END in text:
+            head, rest = text.split(BEGIN, 1)
+            text = head + table + rest.split(END, 1)[1]
+        else:
+            print(f"bench_table: error: no {BEGIN} ... {END} markers in {readme}", file=sys.stderr)
+            return 2
+        readme.write_text(text)
+    else:
+        print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
