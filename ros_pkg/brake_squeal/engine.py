@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from . import cea, signals, stability
+from .cdr import CdrError, parse_fluid_pressure, parse_joint_state
 from .errors import BrakeSquealError, DivergenceError
 from .risk import RiskAssessment, RiskClassifier, RiskLevel
 from .transient import Integrator, default_dt
@@ -278,6 +279,54 @@ class Engine:
         inp.value, inp.last_accept_ns, inp.accepted = w, now, inp.accepted + 1
         self.speed = v
         return True
+
+    def take_pressure(self, raw, now, fallback):
+        """Count, parse and check a serialized FluidPressure.
+
+        Parameters
+        ----------
+        raw : bytes
+            CDR payload (fast path: :func:`brake_squeal.cdr.parse_fluid_pressure`).
+        now : int
+            Node clock [ns].
+        fallback : callable
+            ``fallback(raw) -> message`` for payloads the fast path does not take
+            (any exception there counts the sample as undecodable).
+
+        Returns
+        -------
+        bool
+            True if accepted.
+        """
+        self.in_pressure.received += 1
+        try:
+            st, pa = parse_fluid_pressure(raw)
+        except CdrError:
+            try:
+                msg = fallback(raw)
+                st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                pa = float(msg.fluid_pressure)
+            except Exception:  # noqa: BLE001 - whatever the decoder raises
+                self.in_pressure.reject("undecodable")
+                return False
+        return self.accept_pressure(st, pa, now)
+
+    def take_wheel(self, raw, now, fallback):
+        """Count, parse and check a serialized JointState (see :meth:`take_pressure`)."""
+        self.in_wheel.received += 1
+        want = bool(self.config.wheel_joint)
+        try:
+            st, names, vel = parse_joint_state(raw, want)
+        except CdrError:
+            try:
+                msg = fallback(raw)
+                st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                names = list(msg.name) if want else len(msg.name)
+                vel = [float(x) for x in msg.velocity]
+            except Exception:  # noqa: BLE001
+                self.in_wheel.reject("undecodable")
+                return False
+        return self.accept_wheel(st, names, vel, now)
 
     # ------------------------------------------------------------ integration
     def integrate_to(self, now):

@@ -71,8 +71,7 @@ from std_msgs.msg import Bool
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 
 from . import diagnostics
-from .cdr import CdrError, pack_fluid_pressure, pack_joint_state, pack_vibration  # noqa: F401
-from .cdr import parse_fluid_pressure, parse_joint_state
+from .cdr import pack_vibration
 from .engine import Engine, _fin
 from .errors import BrakeSquealError, ParameterError
 from .node_config import NODE_PARAM_SPECS, NodeConfig, split_values
@@ -390,7 +389,6 @@ class BrakeSquealNode(Node):
                 if r is None:
                     break
                 k += 1
-                track.received += 1
                 if self.recorder is not None:
                     self._record(0 if track is self.in_pressure else 1, r[0], now)
                 moved |= on_raw(r[0], now)
@@ -400,32 +398,10 @@ class BrakeSquealNode(Node):
             self.engine.maybe_assess(now)
 
     def _on_pressure(self, raw, now):
-        try:
-            st, pa = parse_fluid_pressure(raw)
-        except CdrError:
-            try:
-                msg = deserialize_message(raw, FluidPressure)
-            except Exception:
-                self.in_pressure.reject("undecodable")
-                return False
-            st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            pa = msg.fluid_pressure
-        return self.engine.accept_pressure(st, pa, now)
+        return self.engine.take_pressure(raw, now, lambda b: deserialize_message(b, FluidPressure))
 
     def _on_wheel(self, raw, now):
-        want = bool(self.config.wheel_joint)
-        try:
-            st, names, vel = parse_joint_state(raw, want)
-        except CdrError:
-            try:
-                msg = deserialize_message(raw, JointState)
-            except Exception:
-                self.in_wheel.reject("undecodable")
-                return False
-            st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            names = list(msg.name) if want else len(msg.name)
-            vel = list(msg.velocity)
-        return self.engine.accept_wheel(st, names, vel, now)
+        return self.engine.take_wheel(raw, now, lambda b: deserialize_message(b, JointState))
 
     # ------------------------------------------------------------ real-time tick
     def _tick(self, mono):

@@ -17,8 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .bagfile import Bag, BagReadError
-from .cdr import (CdrError, pack_bool, pack_squeal_risk, pack_vibration, parse_fluid_pressure,
-                  parse_joint_state)
+from .cdr import pack_bool, pack_squeal_risk, pack_vibration
 from .engine import Engine
 from .errors import ParameterError
 from .node_config import NODE_PARAM_SPECS, NodeConfig, split_values
@@ -182,7 +181,6 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
         writer.close()
         raise BagReadError(f"{path}: the input topics hold no messages")
     decode = bag.decoder()
-    want = bool(c.wheel_joint)
     block_ns = int(round(c.block_period * 1e9))
     t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     counts = {t: 0 for t in pressure_topics | wheel_topics}
@@ -199,10 +197,11 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
             i += 1
             counts[m.topic] += 1
             writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+            fallback = (lambda _raw, m=m: decode(m))
             if m.topic in pressure_topics:
-                moved |= _feed_pressure(engine, m, decode, tick)
+                moved |= engine.take_pressure(m.data, tick, fallback)
             else:
-                moved |= _feed_wheel(engine, m, decode, tick, want)
+                moved |= engine.take_wheel(m.data, tick, fallback)
         if moved:
             engine.maybe_assess(tick)
         engine.periodic_risk(tick)
@@ -231,34 +230,3 @@ def _namespace(input_topics):
             if t.endswith(suffix):
                 return t[: -len(suffix)]
     return ""
-
-
-def _feed_pressure(engine, m, decode, now):
-    try:
-        st, pa = parse_fluid_pressure(m.data)
-    except CdrError:
-        try:
-            msg = decode(m)
-            st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            pa = float(msg.fluid_pressure)
-        except (BagReadError, AttributeError, TypeError, ValueError):
-            engine.in_pressure.reject("undecodable")
-            return False
-    engine.in_pressure.received += 1
-    return engine.accept_pressure(st, pa, now)
-
-
-def _feed_wheel(engine, m, decode, now, want):
-    try:
-        st, names, vel = parse_joint_state(m.data, want)
-    except CdrError:
-        try:
-            msg = decode(m)
-            st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            names = list(msg.name) if want else len(msg.name)
-            vel = [float(x) for x in msg.velocity]
-        except (BagReadError, AttributeError, TypeError, ValueError):
-            engine.in_wheel.reject("undecodable")
-            return False
-    engine.in_wheel.received += 1
-    return engine.accept_wheel(st, names, vel, now)
