@@ -32,6 +32,7 @@ def test_readme_commands_on_a_fresh_clone(tmp_path):
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "PYTHONPATH"))}
     env["PATH"] = ":".join(p for p in env.get("PATH", "").split(":") if ".venv" not in p)
+    env.pop("BRAKE_SQUEAL_TEST_HOST_NET", None)       # the clone's tests run in their own namespace
     env["BRAKE_SQUEAL_FRESH_CHILD"] = "1"
     env["ROS_DOMAIN_ID"] = "231"
     demo = subprocess.run(["scripts/demo"], cwd=clone, env=env, capture_output=True, text=True,
