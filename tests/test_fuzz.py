@@ -1,7 +1,8 @@
 """Fuzzing the MCAP readers of info, analyze, resimulate and replay with mutated and
 truncated recordings: every case ends in a result or a clean error, within a time bound.
 
-Default: 300 cases; ``scripts/test -m slow`` runs 2,000 per source."""
+Default: 300 cases on a small synthetic recording; ``scripts/test -m slow`` runs
+2,000 on each shipped recording in recordings/."""
 
 import json
 import subprocess
@@ -17,10 +18,7 @@ SHIPPED = sorted((HERE.parent / "recordings").glob("*.mcap"))
 
 
 def _source(tmp_path):
-    if SHIPPED:
-        small = min(SHIPPED, key=lambda p: p.stat().st_size)
-        if small.stat().st_size < 300_000:
-            return small
+    """A small node-like recording (0.3 s, 4 KiB chunks: many records to hit)."""
     f = tmp_path / "fuzz_src.mcap"
     synthetic_run(f, duration_s=0.3, chunk_size=4096)
     return f
@@ -42,7 +40,9 @@ def test_fuzz_readers(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [11, 12])
-def test_fuzz_readers_2000(tmp_path, seed):
-    res = _run(_source(tmp_path), 2000, seed, 178)
+@pytest.mark.parametrize("src", [p.name for p in SHIPPED] or ["synthetic"])
+def test_fuzz_readers_2000(tmp_path, src):
+    """2,000 cases on each shipped recording (``scripts/test -m slow``)."""
+    path = HERE.parent / "recordings" / src if SHIPPED else _source(tmp_path)
+    res = _run(path, 2000, 11, 178)
     assert res["failures"] == []
