@@ -32,7 +32,11 @@ if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
 PY = sys.executable
 DOMAIN_REC, DOMAIN_REPLAY, DOMAIN_CLOCK, DOMAIN_ERR = 181, 182, 183, 184
 INPUTS = ["/brake/pressure", "/wheel/speed"]
-BENCH_S = 3.0            # steps profile: 2.5 m/s, 3.5, 2.5, 3.5, 2.5, 3.5 (edges every 0.5 s)
+BENCH_S = 7.0            # steps profile: 2.5 m/s, 3.5, 2.5, ... (an edge every 0.5 s, 13 in all)
+#: A process that joins a domain may take a few seconds to be matched on a busy machine (seen:
+#: ~3 s, one retransmission period of Fast DDS endpoint discovery): the recorder or the node
+#: then misses the first input samples of the bench, a node the first messages of a replay [s].
+DISCOVERY_S = 3.0
 
 # Watches a domain: inputs (receive time, speed), squeal flag, risk, vibration stamps, /clock.
 # Prints "ready" on stderr once the node's squeal publisher is matched; stops on a line on stdin.
@@ -84,13 +88,14 @@ def poll():
                 break
             m = deserialize_message(r[0], typ)
             if key == "wheel":
-                out["wheel"].append([now, float(m.velocity[0]) if len(m.velocity) else None])
+                out["wheel"].append([now, float(m.velocity[0]) if len(m.velocity) else None, stamp(m),
+                                     time.time_ns()])
             elif key == "pressure":
                 out["pressure"] += 1
             elif key == "squeal":
                 out["squeal"].append([now, bool(m.data)])
             elif key == "risk":
-                out["risk"].append([now, bool(m.squeal), int(m.level), stamp(m)])
+                out["risk"].append([now, bool(m.squeal), int(m.level), stamp(m), m.sliding_speed])
             elif key == "vib":
                 out["vib_stamps"].append(stamp(m))
             else:
@@ -133,8 +138,8 @@ def _stop(proc, timeout=10):
 class _Proc:
     """A background process whose stderr is collected; ``wait_for(text)`` waits for a line."""
 
-    def __init__(self, argv, env, stdin=None):
-        self.proc = subprocess.Popen(argv, env=env, stdin=stdin, stdout=subprocess.PIPE,
+    def __init__(self, argv, env, stdin=None, stdout=subprocess.PIPE):
+        self.proc = subprocess.Popen(argv, env=env, stdin=stdin, stdout=stdout,
                                      stderr=subprocess.PIPE, text=True)
         self.log = []
         self._seen = threading.Condition()
@@ -162,15 +167,17 @@ class _Proc:
 
 
 def _node(domain, *ros_args):
-    n = _Proc(_cli("node", *(("--ros-args", *ros_args) if ros_args else ())), _env(domain))
-    return n
+    return _Proc(_cli("node", *(("--ros-args", *ros_args) if ros_args else ())), _env(domain),
+                 stdout=subprocess.DEVNULL)
+
+
+RUNNING = "]: running"          # the node's start-up log line
 
 
 def _watcher(tmp_path, domain):
     f = tmp_path / "watcher.py"
     f.write_text(WATCHER)
-    w = _Proc([PY, str(f)], _env(domain), stdin=subprocess.PIPE)
-    return w
+    return _Proc([PY, str(f)], _env(domain), stdin=subprocess.PIPE)
 
 
 def _finish_watcher(w):
@@ -191,6 +198,29 @@ def _edges(samples):
     return out
 
 
+def _input_edges(wheel):
+    """Speed edges seen exactly (consecutive samples, header stamps <= 5 ms apart):
+    {header stamp of the first sample at the new speed [ns]:
+    (receive/log time [s], new speed, wall time of the sample [ns])}; the wall time is the
+    header stamp itself for a live bench and the receive time for a replay."""
+    out = {}
+    for (t0, v0, s0, *_), (t1, v1, s1, *rest) in zip(wheel, wheel[1:]):
+        if v0 is not None and v1 is not None and v1 != v0 and 0 < s1 - s0 <= 5_000_000:
+            out[s1] = (t1, v1, rest[0] if rest else s1)
+    return out
+
+
+def _flips_by_edge(edges, risk, window_s=0.4):
+    """{edge stamp: [(flag value, delay [s]), ...]}: the squeal-flag changes of the node's risk
+    stream (``risk`` = [(node stamp [ns], squeal)]) from 0.1 s before to ``window_s`` after
+    each edge's wall time (edges of the steps profile are 0.5 s apart). Node stamps, so the
+    delays of the recorder or watcher receiving the outputs do not count."""
+    flips = _edges(risk)
+    return {stamp: [(val, (ts - wall) * 1e-9) for ts, val in flips
+                    if -0.1 <= (ts - wall) * 1e-9 < window_s]
+            for stamp, (_t, _v, wall) in edges.items()}
+
+
 # ---------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def nodes():
@@ -203,6 +233,21 @@ def nodes():
         assert rc == 0, "".join(n.log)[-3000:]
 
 
+def _wait_recording(path, rec, timeout=30):
+    """Wait until the recorder has flushed node outputs into ``path`` (chunks every 1 s)."""
+    from brake_squeal.bagfile import Bag, BagReadError
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        assert rec.proc.poll() is None, "".join(rec.log)
+        try:
+            if any(t.count for t in Bag(path).info().topics if t.name == "/brake_squeal/vibration"):
+                return
+        except (BagReadError, OSError):
+            pass
+        time.sleep(0.1)
+    raise RuntimeError("the recorder never recorded the node's outputs:\n" + "".join(rec.log))
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """`brake-squeal record` (default topics) of node A while the steps profile plays."""
@@ -211,13 +256,11 @@ def recording(tmp_path_factory):
     node = _node(DOMAIN_REC, "-p", "wheel_joint:=wheel")
     rec = None
     try:
-        node.wait_for("running")
+        node.wait_for(RUNNING)
         rec = _Proc(_cli("record", str(path), "--json"), env)
-        time.sleep(2.0)                           # recorder up, node outputs subscribed
-        t0 = time.monotonic()
+        _wait_recording(path, rec)                # recorder up and writing the node's outputs
         b = subprocess.run(_cli("bench", "--profile", "steps", "--duration", str(BENCH_S), "--quiet"),
                            env=env, capture_output=True, text=True, timeout=60)
-        bench_wall = time.monotonic() - t0
         assert b.returncode == 0, b.stderr
         time.sleep(0.5)                           # the last outputs reach the recorder
         assert rec.stop() == 0, "".join(rec.log)
@@ -227,11 +270,12 @@ def recording(tmp_path_factory):
             rec.stop()
         rc = node.stop()
     assert rc == 0, "".join(node.log)[-3000:]
-    return dict(path=path, stats=stats, bench_wall=bench_wall)
+    return dict(path=path, stats=stats)
 
 
 def _recorded(path):
-    """Decoded recording: input speed samples and squeal transitions, log times [s] from t0."""
+    """Decoded recording: wheel samples (t, omega, header stamp), squeal flag and risk flag,
+    log times [s] from the recording's start."""
     from brake_squeal.bagfile import Bag
     bag = Bag(path)
     decode = bag.decoder()
@@ -242,11 +286,12 @@ def _recorded(path):
         t = (m.log_time_ns - t0) * 1e-9
         d = decode(m)
         if m.topic == "/wheel/speed":
-            wheel.append((t, float(d.velocity[0])))
+            wheel.append((t, float(d.velocity[0]), d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec))
         elif m.topic == "/brake_squeal/squeal":
             squeal.append((t, bool(d.data)))
         else:
-            risk.append((t, bool(d.squeal)))
+            risk.append((t, bool(d.squeal), int(d.level),
+                         d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec))
     return dict(bag=bag, info=info, wheel=wheel, squeal=squeal, risk=risk)
 
 
@@ -272,19 +317,22 @@ def test_record_has_expected_topics_types_and_counts(recording):
     counts = {t.name: t.count for t in info.topics}
     assert counts == recording["stats"]["counts"] and info.has_summary and info.damage is None
     n_bench = int(BENCH_S * 1000)
-    # the recorder subscribes to the inputs once the bench's publishers appear (~0.1-0.5 s late)
+    # the recorder subscribes to an input once it has discovered the bench's publisher
     for topic in INPUTS:
-        assert 0.75 * n_bench <= counts[topic] <= n_bench, counts
+        assert n_bench - 1000 * DISCOVERY_S <= counts[topic] <= n_bench, counts
+    assert abs(counts["/brake/pressure"] - counts["/wheel/speed"]) <= 100, counts
+    stamps = [st for _t, _v, st in rec["wheel"]]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))     # in order, none twice
     span = info.duration_s
-    assert BENCH_S <= span <= BENCH_S + 3.5, span
-    assert counts["/brake_squeal/vibration"] >= 0.8 * 1000 * BENCH_S, counts
-    assert counts["/brake_squeal/risk"] >= 0.8 * 50 * BENCH_S, counts
+    assert BENCH_S <= span <= BENCH_S + DISCOVERY_S + 3.0, span
+    assert counts["/brake_squeal/vibration"] >= 0.8 * 1000 * BENCH_S, counts   # 1 kHz
+    assert counts["/brake_squeal/risk"] >= 0.8 * 50 * BENCH_S, counts          # 50 Hz + changes
     assert counts["/diagnostics"] >= 2, counts
     # the squeal flag flips at the speed edges: on at 2.5 m/s, off at 3.5 m/s
     edges = _edges(rec["squeal"])
     assert len(edges) >= 4 and counts["/brake_squeal/squeal"] >= 4, rec["squeal"]
-    assert [v for _t, v in edges] == [v for _t, v in _edges(rec["risk"])]
-    speeds = {round(v, 6) for _t, v in rec["wheel"]}
+    assert [v for _t, v in edges] == [v for _t, v in _edges([(t, sq) for t, sq, *_ in rec["risk"]])]
+    speeds = {round(v, 6) for _t, v, _s in rec["wheel"]}
     assert speeds == {25.0, 35.0}                       # 2.5 and 3.5 m/s at pad_radius 0.1 m
     # the independent reader: same topics, types and counts, and the values decode
     with AnyReader([Path(recording["path"])]) as reader:
@@ -304,21 +352,13 @@ def test_record_has_expected_topics_types_and_counts(recording):
         live = [r for r in risks if r.level != r.LEVEL_STALE]   # STALE once the bench stopped
         assert live and {round(r.sliding_speed, 6) for r in live} == {2.5, 3.5}
         assert {r.squeal for r in live if r.sliding_speed == 2.5} == {True}
-        assert {r.squeal for r in live if r.sliding_speed == 3.5 and r.level != r.LEVEL_SQUEAL} == {False}
+        assert {r.squeal for r in live if r.sliding_speed == 3.5} == {False}   # released at once
 
 
 # ---------------------------------------------------------------- (b) replay re-drives a node
-def _aligned_transitions(wheel, squeal):
-    """Squeal transitions after the first input speed edge, timed from that edge [s]."""
-    edges = _edges(wheel)
-    assert edges, "no speed edge seen"
-    te = edges[0][0]
-    return [(t - te, v) for t, v in _edges(squeal) if t > te - 0.02], edges
-
-
 def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, nodes, tmp_path):
     rec = _recorded(recording["path"])
-    nodes["replay"].wait_for("running")
+    nodes["replay"].wait_for(RUNNING)
     w = _watcher(tmp_path, DOMAIN_REPLAY)
     w.wait_for("ready")
     r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--json"),
@@ -327,21 +367,39 @@ def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, 
     got = _finish_watcher(w)
     assert r.returncode == 0, r.stderr
     stats = json.loads(r.stdout)
-    assert set(stats["published"]) == set(INPUTS)
     counts = {t.name: t.count for t in rec["info"].topics}
     assert stats["published"] == {t: counts[t] for t in INPUTS}
-    recorded_tr, rec_edges = _aligned_transitions(rec["wheel"], rec["squeal"])
-    replayed_tr, rep_edges = _aligned_transitions(got["wheel"], got["squeal"])
-    # same input edges (the replay keeps the timing) ...
-    assert [v for _t, v in rep_edges] == [v for _t, v in rec_edges]
-    assert np.allclose([t - rep_edges[0][0] for t, _ in rep_edges],
-                       [t - rec_edges[0][0] for t, _ in rec_edges], atol=0.03)
-    # ... and the fresh node flips the flag in the same sequence at the same times
-    assert [v for _t, v in replayed_tr] == [v for _t, v in recorded_tr], (recorded_tr, replayed_tr)
-    assert len(recorded_tr) >= 3
-    assert np.allclose([t for t, _ in replayed_tr], [t for t, _ in recorded_tr], atol=0.05), \
-        (recorded_tr, replayed_tr)
     assert stats["wall_s"] == pytest.approx(_input_span(rec), abs=0.2)
+    # The replayed messages are the recorded bytes: their header stamps identify the speed
+    # edges in both runs. The fresh node must flip the flag after the same edges, to the
+    # same value, with about the same delay (node stamps of the risk stream).
+    rec_edges, rep_edges = _input_edges(rec["wheel"]), _input_edges(got["wheel"])
+    # only edges after both nodes had both inputs (each may have been matched late)
+    fed_a = [stamp for _t, _sq, level, stamp in rec["risk"] if level != 3]
+    fed_b = [t for t, _sq, level, *_ in got["risk"] if level != 3]
+    assert fed_a and fed_b, (rec["risk"][:3], got["risk"][:3])
+    common = sorted(st for st in rec_edges.keys() & rep_edges.keys()
+                    if rec_edges[st][2] > fed_a[0] + 300_000_000 and rep_edges[st][0] > fed_b[0] + 0.3)
+    assert len(common) >= 3, (len(rec_edges), len(rep_edges), len(common))
+    for st in common:
+        assert rec_edges[st][1] == rep_edges[st][1]
+    assert np.allclose(np.diff([rep_edges[st][2] for st in common]) * 1e-9,
+                       np.diff([rec_edges[st][2] for st in common]) * 1e-9, atol=0.1)  # timing kept
+    rec_fl = _flips_by_edge(rec_edges, [(stamp, sq) for _t, sq, _l, stamp in rec["risk"]])
+    rep_fl = _flips_by_edge(rep_edges, [(stamp, sq) for _t, sq, _l, stamp, _v in got["risk"]])
+    assert [rep_fl[st] and rep_fl[st][0][0] for st in common] == \
+        [rec_fl[st] and rec_fl[st][0][0] for st in common]
+    for st in common:
+        want = rec_edges[st][1] == 25.0                 # 2.5 m/s squeals, 3.5 m/s does not
+        assert [v for v, _d in rec_fl[st]] == [want], (st, rec_fl[st])
+        assert [v for v, _d in rep_fl[st]] == [want], (st, rep_fl[st])
+        # immediate re-evaluation on a speed step: a few ms (0.1 s allows for a loaded machine,
+        # where the watcher's receive time of the edge, the replay's reference, lags too)
+        assert abs(rec_fl[st][0][1]) <= 0.1 and abs(rep_fl[st][0][1]) <= 0.1, (rec_fl[st], rep_fl[st])
+        assert rep_fl[st][0][1] == pytest.approx(rec_fl[st][0][1], abs=0.1)
+    # the latched /brake_squeal/squeal topic agrees with the risk stream
+    assert [v for _t, v in _edges(got["squeal"])][-len(common):] == \
+        [v for _t, v in _edges([(t, sq) for t, sq, *_ in got["risk"]])][-len(common):]
 
 
 # ---------------------------------------------------------------- (c) rate and /clock
@@ -352,7 +410,7 @@ def test_replay_rate_2_takes_half_the_time(recording, nodes):
     assert r.returncode == 0, r.stderr
     stats = json.loads(r.stdout)
     span = _input_span(_recorded(recording["path"]))
-    assert span > 0.9 * BENCH_S
+    assert span > BENCH_S - DISCOVERY_S
     assert stats["wall_s"] == pytest.approx(span / 2, abs=0.15), (span, stats)
     assert sum(stats["published"].values()) > 0
 
@@ -360,12 +418,12 @@ def test_replay_rate_2_takes_half_the_time(recording, nodes):
 def test_replay_clock_drives_a_sim_time_node(recording, nodes, tmp_path):
     rec = _recorded(recording["path"])
     start, end = rec["info"].start_ns, rec["info"].end_ns
-    nodes["clock"].wait_for("running")
+    nodes["clock"].wait_for(RUNNING)
     w = _watcher(tmp_path, DOMAIN_CLOCK)
     w.wait_for("ready")
     r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--clock",
-                            "--rate", "2", "--json"), env=_env(DOMAIN_CLOCK), capture_output=True,
-                       text=True, timeout=60)
+                            "--json"), env=_env(DOMAIN_CLOCK), capture_output=True, text=True,
+                       timeout=60)
     time.sleep(0.3)
     got = _finish_watcher(w)
     assert r.returncode == 0, r.stderr
@@ -374,8 +432,8 @@ def test_replay_clock_drives_a_sim_time_node(recording, nodes, tmp_path):
     assert stats["clock_messages"] > 100 and clock.size > 100
     assert np.all(np.diff(clock) >= 0), "clock went backwards"
     assert start <= clock.min() and clock.max() <= end
-    # the clock spans the replayed inputs (~ the recording) at 200 Hz of recording time
-    assert (clock.max() - clock.min()) * 1e-9 >= 0.9 * BENCH_S
+    # the clock spans the replayed inputs (after the watcher discovered the replay)
+    assert (clock.max() - clock.min()) * 1e-9 >= 1.0
     # the sim-time node stamps its outputs with the replayed clock, not the wall clock
     vib = np.array([s for s in got["vib_stamps"] if s > 0], dtype=np.int64)
     risk = [x for x in got["risk"] if x[3] > 0]
@@ -423,3 +481,21 @@ def test_error_paths_are_one_line_with_exit_code_2(recording, tmp_path):
         assert len(lines) == 1 and want in lines[0] and "error" in lines[0], (a, err)
         assert out == "", (a, out)
     assert existing.stat().st_size > 0                   # never overwritten without --force
+
+
+# ---------------------------------------------------------------- the shipped recordings
+def test_shipped_recordings_are_small_and_complete():
+    from pathlib import Path
+    from brake_squeal.bagfile import Bag
+    rec_dir = Path(__file__).resolve().parents[1] / "recordings"
+    inputs = Bag(rec_dir / "bench_decel_inputs.mcap").info()
+    run = Bag(rec_dir / "node_decel_run.mcap").info()
+    for info in (inputs, run):
+        assert info.size_bytes < 5 * 2**20 and info.has_summary and info.damage is None
+        assert info.profile == "ros2" and "rosbag2" in info.metadata
+    assert {t.name: t.count for t in inputs.topics} == {"/brake/pressure": 11001, "/wheel/speed": 11001}
+    counts = {t.name: t.count for t in run.topics}
+    assert set(counts) == {*INPUTS, "/brake_squeal/vibration", "/brake_squeal/risk",
+                           "/brake_squeal/squeal", "/diagnostics"}
+    assert all(counts[t] > 10000 for t in INPUTS) and counts["/brake_squeal/squeal"] >= 2
+    assert {"brake_squeal_params", "brake_squeal_version"} <= set(run.metadata)
