@@ -32,6 +32,6 @@ if [ "$want" != "$have" ]; then
   echo "$want" > "$VENV/.brake_squeal_deps"
 fi
 if [ -x "$ROOT/scripts/build_msgs" ]; then
-  "$ROOT/scripts/build_msgs" "$VENV"
+  "$ROOT/scripts/build_msgs" "$VENV" >&2      # stdout stays clean for --json tools
 fi
 export PATH="$VENV/bin:$PATH"

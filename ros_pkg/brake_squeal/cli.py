@@ -607,6 +607,11 @@ def _stop_flag():
 def _cmd_record(args):
     from . import recorder
     from .recording import Compression
+    if args.file is None and args.topics and (args.topics[-1].endswith(".mcap")
+                                              or not args.topics[-1].startswith("/")):
+        args.file = args.topics.pop()          # `record --topics /a /b FILE`: FILE came last
+    if args.file is None:
+        raise ParameterError("FILE is required (a .mcap file or a bag directory)")
     topics = args.topics or list(recorder.DEFAULT_TOPICS)
     if args.duration is not None and not args.duration > 0:
         raise ParameterError(f"--duration must be > 0, got {args.duration:g}")
@@ -633,12 +638,14 @@ def _cmd_replay(args):
     from . import replay
     if not args.rate > 0:
         raise ParameterError(f"--rate must be > 0, got {args.rate:g}")
+    if not 0 <= args.wait <= 3600:
+        raise ParameterError(f"--wait must be in [0, 3600] s, got {args.wait:g}")
     from .bagfile import Bag
     Bag(args.file).info()           # bad files fail before any ROS set-up
     rclpy = _ros_context()
     try:
         stats = replay.replay(args.file, args.rate, args.loop, args.clock, args.topics,
-                              should_stop=_stop_flag(),
+                              should_stop=_stop_flag(), wait_s=args.wait,
                               progress=(lambda t, span: print(f"\rreplay {t:8.2f} / {span:.2f} s", end="",
                                                               file=sys.stderr, flush=True))
                               if sys.stderr.isatty() else None)
@@ -697,7 +704,7 @@ def _register_recording(sub):
     p.set_defaults(func=_cmd_resimulate)
 
     p = sub.add_parser("record", help="record topics to MCAP (rosbag2 layout)")
-    p.add_argument("file", metavar="FILE.mcap|BAGDIR")
+    p.add_argument("file", metavar="FILE.mcap|BAGDIR", nargs="?")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", help="default: inputs and outputs of the node")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
     p.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd")
@@ -711,6 +718,8 @@ def _register_recording(sub):
     p.add_argument("--loop", action="store_true")
     p.add_argument("--clock", action="store_true", help="publish /clock from the recorded times")
     p.add_argument("--topics", nargs="+", metavar="TOPIC")
+    p.add_argument("--wait", type=float, default=0.0, metavar="S",
+                   help="wait up to S s for a subscriber on every topic before starting")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_replay)
 

@@ -145,7 +145,7 @@ def bench_node(duration=20.0, rate_hz=1000.0, domain_id=None, python=None):
     rate_hz : float
         Rate of each input topic [Hz].
     domain_id : int, optional
-        ROS_DOMAIN_ID (default: random in 201-230).
+        ROS_DOMAIN_ID (default: random in 140-160, clear of the test suite's domains).
     python : str, optional
         Interpreter (default: this one).
 
@@ -160,7 +160,7 @@ def bench_node(duration=20.0, rate_hz=1000.0, domain_id=None, python=None):
     env = dict(os.environ)
     env.setdefault("HOME", tempfile.gettempdir())
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
-               ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(201, 230)))
+               ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
     node = subprocess.Popen([python, "-m", "brake_squeal.node"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))

@@ -59,7 +59,7 @@ def _qos_of(topic_info):
 
 
 def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, should_stop=None,
-           progress=None):
+           progress=None, wait_s=0.0):
     """Publish a recording's messages with their timing.
 
     Parameters
@@ -81,6 +81,9 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
         Polled between messages; True ends the replay.
     progress : callable, optional
         Called with (recording time [s], span [s]) about every 0.5 s of wall time.
+    wait_s : float
+        Wait up to this long for every replayed topic to have a subscriber
+        (discovery can take seconds on a busy machine) [s].
 
     Returns
     -------
@@ -116,6 +119,10 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10) if clock else None
     stats = ReplayStats(published={t: 0 for t in chosen}, recording_s=info.duration_s)
     stop = should_stop or (lambda: False)
+    t_wait = time.monotonic()
+    while (wait_s > 0 and time.monotonic() - t_wait < wait_s and not stop()
+           and any(p.get_subscription_count() == 0 for p in pubs.values())):
+        time.sleep(0.02)
     t0_wall = time.monotonic()
     last_progress = t0_wall
     try:

@@ -21,6 +21,8 @@ TOPIC_RISK = "/brake_squeal/risk"
 TOPIC_SQUEAL = "/brake_squeal/squeal"
 TOPIC_DIAGNOSTICS = "/diagnostics"
 _DEFAULT_PAD_RADIUS_M = 0.1
+#: Flag transitions below this sliding speed are the disc stopping, not a critical speed [m/s].
+_STANDSTILL_M_S = 0.1
 
 
 @dataclass
@@ -162,7 +164,9 @@ def summarize(run):
         ``duration_s``, ``message_counts``, ``squeal_episodes`` (each with
         ``start_s``, ``end_s``, ``speed_range``, ``pressure_range`` (Pa),
         ``force_range`` (N), ``freq_hz``), ``critical_speed_observed`` (mean
-        sliding speed at squeal on/offset transitions [m/s], None without any),
+        sliding speed at the squeal flag's transitions while braking and moving
+        faster than 0.1 m/s [m/s], None without any), ``critical_speed_onsets``
+        and ``critical_speed_releases`` (the transitions by direction),
         ``inputs`` (rate and gap statistics), ``damage``.
     """
     r = run.risk
@@ -188,16 +192,19 @@ def summarize(run):
                 "max_real_part": float(np.max(r["max_real_part"][a:b])),
             })
         for i in edges:
-            # a genuine speed-driven transition: brake applied on both sides
-            if r["brake_force"][i] > 0 and r["brake_force"][i - 1] > 0:
-                transitions.append(0.5 * (r["sliding_speed"][i] + r["sliding_speed"][i - 1]))
+            # a genuine speed-driven transition: brake applied on both sides, disc not at standstill
+            # (squeal also ends when the disc stops: friction fades out below v_stop)
+            v_mid = 0.5 * (r["sliding_speed"][i] + r["sliding_speed"][i - 1])
+            if r["brake_force"][i] > 0 and r["brake_force"][i - 1] > 0 and abs(v_mid) > _STANDSTILL_M_S:
+                transitions.append((v_mid, bool(sq[i])))
     return {
         "duration_s": run.duration_s,
         "message_counts": dict(run.counts),
         "squeal_episodes": episodes,
         "squeal_time_s": float(sum(e["end_s"] - e["start_s"] for e in episodes)),
-        "critical_speed_observed": float(np.mean(transitions)) if transitions else None,
-        "critical_speed_transitions": [float(v) for v in transitions],
+        "critical_speed_observed": float(np.mean([v for v, _ in transitions])) if transitions else None,
+        "critical_speed_onsets": [float(v) for v, on in transitions if on],
+        "critical_speed_releases": [float(v) for v, on in transitions if not on],
         "inputs": {TOPIC_PRESSURE: _rate_stats(run.pressure[:, 0]) if run.pressure.size else _rate_stats(np.zeros(0)),
                    TOPIC_WHEEL: _rate_stats(run.wheel[:, 0]) if run.wheel.size else _rate_stats(np.zeros(0))},
         "pad_radius": run.pad_radius,
