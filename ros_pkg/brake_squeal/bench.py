@@ -101,7 +101,14 @@ def _bench_transient():
         if err <= err40:
             chosen = {"rtol": rtol, "error": err, "wall_s": wall, "nfev": int(sol.nfev)}
             break
-    rk4_wall = median_time(lambda: T.simulate(p, v, duration=t_acc, decimation=10), repeats=7)
+    # time both on the same, longer problem (0.2 s) at the tolerance that matched the accuracy
+    t_cmp = 0.2
+    if chosen:
+        t0 = time.perf_counter()
+        solve_ivp(f, (0, t_cmp), np.zeros(4), method="DOP853", rtol=chosen["rtol"],
+                  atol=chosen["rtol"] * 1e-4)
+        chosen["wall_s_0_2s"] = time.perf_counter() - t0
+    rk4_wall = median_time(lambda: T.simulate(p, v, duration=t_cmp, decimation=10), repeats=7)
     ens = median_time(lambda: T.simulate_ensemble(p, np.linspace(0.5, 5.0, 8), duration=0.1,
                                                    decimation=10), repeats=3)
     return {
@@ -109,12 +116,13 @@ def _bench_transient():
         "ns_per_step": ns_per_step, "realtime_factor_rk4_80": rtf80,
         "rel_error_0_05s_rk4_40": err40, "rel_error_0_05s_rk4_80": err80,
         "dop853_equal_accuracy": chosen,
-        "ratio_to_dop853_equal_accuracy": (chosen["wall_s"] / rk4_wall) if chosen else None,
+        "ratio_to_dop853_equal_accuracy": (chosen["wall_s_0_2s"] / rk4_wall) if chosen else None,
         "ratio_target": 500.0,
         "ensemble_8_speeds_0_1s_wall_s": ens,
         "method": "median of 7 runs of 1 s simulated at v = 2.5 m/s (decimation 10); error = max "
                   "|Ydot - ref| / max |ref| over 0.05 s vs DOP853 rtol 1e-10; DOP853 at the loosest "
-                  "rtol in 1e-3..1e-9 matching RK4's error, one run (python RHS) vs RK4 median",
+                  "rtol in 1e-3..1e-9 matching RK4's error; ratio = DOP853 wall time (one run, python RHS) over "
+                  "RK4 median, both integrating 0.2 s of the same problem",
     }
 
 
