@@ -124,3 +124,24 @@ def test_deterministic():
         drive(sink.engine(), 200, 2.0)
         runs.append((sink.states, sink.risks))
     assert runs[0] == runs[1]
+
+
+def test_clock_jump_back_resyncs_input_stamps():
+    """Simulated time jumps back 5 s and the inputs' stamps with it: after the jump
+    new samples stamped near the clock are accepted again (not 'stamp_backwards')."""
+    sink = Sink()
+    e = sink.engine()
+    t = 20_000 * MS
+    for k in range(100):                      # 200 ms at the old time, stamped with it
+        t += 2 * MS
+        e.integrate_to(t)
+        assert e.accept_pressure(t, 1e6, t)
+    t_new = t - 5_000 * MS
+    e.integrate_to(t_new)
+    assert e.clock_jumps == 1
+    assert not e.accept_pressure(t - 1 * MS, 1e6, t_new)            # a stale sample from before
+    for k in range(10):
+        t_new += 2 * MS
+        e.integrate_to(t_new)
+        assert e.accept_pressure(t_new, 1e6, t_new)
+    assert e.in_pressure.stamp_resyncs == 1

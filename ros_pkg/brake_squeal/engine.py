@@ -33,6 +33,9 @@ __all__ = ["InputTrack", "Engine", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
 SAMPLES_PER_PERIOD = 8
 #: The clock may go back by this much before it counts as jumped [ns].
 CLOCK_JUMP_NS = 1_000_000
+#: Stamps this far ahead of a clock that jumped back are stale; a stamp this close
+#: to the new clock re-synchronises the input's stamp order [ns].
+STAMP_RESYNC_NS = 500_000_000
 
 
 def _fin(x, default=0.0):
@@ -67,6 +70,7 @@ class InputTrack:
         self.last_accept_ns = None
         self.last_stamp_ns = None
         self.last_reject = ""
+        self.stamp_resyncs = 0
 
     @property
     def rejected_total(self):
@@ -78,11 +82,20 @@ class InputTrack:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
         self.last_reject = f"{reason}{': ' + detail if detail else ''}"
 
-    def check_stamp(self, st):
-        """False (and counted) if the header stamp ``st`` [ns] goes backwards; 0 = unstamped."""
+    def check_stamp(self, st, now=None):
+        """False (and counted) if the header stamp ``st`` [ns] goes backwards; 0 = unstamped.
+
+        After the node clock jumped back (``now`` [ns] far behind the last stamp), a
+        stamp close to the new clock re-synchronises instead: the source's clock
+        jumped too (simulated time, a replayed recording started over).
+        """
         if st and self.last_stamp_ns is not None and st < self.last_stamp_ns:
-            self.reject("stamp_backwards", f"{(self.last_stamp_ns - st) * 1e-9:.3g} s back")
-            return False
+            if now is not None and self.last_stamp_ns - now > STAMP_RESYNC_NS \
+                    and abs(st - now) <= STAMP_RESYNC_NS:
+                self.stamp_resyncs += 1
+            else:
+                self.reject("stamp_backwards", f"{(self.last_stamp_ns - st) * 1e-9:.3g} s back")
+                return False
         if st:
             self.last_stamp_ns = st
         return True
@@ -225,7 +238,7 @@ class Engine:
         if pa > c.max_pressure:
             inp.reject("out_of_range", f"{pa:g} Pa > max_pressure")
             return False
-        if not inp.check_stamp(stamp_ns):
+        if not inp.check_stamp(stamp_ns, now):
             return False
         inp.value, inp.last_accept_ns, inp.accepted = pa, now, inp.accepted + 1
         self.force = pa * c.force_per_pascal
@@ -274,7 +287,7 @@ class Engine:
         if abs(v) > c.max_sliding_speed:
             inp.reject("out_of_range", f"|v| = {abs(v):g} m/s > max_sliding_speed")
             return False
-        if not inp.check_stamp(stamp_ns):
+        if not inp.check_stamp(stamp_ns, now):
             return False
         inp.value, inp.last_accept_ns, inp.accepted = w, now, inp.accepted + 1
         self.speed = v

@@ -539,6 +539,7 @@ class BrakeSquealNode(Node):
             st.add(f"rejected.{reason}", n)
         st.add("last_rejection", inp.last_reject or "none")
         st.add("queue_full_events", inp.queue_full)
+        st.add("stamp_resyncs (clock jumped back)", inp.stamp_resyncs)
         if inp is self.in_pressure:
             st.add("pressure [Pa]", inp.value if inp.value is not None else "none")
             st.add("brake_force [N]", self.engine.force)
@@ -693,8 +694,10 @@ def run(params_file=None, ros_args=None, record=None):
     finally:
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
+        try:
             rclpy.try_shutdown()
+        except Exception:  # noqa: BLE001 - rclpy's SIGINT handler may have shut the context down
+            pass
     return 0
 
 
