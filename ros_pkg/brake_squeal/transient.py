@@ -54,6 +54,9 @@ MAX_STEPS = 2_000_000_000
 MAX_SAMPLES = 20_000_000
 #: |state| above this counts as diverged [m or m/s].
 _BLOWUP = 1e6
+#: LLVM fast-math flags for the kernel: contraction (FMA) and reassociation, no
+#: finite-math assumptions (the blow-up check must still see inf and NaN).
+_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
 
 class Method(str, enum.Enum):
@@ -76,7 +79,7 @@ def _param_vector(p):
                      float(FrictionLaw(p.friction_law).code)])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _coeffs(pv, v, force):
     """Per-segment constants: M^-1 C(mu) and M^-1 K(mu) split as A0 + mu A1, friction terms."""
     m1, m2, k1, k2, t, c = pv[0], pv[1], pv[2], pv[3], pv[4], pv[5]
@@ -89,7 +92,7 @@ def _coeffs(pv, v, force):
             v, 1.0 / c, fade * mu_s, fade * mu_k, 1.0 / v_reg, pv[13] == 1.0)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _accel(k, x, y, xd, yd):
     """Accelerations (X'', Y'') and mu for the constants ``k`` from :func:`_coeffs`."""
     v_rel = k[12] - xd * k[13]
@@ -101,7 +104,7 @@ def _accel(k, x, y, xd, yd):
     return xdd, ydd, mu
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=_FASTMATH)
 def _rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
     """Advance ``state`` (4,) in place over segments of constant inputs.
 
