@@ -361,7 +361,10 @@ def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, 
     nodes["replay"].wait_for(RUNNING)
     w = _watcher(tmp_path, DOMAIN_REPLAY)
     w.wait_for("ready")
-    r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--json"),
+    # wait for both subscribers (the fresh node and the watcher) before playing: discovery of a
+    # new participant can take seconds on a loaded machine
+    r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--wait", "15",
+                            "--min-subscribers", "2", "--json"),
                        env=_env(DOMAIN_REPLAY), capture_output=True, text=True, timeout=60)
     time.sleep(0.3)
     got = _finish_watcher(w)

@@ -640,12 +640,15 @@ def _cmd_replay(args):
         raise ParameterError(f"--rate must be > 0, got {args.rate:g}")
     if not 0 <= args.wait <= 3600:
         raise ParameterError(f"--wait must be in [0, 3600] s, got {args.wait:g}")
+    if args.min_subscribers < 1:
+        raise ParameterError(f"--min-subscribers must be >= 1, got {args.min_subscribers}")
     from .bagfile import Bag
     Bag(args.file).info()           # bad files fail before any ROS set-up
     rclpy = _ros_context()
     try:
         stats = replay.replay(args.file, args.rate, args.loop, args.clock, args.topics,
                               should_stop=_stop_flag(), wait_s=args.wait,
+                              min_subscribers=args.min_subscribers,
                               progress=(lambda t, span: print(f"\rreplay {t:8.2f} / {span:.2f} s", end="",
                                                               file=sys.stderr, flush=True))
                               if sys.stderr.isatty() else None)
@@ -719,7 +722,9 @@ def _register_recording(sub):
     p.add_argument("--clock", action="store_true", help="publish /clock from the recorded times")
     p.add_argument("--topics", nargs="+", metavar="TOPIC")
     p.add_argument("--wait", type=float, default=0.0, metavar="S",
-                   help="wait up to S s for a subscriber on every topic before starting")
+                   help="wait up to S s for subscribers on every topic before starting")
+    p.add_argument("--min-subscribers", type=int, default=1, metavar="N",
+                   help="with --wait: subscribers to wait for per topic (default 1)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_replay)
 

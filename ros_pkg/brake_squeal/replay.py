@@ -59,7 +59,7 @@ def _qos_of(topic_info):
 
 
 def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, should_stop=None,
-           progress=None, wait_s=0.0):
+           progress=None, wait_s=0.0, min_subscribers=1):
     """Publish a recording's messages with their timing.
 
     Parameters
@@ -82,8 +82,10 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     progress : callable, optional
         Called with (recording time [s], span [s]) about every 0.5 s of wall time.
     wait_s : float
-        Wait up to this long for every replayed topic to have a subscriber
-        (discovery can take seconds on a busy machine) [s].
+        Wait up to this long for every replayed topic to have ``min_subscribers``
+        subscribers (discovery can take seconds on a busy machine) [s].
+    min_subscribers : int
+        Subscribers to wait for per topic (e.g. 2: the node and a recorder).
 
     Returns
     -------
@@ -121,7 +123,7 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     stop = should_stop or (lambda: False)
     t_wait = time.monotonic()
     while (wait_s > 0 and time.monotonic() - t_wait < wait_s and not stop()
-           and any(p.get_subscription_count() == 0 for p in pubs.values())):
+           and any(p.get_subscription_count() < min_subscribers for p in pubs.values())):
         time.sleep(0.02)
     t0_wall = time.monotonic()
     last_progress = t0_wall
