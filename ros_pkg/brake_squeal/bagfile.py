@@ -178,6 +178,7 @@ class Bag:
                 raise BagReadError(f"{f} is not an MCAP file (bad magic)")
         self.damage = None
         self._info = None
+        self._schemas = {}          # schema name -> Schema record, filled by every scan
 
     def messages(self, topics=None):
         """Iterate messages in file order (log-time order for our writers).
@@ -251,6 +252,7 @@ class Bag:
                         info.profile, info.library = r.profile, r.library
                     elif isinstance(r, Schema):
                         schemas[r.id] = r
+                        self._schemas[r.name] = r
                     elif isinstance(r, Channel):
                         channels[r.id] = r
                         if info is not None and r.topic not in topics:
@@ -292,9 +294,9 @@ class Bag:
         """
         from mcap_ros2.decoder import DecoderFactory
         factory = DecoderFactory()
-        schemas = {}
-        for f in self.files:
-            schemas.update(_schema_texts(f))
+        if not self._schemas:
+            self.info()             # one scan collects the schemas (cached for later calls)
+        schemas = self._schemas
         cache = {}
 
         def decode(m):
@@ -326,27 +328,6 @@ class Bag:
 def _quiet():
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         yield
-
-
-def _schema_texts(f):
-    from mcap.records import Chunk, Schema
-    from mcap.stream_reader import StreamReader, breakup_chunk
-    out = {}
-    with open(f, "rb") as fh:
-        records = StreamReader(fh, emit_chunks=True, record_size_limit=_RECORD_LIMIT).records
-        while True:
-            try:
-                rec = next(records)
-            except Exception:  # noqa: BLE001 - StopIteration or damage: keep what we have
-                break
-            try:
-                inner = breakup_chunk(rec, validate_crc=True) if isinstance(rec, Chunk) else [rec]
-            except Exception:  # noqa: BLE001
-                break
-            for r in inner:
-                if isinstance(r, Schema):
-                    out[r.name] = r
-    return out
 
 
 def _describe(exc):

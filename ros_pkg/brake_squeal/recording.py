@@ -305,11 +305,12 @@ class BagWriter:
             self._schemas[type_name] = self._guard(
                 lambda: self._writer.register_schema(type_name, SCHEMA_ENCODING, text))
         qos_yaml = yaml.safe_dump([qos.to_dict()], sort_keys=False).strip()
-        meta = {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_description_hash(type_name)}
+        type_hash = type_description_hash(type_name)
+        meta = {"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash}
         cid = self._guard(lambda: self._writer.register_channel(
             topic, MESSAGE_ENCODING, self._schemas[type_name], meta))
         self._channels[topic] = cid
-        self._topics[topic] = (type_name, qos)
+        self._topics[topic] = (type_name, qos, type_hash)
         self.message_counts[topic] = 0
         return cid
 
@@ -377,9 +378,9 @@ class BagWriter:
             "topics_with_message_count": [
                 {"topic_metadata": {"name": t, "type": ty, "serialization_format": MESSAGE_ENCODING,
                                     "offered_qos_profiles": [q.to_dict()],
-                                    "type_description_hash": type_description_hash(ty)},
+                                    "type_description_hash": h},
                  "message_count": self.message_counts[t]}
-                for t, (ty, q) in self._topics.items()],
+                for t, (ty, q, h) in self._topics.items()],
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.mcap_path.name],
