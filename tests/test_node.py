@@ -268,7 +268,13 @@ def test_squeal_flag_flips_at_the_right_speed_and_rates(node, tmp_path):
     assert all(s["hw"] == "brake_squeal_sim" and s["name"].startswith("brake_squeal_node: ")
                for s in d["status"])
     rt = _status(d, "real-time")
-    assert rt["level"] == 0 and float(rt["values"]["realtime_factor"]) == pytest.approx(1.0, abs=0.1)
+    # Over one 0.25 s window the factor may exceed 1 while a lag (<= max_lag 0.1 s) is caught
+    # up; since start it converges to 1 (skipped time is not counted): the node keeps real time.
+    assert rt["level"] in (0, 1), rt
+    assert 0.5 < float(rt["values"]["realtime_factor"]) < 2.0, rt
+    since = float(rt["values"]["since_start [s]"])
+    assert since >= 1.0 and float(rt["values"]["realtime_factor_since_start"]) == \
+        pytest.approx(1.0, abs=0.15 / since + 0.01), rt
     assert _status(d, "squeal risk")["level"] == 1            # no squeal at 3.5 m/s, WARN band
     assert _status(d, "input /wheel/speed")["level"] == 0
 

@@ -145,6 +145,7 @@ class Engine:
         self.overruns = 0
         self.capped_ticks = 0
         self.skipped_s = 0.0
+        self.integrated_s = 0.0    # simulated time actually integrated [s] (skips excluded)
         self.clock_jumps = 0
         self.divergences = 0
         self.last_divergence = ""
@@ -398,6 +399,7 @@ class Engine:
         if k:
             self._push(states[:, 3])
         self._steps = steps0 + n
+        self.integrated_s += n * dt
         self.sim_ns = self._origin_ns + int(round(self._steps * dt * 1e9))
         while self._next_state_step <= self._steps:
             j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)

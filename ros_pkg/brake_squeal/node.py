@@ -222,6 +222,7 @@ class BrakeSquealNode(Node):
         self.updater.add("integrator", self._diag_integrator)
         self.updater.add("recorder", self._diag_recorder)
         self._diag_prev = None
+        self._diag_start = None
         self._diag_timer = self.create_timer(self.config.diagnostic_period, self._diag_tick)
 
         self._running = False
@@ -463,13 +464,16 @@ class BrakeSquealNode(Node):
         now = self.get_clock().now().nanoseconds
         ru = resource.getrusage(resource.RUSAGE_SELF)
         snap = dict(now=now, mono=time.monotonic(), cpu=ru.ru_utime + ru.ru_stime,
-                    sim_ns=self.engine.sim_ns, overruns=self.engine.overruns, ticks=self.ticks,
+                    sim_ns=self.engine.sim_ns, integrated=self.engine.integrated_s,
+                    jumps=self.engine.clock_jumps, overruns=self.engine.overruns, ticks=self.ticks,
                     tick_sum=self.tick_wall_sum_s, step_wall=self.engine.step_wall_s,
                     steps=self.engine.integrator.steps, divergences=self.engine.divergences,
                     accepted={inp.topic: inp.accepted for inp in self.engine.inputs},
                     rejected={inp.topic: inp.rejected_total for inp in self.engine.inputs},
                     states=self.engine.published_states, risks=self.engine.published_risks)
         prev = self._diag_prev or snap
+        if self._diag_start is None or snap["jumps"] != prev["jumps"]:
+            self._diag_start = snap            # the since-start figures restart on a clock jump
         span = max(1e-9, (snap["now"] - prev["now"]) * 1e-9)
         self._diag_window = (prev, snap, span)
         self._diag_prev = snap
@@ -550,8 +554,10 @@ class BrakeSquealNode(Node):
     def _diag_realtime(self, st):
         prev, snap, span = self._diag_window
         c = self.config
-        sim_adv = (snap["sim_ns"] - prev["sim_ns"]) * 1e-9
-        rtf = sim_adv / span if prev is not snap else 1.0
+        start = self._diag_start
+        rtf = (snap["integrated"] - prev["integrated"]) / span if prev is not snap else 1.0
+        run_span = (snap["now"] - start["now"]) * 1e-9
+        rtf_run = (snap["integrated"] - start["integrated"]) / run_span if run_span > 0 else 1.0
         lag = max(0.0, (snap["now"] - self.engine.sim_ns) * 1e-9)
         over = snap["overruns"] - prev["overruns"]
         ticks = snap["ticks"] - prev["ticks"]
@@ -571,6 +577,8 @@ class BrakeSquealNode(Node):
         else:
             st.summary(diagnostics.OK, f"real-time factor {rtf:.3f}, lag {lag * 1e3:.2f} ms")
         st.add("realtime_factor", rtf)
+        st.add("realtime_factor_since_start", rtf_run)
+        st.add("since_start [s]", run_span)
         st.add("lag [ms]", lag * 1e3)
         st.add("overruns", self.engine.overruns)
         st.add("overruns in window", over)
