@@ -10,6 +10,7 @@ import importlib.util
 import json
 import math
 import subprocess
+import signal
 import time
 
 import numpy as np
@@ -379,6 +380,12 @@ def test_cli_errors_are_one_line(tmp_path):
     r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "bench", "--profile", "nope"],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "unknown profile" in r.stderr
+    # nothing on the domain: the monitor gives up after --timeout with one line
+    r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "monitor", "--duration", "5",
+                        "--timeout", "0.5", "--json"], env=ros_env(179),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "nothing received within 0.5 s" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not r.stdout
 
 
 def test_bench_and_monitor_commands(tmp_path):
@@ -386,14 +393,17 @@ def test_bench_and_monitor_commands(tmp_path):
     n = NodeProc(DOMAIN_CLI, [])
     try:
         b = subprocess.Popen([PY, "-m", "brake_squeal.ros_cli", "bench", "--profile", "dwell",
-                              "--duration", "7", "--quiet"], env=env, stdout=subprocess.DEVNULL,
+                              "--loop", "--quiet"], env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
         time.sleep(2.0)
+        # --duration counts from the first message (discovery can take a few seconds)
         m = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "monitor", "--duration", "3.5",
                             "--json"], env=env, capture_output=True, text=True, timeout=60)
-        b.wait(timeout=60)
+        b.send_signal(signal.SIGINT)
+        b.wait(timeout=30)
         assert m.returncode == 0 and b.returncode == 0, m.stderr + b.stderr.read()
         d = json.loads(m.stdout)
+        assert d["duration_s"] - d["first_message_s"] >= 3.5
         assert d["risk"]["squeal"] is True and d["risk"]["sliding_speed"] == pytest.approx(2.5)
         assert d["squeal"] is True and d["counts"]["vibration"] > 500
         assert any(s["name"] == "brake_squeal_node: real-time" for s in d["diagnostics"])

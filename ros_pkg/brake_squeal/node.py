@@ -81,8 +81,9 @@ from .transient import default_dt
 
 __all__ = ["BrakeSquealNode", "main", "run", "NODE_NAME"]
 
-#: Input queue depth (samples kept between two ticks; 1 kHz x 2 ms = 2).
-_INPUT_DEPTH = 50
+#: Input queue depth: samples kept between two ticks (1 kHz x 2 ms = 2), with room for
+#: 200 ms of 1 kHz input while the real-time thread is held up (a busy machine).
+_INPUT_DEPTH = 200
 
 
 def _check_vibration_packer():

@@ -57,10 +57,12 @@ def register(sub):
     p = sub.add_parser("monitor", help="live terminal view of risk, vibration and diagnostics")
     p.add_argument("--once", action="store_true",
                    help="print one snapshot when risk, vibration and diagnostics have arrived")
-    p.add_argument("--duration", type=float, metavar="S", help="run S seconds, then exit")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="run S seconds from the first message received, then exit")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                   help="--once gives up after S s (default 10)")
+                   help="give up (exit 2) if nothing (--once: not everything) arrived "
+                        "within S s (default 10)")
     p.add_argument("--refresh", type=float, default=0.25, metavar="S",
                    help="screen refresh period (default 0.25 s)")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args")
@@ -106,7 +108,7 @@ def _cmd_bench(args):
             f"pad_radius {pad:g} m, topics {pub_p.topic_name}, {pub_w.topic_name}")
         period = 1.0 / rate
         t0 = time.monotonic()
-        k = sent = late = 0
+        k = sent = late = skipped = 0
         next_print = 0.0
         clock = node.get_clock()
         while True:
@@ -119,9 +121,17 @@ def _cmd_bench(args):
             delay = t0 + t - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -0.1:          # far behind (machine busy): resynchronise
+            elif delay < -_BENCH_MAX_BEHIND_S:
+                # far behind (machine busy): resynchronise and drop the missed samples, as a
+                # sensor would, instead of a burst that overflows the subscribers' queues
                 late += 1
-                t0 = time.monotonic() - t
+                skip = int(-delay / period)
+                k += skip
+                skipped += skip
+                t = k * period
+                if duration is not None and t >= duration:
+                    break
+                tp = t % profile.duration if args.loop else t
             v, pa = profile.sample(tp)
             ns = clock.now().nanoseconds
             sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
@@ -140,13 +150,17 @@ def _cmd_bench(args):
         if tty:
             print(file=sys.stderr)
         say(f"bench: done: {sent} samples per topic in {time.monotonic() - t0:.2f} s"
-            + (f" ({late} resynchronisations)" if late else ""))
+            + (f" ({late} resynchronisations, {skipped} samples skipped)" if late else ""))
     except KeyboardInterrupt:
         pass
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+#: The bench publisher skips samples rather than bursting when it is this far behind [s].
+_BENCH_MAX_BEHIND_S = 0.02
 
 
 # ---------------------------------------------------------------- monitor
@@ -242,6 +256,7 @@ def _cmd_monitor(args):
     tty = sys.stdout.isatty() and not args.json
     t0 = time.monotonic()
     last_counts, last_t = dict(state["counts"]), t0
+    t_first = None          # first message received: --duration counts from here
     try:
         while True:
             time.sleep(min(refresh, 0.1) if args.once else refresh)
@@ -274,6 +289,8 @@ def _cmd_monitor(args):
                     state["rates"][k] = (state["counts"][k] - last_counts[k]) / (now - last_t)
                 last_counts, last_t = dict(state["counts"]), now
             elapsed = now - t0
+            if t_first is None and any(state["counts"].values()):
+                t_first = now
             if args.once:
                 if state["risk"] and state["vibration"] and state["diagnostics"]:
                     break
@@ -287,7 +304,9 @@ def _cmd_monitor(args):
                     print("\x1b[H\x1b[J" + text, flush=True)
                 else:
                     print(text + "\n", flush=True)
-            if duration is not None and elapsed >= duration:
+            if t_first is None and elapsed > timeout:
+                raise ParameterError(f"monitor: nothing received within {timeout:g} s")
+            if duration is not None and t_first is not None and now - t_first >= duration:
                 break
     except KeyboardInterrupt:
         pass
@@ -297,6 +316,7 @@ def _cmd_monitor(args):
         node.destroy_node()
         rclpy.try_shutdown()
     state["duration_s"] = time.monotonic() - t0
+    state["first_message_s"] = None if t_first is None else t_first - t0
     if args.json:
         print(json.dumps(state, default=lambda o: None if isinstance(o, float) and not math.isfinite(o) else str(o)))
     elif args.once:
