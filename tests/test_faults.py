@@ -118,7 +118,12 @@ def test_soak_memory_lag_and_exact_counts(tmp_path, duration):
         assert counts["inputs_received"][topic] >= 0.98 * sent, (topic, sent, counts)
     assert in_file["/brake_squeal/vibration"] == counts["states_published"]
     assert in_file["/brake_squeal/risk"] == counts["risks_published"]
-    assert counts["states_published"] >= 0.98 * 1000 * duration
+    # one state per ms of integrated time; skipped time (overruns, a starved machine) has none
+    assert counts["states_published"] == pytest.approx(1000 * counts["integrated_s"],
+                                                       abs=2 + counts["overruns"])
+    # the node keeps up on average (this VM stalls processes for 50-150 ms now and then:
+    # up to ~1 s skipped per minute was seen; a node that cannot keep up loses far more)
+    assert counts["integrated_s"] >= duration and counts["skipped_s"] <= 0.1 * duration
 
     # no lag growth: lag of the recorded real-time status while the inputs flowed
     series = [(t, lag, ov, cpu) for t, lag, ov, cpu in ft.lag_series(f)

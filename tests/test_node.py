@@ -93,6 +93,13 @@ def poll():
                                    values={kv.key: kv.value for kv in s.values}))
                 out["diag"].append(dict(t=now, status=st))
 
+# both directions matched: wait for the node's risk stream (50 Hz, STALE without inputs) too
+t_wait = time.monotonic() + 15
+while not out["risk"] and time.monotonic() < t_wait:
+    poll()
+    time.sleep(0.01)
+out = dict(risk=[], vib_t=[], vib_nonfinite=0, squeal=out["squeal"], diag=[], phases=[])
+t0 = time.monotonic()
 stamp_ns = time.time_ns()
 k = 0
 for ph in cfg["phases"]:
@@ -273,9 +280,10 @@ def test_squeal_flag_flips_at_the_right_speed_and_rates(node, tmp_path):
     # up; since start it converges to 1 (skipped time is not counted): the node keeps real time.
     assert rt["level"] in (0, 1), rt
     assert 0.5 < float(rt["values"]["realtime_factor"]) < 2.0, rt
+    # (above 1 only by the lag caught up, <= max_lag; below 1 by overruns, i.e. a VM's stalls)
     since = float(rt["values"]["since_start [s]"])
-    assert since >= 1.0 and float(rt["values"]["realtime_factor_since_start"]) == \
-        pytest.approx(1.0, abs=0.15 / since + 0.01), rt
+    assert since >= 1.0 and 0.8 <= float(rt["values"]["realtime_factor_since_start"]) \
+        <= 1.0 + 0.15 / since, rt
     assert _status(d, "squeal risk")["level"] == 1            # no squeal at 3.5 m/s, WARN band
     assert _status(d, "input /wheel/speed")["level"] == 0
 

@@ -259,9 +259,12 @@ def recording(tmp_path_factory):
         node.wait_for(RUNNING)
         rec = _Proc(_cli("record", str(path), "--json"), env)
         _wait_recording(path, rec)                # recorder up and writing the node's outputs
-        b = subprocess.run(_cli("bench", "--profile", "steps", "--duration", str(BENCH_S), "--quiet"),
+        t_bench = time.monotonic()
+        b = subprocess.run(_cli("bench", "--profile", "steps", "--duration", str(BENCH_S),
+                                "--min-subscribers", "2", "--wait", "15", "--quiet"),
                            env=env, capture_output=True, text=True, timeout=60)
         assert b.returncode == 0, b.stderr
+        bench_wall_s = time.monotonic() - t_bench    # incl. waiting for both subscribers
         time.sleep(0.5)                           # the last outputs reach the recorder
         assert rec.stop() == 0, "".join(rec.log)
         stats = json.loads(rec.proc.stdout.read().strip().splitlines()[-1])
@@ -270,7 +273,7 @@ def recording(tmp_path_factory):
             rec.stop()
         rc = node.stop()
     assert rc == 0, "".join(node.log)[-3000:]
-    return dict(path=path, stats=stats)
+    return dict(path=path, stats=stats, bench_wall_s=bench_wall_s)
 
 
 def _recorded(path):
@@ -324,7 +327,7 @@ def test_record_has_expected_topics_types_and_counts(recording):
     stamps = [st for _t, _v, st in rec["wheel"]]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))     # in order, none twice
     span = info.duration_s
-    assert BENCH_S <= span <= BENCH_S + DISCOVERY_S + 3.0, span
+    assert BENCH_S <= span <= recording["bench_wall_s"] + DISCOVERY_S + 3.0, span
     assert counts["/brake_squeal/vibration"] >= 0.8 * 1000 * BENCH_S, counts   # 1 kHz
     assert counts["/brake_squeal/risk"] >= 0.8 * 50 * BENCH_S, counts          # 50 Hz + changes
     assert counts["/diagnostics"] >= 2, counts

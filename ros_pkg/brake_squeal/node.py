@@ -334,7 +334,8 @@ class BrakeSquealNode(Node):
         out = {"inputs_received": {i.topic: i.received for i in e.inputs},
                "inputs_accepted": {i.topic: i.accepted for i in e.inputs},
                "states_published": e.published_states, "risks_published": e.published_risks,
-               "overruns": e.overruns, "sim_s": e.integrator.time_s}
+               "overruns": e.overruns, "sim_s": e.integrator.time_s,
+               "integrated_s": e.integrated_s, "skipped_s": e.skipped_s}
         if self.recorder is not None:
             out["recorded"] = dict(self.recorder.writer.message_counts)
             out["record_error"] = self.recorder.error

@@ -3,8 +3,8 @@
 :func:`bench_node` starts ``brake_squeal_node`` in a subprocess and a driver in a
 second subprocess (real DDS over loopback, LOCALHOST discovery, UDPv4, a private
 ROS_DOMAIN_ID). The driver publishes both inputs at 1 kHz each, playing the
-``steps`` profile (2.5 <-> 3.5 m/s every 0.5 s at 1 MPa, so the squeal flag
-flips twice a second), and records
+steps 2.5 <-> 3.5 m/s every ``STEP_PERIOD_S`` (0.2 s) at 1 MPa, so the squeal flag
+flips five times a second (300 latency samples per minute), and records
 
 * latency: time from publishing the first input sample of a speed step
   (``time.time_ns()`` just before publish) to the DDS reception timestamp of
@@ -25,7 +25,10 @@ import time
 
 __all__ = ["bench_node", "DRIVER"]
 
-#: Driver script (run with the venv's python): argv = duration [s], rate [Hz].
+#: Speed step period of the latency probe [s].
+STEP_PERIOD_S = 0.2
+
+#: Driver script (run with the venv's python): argv = duration [s], rate [Hz], step period [s].
 DRIVER = r'''
 import json, math, sys, time
 import rclpy
@@ -38,7 +41,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk
 from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
 
-duration, rate = float(sys.argv[1]), float(sys.argv[2])
+duration, rate, step = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 rclpy.init()
 node = rclpy.create_node("bench_driver")
 pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
@@ -90,7 +93,7 @@ while True:
     d = t0 + t - time.monotonic()
     if d > 0:
         time.sleep(d)
-    new_speed = 2.5 if int(t / 0.5) % 2 == 0 else 3.5
+    new_speed = 2.5 if int(t / step) % 2 == 0 else 3.5
     ns = time.time_ns()
     if new_speed != speed and t > 1.0 and pending is None:
         pending = (ns, new_speed < 3.0)
@@ -135,7 +138,7 @@ def _cpus(which):
     return lambda: os.sched_setaffinity(0, cpus)
 
 
-def bench_node(duration=20.0, rate_hz=1000.0, domain_id=None, python=None):
+def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
     """Run the node under load and return its figures.
 
     Parameters
@@ -172,7 +175,8 @@ def bench_node(duration=20.0, rate_hz=1000.0, domain_id=None, python=None):
         with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:
             f.write(DRIVER)
             driver_path = f.name
-        drv = subprocess.Popen([python, driver_path, str(duration + 2.0), str(rate_hz)], env=env,
+        drv = subprocess.Popen([python, driver_path, str(duration + 2.0), str(rate_hz),
+                                str(STEP_PERIOD_S)], env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                preexec_fn=_cpus("driver"))
         time.sleep(3.0)                          # discovery + the first second of the profile
@@ -210,10 +214,10 @@ def bench_node(duration=20.0, rate_hz=1000.0, domain_id=None, python=None):
         "placement": "node on CPU 0, driver on the other CPUs" if _cpus("node") else "shared",
         "method": "node and driver in separate processes over DDS (loopback, UDPv4); CPU = "
                   "utime+stime of the node process from /proc over the load window; latency = "
-                  "publish of the first sample of a 2.5<->3.5 m/s step to DDS reception of the "
+                  "publish of the first sample of a 2.5<->3.5 m/s step (every 0.2 s) to DDS reception of the "
                   "first SquealRisk with the new squeal flag; lag from the node's diagnostics",
     }
 
 
 if __name__ == "__main__":
-    print(json.dumps(bench_node(float(sys.argv[1]) if len(sys.argv) > 1 else 20.0), indent=1))
+    print(json.dumps(bench_node(float(sys.argv[1]) if len(sys.argv) > 1 else 60.0), indent=1))

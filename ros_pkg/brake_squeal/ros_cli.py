@@ -49,7 +49,10 @@ def register(sub):
                    help="wheel speed = v / pad_radius; must match the node (default 0.1 m)")
     p.add_argument("--joint", default="wheel", help="JointState joint name (default wheel)")
     p.add_argument("--wait", type=float, default=5.0, metavar="S",
-                   help="wait up to S s for a subscriber before starting (default 5)")
+                   help="wait up to S s for the subscribers before starting (default 5)")
+    p.add_argument("--min-subscribers", type=int, default=1, metavar="N",
+                   help="subscribers each input topic must have before starting, e.g. 2 for "
+                        "the node and a recorder (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args")
     p.set_defaults(func=_cmd_bench)
@@ -89,6 +92,7 @@ def _cmd_bench(args):
     rate = check_range("--rate", args.rate, 1.0, 20000.0)
     duration = None if args.duration is None else check_positive("--duration", args.duration)
     wait = check_range("--wait", args.wait, 0.0, 3600.0)
+    min_subs = int(check_range("--min-subscribers", args.min_subscribers, 0, 1000))
     profile = get_profile(args.profile, pad)
     rclpy = _rclpy_init("brake_squeal_bench", args.ros_args)
     from rclpy.qos import qos_profile_sensor_data
@@ -102,7 +106,7 @@ def _cmd_bench(args):
     try:
         t_wait = time.monotonic()
         while wait and time.monotonic() - t_wait < wait and (
-                pub_p.get_subscription_count() == 0 or pub_w.get_subscription_count() == 0):
+                min(pub_p.get_subscription_count(), pub_w.get_subscription_count()) < min_subs):
             time.sleep(0.02)
         say(f"bench: profile {profile.name} ({profile.description}), {rate:g} Hz, "
             f"pad_radius {pad:g} m, topics {pub_p.topic_name}, {pub_w.topic_name}")
@@ -159,8 +163,9 @@ def _cmd_bench(args):
     return 0
 
 
-#: The bench publisher skips samples rather than bursting when it is this far behind [s].
-_BENCH_MAX_BEHIND_S = 0.02
+#: The bench publisher skips samples rather than bursting when it is this far behind [s]
+#: (up to this, the node's 200-sample input queues take the catch-up burst).
+_BENCH_MAX_BEHIND_S = 0.1
 
 
 # ---------------------------------------------------------------- monitor
