@@ -130,6 +130,8 @@ def _cmd_bench(args):
                 # sensor would, instead of a burst that overflows the subscribers' queues
                 late += 1
                 skip = int(-delay / period)
+                if duration is not None:    # sent + skipped = the samples of the duration
+                    skip = min(skip, max(0, math.ceil(duration / period - 1e-9) - k))
                 k += skip
                 skipped += skip
                 t = k * period
