@@ -67,7 +67,13 @@ def rows(b):
         out.append(("real-time lag first / last / max", f"{_f(lag.get('first'), '.1f')} / {_f(lag.get('last'), '.1f')} / "
                     f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
         out.append(("input-to-risk latency p50 / p99", f"{_f(lat.get('p50'), '.1f')} / {_f(lat.get('p99'), '.1f')} ms",
-                    "p99 < 5 ms", f"n = {lat.get('n', '-')}"))
+                    "p99 < 5 ms", f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"))
+        jit = nd.get("machine_wakeup_lateness_ms")
+        if jit:
+            out.append(("machine: lateness of a 2 ms sleep on the node's CPU, p50 / p99 / max",
+                        f"{_f(jit.get('p50'), '.2f')} / {_f(jit.get('p99'), '.2f')} / {_f(jit.get('max'), '.1f')} ms",
+                        "", f"idle probe process during the load; {jit.get('over_10ms', '-')} of "
+                            f"{jit.get('n', '-')} wakeups > 10 ms late"))
     return out
 
 

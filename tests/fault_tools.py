@@ -195,12 +195,11 @@ def lag_series(bag_path):
 LISTENER = r'''
 import json, math, os, sys, time
 import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
+from brake_squeal.ros_util import raw_subscription, take_all
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["listener"])
@@ -208,19 +207,15 @@ node = rclpy.create_node("fault_listener")
 subs = []
 VF = ("x", "y", "x_dot", "y_dot", "friction_coefficient", "sliding_speed", "brake_force",
       "window_s", "y_dot_peak", "y_dot_rms", "dominant_freq_hz")
-with node.handle:
-    for ns in cfg.get("ns", [""]):
-        specs = [("risk", SquealRisk, ns + "/brake_squeal/risk", 500)]
-        if cfg.get("vib", True):
-            specs.append(("vib", VibrationState, ns + "/brake_squeal/vibration", 4000))
-        for key, typ, topic, depth in specs:
-            check_is_valid_msg_type(typ)
-            subs.append((key, ns, typ, _rclpy.Subscription(node.handle, typ, topic,
-                                                           QoSProfile(depth=depth).get_c_qos_profile())))
-    if cfg.get("diag", True):
-        check_is_valid_msg_type(DiagnosticArray)
-        subs.append(("diag", "", DiagnosticArray, _rclpy.Subscription(
-            node.handle, DiagnosticArray, "/diagnostics", QoSProfile(depth=50).get_c_qos_profile())))
+for ns in cfg.get("ns", [""]):
+    specs = [("risk", SquealRisk, ns + "/brake_squeal/risk", 500)]
+    if cfg.get("vib", True):
+        specs.append(("vib", VibrationState, ns + "/brake_squeal/vibration", 4000))
+    for key, typ, topic, depth in specs:
+        subs.append((key, ns, typ, raw_subscription(node, typ, topic, QoSProfile(depth=depth))))
+if cfg.get("diag", True):
+    subs.append(("diag", "", DiagnosticArray,
+                 raw_subscription(node, DiagnosticArray, "/diagnostics", QoSProfile(depth=50))))
 out = dict(risk=[], vib=[], vib_nonfinite=0, diag=[], t_start=time.monotonic())
 t_end = time.monotonic() + cfg["duration"]
 stop_file = cfg.get("stop_file")
@@ -228,11 +223,7 @@ print("listening", file=sys.stderr, flush=True)
 while time.monotonic() < t_end and not (stop_file and os.path.exists(stop_file)):
     got = False
     for key, ns, typ, h in subs:
-        while True:
-            with h:
-                r = h.take_message(typ, True)
-            if r is None:
-                break
+        for r in take_all(h, typ):
             got = True
             now = time.monotonic()
             if key == "vib":
@@ -269,15 +260,14 @@ rclpy.try_shutdown()
 SIM_CLOCK = r'''
 import json, math, sys, time
 import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
+from brake_squeal.ros_util import raw_subscription, take_all
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["sim_clock"])
@@ -285,14 +275,10 @@ node = rclpy.create_node("sim_clock_driver")
 pc = node.create_publisher(Clock, "/clock", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
 pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
 pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
-subs = {}
-with node.handle:
-    for key, typ, topic, depth in (("risk", SquealRisk, "brake_squeal/risk", 500),
-                                   ("vib", VibrationState, "brake_squeal/vibration", 4000),
-                                   ("diag", DiagnosticArray, "/diagnostics", 50)):
-        check_is_valid_msg_type(typ)
-        subs[key] = (typ, _rclpy.Subscription(node.handle, typ, topic,
-                                              QoSProfile(depth=depth).get_c_qos_profile()))
+subs = {key: (typ, raw_subscription(node, typ, topic, QoSProfile(depth=depth)))
+        for key, typ, topic, depth in (("risk", SquealRisk, "brake_squeal/risk", 500),
+                                       ("vib", VibrationState, "brake_squeal/vibration", 4000),
+                                       ("diag", DiagnosticArray, "/diagnostics", 50))}
 t_end = time.monotonic() + 15
 while (pc.get_subscription_count() == 0 or pp.get_subscription_count() == 0) and time.monotonic() < t_end:
     time.sleep(0.05)
@@ -304,12 +290,8 @@ t0 = time.monotonic()
 
 def poll(now_clock):
     for key, (typ, h) in subs.items():
-        while True:
-            with h:
-                r = h.take_message(typ, True)
-            if r is None:
-                break
-            m = deserialize_message(r[0], typ)
+        for raw, _info in take_all(h, typ):
+            m = deserialize_message(raw, typ)
             t = time.monotonic() - t0
             if key == "diag":
                 st = {}

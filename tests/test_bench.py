@@ -53,3 +53,5 @@ def test_node_section_measures_latency_cpu_and_lag_over_dds():
     assert 0.0 < res["node_cpu_percent_one_core"] < 200.0
     assert res["lag_ms"]["max"] is not None and res["overruns"] is not None
     assert res["risk_rate_hz"] == pytest.approx(50.0 + 5.0, rel=0.5)   # 50 Hz + change events
+    jit = res["machine_wakeup_lateness_ms"]           # ~1500 sleeps of 2 ms in 3 s
+    assert 500 <= jit["n"] <= 1500 and 0.0 <= jit["p50"] <= jit["p99"] <= jit["max"]

@@ -22,3 +22,11 @@ def test_benchmark_table_renders():
                                        "hopf_closed_form_us": 5.0, "hopf_numerical_ms": 5.0}})
     assert text.startswith(bench_table.BEGIN) and text.endswith(bench_table.END)
     assert "| direct fit | 2.0 ms | < 1 s |" in text
+    node = {"node_cpu_percent_one_core": 25.0, "duration_s": 60.0, "overruns": 0,
+            "latency_ms": {"p50": 2.5, "p99": 9.0, "max": 20.0, "n": 300},
+            "lag_ms": {"first": 1.0, "last": 1.0, "max": 3.0},
+            "machine_wakeup_lateness_ms": {"p50": 0.1, "p99": 0.5, "max": 40.0, "n": 29000,
+                                           "over_10ms": 12}}
+    text = bench_table.render({"machine": {}, "node": node})
+    assert "| input-to-risk latency p50 / p99 | 2.5 / 9.0 ms | p99 < 5 ms | n = 300, max 20.0 ms |" in text
+    assert "| 0.10 / 0.50 / 40.0 ms |  | idle probe process during the load; 12 of 29000 wakeups" in text

@@ -27,14 +27,13 @@ DOMAIN_MAIN, DOMAIN_NS, DOMAIN_CLI = 171, 172, 173
 DRIVER = r'''
 import json, math, sys, time
 import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
+from brake_squeal.ros_util import raw_subscription, take_all
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["driver"] + sys.argv[2:])
@@ -43,14 +42,11 @@ pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_d
 pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
 latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-subs = {}
-with node.handle:
-    for key, typ, topic, qos in (("risk", SquealRisk, "brake_squeal/risk", QoSProfile(depth=500)),
-                                 ("vib", VibrationState, "brake_squeal/vibration", QoSProfile(depth=2000)),
-                                 ("squeal", Bool, "brake_squeal/squeal", latched),
-                                 ("diag", DiagnosticArray, "/diagnostics", QoSProfile(depth=50))):
-        check_is_valid_msg_type(typ)
-        subs[key] = (typ, _rclpy.Subscription(node.handle, typ, topic, qos.get_c_qos_profile()))
+subs = {key: (typ, raw_subscription(node, typ, topic, qos)) for key, typ, topic, qos in (
+    ("risk", SquealRisk, "brake_squeal/risk", QoSProfile(depth=500)),
+    ("vib", VibrationState, "brake_squeal/vibration", QoSProfile(depth=2000)),
+    ("squeal", Bool, "brake_squeal/squeal", latched),
+    ("diag", DiagnosticArray, "/diagnostics", QoSProfile(depth=50)))}
 t_end = time.monotonic() + 15
 while (pp.get_subscription_count() == 0 or pw.get_subscription_count() == 0) and time.monotonic() < t_end:
     time.sleep(0.05)
@@ -69,12 +65,8 @@ RF = ("max_real_part", "min_damping_ratio", "squeal_freq_hz", "hopf_margin", "sp
 def poll():
     now = time.monotonic() - t0
     for key, (typ, h) in subs.items():
-        while True:
-            with h:
-                r = h.take_message(typ, True)
-            if r is None:
-                break
-            m = deserialize_message(r[0], typ)
+        for raw, _info in take_all(h, typ):
+            m = deserialize_message(raw, typ)
             if key == "risk":
                 out["risk"].append(dict(t=now, squeal=m.squeal, level=m.level, g=m.max_real_part,
                                         v=m.sliding_speed, f=m.brake_force, finite=finite(m, RF),
@@ -146,7 +138,7 @@ rclpy.try_shutdown()
 '''
 
 PARAMS_DRIVER = r'''
-import json, sys, time
+import json, sys
 import rclpy
 from rclpy.parameter import Parameter
 from rcl_interfaces.srv import GetParameters, SetParameters

@@ -43,14 +43,13 @@ DISCOVERY_S = 3.0
 WATCHER = r'''
 import json, select, sys, time
 import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
+from brake_squeal.ros_util import raw_subscription, take_all
 
 rclpy.init(args=["watcher"])
 node = rclpy.create_node("test_watcher")
@@ -62,11 +61,7 @@ specs = [("wheel", JointState, "/wheel/speed", qos_profile_sensor_data),
          ("risk", SquealRisk, "/brake_squeal/risk", QoSProfile(depth=500)),
          ("vib", VibrationState, "/brake_squeal/vibration", QoSProfile(depth=2000)),
          ("clock", Clock, "/clock", QoSProfile(depth=1000))]
-subs = {}
-with node.handle:
-    for key, typ, topic, qos in specs:
-        check_is_valid_msg_type(typ)
-        subs[key] = (typ, _rclpy.Subscription(node.handle, typ, topic, qos.get_c_qos_profile()))
+subs = {key: (typ, raw_subscription(node, typ, topic, qos)) for key, typ, topic, qos in specs}
 t_end = time.monotonic() + 30
 while node.count_publishers("/brake_squeal/squeal") == 0 and time.monotonic() < t_end:
     time.sleep(0.02)
@@ -81,12 +76,8 @@ def stamp(m):
 def poll():
     now = time.monotonic() - t0
     for key, (typ, h) in subs.items():
-        while True:
-            with h:
-                r = h.take_message(typ, True)
-            if r is None:
-                break
-            m = deserialize_message(r[0], typ)
+        for raw, _info in take_all(h, typ):
+            m = deserialize_message(raw, typ)
             if key == "wheel":
                 out["wheel"].append([now, float(m.velocity[0]) if len(m.velocity) else None, stamp(m),
                                      time.time_ns()])

@@ -59,11 +59,9 @@ import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
@@ -77,6 +75,7 @@ from .errors import BrakeSquealError, ParameterError
 from .node_config import NODE_PARAM_SPECS, NodeConfig, split_values
 from .params import NODE_NAME, PARAM_SPECS, ModelParams, read_ros_parameters
 from .risk import RiskLevel
+from .ros_util import raw_subscription, take_all
 from .transient import default_dt
 
 __all__ = ["BrakeSquealNode", "main", "run", "NODE_NAME"]
@@ -183,13 +182,8 @@ class BrakeSquealNode(Node):
         qos = QoSProfile(depth=_INPUT_DEPTH, reliability=qos_profile_sensor_data.reliability,
                          durability=qos_profile_sensor_data.durability,
                          history=qos_profile_sensor_data.history)
-        check_is_valid_msg_type(FluidPressure)   # imports the type support
-        check_is_valid_msg_type(JointState)
-        with self.handle:
-            hp = _rclpy.Subscription(self.handle, FluidPressure, "brake/pressure",
-                                     qos.get_c_qos_profile())
-            hw = _rclpy.Subscription(self.handle, JointState, "wheel/speed",
-                                     qos.get_c_qos_profile())
+        hp = raw_subscription(self, FluidPressure, "brake/pressure", qos)
+        hw = raw_subscription(self, JointState, "wheel/speed", qos)
         # --- the simulation engine (pure core) and its output callbacks
         self.engine = Engine(self.params, self.config,
                              self.resolve_topic_name("brake/pressure"),
@@ -386,15 +380,11 @@ class BrakeSquealNode(Node):
         depth = self._input_depth
         for handle, msg_type, track, on_raw in self._inputs:
             k = 0
-            while k < 4 * depth:
-                with handle:
-                    r = handle.take_message(msg_type, True)
-                if r is None:
-                    break
+            for raw, _info in take_all(handle, msg_type, 4 * depth):
                 k += 1
                 if self.recorder is not None:
-                    self._record(0 if track is self.in_pressure else 1, r[0], now)
-                moved |= on_raw(r[0], now)
+                    self._record(0 if track is self.in_pressure else 1, raw, now)
+                moved |= on_raw(raw, now)
             if k >= depth:
                 track.queue_full += 1
         if moved:

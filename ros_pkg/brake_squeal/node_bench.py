@@ -30,29 +30,24 @@ STEP_PERIOD_S = 0.2
 
 #: Driver script (run with the venv's python): argv = duration [s], rate [Hz], step period [s].
 DRIVER = r'''
-import json, math, sys, time
+import json, sys, time
 import rclpy
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from rclpy.type_support import check_is_valid_msg_type
 from sensor_msgs.msg import FluidPressure, JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk
 from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
+from brake_squeal.ros_util import raw_subscription, take_all
 
 duration, rate, step = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 rclpy.init()
 node = rclpy.create_node("bench_driver")
 pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
 pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
-subs = {}
-with node.handle:
-    for key, typ, topic in (("risk", SquealRisk, "brake_squeal/risk"),
-                            ("diag", DiagnosticArray, "/diagnostics")):
-        check_is_valid_msg_type(typ)
-        subs[key] = (typ, _rclpy.Subscription(node.handle, typ, topic,
-                                              QoSProfile(depth=500).get_c_qos_profile()))
+subs = {key: (typ, raw_subscription(node, typ, topic, QoSProfile(depth=500)))
+        for key, typ, topic in (("risk", SquealRisk, "brake_squeal/risk"),
+                                ("diag", DiagnosticArray, "/diagnostics"))}
 t_end = time.monotonic() + 10
 while (pp.get_subscription_count() == 0 or pw.get_subscription_count() == 0
        or subs and node.count_publishers("brake_squeal/risk") == 0) and time.monotonic() < t_end:
@@ -66,11 +61,7 @@ speed = None
 def poll():
     global pending, risks
     for key, (typ, h) in subs.items():
-        while True:
-            with h:
-                r = h.take_message(typ, True)
-            if r is None:
-                break
+        for r in take_all(h, typ):
             if key == "risk":
                 risks += 1
                 if pending is not None:
@@ -111,6 +102,25 @@ print(json.dumps(dict(latency_ms=lat, diagnostics=diags, risks=risks, samples=k,
                       wall_s=time.monotonic() - t0)))
 node.destroy_node()
 rclpy.try_shutdown()
+'''
+
+
+#: Scheduling-jitter probe (cyclictest-like, argv = duration [s]): lateness of 2 ms sleeps
+#: on the node's CPU, i.e. what any process there sees from the machine, not from the node.
+JITTER = r'''
+import json, sys, time
+end = time.monotonic() + float(sys.argv[1])
+late = []
+while True:
+    t = time.monotonic()
+    if t >= end:
+        break
+    time.sleep(0.002)
+    late.append((time.monotonic() - t - 0.002) * 1e3)
+late.sort()
+q = lambda f: late[min(len(late) - 1, int(round(f * (len(late) - 1))))]
+print(json.dumps(dict(p50=q(0.5), p99=q(0.99), max=late[-1], n=len(late),
+                      over_10ms=sum(x > 10.0 for x in late))))
 '''
 
 
@@ -156,8 +166,9 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
     -------
     dict
         ``node_cpu_percent_one_core``, ``latency_ms`` {p50, p99, max, n},
-        ``lag_ms`` {first, last, max}, ``overruns``, ``risk_rate_hz``, and how
-        each was measured.
+        ``lag_ms`` {first, last, max}, ``overruns``, ``risk_rate_hz``,
+        ``machine_wakeup_lateness_ms`` {p50, p99, max, n, over_10ms} (scheduling jitter
+        of an idle process on the node's CPU), and how each was measured.
     """
     python = python or sys.executable
     env = dict(os.environ)
@@ -180,9 +191,12 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                preexec_fn=_cpus("driver"))
         time.sleep(3.0)                          # discovery + the first second of the profile
+        jit = subprocess.Popen([python, "-c", JITTER, str(max(1.0, duration - 1.0))],
+                               stdout=subprocess.PIPE, text=True, preexec_fn=_cpus("node"))
         c0, w0 = _cpu_ticks(node.pid), time.monotonic()
         time.sleep(max(1.0, duration - 1.0))
         c1, w1 = _cpu_ticks(node.pid), time.monotonic()
+        jitter = json.loads(jit.communicate(timeout=60)[0])
         out, err = drv.communicate(timeout=duration + 60)
         os.unlink(driver_path)
         if drv.returncode != 0:
@@ -204,6 +218,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
         "latency_ms": {"p50": _percentile(lat, 50), "p99": _percentile(lat, 99),
                        "max": max(lat) if lat else None, "n": len(lat)},
         "latency_target_p99_ms": 5.0,
+        "machine_wakeup_lateness_ms": jitter,
         "lag_ms": {"first": diags[0]["lag_ms"] if diags else None,
                    "last": diags[-1]["lag_ms"] if diags else None,
                    "max": max(d["lag_ms"] for d in diags) if diags else None},
@@ -215,7 +230,10 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
         "method": "node and driver in separate processes over DDS (loopback, UDPv4); CPU = "
                   "utime+stime of the node process from /proc over the load window; latency = "
                   "publish of the first sample of a 2.5<->3.5 m/s step (every 0.2 s) to DDS reception of the "
-                  "first SquealRisk with the new squeal flag; lag from the node's diagnostics",
+                  "first SquealRisk with the new squeal flag; lag from the node's diagnostics; "
+                  "machine wakeup lateness = how late a 2 ms sleep returns in a separate idle "
+                  "process on the node's CPU during the load window (the machine's scheduling "
+                  "jitter: a latency tail that size is the machine's, not the node's)",
     }
 
 

@@ -64,8 +64,8 @@ def register(sub):
                    help="run S seconds from the first message received, then exit")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                   help="give up (exit 2) if nothing (--once: not everything) arrived "
-                        "within S s (default 10)")
+                   help="with --duration or --once: give up (exit 2) if nothing (--once: not "
+                        "everything) arrived within S s (default 10); the live view waits")
     p.add_argument("--refresh", type=float, default=0.25, metavar="S",
                    help="screen refresh period (default 0.25 s)")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args")
@@ -159,6 +159,10 @@ def _cmd_bench(args):
             + (f" ({late} resynchronisations, {skipped} samples skipped)" if late else ""))
     except KeyboardInterrupt:
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C / SIGTERM: rclpy's handler shut the context down under a publish
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -238,12 +242,11 @@ def _cmd_monitor(args):
     timeout = check_positive("--timeout", args.timeout)
     rclpy = _rclpy_init("brake_squeal_monitor", args.ros_args)
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
-    from rclpy.type_support import check_is_valid_msg_type
     from std_msgs.msg import Bool
     from brake_squeal_msgs.msg import SquealRisk, VibrationState
+    from .ros_util import raw_subscription, take_all
 
     node = rclpy.create_node("brake_squeal_monitor")
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -252,11 +255,7 @@ def _cmd_monitor(args):
              ("risk", SquealRisk, "brake_squeal/risk", QoSProfile(depth=200)),
              ("squeal", Bool, "brake_squeal/squeal", latched),
              ("diagnostics", DiagnosticArray, "/diagnostics", QoSProfile(depth=20))]
-    subs = {}
-    with node.handle:
-        for key, typ, topic, qos in specs:
-            check_is_valid_msg_type(typ)
-            subs[key] = (typ, _rclpy.Subscription(node.handle, typ, topic, qos.get_c_qos_profile()))
+    subs = {key: (typ, raw_subscription(node, typ, topic, qos)) for key, typ, topic, qos in specs}
     state = dict(risk=None, vibration=None, squeal=None, diagnostics=None,
                  counts={k: 0 for k in subs}, rates={"vibration": 0.0, "risk": 0.0},
                  levels_seen=[], squeal_changes=[])
@@ -269,13 +268,8 @@ def _cmd_monitor(args):
             time.sleep(min(refresh, 0.1) if args.once else refresh)
             for key, (typ, h) in subs.items():
                 last_raw = None
-                while True:
-                    with h:
-                        r = h.take_message(typ, True)
-                    if r is None:
-                        break
+                for last_raw, _info in take_all(h, typ):
                     state["counts"][key] += 1
-                    last_raw = r[0]
                     if key == "risk":
                         m = deserialize_message(last_raw, typ)
                         if not state["levels_seen"] or state["levels_seen"][-1] != m.level:
@@ -311,12 +305,16 @@ def _cmd_monitor(args):
                     print("\x1b[H\x1b[J" + text, flush=True)
                 else:
                     print(text + "\n", flush=True)
-            if t_first is None and elapsed > timeout:
+            if t_first is None and duration is not None and elapsed > timeout:
                 raise ParameterError(f"monitor: nothing received within {timeout:g} s")
             if duration is not None and t_first is not None and now - t_first >= duration:
                 break
     except KeyboardInterrupt:
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C / SIGTERM: rclpy's handler shut the context down under a take
     finally:
         for _t, h in subs.values():
             h.destroy_when_not_in_use()

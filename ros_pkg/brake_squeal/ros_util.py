@@ -7,7 +7,7 @@ from .errors import ParameterError
 from .recording import QosSpec
 
 __all__ = ["message_class", "to_qos_profile", "from_qos_profile", "time_ns", "ensure_ros_home",
-           "stamp_to_ns"]
+           "stamp_to_ns", "raw_subscription", "take_all"]
 
 
 def message_class(type_name):
@@ -87,3 +87,55 @@ def ensure_ros_home():
     if not any(os.environ.get(k) for k in ("ROS_LOG_DIR", "ROS_HOME", "HOME")):
         import tempfile
         os.environ["ROS_HOME"] = tempfile.mkdtemp(prefix="brake_squeal_ros_")
+
+
+def raw_subscription(node, msg_type, topic, qos):
+    """A subscription that is read by hand with :func:`take_all`, not by an executor.
+
+    Waking an rclpy executor per message costs more than handling it; tools and
+    the node's real-time thread take their messages in batches instead.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        Owner (uses it, is not it).
+    msg_type : type
+        Message class.
+    topic : str
+    qos : rclpy.qos.QoSProfile
+
+    Returns
+    -------
+    rclpy subscription handle
+        Destroy with ``destroy_when_not_in_use()``.
+    """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.type_support import check_is_valid_msg_type
+    check_is_valid_msg_type(msg_type)
+    with node.handle:
+        return _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+
+
+def take_all(handle, msg_type, limit=None):
+    """Take the messages waiting on a :func:`raw_subscription` (serialized, no copy made).
+
+    Parameters
+    ----------
+    handle : rclpy subscription handle
+    msg_type : type
+    limit : int, optional
+        Take at most this many.
+
+    Yields
+    ------
+    (bytes, dict)
+        CDR payload and message info (``source_timestamp``, ``received_timestamp`` [ns]).
+    """
+    k = 0
+    while limit is None or k < limit:
+        with handle:
+            r = handle.take_message(msg_type, True)
+        if r is None:
+            return
+        k += 1
+        yield r
