@@ -334,6 +334,9 @@ class Integrator:
         self.time_s = 0.0
         self.steps = 0
         self._phase = 0
+        # one input segment per call, reused (no array allocations in the real-time loop)
+        self._seg_v, self._seg_f = np.empty(1), np.empty(1)
+        self._seg_n = np.empty(1, dtype=np.int64)
 
     def set_params(self, p):
         """Switch to new parameters between blocks (the state is kept).
@@ -376,9 +379,10 @@ class Integrator:
         if out is None:
             m = n_steps // decimation + 1
             out, out_mu = np.empty((m, 4)), np.empty(m)
+        self._seg_v[0], self._seg_f[0], self._seg_n[0] = v, force, n_steps
         n, done, self._phase, status = _rk4_segments(
-            self.state, self._pv, self.dt, np.array([float(v)]), np.array([float(force)]),
-            np.array([int(n_steps)], dtype=np.int64), decimation, self._phase, out, out_mu)
+            self.state, self._pv, self.dt, self._seg_v, self._seg_f, self._seg_n,
+            decimation, self._phase, out, out_mu)
         self.steps += done
         self.time_s += done * self.dt
         if status:
