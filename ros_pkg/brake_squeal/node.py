@@ -550,7 +550,7 @@ class BrakeSquealNode(Node):
         rtf = (snap["integrated"] - prev["integrated"]) / span if prev is not snap else 1.0
         run_span = (snap["now"] - start["now"]) * 1e-9
         rtf_run = (snap["integrated"] - start["integrated"]) / run_span if run_span > 0 else 1.0
-        lag = max(0.0, (snap["now"] - self.engine.sim_ns) * 1e-9)
+        lag = max(0.0, (snap["now"] - snap["sim_ns"]) * 1e-9)   # both read at the same instant
         over = snap["overruns"] - prev["overruns"]
         ticks = snap["ticks"] - prev["ticks"]
         steps = snap["steps"] - prev["steps"]
