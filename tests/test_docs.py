@@ -30,3 +30,10 @@ def test_benchmark_table_renders():
     text = bench_table.render({"machine": {}, "node": node})
     assert "| input-to-risk latency p50 / p99 | 2.5 / 9.0 ms | p99 < 5 ms | n = 300, max 20.0 ms |" in text
     assert "| 0.10 / 0.50 / 40.0 ms |  | idle probe process during the load; 12 of 29000 wakeups" in text
+
+
+def test_input_queue_depth_is_documented():
+    import pytest
+    node = pytest.importorskip("brake_squeal.node")
+    readme = (ROOT / "README.md").read_text()
+    assert readme.count(f"keep last (node queue {node._INPUT_DEPTH}:") == 2
