@@ -380,6 +380,9 @@ def test_cli_errors_are_one_line(tmp_path):
     r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "bench", "--profile", "nope"],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "unknown profile" in r.stderr
+    r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "bench", "--min-subscribers", "-1"],
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--min-subscribers" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     # nothing on the domain: the monitor gives up after --timeout with one line
     r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "monitor", "--duration", "5",
                         "--timeout", "0.5", "--json"], env=ros_env(179),
