@@ -267,7 +267,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
-from brake_squeal.ros_util import raw_subscription, take_all
+from brake_squeal.ros_util import raw_subscription, take_all, wait_for_subscribers
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["sim_clock"])
@@ -279,9 +279,7 @@ subs = {key: (typ, raw_subscription(node, typ, topic, QoSProfile(depth=depth)))
         for key, typ, topic, depth in (("risk", SquealRisk, "brake_squeal/risk", 500),
                                        ("vib", VibrationState, "brake_squeal/vibration", 4000),
                                        ("diag", DiagnosticArray, "/diagnostics", 50))}
-t_end = time.monotonic() + 15
-while (pc.get_subscription_count() == 0 or pp.get_subscription_count() == 0) and time.monotonic() < t_end:
-    time.sleep(0.05)
+wait_for_subscribers((pc, pp), 1, 15.0)
 VF = ("x", "y", "x_dot", "y_dot", "friction_coefficient", "sliding_speed", "brake_force",
       "window_s", "y_dot_peak", "y_dot_rms", "dominant_freq_hz")
 out = dict(vib=[], risk=[], diag=[], nonfinite=0, phases=[], clock=[])

@@ -33,7 +33,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.ros_util import raw_subscription, take_all
+from brake_squeal.ros_util import raw_subscription, take_all, wait_for_subscribers
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["driver"] + sys.argv[2:])
@@ -47,9 +47,7 @@ subs = {key: (typ, raw_subscription(node, typ, topic, qos)) for key, typ, topic,
     ("vib", VibrationState, "brake_squeal/vibration", QoSProfile(depth=2000)),
     ("squeal", Bool, "brake_squeal/squeal", latched),
     ("diag", DiagnosticArray, "/diagnostics", QoSProfile(depth=50)))}
-t_end = time.monotonic() + 15
-while (pp.get_subscription_count() == 0 or pw.get_subscription_count() == 0) and time.monotonic() < t_end:
-    time.sleep(0.05)
+wait_for_subscribers((pp, pw), 1, 15.0)
 time.sleep(0.3)
 out = dict(risk=[], vib_t=[], vib_nonfinite=0, squeal=[], diag=[], phases=[])
 t0 = time.monotonic()

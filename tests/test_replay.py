@@ -496,3 +496,22 @@ def test_shipped_recordings_are_small_and_complete():
                            "/brake_squeal/squeal", "/diagnostics"}
     assert all(counts[t] > 10000 for t in INPUTS) and counts["/brake_squeal/squeal"] >= 2
     assert {"brake_squeal_params", "brake_squeal_version"} <= set(run.metadata)
+
+
+def test_wait_for_subscribers_waits_for_every_publisher_then_gives_up():
+    from brake_squeal.ros_util import wait_for_subscribers
+
+    class Pub:                       # get_subscription_count() walks through ``counts``
+        def __init__(self, counts):
+            self.counts, self.last = iter(counts), 0
+
+        def get_subscription_count(self):
+            self.last = next(self.counts, self.last)
+            return self.last
+
+    assert wait_for_subscribers([Pub([0, 1, 2]), Pub([2])], 2, 5.0, poll_s=0.001)
+    t0 = time.monotonic()
+    assert not wait_for_subscribers([Pub([1])], 2, 0.05, poll_s=0.001)
+    assert 0.05 <= time.monotonic() - t0 < 1.0
+    assert not wait_for_subscribers([Pub([0])], 1, 5.0, should_stop=lambda: True)
+    assert wait_for_subscribers([Pub([0])], 0, 0.0)

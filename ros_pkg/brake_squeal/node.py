@@ -48,6 +48,7 @@ Nothing non-finite is ever published.
 """
 
 import argparse
+import json
 import math
 import resource
 import sys
@@ -339,7 +340,6 @@ class BrakeSquealNode(Node):
         self.stop()
         if self.recorder is not None:
             self.recorder.close()
-        import json
         self.get_logger().info("final counts: " + json.dumps(self.final_counts()))
         for handle, *_ in self._inputs:
             try:

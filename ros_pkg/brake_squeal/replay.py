@@ -97,7 +97,7 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     """
     from rosgraph_msgs.msg import Clock
 
-    from .ros_util import message_class, to_qos_profile
+    from .ros_util import message_class, to_qos_profile, wait_for_subscribers
     if not rate > 0:
         raise ParameterError(f"--rate must be > 0, got {rate!r}")
     bag = Bag(path)
@@ -121,10 +121,8 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10) if clock else None
     stats = ReplayStats(published={t: 0 for t in chosen}, recording_s=info.duration_s)
     stop = should_stop or (lambda: False)
-    t_wait = time.monotonic()
-    while (wait_s > 0 and time.monotonic() - t_wait < wait_s and not stop()
-           and any(p.get_subscription_count() < min_subscribers for p in pubs.values())):
-        time.sleep(0.02)
+    if wait_s > 0:
+        wait_for_subscribers(pubs.values(), min_subscribers, wait_s, should_stop=stop)
     t0_wall = time.monotonic()
     last_progress = t0_wall
     try:

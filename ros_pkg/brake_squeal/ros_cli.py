@@ -98,16 +98,14 @@ def _cmd_bench(args):
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import FluidPressure, JointState
     from .cdr import pack_fluid_pressure, pack_joint_state
+    from .ros_util import wait_for_subscribers
     node = rclpy.create_node("brake_squeal_bench")
     pub_p = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
     pub_w = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
     tty = sys.stderr.isatty() and not args.quiet
     say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     try:
-        t_wait = time.monotonic()
-        while wait and time.monotonic() - t_wait < wait and (
-                min(pub_p.get_subscription_count(), pub_w.get_subscription_count()) < min_subs):
-            time.sleep(0.02)
+        wait_for_subscribers((pub_p, pub_w), min_subs, wait)
         say(f"bench: profile {profile.name} ({profile.description}), {rate:g} Hz, "
             f"pad_radius {pad:g} m, topics {pub_p.topic_name}, {pub_w.topic_name}")
         period = 1.0 / rate
@@ -132,12 +130,10 @@ def _cmd_bench(args):
                 skip = int(-delay / period)
                 if duration is not None:    # sent + skipped = the samples of the duration
                     skip = min(skip, max(0, math.ceil(duration / period - 1e-9) - k))
-                k += skip
-                skipped += skip
-                t = k * period
-                if duration is not None and t >= duration:
-                    break
-                tp = t % profile.duration if args.loop else t
+                if skip:
+                    k += skip
+                    skipped += skip
+                    continue                # the loop head takes the new time (and the end)
             v, pa = profile.sample(tp)
             ns = clock.now().nanoseconds
             sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000

@@ -2,12 +2,13 @@
 
 import importlib
 import os
+import time
 
 from .errors import ParameterError
 from .recording import QosSpec
 
 __all__ = ["message_class", "to_qos_profile", "from_qos_profile", "time_ns", "ensure_ros_home",
-           "stamp_to_ns", "raw_subscription", "take_all"]
+           "stamp_to_ns", "raw_subscription", "take_all", "wait_for_subscribers"]
 
 
 def message_class(type_name):
@@ -139,3 +140,32 @@ def take_all(handle, msg_type, limit=None):
             return
         k += 1
         yield r
+
+
+def wait_for_subscribers(publishers, minimum, timeout_s, should_stop=None, poll_s=0.02):
+    """Wait until every publisher has at least ``minimum`` matched subscribers.
+
+    Parameters
+    ----------
+    publishers : iterable of rclpy.publisher.Publisher
+    minimum : int
+        Subscribers each publisher needs (0: no wait).
+    timeout_s : float
+        Give up after this long [s] (0: check once).
+    should_stop : callable, optional
+        Polled while waiting; True gives up.
+    poll_s : float
+        Polling period [s].
+
+    Returns
+    -------
+    bool
+        True if every publisher has its subscribers.
+    """
+    publishers = list(publishers)
+    t_end = time.monotonic() + timeout_s
+    while any(p.get_subscription_count() < minimum for p in publishers):
+        if time.monotonic() >= t_end or (should_stop is not None and should_stop()):
+            return False
+        time.sleep(poll_s)
+    return True
