@@ -22,7 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "brake-squeal = brake_squeal.cli:main",
-            "brake_squeal_node = brake_squeal.node:main",
+            "brake_squeal_node = brake_squeal.ros.node:main",
         ],
     },
 )

@@ -5,7 +5,7 @@ import math
 
 from mcap_ros2._dynamic import serialize_dynamic
 
-from brake_squeal import recording as R
+from brake_squeal.bag import writer as R
 
 _ENCODERS = {}
 

@@ -105,7 +105,7 @@ def bench(domain, *args, quiet=True, started=True):
     With ``started`` (needs ``quiet=False``) it returns once the bench has found its
     subscribers (or waited for them) and starts publishing ("bench: profile ..." line).
     """
-    p = Proc([PY, "-m", "brake_squeal.ros_cli", "bench", *(["--quiet"] if quiet else []), *args],
+    p = Proc([PY, "-m", "brake_squeal.cli.ros", "bench", *(["--quiet"] if quiet else []), *args],
              ros_env(domain))
     if started and not quiet and not p.wait_for("bench: profile", 30.0):
         p.kill()
@@ -175,7 +175,7 @@ def final_counts(log_lines):
 
 def lag_series(bag_path):
     """(log time [s since epoch], lag [ms], overruns, cpu [%]) of the recorded real-time status."""
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     bag = Bag(bag_path)
     dec = bag.decoder()
     out = []
@@ -199,7 +199,7 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.ros_util import raw_subscription, take_all
+from brake_squeal.ros.util import raw_subscription, take_all
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["listener"])
@@ -266,8 +266,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
-from brake_squeal.ros_util import raw_subscription, take_all, wait_for_subscribers
+from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
+from brake_squeal.ros.util import raw_subscription, take_all, wait_for_subscribers
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["sim_clock"])

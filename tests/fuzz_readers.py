@@ -15,10 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from brake_squeal import report
-from brake_squeal.bagfile import Bag
+from brake_squeal.bag import report
+from brake_squeal.bag.reader import Bag
 from brake_squeal.errors import BrakeSquealError
-from brake_squeal.resimulate import resimulate
+from brake_squeal.bag.resimulate import resimulate
 
 TIME_BOUND_S = 10
 
@@ -57,7 +57,7 @@ def main():
         import rclpy
         rclpy.init()
         node = rclpy.create_node("fuzz_replay")
-        from brake_squeal.replay import replay
+        from brake_squeal.ros.replay import replay
 
     def alarm(*_):
         raise Timeout()

@@ -2,7 +2,7 @@
 
 import pytest
 
-from brake_squeal.bagfile import Bag, BagReadError, resolve_mcap_files
+from brake_squeal.bag.reader import Bag, BagReadError, resolve_mcap_files
 
 from bagtools import synthetic_run
 

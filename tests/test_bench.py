@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from brake_squeal import bench
-from brake_squeal.node_bench import _percentile, bench_node
+from brake_squeal.ros import benchmarks as bench
+from brake_squeal.ros.node_bench import _percentile, bench_node
 
 PY = sys.executable
 
@@ -27,7 +27,7 @@ def test_percentile_is_an_order_statistic():
 
 
 def test_fit_section_prints_one_json_object():
-    r = subprocess.run([PY, "-m", "brake_squeal.bench", "--json", "--only", "fit"],
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--json", "--only", "fit"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
@@ -39,7 +39,7 @@ def test_fit_section_prints_one_json_object():
 
 
 def test_unknown_section_is_refused():
-    r = subprocess.run([PY, "-m", "brake_squeal.bench", "--only", "nope"],
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--only", "nope"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "invalid choice: 'nope'" in r.stderr
 

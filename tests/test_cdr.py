@@ -3,7 +3,7 @@
 import pytest
 from rclpy.serialization import deserialize_message
 
-from brake_squeal.cdr import pack_bool, pack_squeal_risk
+from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk
 
 
 @pytest.mark.parametrize("reason", ["", "mode coupling", "héllo µ"])

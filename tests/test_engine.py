@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from brake_squeal import signals
-from brake_squeal.engine import Engine
-from brake_squeal.node_config import NodeConfig
+from brake_squeal.sim.engine import Engine
+from brake_squeal.sim.config import NodeConfig
 from brake_squeal.params import ModelParams
-from brake_squeal.risk import RiskLevel
+from brake_squeal.sim.risk import RiskLevel
 
 MS = 1_000_000
 

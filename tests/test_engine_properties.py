@@ -6,9 +6,9 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from brake_squeal.engine import Engine
+from brake_squeal.sim.engine import Engine
 from brake_squeal.errors import ParameterError
-from brake_squeal.node_config import NODE_PARAM_SPECS, NodeConfig
+from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig
 from brake_squeal.params import ModelParams
 
 MS = 1_000_000

@@ -107,7 +107,7 @@ def test_soak_memory_lag_and_exact_counts(tmp_path, duration):
     assert rss1 - rss0 < 30.0, (rss0, rss1)
 
     # message counts exact: what the node says it wrote == what the file holds
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     info = Bag(f).info()
     assert info.has_summary and info.damage is None
     in_file = {t.name: t.count for t in info.topics}
@@ -226,7 +226,7 @@ def test_input_publisher_killed_goes_stale_then_recovers(tmp_path):
 
 # ---------------------------------------------------------------- 3. node killed while recording
 def test_node_killed_while_recording_restarts_and_bench_is_unaffected(tmp_path):
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     f1, f2 = tmp_path / "killed.mcap", tmp_path / "restarted.mcap"
     flush = 0.2
     n1 = ft.node(DOMAIN_NODE_KILL, ["--record", str(f1), "--ros-args",

@@ -33,7 +33,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.ros_util import raw_subscription, take_all, wait_for_subscribers
+from brake_squeal.ros.util import raw_subscription, take_all, wait_for_subscribers
 
 cfg = json.loads(sys.argv[1])
 rclpy.init(args=["driver"] + sys.argv[2:])
@@ -206,7 +206,7 @@ def test_cdr_fast_paths_match_rclpy_serialization():
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import FluidPressure, JointState
     from brake_squeal_msgs.msg import VibrationState
-    from brake_squeal.cdr import (pack_fluid_pressure, pack_joint_state, pack_vibration,
+    from brake_squeal.sim.cdr import (pack_fluid_pressure, pack_joint_state, pack_vibration,
                                   parse_fluid_pressure, parse_joint_state)
     vals = tuple(float(i) * 1.5 - 3 for i in range(11))
     m = deserialize_message(pack_vibration(7, 9, vals), VibrationState)
@@ -233,8 +233,8 @@ def test_cdr_fast_paths_match_rclpy_serialization():
 
 def test_descriptors_cover_all_parameters():
     from rcl_interfaces.msg import ParameterType
-    from brake_squeal.node import _descriptor
-    from brake_squeal.node_config import NODE_PARAM_SPECS
+    from brake_squeal.ros.node import _descriptor
+    from brake_squeal.sim.config import NODE_PARAM_SPECS
     from brake_squeal.params import PARAM_SPECS
     d = _descriptor("theta", PARAM_SPECS["theta"])
     assert "[rad]" in d.description and d.floating_point_range[0].to_value == pytest.approx(math.pi / 2)
@@ -364,25 +364,25 @@ def test_params_file_and_namespace(tmp_path):
 
 def test_cli_errors_are_one_line(tmp_path):
     env = ros_env(DOMAIN_CLI)
-    r = subprocess.run([PY, "-m", "brake_squeal.node", "--params-file", str(tmp_path / "none.yaml")],
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.node", "--params-file", str(tmp_path / "none.yaml")],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "not found" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     bad = tmp_path / "bad.yaml"
     bad.write_text("brake_squeal_node:\n  ros__parameters:\n    m1: -1.0\n")
-    r = subprocess.run([PY, "-m", "brake_squeal.node", "--params-file", str(bad)],
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.node", "--params-file", str(bad)],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "m1" in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    r = subprocess.run([PY, "-m", "brake_squeal.node", "--ros-args", "-p", "squeal_off:=9.0"],
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.node", "--ros-args", "-p", "squeal_off:=9.0"],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "squeal_off" in r.stderr
-    r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "bench", "--profile", "nope"],
+    r = subprocess.run([PY, "-m", "brake_squeal.cli.ros", "bench", "--profile", "nope"],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "unknown profile" in r.stderr
-    r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "bench", "--min-subscribers", "-1"],
+    r = subprocess.run([PY, "-m", "brake_squeal.cli.ros", "bench", "--min-subscribers", "-1"],
                        env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--min-subscribers" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     # nothing on the domain: the monitor gives up after --timeout with one line
-    r = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "monitor", "--duration", "5",
+    r = subprocess.run([PY, "-m", "brake_squeal.cli.ros", "monitor", "--duration", "5",
                         "--timeout", "0.5", "--json"], env=ros_env(179),
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "nothing received within 0.5 s" in r.stderr
@@ -393,12 +393,12 @@ def test_bench_and_monitor_commands(tmp_path):
     env = ros_env(DOMAIN_CLI)
     n = NodeProc(DOMAIN_CLI, [])
     try:
-        b = subprocess.Popen([PY, "-m", "brake_squeal.ros_cli", "bench", "--profile", "dwell",
+        b = subprocess.Popen([PY, "-m", "brake_squeal.cli.ros", "bench", "--profile", "dwell",
                               "--loop", "--quiet"], env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
         time.sleep(2.0)
         # --duration counts from the first message (discovery can take a few seconds)
-        m = subprocess.run([PY, "-m", "brake_squeal.ros_cli", "monitor", "--duration", "3.5",
+        m = subprocess.run([PY, "-m", "brake_squeal.cli.ros", "monitor", "--duration", "3.5",
                             "--json"], env=env, capture_output=True, text=True, timeout=60)
         b.send_signal(signal.SIGINT)
         b.wait(timeout=30)

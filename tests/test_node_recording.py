@@ -53,7 +53,7 @@ def test_recording_holds_inputs_outputs_and_parameters(tmp_path):
 
 
 def test_kill_9_loses_at_most_the_flush_period(tmp_path):
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     f = tmp_path / "killed.mcap"
     n = NodeProc(DOMAIN_KILL, ["--record", str(f), "--ros-args", "-p", "record_flush_period:=0.2"])
     try:

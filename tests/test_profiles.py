@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from brake_squeal.errors import ParameterError, ParameterFileError
-from brake_squeal.profiles import BUILTIN_PROFILES, get_profile, load_profile_file, profile_names
+from brake_squeal.sim.profiles import BUILTIN_PROFILES, get_profile, load_profile_file, profile_names
 
 
 def test_builtins():

@@ -7,7 +7,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from brake_squeal import recording as R
+from brake_squeal.bag import writer as R
 from brake_squeal.errors import ParameterError
 
 from bagtools import encode, synthetic_run
@@ -110,7 +110,7 @@ def test_disk_full_raises_recording_error(tmp_path):
 
 @pytest.mark.parametrize("comp", ["none", "lz4", "zstd"])
 def test_compression_options(tmp_path, comp):
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     f = tmp_path / f"{comp}.mcap"
     synthetic_run(f, duration_s=0.05, compression=comp)
     info = Bag(f).info()
@@ -120,7 +120,7 @@ def test_compression_options(tmp_path, comp):
 
 def test_flush_period_bounds_loss(tmp_path):
     """After flush(), everything written so far is on disk and readable without a summary."""
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     f = tmp_path / "live.mcap"
     w = R.BagWriter(f, flush_period_s=0.01)
     w.add_topic("/brake/pressure", "sensor_msgs/msg/FluidPressure")

@@ -49,7 +49,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Bool
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.ros_util import raw_subscription, take_all
+from brake_squeal.ros.util import raw_subscription, take_all
 
 rclpy.init(args=["watcher"])
 node = rclpy.create_node("test_watcher")
@@ -226,7 +226,7 @@ def nodes():
 
 def _wait_recording(path, rec, timeout=30):
     """Wait until the recorder has flushed node outputs into ``path`` (chunks every 1 s)."""
-    from brake_squeal.bagfile import Bag, BagReadError
+    from brake_squeal.bag.reader import Bag, BagReadError
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         assert rec.proc.poll() is None, "".join(rec.log)
@@ -270,7 +270,7 @@ def recording(tmp_path_factory):
 def _recorded(path):
     """Decoded recording: wheel samples (t, omega, header stamp), squeal flag and risk flag,
     log times [s] from the recording's start."""
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     bag = Bag(path)
     decode = bag.decoder()
     info = bag.info()
@@ -483,7 +483,7 @@ def test_error_paths_are_one_line_with_exit_code_2(recording, tmp_path):
 # ---------------------------------------------------------------- the shipped recordings
 def test_shipped_recordings_are_small_and_complete():
     from pathlib import Path
-    from brake_squeal.bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     rec_dir = Path(__file__).resolve().parents[1] / "recordings"
     inputs = Bag(rec_dir / "bench_decel_inputs.mcap").info()
     run = Bag(rec_dir / "node_decel_run.mcap").info()
@@ -499,7 +499,7 @@ def test_shipped_recordings_are_small_and_complete():
 
 
 def test_wait_for_subscribers_waits_for_every_publisher_then_gives_up():
-    from brake_squeal.ros_util import wait_for_subscribers
+    from brake_squeal.ros.util import wait_for_subscribers
 
     class Pub:                       # get_subscription_count() walks through ``counts``
         def __init__(self, counts):

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from brake_squeal import report
-from brake_squeal.bagfile import BagReadError
+from brake_squeal.bag import report
+from brake_squeal.bag.reader import BagReadError
 
 from bagtools import synthetic_run
 
@@ -37,7 +37,7 @@ def test_analyze_cli_writes_report(cli, tmp_path):
 
 
 def test_no_known_topics(tmp_path):
-    from brake_squeal import recording as R
+    from brake_squeal.bag import writer as R
     w = R.BagWriter(tmp_path / "other.mcap")
     w.add_topic("/chatter", "std_msgs/msg/String")
     w.close()

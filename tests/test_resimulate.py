@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from brake_squeal import report
-from brake_squeal.bagfile import Bag, BagReadError
-from brake_squeal.resimulate import resimulate
+from brake_squeal.bag import report
+from brake_squeal.bag.reader import Bag, BagReadError
+from brake_squeal.bag.resimulate import resimulate
 
 from bagtools import synthetic_run
 
@@ -47,7 +47,7 @@ def test_params_override(decel, tmp_path):
 
 
 def test_no_inputs_and_overwrite(tmp_path, decel):
-    from brake_squeal import recording as R
+    from brake_squeal.bag import writer as R
     w = R.BagWriter(tmp_path / "outputs_only.mcap")
     w.add_topic("/brake_squeal/risk", "brake_squeal_msgs/msg/SquealRisk")
     w.close()

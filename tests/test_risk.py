@@ -8,8 +8,8 @@ import pytest
 
 from brake_squeal import ModelParams, cea, stability
 from brake_squeal.errors import ParameterError
-from brake_squeal.node_config import NODE_PARAM_SPECS, NodeConfig
-from brake_squeal.risk import RiskClassifier, RiskLevel, RiskThresholds
+from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig
+from brake_squeal.sim.risk import RiskClassifier, RiskLevel, RiskThresholds
 
 P = ModelParams()
 HOPF = cea.hopf_point(P, 0.0, 5.0)

@@ -7,7 +7,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from brake_squeal.bagfile import Bag
+from brake_squeal.bag.reader import Bag
 
 
 @pytest.fixture(scope="module")

@@ -2,18 +2,18 @@
 eigenvalue analysis, parameter determination, transient simulation and a ROS 2 node.
 
 The numerical core (this namespace) imports no ROS module; the node lives in
-:mod:`brake_squeal.node`. Units are SI throughout; frequencies named ``*_hz`` are
+:mod:`brake_squeal.ros.node`. Units are SI throughout; frequencies named ``*_hz`` are
 in Hz, eigenvalues in 1/s (imaginary part in rad/s).
 """
 
-from .cea import (HopfMethod, HopfPoint, MuSweep, hopf_point, hopf_point_closed_form,
+from brake_squeal.cea import (HopfMethod, HopfPoint, MuSweep, hopf_point, hopf_point_closed_form,
                   hopf_point_numerical, mu_sweep)
-from .errors import (BrakeSquealError, ConvergenceError, DivergenceError, ParameterError,
+from brake_squeal.errors import (BrakeSquealError, ConvergenceError, DivergenceError, ParameterError,
                      ParameterFileError)
-from .fitting import FitMethod, FitResult, FitTargets, achieved_values, fit, fit_direct, fit_rsm
-from .model import (damping_matrix, damping_ratios, eigenvalues, force_vector, frequencies_hz,
+from brake_squeal.fitting import FitMethod, FitResult, FitTargets, achieved_values, fit, fit_direct, fit_rsm
+from brake_squeal.model import (damping_matrix, damping_ratios, eigenvalues, force_vector, frequencies_hz,
                     mass_matrix, max_real_part, state_matrix, static_equilibrium, stiffness_matrix)
-from .params import (FITTED_PARAMS_FILE, PAPER_PARAMS_FILE, PARAM_SPECS, ModelParams, load_params,
+from brake_squeal.params import (FITTED_PARAMS_FILE, PAPER_PARAMS_FILE, PARAM_SPECS, ModelParams, load_params,
                      save_params)
 
 __version__ = "0.1.0"

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import cea, signals, stability, transient
-from .errors import ParameterError
+from brake_squeal import cea, signals, stability, transient
+from brake_squeal.errors import ParameterError
 
 __all__ = ["SpeedSweep", "speed_sweep", "StabilityBoundary", "stability_boundary",
            "HopfCriticality", "hopf_criticality", "transient_growth_rate"]

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, linear_sum_assignment
 
-from . import model
-from .errors import ParameterError
-from .validation import check_finite
+from brake_squeal import model
+from brake_squeal.errors import ParameterError
+from brake_squeal.validation import check_finite
 
 __all__ = [
     "HopfMethod",

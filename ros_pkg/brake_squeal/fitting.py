@@ -23,10 +23,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq, fsolve, root
 
-from . import cea, model
-from .errors import ConvergenceError, ParameterError
-from .params import ModelParams
-from .validation import check_positive, check_range
+from brake_squeal import cea, model
+from brake_squeal.errors import ConvergenceError, ParameterError
+from brake_squeal.params import ModelParams
+from brake_squeal.validation import check_positive, check_range
 
 __all__ = [
     "FitMethod",

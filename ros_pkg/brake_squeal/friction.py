@@ -21,7 +21,7 @@ import enum
 
 import numpy as np
 
-from .validation import check_range
+from brake_squeal.validation import check_range
 
 __all__ = ["FrictionLaw", "MAX_SPEED", "MAX_FORCE", "check_inputs", "contact_factor",
            "friction_coefficient", "friction_slope"]

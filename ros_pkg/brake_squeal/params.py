@@ -18,8 +18,8 @@ from pathlib import Path
 
 import yaml
 
-from .errors import ParameterError, ParameterFileError
-from .validation import check_finite, check_range
+from brake_squeal.errors import ParameterError, ParameterFileError
+from brake_squeal.validation import check_finite, check_range
 
 __all__ = [
     "ModelParams",

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from .errors import ParameterError
+from brake_squeal.errors import ParameterError
 
 __all__ = ["dominant_frequency_hz", "window_summary", "energy", "envelope_growth_rate"]
 
@@ -86,7 +86,7 @@ def energy(p, states, x_ref=None):
     ndarray, shape (n,)
         [J].
     """
-    from . import model
+    from brake_squeal import model
     s = np.asarray(states, dtype=float)
     m = model.mass_matrix(p)
     k = model.stiffness_matrix(p, 0.0)

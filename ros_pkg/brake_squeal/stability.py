@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from . import cea, model
-from .friction import check_inputs, contact_factor, friction_coefficient, friction_slope
+from brake_squeal import cea, model
+from brake_squeal.friction import check_inputs, contact_factor, friction_coefficient, friction_slope
 
 __all__ = [
     "DEFAULT_GROWTH_THRESHOLD",

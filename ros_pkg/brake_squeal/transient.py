@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from . import cea, model
-from .errors import DivergenceError, ParameterError
-from .friction import FrictionLaw, check_inputs
-from .validation import check_nonnegative, check_positive
+from brake_squeal import cea, model
+from brake_squeal.errors import DivergenceError, ParameterError
+from brake_squeal.friction import FrictionLaw, check_inputs
+from brake_squeal.validation import check_nonnegative, check_positive
 
 __all__ = [
     "Method",
@@ -221,7 +221,7 @@ def default_dt(p, steps_per_period=DEFAULT_STEPS_PER_PERIOD):
     float
         dt [s].
     """
-    from .validation import check_range
+    from brake_squeal.validation import check_range
     n = check_range("steps_per_period", steps_per_period, 4, 100000)
     return 1.0 / (n * reference_frequency_hz(p))
 
@@ -250,7 +250,7 @@ def initial_state(p, kind=InitialState.REST, v=0.0, force=None):
         raise ParameterError(f"initial must be 'rest' or 'equilibrium', got {kind!r}") from None
     if kind is InitialState.REST:
         return np.zeros(4)
-    from .friction import friction_coefficient
+    from brake_squeal.friction import friction_coefficient
     force = p.F_brake if force is None else force
     mu = float(friction_coefficient(p, v, 0.0, force))
     x0 = model.static_equilibrium(p.replace(F_brake=force), mu)

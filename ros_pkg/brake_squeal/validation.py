@@ -7,7 +7,7 @@ message as it is.
 
 import math
 
-from .errors import ParameterError
+from brake_squeal.errors import ParameterError
 
 __all__ = ["check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float"]
 

@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .errors import ParameterError, ParameterFileError
-from .validation import check_positive
+from brake_squeal.errors import ParameterError, ParameterFileError
+from brake_squeal.validation import check_positive
 
 __all__ = ["Profile", "BUILTIN_PROFILES", "builtin_profile", "load_profile_file",
            "get_profile", "profile_names"]

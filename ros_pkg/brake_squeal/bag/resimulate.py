@@ -2,7 +2,7 @@
 recorded inputs, as fast as possible, with no DDS.
 
 The inputs (the FluidPressure and JointState topics of the recording) are
-replayed into :class:`brake_squeal.engine.Engine` on the node's own schedule:
+replayed into :class:`brake_squeal.sim.engine.Engine` on the node's own schedule:
 ticks every ``block_period`` of recorded time, each integrating up to the tick
 and then taking the inputs logged up to it, exactly as the node drains its
 subscriptions. The outputs (vibration, risk, squeal flag) are written to a new
@@ -16,13 +16,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .bagfile import Bag, BagReadError
-from .cdr import pack_bool, pack_squeal_risk, pack_vibration
-from .engine import Engine
-from .errors import ParameterError
-from .node_config import NODE_PARAM_SPECS, NodeConfig, split_values
-from .params import PARAM_SPECS, ModelParams, read_ros_parameters
-from .recording import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR_DATA, BagWriter
+from brake_squeal.bag.reader import Bag, BagReadError
+from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, pack_vibration
+from brake_squeal.sim.engine import Engine
+from brake_squeal.errors import ParameterError
+from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig, split_values
+from brake_squeal.params import PARAM_SPECS, ModelParams, read_ros_parameters
+from brake_squeal.bag.writer import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR_DATA, BagWriter
 
 __all__ = ["ResimStats", "recorded_parameters", "resimulate", "PRESSURE_TYPE", "WHEEL_TYPE"]
 
@@ -145,7 +145,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     ns_prefix = _namespace(sorted(pressure_topics | wheel_topics))
     topics = {"vibration": f"{ns_prefix}/brake_squeal/vibration", "risk": f"{ns_prefix}/brake_squeal/risk",
               "squeal": f"{ns_prefix}/brake_squeal/squeal"}
-    from . import __version__
+    from brake_squeal import __version__
     writer = BagWriter(out, overwrite=overwrite, metadata={
         "brake_squeal_params": {**p.to_dict(), **c.to_dict()},
         "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",

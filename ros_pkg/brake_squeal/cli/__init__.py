@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cea, fitting
-from .errors import BrakeSquealError, ParameterError
-from .params import load_params, parse_assignments, save_params
-from .validation import check_finite
+from brake_squeal import cea, fitting
+from brake_squeal.errors import BrakeSquealError, ParameterError
+from brake_squeal.params import load_params, parse_assignments, save_params
+from brake_squeal.validation import check_finite
 
 __all__ = ["main", "parse_range", "build_parser", "EXIT_BAD_INPUT"]
 
@@ -107,7 +107,7 @@ def _cmd_cea(args):
     sweep = cea.mu_sweep(p, mu)
     hopf = cea.hopf_point(p, float(mu.min()), float(mu.max())) if mu.max() > mu.min() else None
     if args.plot:
-        from . import plots
+        from brake_squeal import plots
         plots.plot_cea(sweep, hopf, args.plot)
     if args.json:
         _emit_json({
@@ -236,7 +236,7 @@ def _num(x, digits=3):
 
 
 def _fit_plots(rsm, result, base, targets, out_dir):
-    from . import plots
+    from brake_squeal import plots
     mu = np.linspace(0.0, 1.0, 401)
     paper_p = base.replace(**{k: fitting.PAPER_FINAL[k] for k in ("k1", "k2", "theta")})
     sweeps = {"paper's printed parameters": cea.mu_sweep(paper_p, mu),
@@ -273,7 +273,7 @@ def _progress_bar(total, desc):
 
 def _run_summary(r, speed, force, duration, tail_s=0.1):
     tail = r.t >= r.t[-1] - tail_s if r.t.size else np.zeros(0, dtype=bool)
-    from . import signals
+    from brake_squeal import signals
     return {
         "speed": speed, "force": force, "duration": duration, "steps": r.steps, "dt": r.dt,
         "wall_s": r.wall_s, "realtime_factor": _finite_or_none(r.realtime_factor),
@@ -302,9 +302,9 @@ def _write_run(path, r):
 
 
 def _cmd_simulate(args):
-    from . import transient
-    from .errors import DivergenceError
-    from .validation import check_finite as _cf, check_nonnegative as _cnn
+    from brake_squeal import transient
+    from brake_squeal.errors import DivergenceError
+    from brake_squeal.validation import check_finite as _cf, check_nonnegative as _cnn
     p = _params_from_args(args)
     speed = _cf("--speed", args.speed)
     force = _cnn("--force", p.F_brake if args.force is None else args.force)
@@ -329,12 +329,12 @@ def _cmd_simulate(args):
         _write_run(args.out, r)
         summary["out"] = args.out
     if args.plot and r.t.size:
-        from . import plots
+        from brake_squeal import plots
         plots.plot_transient(r, args.plot, title=f"v = {speed:g} m/s, F = {force:g} N, "
                              f"friction law {p.friction_law}")
         summary["plot"] = args.plot
     if args.phase_plot and r.t.size:
-        from . import plots
+        from brake_squeal import plots
         plots.plot_limit_cycles({speed: r}, args.phase_plot)
         summary["phase_plot"] = args.phase_plot
     if args.json:
@@ -354,7 +354,7 @@ def _cmd_simulate(args):
 
 
 def _cmd_sweep(args):
-    from . import analysis
+    from brake_squeal import analysis
     p = _params_from_args(args)
     speeds = parse_range(args.speed, "--speed")
     if not args.duration > 0.1:
@@ -364,17 +364,17 @@ def _cmd_sweep(args):
                               progress=(lambda k: bar.update(k - bar.n)) if bar else None)
     if bar:
         bar.close()
-    from . import stability
+    from brake_squeal import stability
     v_lin = stability.critical_speed_exact(p, args.force)
     hopf = analysis.hopf_criticality(p, args.force)
     bif = {"kind": hopf.kind, "speed_hopf": hopf.speed_hopf, "reason": hopf.reason,
            "amplitude_below": _finite_or_none(hopf.amplitude_below),
            "amplitude_above": _finite_or_none(hopf.amplitude_above)}
     if args.plot:
-        from . import plots
+        from brake_squeal import plots
         plots.plot_sweep(sw, args.plot, v_lin)
     if args.phase_plot:
-        from . import plots, transient
+        from brake_squeal import plots, transient
         chosen = speeds[:6]
         runs = transient.simulate_ensemble(p, chosen, args.force, args.duration, decimation=2)
         plots.plot_limit_cycles({float(v): r for v, r in zip(chosen, runs)}, args.phase_plot)
@@ -402,8 +402,8 @@ def _cmd_sweep(args):
 
 
 def _cmd_stability(args):
-    from . import analysis, stability
-    from .validation import check_positive as _cp
+    from brake_squeal import analysis, stability
+    from brake_squeal.validation import check_positive as _cp
     p = _params_from_args(args)
     speeds = parse_range(args.speed, "--speed")
     threshold = _cp("--threshold", args.threshold)
@@ -422,7 +422,7 @@ def _cmd_stability(args):
                      "critical_speed_linear": stability.critical_speed_exact(q, args.force, threshold),
                      "critical_speed_coupling": stability.coupling_critical_speed(q, args.force)}
     if args.plot:
-        from . import plots
+        from brake_squeal import plots
         plots.plot_stability(b, args.plot, {f"linear, c1=c2={c:g} N s/m": (speeds, d["growth"])
                                             for c, d in damped.items()})
     sw = b.sweep
@@ -512,7 +512,7 @@ def _damage_exit(damage):
 
 
 def _cmd_info(args):
-    from .bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     bag = Bag(args.file)
     info = bag.info()
     ros = info.metadata.get("rosbag2", {})
@@ -555,7 +555,7 @@ def _cmd_info(args):
 
 
 def _cmd_analyze(args):
-    from . import report
+    from brake_squeal.bag import report
     run = report.load_run(args.file)
     summary = report.summarize(run)
     if args.out:
@@ -586,7 +586,7 @@ def _cmd_analyze(args):
 
 def _ros_context():
     """Initialise rclpy with ROS arguments from the command line; returns rclpy."""
-    from .ros_util import ensure_ros_home
+    from brake_squeal.ros.util import ensure_ros_home
     ensure_ros_home()
     import rclpy
     rclpy.init(args=sys.argv)
@@ -605,8 +605,8 @@ def _stop_flag():
 
 
 def _cmd_record(args):
-    from . import recorder
-    from .recording import Compression
+    from brake_squeal.ros import recorder
+    from brake_squeal.bag.writer import Compression
     if args.file is None and args.topics and (args.topics[-1].endswith(".mcap")
                                               or not args.topics[-1].startswith("/")):
         args.file = args.topics.pop()          # `record --topics /a /b FILE`: FILE came last
@@ -635,14 +635,14 @@ def _cmd_record(args):
 
 
 def _cmd_replay(args):
-    from . import replay
+    from brake_squeal.ros import replay
     if not args.rate > 0:
         raise ParameterError(f"--rate must be > 0, got {args.rate:g}")
     if not 0 <= args.wait <= 3600:
         raise ParameterError(f"--wait must be in [0, 3600] s, got {args.wait:g}")
     if args.min_subscribers < 1:
         raise ParameterError(f"--min-subscribers must be >= 1, got {args.min_subscribers}")
-    from .bagfile import Bag
+    from brake_squeal.bag.reader import Bag
     Bag(args.file).info()           # bad files fail before any ROS set-up
     rclpy = _ros_context()
     try:
@@ -666,7 +666,7 @@ def _cmd_replay(args):
 
 
 def _cmd_resimulate(args):
-    from . import resimulate as R
+    from brake_squeal.bag import resimulate as R
     bar = _progress_bar(100, "resimulate") if not args.json else None
     if bar:
         bar.unit = "%"
@@ -767,7 +767,7 @@ def build_parser():
 
 
 def _register_ros(sub):
-    from . import ros_cli      # registers node, bench, monitor; rclpy is imported by their handlers
+    from brake_squeal.cli import ros as ros_cli   # node, bench, monitor; rclpy only in their handlers
     ros_cli.register(sub)
 
 

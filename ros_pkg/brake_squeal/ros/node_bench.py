@@ -37,8 +37,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 from diagnostic_msgs.msg import DiagnosticArray
 from brake_squeal_msgs.msg import SquealRisk
-from brake_squeal.cdr import pack_fluid_pressure, pack_joint_state
-from brake_squeal.ros_util import raw_subscription, take_all
+from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
+from brake_squeal.ros.util import raw_subscription, take_all
 
 duration, rate, step = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 rclpy.init()
@@ -175,7 +175,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
     env.setdefault("HOME", tempfile.gettempdir())
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
                ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
-    node = subprocess.Popen([python, "-m", "brake_squeal.node"], env=env,
+    node = subprocess.Popen([python, "-m", "brake_squeal.ros.node"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))
     try:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import BrakeSquealError, ParameterError
+from brake_squeal.errors import BrakeSquealError, ParameterError
 
 __all__ = [
     "PROFILE",

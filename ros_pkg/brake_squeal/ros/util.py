@@ -4,8 +4,8 @@ import importlib
 import os
 import time
 
-from .errors import ParameterError
-from .recording import QosSpec
+from brake_squeal.errors import ParameterError
+from brake_squeal.bag.writer import QosSpec
 
 __all__ = ["message_class", "to_qos_profile", "from_qos_profile", "time_ns", "ensure_ros_home",
            "stamp_to_ns", "raw_subscription", "take_all", "wait_for_subscribers"]

@@ -42,8 +42,8 @@ def median_time(fn, repeats=5, warmup=1):
 
 
 def _bench_fit():
-    from . import cea, fitting, model
-    from .params import ModelParams
+    from brake_squeal import cea, fitting, model
+    from brake_squeal.params import ModelParams
     import numpy as np
     p = ModelParams()
     direct = median_time(lambda: fitting.fit_direct(p), repeats=7)
@@ -69,8 +69,8 @@ def _bench_fit():
 def _bench_transient():
     import numpy as np
     from scipy.integrate import solve_ivp
-    from . import transient as T
-    from .params import ModelParams
+    from brake_squeal import transient as T
+    from brake_squeal.params import ModelParams
     p = ModelParams()
     v, duration = 2.5, 1.0
     T.warm_up()
@@ -132,8 +132,8 @@ def _bench_recording():
 
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from . import recording as R
-    from .bagfile import Bag
+    from brake_squeal.bag import writer as R
+    from brake_squeal.bag.reader import Bag
     type_name = "brake_squeal_msgs/msg/VibrationState"
     enc = serialize_dynamic(type_name, R.message_definition(type_name))[type_name]
     data = enc({"header": {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "disc"}, "x": 1e-4, "y": 2e-6,
@@ -164,8 +164,8 @@ def _bench_recording():
 
 def _synthetic_inputs(path, seconds=10.0, rate_hz=1000.0):
     """A decelerating bench run (5 -> 0.5 m/s at 1 MPa), inputs only, written with the project's writer."""
-    from . import recording as R
-    from .cdr import pack_fluid_pressure, pack_joint_state
+    from brake_squeal.bag import writer as R
+    from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
     w = R.BagWriter(path, overwrite=True)
     w.add_topic("/brake/pressure", "sensor_msgs/msg/FluidPressure", R.QOS_SENSOR_DATA)
     w.add_topic("/wheel/speed", "sensor_msgs/msg/JointState", R.QOS_SENSOR_DATA)
@@ -184,7 +184,7 @@ def _bench_replay_resim():
     import tempfile
     from pathlib import Path
 
-    from .resimulate import resimulate
+    from brake_squeal.bag.resimulate import resimulate
     out = {}
     with tempfile.TemporaryDirectory() as d:
         src = Path(d) / "inputs.mcap"
@@ -193,8 +193,8 @@ def _bench_replay_resim():
         out["resimulate_x_realtime"] = statistics.median(r.speedup for r in runs)
         out["resimulate_recording_s"] = runs[0].recording_s
         try:
-            from .replay import replay
-            from .ros_util import ensure_ros_home
+            from brake_squeal.ros.replay import replay
+            from brake_squeal.ros.util import ensure_ros_home
             ensure_ros_home()
             import rclpy
             rclpy.init()
@@ -214,7 +214,7 @@ def _bench_replay_resim():
 
 #: Benchmark sections by name; later modules add theirs.
 def _bench_node():
-    from .node_bench import bench_node
+    from brake_squeal.ros.node_bench import bench_node
     return bench_node()
 
 

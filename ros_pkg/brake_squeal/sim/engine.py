@@ -2,7 +2,7 @@
 against a clock, decimated state output, the Ydot window summary and the
 squeal-risk assessment.
 
-:class:`brake_squeal.node.BrakeSquealNode` drives it in real time from DDS
+:class:`brake_squeal.ros.node.BrakeSquealNode` drives it in real time from DDS
 topics; ``brake-squeal resimulate`` drives it offline from recorded inputs.
 Both feed the same input checks and the same integration schedule, so an
 offline re-run sees what the node saw. Outputs leave through three callbacks:
@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from . import cea, signals, stability
-from .cdr import CdrError, parse_fluid_pressure, parse_joint_state
-from .errors import BrakeSquealError, DivergenceError
-from .risk import RiskAssessment, RiskClassifier, RiskLevel
-from .transient import Integrator, default_dt
+from brake_squeal import cea, signals, stability
+from brake_squeal.sim.cdr import CdrError, parse_fluid_pressure, parse_joint_state
+from brake_squeal.errors import BrakeSquealError, DivergenceError
+from brake_squeal.sim.risk import RiskAssessment, RiskClassifier, RiskLevel
+from brake_squeal.transient import Integrator, default_dt
 
 __all__ = ["InputTrack", "Engine", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
 
@@ -300,7 +300,7 @@ class Engine:
         Parameters
         ----------
         raw : bytes
-            CDR payload (fast path: :func:`brake_squeal.cdr.parse_fluid_pressure`).
+            CDR payload (fast path: :func:`brake_squeal.sim.cdr.parse_fluid_pressure`).
         now : int
             Node clock [ns].
         fallback : callable

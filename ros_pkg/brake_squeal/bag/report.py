@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bagfile import Bag, BagReadError
+from brake_squeal.bag.reader import Bag, BagReadError
 
 __all__ = ["TOPIC_PRESSURE", "TOPIC_WHEEL", "TOPIC_VIBRATION", "TOPIC_RISK", "TOPIC_SQUEAL",
            "TOPIC_DIAGNOSTICS", "RunData", "load_run", "summarize", "plot_report"]
@@ -229,7 +229,7 @@ def plot_report(run, summary, out_dir):
     """
     from pathlib import Path
 
-    from . import plots
+    from brake_squeal import plots
     plt = plots.plt
     out_dir = Path(out_dir)
     written = []

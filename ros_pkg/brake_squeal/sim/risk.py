@@ -47,8 +47,8 @@ import enum
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError
-from .validation import check_positive
+from brake_squeal.errors import ParameterError
+from brake_squeal.validation import check_positive
 
 __all__ = ["RiskLevel", "RiskThresholds", "RiskAssessment", "RiskClassifier",
            "THRESHOLD_SPECS"]

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import yaml
 
-from .errors import BrakeSquealError
-from .recording import MESSAGE_ENCODING, SCHEMA_ENCODING
+from brake_squeal.errors import BrakeSquealError
+from brake_squeal.bag.writer import MESSAGE_ENCODING, SCHEMA_ENCODING
 
 __all__ = ["BagReadError", "RecordedMessage", "TopicInfo", "BagInfo", "Bag", "resolve_mcap_files"]
 

@@ -8,10 +8,10 @@ are declared as node parameters too, with the same names.
 
 from dataclasses import dataclass, fields
 
-from .errors import ParameterError
-from .params import PARAM_SPECS, register_node_keys
-from .risk import THRESHOLD_SPECS, RiskThresholds
-from .validation import check_range
+from brake_squeal.errors import ParameterError
+from brake_squeal.params import PARAM_SPECS, register_node_keys
+from brake_squeal.sim.risk import THRESHOLD_SPECS, RiskThresholds
+from brake_squeal.validation import check_range
 
 __all__ = ["NODE_PARAM_SPECS", "NodeConfig", "validate_node_values", "register",
            "split_values"]

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from .bagfile import Bag, BagReadError
-from .errors import ParameterError
-from .recording import QosSpec
+from brake_squeal.bag.reader import Bag, BagReadError
+from brake_squeal.errors import ParameterError
+from brake_squeal.bag.writer import QosSpec
 
 __all__ = ["ReplayStats", "replay", "CLOCK_TOPIC", "SKIPPED_TOPICS"]
 
@@ -97,7 +97,7 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     """
     from rosgraph_msgs.msg import Clock
 
-    from .ros_util import message_class, to_qos_profile, wait_for_subscribers
+    from brake_squeal.ros.util import message_class, to_qos_profile, wait_for_subscribers
     if not rate > 0:
         raise ParameterError(f"--rate must be > 0, got {rate!r}")
     bag = Bag(path)

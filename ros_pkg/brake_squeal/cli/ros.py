@@ -2,7 +2,7 @@
 
 :func:`register` adds them to the core CLI's subparsers without importing rclpy;
 the handlers import it lazily, so the core commands keep working without ROS.
-``python -m brake_squeal.ros_cli ...`` runs them standalone.
+``python -m brake_squeal.cli.ros ...`` runs them standalone.
 """
 
 import argparse
@@ -12,9 +12,9 @@ import os
 import sys
 import time
 
-from . import node_config
-from .errors import ParameterError
-from .validation import check_positive, check_range
+from brake_squeal.sim import config as node_config
+from brake_squeal.errors import ParameterError
+from brake_squeal.validation import check_positive, check_range
 
 __all__ = ["register", "main"]
 
@@ -81,13 +81,13 @@ def _rclpy_init(name, ros_args):
 
 # ---------------------------------------------------------------- node
 def _cmd_node(args):
-    from .node import run
+    from brake_squeal.ros.node import run
     return run(args.params_file, args.ros_args, args.record)
 
 
 # ---------------------------------------------------------------- bench
 def _cmd_bench(args):
-    from .profiles import get_profile
+    from brake_squeal.sim.profiles import get_profile
     pad = check_positive("--pad-radius", args.pad_radius)
     rate = check_range("--rate", args.rate, 1.0, 20000.0)
     duration = None if args.duration is None else check_positive("--duration", args.duration)
@@ -97,8 +97,8 @@ def _cmd_bench(args):
     rclpy = _rclpy_init("brake_squeal_bench", args.ros_args)
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import FluidPressure, JointState
-    from .cdr import pack_fluid_pressure, pack_joint_state
-    from .ros_util import wait_for_subscribers
+    from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
+    from brake_squeal.ros.util import wait_for_subscribers
     node = rclpy.create_node("brake_squeal_bench")
     pub_p = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
     pub_w = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
@@ -242,7 +242,7 @@ def _cmd_monitor(args):
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import Bool
     from brake_squeal_msgs.msg import SquealRisk, VibrationState
-    from .ros_util import raw_subscription, take_all
+    from brake_squeal.ros.util import raw_subscription, take_all
 
     node = rclpy.create_node("brake_squeal_monitor")
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -327,7 +327,7 @@ def _cmd_monitor(args):
 
 # ---------------------------------------------------------------- standalone
 def main(argv=None):
-    """``python -m brake_squeal.ros_cli {node,bench,monitor} ...`` (same as brake-squeal)."""
+    """``python -m brake_squeal.cli.ros {node,bench,monitor} ...`` (same as brake-squeal)."""
     parser = _Parser(prog="brake-squeal")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     register(sub)

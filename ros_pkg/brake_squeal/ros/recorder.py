@@ -9,8 +9,8 @@ Log times come from the recorder node's clock.
 import time
 from dataclasses import dataclass, field
 
-from .errors import ParameterError
-from .recording import BagWriter, Compression
+from brake_squeal.errors import ParameterError
+from brake_squeal.bag.writer import BagWriter, Compression
 
 __all__ = ["RecordStats", "Recorder", "RunRecorder", "DEFAULT_TOPICS", "record"]
 
@@ -51,7 +51,7 @@ class Recorder:
 
     def discover(self):
         """Subscribe to requested topics that have appeared in the graph."""
-        from .ros_util import from_qos_profile, message_class
+        from brake_squeal.ros.util import from_qos_profile, message_class
         types = dict(self.node.get_topic_names_and_types())
         for topic in self.topics:
             if topic in self._subs or topic not in types:
@@ -72,7 +72,7 @@ class Recorder:
                 durability="transient_local" if all(o.durability == "transient_local" for o in offered) else "volatile",
                 history="keep_last", depth=max(100, spec.depth))
             self.writer.add_topic(topic, type_name, spec)
-            from .ros_util import to_qos_profile
+            from brake_squeal.ros.util import to_qos_profile
             self._subs[topic] = self.node.create_subscription(
                 cls, topic, lambda data, t=topic: self._on_message(t, data), to_qos_profile(sub_spec), raw=True)
 
