@@ -45,26 +45,24 @@ def _num(x):
 
 
 def _type(spec):
-    if "type" in spec:
-        return spec["type"]
-    return "string" if isinstance(spec["default"], str) else "double"
+    return spec.type + (", read-only" if spec.read_only else "")
 
 
 def _range(spec):
-    if "choices" in spec:
-        return " / ".join(f"`{c}`" for c in spec["choices"])
-    if _type(spec) == "string":
+    if spec.choices:
+        return " / ".join(f"`{c}`" for c in spec.choices)
+    if spec.type == "string":
         return "any"
-    lo, hi = spec.get("low"), spec.get("high")
+    lo, hi = spec.low, spec.high
     if lo is None and hi is None:
         return "finite"
-    left = "(" if lo is None or spec.get("low_open") else "["
-    right = ")" if hi is None or spec.get("high_open") else "]"
+    left = "(" if lo is None or spec.low_open else "["
+    right = ")" if hi is None or spec.high_open else "]"
     return f"{left}{'-inf' if lo is None else _num(float(lo))}, {'inf' if hi is None else _num(float(hi))}{right}"
 
 
 def _default(spec):
-    d = spec["default"]
+    d = spec.default
     if isinstance(d, str):
         return f"`'{d}'`" if d == "" else f"`{d}`"
     return _num(float(d))
@@ -78,8 +76,8 @@ def table(specs):
     rows = ["| name | type | unit | default | range | description |",
             "|---|---|---|---|---|---|"]
     for name, spec in specs.items():
-        rows.append(f"| `{name}` | {_type(spec)} | {_cell(spec.get('unit') or '-')} | {_default(spec)} "
-                    f"| {_range(spec)} | {_cell(spec['description'])} |")
+        rows.append(f"| `{name}` | {_type(spec)} | {_cell(spec.unit or '-')} | {_default(spec)} "
+                    f"| {_range(spec)} | {_cell(spec.description)} |")
     return "\n".join(rows)
 
 

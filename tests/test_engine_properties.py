@@ -60,7 +60,7 @@ def test_any_input_is_counted_and_outputs_stay_finite(samples, joint):
     assert abs(e.speed) <= e.config.max_sliding_speed and 0 <= e.force
 
 
-numeric = sorted(n for n, s in NODE_PARAM_SPECS.items() if s["type"] == "double")
+numeric = sorted(n for n, s in NODE_PARAM_SPECS.items() if s.type == "double")
 
 
 @_settings

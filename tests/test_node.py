@@ -236,10 +236,10 @@ def test_descriptors_cover_all_parameters():
     from brake_squeal.ros.node import _descriptor
     from brake_squeal.sim.config import NODE_PARAM_SPECS
     from brake_squeal.params import PARAM_SPECS
-    d = _descriptor("theta", PARAM_SPECS["theta"])
+    d = _descriptor(PARAM_SPECS["theta"])
     assert "[rad]" in d.description and d.floating_point_range[0].to_value == pytest.approx(math.pi / 2)
-    assert _descriptor("friction_law", PARAM_SPECS["friction_law"]).type == ParameterType.PARAMETER_STRING
-    assert "[m]" in _descriptor("pad_radius", NODE_PARAM_SPECS["pad_radius"]).description
+    assert _descriptor(PARAM_SPECS["friction_law"]).type == ParameterType.PARAMETER_STRING
+    assert "[m]" in _descriptor(NODE_PARAM_SPECS["pad_radius"]).description
 
 
 # ---------------------------------------------------------------- over DDS

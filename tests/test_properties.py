@@ -13,7 +13,7 @@ from brake_squeal.errors import ParameterError
 from brake_squeal.params import PARAM_SPECS
 
 any_float = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64)
-numeric_names = sorted(n for n, s in PARAM_SPECS.items() if "choices" not in s)
+numeric_names = sorted(n for n, s in PARAM_SPECS.items() if s.type == "double")
 _settings = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 

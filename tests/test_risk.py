@@ -141,4 +141,8 @@ def test_node_keys_accepted_by_load_params(tmp_path):
     f = tmp_path / "p.yaml"
     save_params(f, P)
     f.write_text(f.read_text() + "    pad_radius: 0.2\n    risk_rate_hz: 20.0\n")
-    assert load_params(f) == P
+    from brake_squeal.sim.config import FILE_KEYS
+    assert load_params(f, other_keys=FILE_KEYS) == P
+    # the caller says which other names are allowed: nothing depends on import order
+    with pytest.raises(ParameterError, match="pad_radius, risk_rate_hz"):
+        load_params(f)

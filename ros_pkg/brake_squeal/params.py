@@ -13,13 +13,13 @@ so the same file configures the node and the command-line tools.
 import dataclasses
 import math
 import sys
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import yaml
 
 from brake_squeal.errors import ParameterError, ParameterFileError
-from brake_squeal.validation import check_finite, check_range
+from brake_squeal.validation import spec_field, specs_of, validate_fields
 
 __all__ = [
     "ModelParams",
@@ -32,7 +32,6 @@ __all__ = [
     "load_params",
     "save_params",
     "parse_assignments",
-    "register_node_keys",
 ]
 
 #: Node name under which parameters are stored in ROS parameter YAML files.
@@ -53,12 +52,6 @@ def _params_dir():
 PAPER_PARAMS_FILE = _params_dir() / "paper.yaml"
 #: Parameters from ``brake-squeal fit --method direct``.
 FITTED_PARAMS_FILE = _params_dir() / "fitted.yaml"
-
-
-def _spec(default, unit, description, low=None, high=None, *, low_open=False, high_open=False):
-    meta = dict(unit=unit, description=description, low=low, high=high,
-                low_open=low_open, high_open=high_open)
-    return field(default=default, metadata=meta)
 
 
 @dataclass(frozen=True)
@@ -101,40 +94,30 @@ class ModelParams:
         released brake has no contact friction.
     """
 
-    m1: float = _spec(1.2, "kg", "generalised pad mass (normal mode Y)", 0.0, None, low_open=True)
-    m2: float = _spec(1.0, "kg", "generalised disc mass (torsional mode X)", 0.0, None, low_open=True)
-    k1: float = _spec(2.3658e9, "N/m", "contact stiffness", 0.0, None, low_open=True)
-    k2: float = _spec(2.0858e9, "N/m", "disc torsional stiffness", 0.0, None, low_open=True)
-    theta: float = _spec(0.0018, "rad", "friction surface angle",
+    m1: float = spec_field("m1", 1.2, "kg", "generalised pad mass (normal mode Y)", 0.0, None, low_open=True)
+    m2: float = spec_field("m2", 1.0, "kg", "generalised disc mass (torsional mode X)", 0.0, None, low_open=True)
+    k1: float = spec_field("k1", 2.3658e9, "N/m", "contact stiffness", 0.0, None, low_open=True)
+    k2: float = spec_field("k2", 2.0858e9, "N/m", "disc torsional stiffness", 0.0, None, low_open=True)
+    theta: float = spec_field("theta", 0.0018, "rad", "friction surface angle",
                          -math.pi / 2, math.pi / 2, low_open=True, high_open=True)
-    c1: float = _spec(0.0, "N s/m", "pad modal damping", 0.0, None)
-    c2: float = _spec(0.0, "N s/m", "disc modal damping", 0.0, None)
-    mu_s: float = _spec(0.4625, "-", "static friction coefficient (Eq. 23)", 0.0, None)
-    mu_k: float = _spec(0.025, "s/m", "negative friction-velocity slope (Eq. 23)", 0.0, None)
-    F_brake: float = _spec(100.0, "N", "brake force on the pads", 0.0, None)
-    friction_law: str = field(default="paper", metadata=dict(
-        unit="", description="friction law: 'paper' (Eq. 23, |v_rel|, one direction) or "
-        "'signed' (follows the sign of v_rel, tanh-regularised)", choices=("paper", "signed")))
-    v_reg: float = _spec(0.01, "m/s", "regularisation speed of the signed law's tanh",
+    c1: float = spec_field("c1", 0.0, "N s/m", "pad modal damping", 0.0, None)
+    c2: float = spec_field("c2", 0.0, "N s/m", "disc modal damping", 0.0, None)
+    mu_s: float = spec_field("mu_s", 0.4625, "-", "static friction coefficient (Eq. 23)", 0.0, None)
+    mu_k: float = spec_field("mu_k", 0.025, "s/m", "negative friction-velocity slope (Eq. 23)", 0.0, None)
+    F_brake: float = spec_field("F_brake", 100.0, "N", "brake force on the pads", 0.0, None)
+    friction_law: str = spec_field(
+        "friction_law", "paper", "", "friction law: 'paper' (Eq. 23, |v_rel|, one direction) or "
+        "'signed' (follows the sign of v_rel, tanh-regularised)", choices=("paper", "signed"))
+    v_reg: float = spec_field("v_reg", 0.01, "m/s", "regularisation speed of the signed law's tanh",
                          0.0, None, low_open=True)
-    v_stop: float = _spec(0.01, "m/s", "below this disc speed friction fades out linearly "
+    v_stop: float = spec_field("v_stop", 0.01, "m/s", "below this disc speed friction fades out linearly "
                           "(disc stopped: no sliding, no friction excitation)", 0.0, None,
                           low_open=True)
-    f_contact: float = _spec(1.0, "N", "below this brake force friction fades out linearly "
+    f_contact: float = spec_field("f_contact", 1.0, "N", "below this brake force friction fades out linearly "
                              "(brake released: no contact friction)", 0.0, None, low_open=True)
 
     def __post_init__(self):
-        for f in fields(self):
-            m = f.metadata
-            if "choices" in m:
-                value = getattr(self, f.name)
-                if value not in m["choices"]:
-                    raise ParameterError(f"{f.name} must be one of {', '.join(m['choices'])}, "
-                                         f"got {value!r}")
-                continue
-            value = check_range(f.name, getattr(self, f.name), m["low"], m["high"],
-                                low_open=m["low_open"], high_open=m["high_open"])
-            object.__setattr__(self, f.name, value)
+        validate_fields(self)
 
     @property
     def undamped(self):
@@ -181,8 +164,8 @@ class ModelParams:
         return base.replace(**dict(values))
 
 
-#: Field metadata by parameter name: unit, description, low, high, low_open, high_open.
-PARAM_SPECS = {f.name: dict(f.metadata, default=f.default) for f in fields(ModelParams)}
+#: The model parameters' specs (:class:`~brake_squeal.validation.ParamSpec`) by name.
+PARAM_SPECS = specs_of(ModelParams)
 
 
 def read_ros_parameters(path, node_name=NODE_NAME):
@@ -254,12 +237,13 @@ def write_ros_parameters(path, values, node_name=NODE_NAME, header=None):
     path.write_text("\n".join(lines + [body]) if lines else body)
 
 
-def load_params(path=None, overrides=None):
+def load_params(path=None, overrides=None, other_keys=("use_sim_time",)):
     """Load :class:`ModelParams` from a ROS parameter YAML file.
 
-    Keys that are not model parameters are rejected unless they are node
-    parameters declared by the node module (passed through ``read_ros_parameters``
-    by the node itself).
+    The file may also hold the node's settings (one file configures both): those
+    names are passed in ``other_keys`` by the caller that knows them (e.g.
+    :data:`brake_squeal.sim.config.FILE_KEYS`), so a typo in a model parameter is
+    still an error and nothing depends on what was imported before.
 
     Parameters
     ----------
@@ -267,28 +251,26 @@ def load_params(path=None, overrides=None):
         YAML file; default :data:`PAPER_PARAMS_FILE`.
     overrides : mapping of str to float, optional
         Values applied on top of the file (e.g. from ``--set``).
+    other_keys : iterable of str
+        Non-model names the file may hold (ignored here).
 
     Returns
     -------
     ModelParams
+
+    Raises
+    ------
+    ParameterFileError, ParameterError
+        Unreadable file, unknown or invalid parameter (named).
     """
     values = read_ros_parameters(PAPER_PARAMS_FILE if path is None else path)
-    model_values = {k: v for k, v in values.items() if k in PARAM_SPECS}
-    unknown = sorted(k for k in values if k not in PARAM_SPECS and k not in _NODE_KEYS)
+    allowed = set(other_keys)
+    unknown = sorted(k for k in values if k not in PARAM_SPECS and k not in allowed)
     if unknown:
         raise ParameterError(f"unknown parameter(s) in {path}: {', '.join(unknown)}")
+    model_values = {k: v for k, v in values.items() if k in PARAM_SPECS}
     model_values.update(overrides or {})
     return ModelParams.from_dict(model_values)
-
-
-#: Non-model keys a parameter file may hold (node and ROS settings); the node module
-#: registers its parameters here so one YAML file serves both.
-_NODE_KEYS = {"use_sim_time"}
-
-
-def register_node_keys(names):
-    """Allow ``names`` (node parameters) in files read by :func:`load_params`."""
-    _NODE_KEYS.update(names)
 
 
 def save_params(path, params, header=None):
@@ -331,6 +313,5 @@ def parse_assignments(items):
             raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
         if name not in PARAM_SPECS:
             raise ParameterError(f"unknown parameter {name!r} in --set")
-        spec = PARAM_SPECS[name]
-        out[name] = value.strip() if "choices" in spec else check_finite(name, value)
+        out[name] = PARAM_SPECS[name].parse(value.strip())
     return out

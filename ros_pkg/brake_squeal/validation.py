@@ -1,15 +1,24 @@
-"""Shared argument validators.
+"""Shared argument validators and the one parameter-spec format.
 
-Each validator names the offending argument in its :class:`ParameterError`
-message, so command-line tools and ROS parameter callbacks can show the
-message as it is.
+Owns: the ``check_*`` validators (each names the offending argument in its
+:class:`ParameterError` message and returns the value, so command-line tools and
+ROS parameter callbacks can show the message as it is) and :class:`ParamSpec`,
+the single description of a parameter (default, unit, range, choices,
+``read_only``) used by the model parameters (:mod:`brake_squeal.params`), the
+risk thresholds and the node settings (:mod:`brake_squeal.sim.config`): ROS
+descriptors, validation and the README tables are all generated from it.
+
+May import: :mod:`brake_squeal.errors` only.
 """
 
+import dataclasses
 import math
+from dataclasses import dataclass
 
 from brake_squeal.errors import ParameterError
 
-__all__ = ["check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float"]
+__all__ = ["check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float",
+           "ParamSpec", "spec_field", "specs_of", "validate_fields"]
 
 
 def parse_float(name, value):
@@ -84,3 +93,98 @@ def check_range(name, value, low, high, *, low_open=False, high_open=False):
         op = "<" if high_open else "<="
         raise ParameterError(f"{name} must be {op} {high:g}, got {x!r}")
     return x
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: what it is, its unit and what values it takes.
+
+    Attributes
+    ----------
+    name : str
+    default : float or str
+    unit : str
+        SI unit (``""`` for dimensionless or text).
+    description : str
+    low, high : float or None
+        Bounds of a ``double`` (None: unbounded).
+    low_open, high_open : bool
+        Exclude the bound itself.
+    choices : tuple of str or None
+        Allowed values of a ``string``.
+    type : {"double", "string"}
+    read_only : bool
+        Fixed at start (a ROS ``read_only`` descriptor; run-time changes are refused).
+    """
+
+    name: str
+    default: object
+    unit: str = ""
+    description: str = ""
+    low: float = None
+    high: float = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple = None
+    type: str = "double"
+    read_only: bool = False
+
+    def validate(self, value):
+        """Return ``value`` checked against this spec (a float for ``double``).
+
+        Raises
+        ------
+        ParameterError
+            Naming the parameter.
+        """
+        if self.type == "string":
+            if not isinstance(value, str):
+                raise ParameterError(f"{self.name} must be a string, got {value!r}")
+            if self.choices is not None and value not in self.choices:
+                raise ParameterError(f"{self.name} must be one of {', '.join(self.choices)}, "
+                                     f"got {value!r}")
+            return value
+        return check_range(self.name, value, self.low, self.high,
+                           low_open=self.low_open, high_open=self.high_open)
+
+    def coerce(self, value):
+        """Values as YAML gives them: an int for a ``double`` becomes a float."""
+        if self.type == "double" and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        return value
+
+    def parse(self, text):
+        """Value from a text (``--set``, a recorded metadata string); raises ParameterError."""
+        return self.validate(text if self.type == "string" else parse_float(self.name, text))
+
+    def constraint_text(self):
+        """str: the allowed values, e.g. ``>= 0 and <= 10`` or ``one of: zstd, lz4``."""
+        if self.choices is not None:
+            return "one of: " + ", ".join(self.choices)
+        cons = []
+        if self.low is not None:
+            cons.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+        if self.high is not None:
+            cons.append(f"{'<' if self.high_open else '<='} {self.high:g}")
+        return " and ".join(cons)
+
+
+def spec_field(name, default, unit="", description="", low=None, high=None, *, low_open=False,
+               high_open=False, choices=None, read_only=False):
+    """A dataclass field whose metadata holds its :class:`ParamSpec` (``metadata["spec"]``)."""
+    kind = "string" if isinstance(default, str) else "double"
+    spec = ParamSpec(name, default if kind == "string" else float(default), unit, description,
+                     low, high, low_open, high_open, tuple(choices) if choices else None, kind,
+                     read_only)
+    return dataclasses.field(default=spec.default, metadata={"spec": spec})
+
+
+def specs_of(cls):
+    """``{name: ParamSpec}`` of a dataclass declared with :func:`spec_field`, in field order."""
+    return {f.name: f.metadata["spec"] for f in dataclasses.fields(cls)}
+
+
+def validate_fields(obj):
+    """Validate every :func:`spec_field` of a frozen dataclass instance in place."""
+    for f in dataclasses.fields(obj):
+        object.__setattr__(obj, f.name, f.metadata["spec"].validate(getattr(obj, f.name)))

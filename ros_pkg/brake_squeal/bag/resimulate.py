@@ -20,7 +20,7 @@ from brake_squeal.bag.reader import Bag, BagReadError
 from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, pack_vibration
 from brake_squeal.sim.engine import Engine
 from brake_squeal.errors import ParameterError
-from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig, split_values
+from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, split_values
 from brake_squeal.params import PARAM_SPECS, ModelParams, read_ros_parameters
 from brake_squeal.bag.writer import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR_DATA, BagWriter
 
@@ -61,8 +61,8 @@ class ResimStats:
 
 
 def _typed(name, text):
-    spec = PARAM_SPECS.get(name) or NODE_PARAM_SPECS.get(name)
-    if spec is None or "choices" in spec or spec.get("type") == "string":
+    spec = ALL_PARAM_SPECS[name]
+    if spec.type == "string":
         return text
     try:
         return float(text)
@@ -84,7 +84,7 @@ def recorded_parameters(info):
     """
     raw = info.metadata.get("brake_squeal_params", {})
     return {k: _typed(k, v) for k, v in raw.items()
-            if (k in PARAM_SPECS or k in NODE_PARAM_SPECS) and k not in _NOT_REPLAYED}
+            if k in ALL_PARAM_SPECS and k not in _NOT_REPLAYED}
 
 
 def _default_out(path):

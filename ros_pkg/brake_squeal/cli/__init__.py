@@ -15,6 +15,7 @@ import numpy as np
 from brake_squeal import cea, fitting
 from brake_squeal.errors import BrakeSquealError, ParameterError
 from brake_squeal.params import load_params, parse_assignments, save_params
+from brake_squeal.sim.config import FILE_KEYS
 from brake_squeal.validation import check_finite
 
 __all__ = ["main", "parse_range", "build_parser", "EXIT_BAD_INPUT"]
@@ -73,7 +74,7 @@ def parse_range(text, name="range"):
 
 def _params_from_args(args):
     overrides = parse_assignments(getattr(args, "set", None))
-    return load_params(args.params, overrides)
+    return load_params(args.params, overrides, other_keys=FILE_KEYS)
 
 
 def _add_param_options(p):

@@ -12,7 +12,6 @@ import os
 import sys
 import time
 
-from brake_squeal.sim import config as node_config
 from brake_squeal.errors import ParameterError
 from brake_squeal.validation import check_positive, check_range
 
@@ -26,7 +25,6 @@ class _Parser(argparse.ArgumentParser):
 
 def register(sub):
     """Add ``node``, ``bench`` and ``monitor`` to ``sub`` (argparse subparsers)."""
-    node_config.register()
     p = sub.add_parser("node", help="run the ROS 2 node brake_squeal_node")
     p.add_argument("--params-file", metavar="YAML",
                    help="ROS parameter YAML, e.g. written by `brake-squeal fit --out`")

@@ -73,7 +73,7 @@ from brake_squeal.ros import diagnostics
 from brake_squeal.sim.cdr import pack_vibration
 from brake_squeal.sim.engine import Engine, _fin
 from brake_squeal.errors import BrakeSquealError, ParameterError
-from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig, split_values
+from brake_squeal.sim.config import ALL_PARAM_SPECS, NODE_PARAM_SPECS, NodeConfig, load_node_file, split_values
 from brake_squeal.params import NODE_NAME, PARAM_SPECS, ModelParams, read_ros_parameters
 from brake_squeal.sim.risk import RiskLevel
 from brake_squeal.ros.util import raw_subscription, take_all
@@ -104,35 +104,25 @@ def _stamp(ns):
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _descriptor(name, spec):
-    unit = f" [{spec['unit']}]" if spec.get("unit") else ""
-    d = ParameterDescriptor(name=name, description=f"{spec['description']}{unit}")
-    if "choices" in spec or spec.get("type") == "string":
+def _descriptor(spec):
+    """ParameterDescriptor of a :class:`~brake_squeal.validation.ParamSpec` (type, range, read_only)."""
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    d = ParameterDescriptor(name=spec.name, description=f"{spec.description}{unit}",
+                            read_only=spec.read_only, additional_constraints=spec.constraint_text())
+    if spec.type == "string":
         d.type = ParameterType.PARAMETER_STRING
-        if "choices" in spec:
-            d.additional_constraints = "one of: " + ", ".join(spec["choices"])
         return d
     d.type = ParameterType.PARAMETER_DOUBLE
-    lo, hi = spec.get("low"), spec.get("high")
-    if lo is not None and hi is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
-                                                     step=0.0)]
-    cons = []
-    if lo is not None:
-        cons.append(f"{'>' if spec.get('low_open') else '>='} {lo:g}")
-    if hi is not None:
-        cons.append(f"{'<' if spec.get('high_open') else '<='} {hi:g}")
-    d.additional_constraints = " and ".join(cons)
+    if spec.low is not None and spec.high is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                     to_value=float(spec.high), step=0.0)]
     return d
 
 
 def _coerce(name, value):
     """Parameter values from YAML: ints become floats for double parameters."""
-    spec = PARAM_SPECS.get(name) or NODE_PARAM_SPECS.get(name)
-    if spec is not None and "choices" not in spec and spec.get("type", "double") == "double" \
-            and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
+    spec = ALL_PARAM_SPECS.get(name)
+    return value if spec is None else spec.coerce(value)
 
 
 class BrakeSquealNode(Node):
@@ -161,11 +151,9 @@ class BrakeSquealNode(Node):
         self.param_rejected = 0
         self.param_last_reject = ""
 
-        for name, spec in PARAM_SPECS.items():
-            self.declare_parameter(name, spec["default"], _descriptor(name, spec))
-        for name, spec in NODE_PARAM_SPECS.items():
-            self.declare_parameter(name, spec["default"], _descriptor(name, spec))
-        values = {n: self.get_parameter(n).value for n in list(PARAM_SPECS) + list(NODE_PARAM_SPECS)}
+        for name, spec in ALL_PARAM_SPECS.items():
+            self.declare_parameter(name, spec.default, _descriptor(spec))
+        values = {n: self.get_parameter(n).value for n in ALL_PARAM_SPECS}
         model, node_vals, _ = split_values(values)
         self.params = ModelParams.from_dict(model)
         self.config = NodeConfig(**node_vals)
@@ -274,11 +262,6 @@ class BrakeSquealNode(Node):
                 node_ch[prm.name] = prm.value
         if not model_ch and not node_ch:
             return SetParametersResult(successful=True)
-        fixed = sorted(set(node_ch) & {"record_path", "record_compression"})
-        if fixed and any(node_ch[k] != getattr(self.config, k) for k in fixed):
-            self.param_rejected += 1
-            self.param_last_reject = f"{', '.join(fixed)} can only be set at start"
-            return SetParametersResult(successful=False, reason=self.param_last_reject)
         with self._lock:
             base_p, base_c = self._pending or (self.params, self.config)
         try:
@@ -640,14 +623,7 @@ class BrakeSquealNode(Node):
 # ---------------------------------------------------------------- entry points
 def _overrides_from_file(path):
     """Parameter values of ``brake_squeal_node`` in ``path`` (validated, one-line errors)."""
-    values = read_ros_parameters(path)
-    model, node_vals, other = split_values(values)
-    other = [k for k in other if k != "use_sim_time"]
-    if other:
-        raise ParameterError(f"unknown parameter(s) in {path}: {', '.join(sorted(other))}")
-    ModelParams.from_dict(model)
-    NodeConfig().replace(**{k: _coerce(k, v) for k, v in node_vals.items()})
-    return {k: _coerce(k, v) for k, v in values.items()}
+    return load_node_file(path)[2]
 
 
 def run(params_file=None, ros_args=None, record=None):

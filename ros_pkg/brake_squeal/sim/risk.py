@@ -43,12 +43,13 @@ constant speed also crosses the boundary. A stopped disc (v = 0) or a released
 brake (F = 0) has no friction and is classified OK.
 """
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
 
 from brake_squeal.errors import ParameterError
-from brake_squeal.validation import check_positive
+from brake_squeal.validation import spec_field, specs_of, validate_fields
 
 __all__ = ["RiskLevel", "RiskThresholds", "RiskAssessment", "RiskClassifier",
            "THRESHOLD_SPECS"]
@@ -63,16 +64,6 @@ class RiskLevel(enum.IntEnum):
     STALE = 3     #: inputs too old to assess
 
 
-#: Threshold parameters: name -> (default, unit, description); node parameters use these names.
-THRESHOLD_SPECS = {
-    "squeal_on": (6.0, "1/s", "growth rate (max real part) above which squeal is flagged"),
-    "squeal_off": (5.3, "1/s", "growth rate below which a squeal flag is released "
-                   "(hysteresis, < squeal_on)"),
-    "warn_on": (4.0, "1/s", "growth rate above which the level is WARN (<= squeal_off)"),
-    "warn_off": (3.6, "1/s", "growth rate below which WARN is released (< warn_on)"),
-}
-
-
 @dataclass(frozen=True)
 class RiskThresholds:
     """Growth-rate thresholds [1/s] with hysteresis (see the module docstring).
@@ -85,14 +76,18 @@ class RiskThresholds:
         Non-finite, non-positive or mis-ordered thresholds (the message names them).
     """
 
-    squeal_on: float = THRESHOLD_SPECS["squeal_on"][0]
-    squeal_off: float = THRESHOLD_SPECS["squeal_off"][0]
-    warn_on: float = THRESHOLD_SPECS["warn_on"][0]
-    warn_off: float = THRESHOLD_SPECS["warn_off"][0]
+    squeal_on: float = spec_field("squeal_on", 6.0, "1/s", "growth rate (max real part) above "
+                                  "which squeal is flagged", 0.0, None, low_open=True)
+    squeal_off: float = spec_field("squeal_off", 5.3, "1/s", "growth rate below which a squeal "
+                                   "flag is released (hysteresis, < squeal_on)", 0.0, None,
+                                   low_open=True)
+    warn_on: float = spec_field("warn_on", 4.0, "1/s", "growth rate above which the level is "
+                                "WARN (<= squeal_off)", 0.0, None, low_open=True)
+    warn_off: float = spec_field("warn_off", 3.6, "1/s", "growth rate below which WARN is "
+                                 "released (< warn_on)", 0.0, None, low_open=True)
 
     def __post_init__(self):
-        for name in ("squeal_on", "squeal_off", "warn_on", "warn_off"):
-            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        validate_fields(self)
         if not self.squeal_off < self.squeal_on:
             raise ParameterError(f"squeal_off must be < squeal_on, got squeal_off = "
                                  f"{self.squeal_off:g} >= squeal_on = {self.squeal_on:g}")
@@ -108,10 +103,11 @@ class RiskThresholds:
         unknown = sorted(set(changes) - set(THRESHOLD_SPECS))
         if unknown:
             raise ParameterError(f"unknown threshold(s): {', '.join(unknown)}")
-        values = dict(squeal_on=self.squeal_on, squeal_off=self.squeal_off,
-                      warn_on=self.warn_on, warn_off=self.warn_off)
-        values.update(changes)
-        return RiskThresholds(**values)
+        return dataclasses.replace(self, **changes)
+
+
+#: Threshold specs (:class:`~brake_squeal.validation.ParamSpec`) by name; node parameters use these names.
+THRESHOLD_SPECS = specs_of(RiskThresholds)
 
 
 @dataclass(frozen=True)
