@@ -33,7 +33,6 @@ def test_benchmark_table_renders():
 
 
 def test_input_queue_depth_is_documented():
-    import pytest
-    node = pytest.importorskip("brake_squeal.ros.node")
+    from brake_squeal.sim.topics import INPUT_DEPTH
     readme = (ROOT / "README.md").read_text()
-    assert readme.count(f"keep last (node queue {node._INPUT_DEPTH}:") == 2
+    assert readme.count(f"keep last (node queue {INPUT_DEPTH}:") == 2

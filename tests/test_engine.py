@@ -1,4 +1,5 @@
-"""The node's engine without ROS: schedule, inputs, window summary, risk transitions."""
+"""The node's engine without ROS, driven through its one step method ``Engine.tick``:
+schedule, inputs, window summary, risk transitions, the written tick contract."""
 
 import math
 
@@ -6,42 +7,51 @@ import numpy as np
 import pytest
 
 from brake_squeal import signals
-from brake_squeal.sim.engine import Engine
-from brake_squeal.sim.config import NodeConfig
 from brake_squeal.params import ModelParams
+from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
+from brake_squeal.sim.config import NodeConfig
+from brake_squeal.sim.engine import Engine, EngineStats
+from brake_squeal.sim.messages import VIBRATION_FIELDS, RiskReport
 from brake_squeal.sim.risk import RiskLevel
 
 MS = 1_000_000
 
 
+def pressure(stamp_ns, pa):
+    return ("pressure", pack_fluid_pressure(*divmod(stamp_ns, 10**9), pa))
+
+
+def wheel(stamp_ns, w, name="wheel"):
+    return ("wheel", pack_joint_state(*divmod(stamp_ns, 10**9), name, w))
+
+
 class Sink:
+    """Collects what the ticks return (what the node publishes)."""
+
     def __init__(self):
         self.states, self.risks, self.squeal = [], [], []
 
     def engine(self, **cfg):
-        return Engine(ModelParams(), NodeConfig().replace(**cfg), on_state=self._s, on_risk=self._r,
-                      on_squeal=self.squeal.append)
+        return Engine(ModelParams(), NodeConfig().replace(**cfg))
 
-    def _s(self, ns, vals):
-        self.states.append((ns, vals))
+    def tick(self, e, now, samples=()):
+        out = e.tick(now, samples)
+        self.states += out.states
+        self.risks += [(r.stamp_ns, RiskLevel(r.level), r.squeal, r.sliding_speed, r.brake_force)
+                       for r in out.risks]
+        self.squeal += [flag for _ns, flag in out.squeal]
+        return out
 
-    def _r(self, ns, a, op, v, f, vc):
-        self.risks.append((ns, a.level, a.squeal, v, f))
 
-
-def drive(e, t_end_ms, speed, pressure=1e6, t0_ms=0, step_ms=2, input_ms=1):
+def drive(sink, e, t_end_ms, speed, pa=1e6, t0_ms=0, step_ms=2, input_ms=1):
     """Feed inputs at 1 kHz and tick every 2 ms, as the node does."""
     t = t0_ms
     while t < t_end_ms:
         now = (1_000 + t) * MS
-        e.integrate_to(now)
-        moved = False
-        for k in range(step_ms // input_ms):
-            moved |= e.accept_pressure(now, pressure, now)
-            moved |= e.accept_wheel(now, 1, [speed / e.config.pad_radius], now)
-        if moved:
-            e.maybe_assess(now)
-        e.periodic_risk(now)
+        samples = []
+        for _ in range(step_ms // input_ms):
+            samples += [pressure(now, pa), wheel(now, speed / e.config.pad_radius)]
+        sink.tick(e, now, samples)
         t += step_ms
     return t
 
@@ -49,29 +59,30 @@ def drive(e, t_end_ms, speed, pressure=1e6, t0_ms=0, step_ms=2, input_ms=1):
 def test_state_rate_and_clock_schedule():
     sink = Sink()
     e = sink.engine()
-    drive(e, 1000, 2.5)
+    drive(sink, e, 1000, 2.5)
     ns = np.array([s[0] for s in sink.states])
     assert len(ns) == pytest.approx(1000, abs=3)                       # 1000 Hz for 1 s
     assert np.allclose(np.diff(ns), 1e6, atol=2e4)      # on the 17.4 us output-sample grid
     assert abs(e.sim_ns - (1_000 + 998) * MS) < 2 * e.config.block_period * 1e9
     assert all(math.isfinite(x) for _, vals in sink.states for x in vals)
+    assert all(len(vals) == len(VIBRATION_FIELDS) for _, vals in sink.states)
     assert e.overruns == 0 and e.clock_jumps == 0
 
 
 def test_squeal_flag_by_speed_and_hysteresis():
     sink = Sink()
     e = sink.engine()
-    t = drive(e, 300, 2.5)
-    assert e.assessment.level is RiskLevel.SQUEAL and sink.squeal[-1] is True
-    t = drive(e, t + 300, 3.5, t0_ms=t)
-    assert e.assessment.squeal is False and sink.squeal[-1] is False
+    t = drive(sink, e, 300, 2.5)
+    assert e.risk.assessment.level is RiskLevel.SQUEAL and sink.squeal[-1] is True
+    t = drive(sink, e, t + 300, 3.5, t0_ms=t)
+    assert e.risk.assessment.squeal is False and sink.squeal[-1] is False
     # inside the hysteresis band the flag keeps its state
-    t = drive(e, t + 200, 3.15, t0_ms=t)
-    assert e.assessment.squeal is False
-    t = drive(e, t + 200, 3.0, t0_ms=t)
-    assert e.assessment.squeal is True
-    t = drive(e, t + 200, 3.15, t0_ms=t)
-    assert e.assessment.squeal is True
+    t = drive(sink, e, t + 200, 3.15, t0_ms=t)
+    assert e.risk.assessment.squeal is False
+    t = drive(sink, e, t + 200, 3.0, t0_ms=t)
+    assert e.risk.assessment.squeal is True
+    t = drive(sink, e, t + 200, 3.15, t0_ms=t)
+    assert e.risk.assessment.squeal is True
     assert sink.squeal == [False, True, False, True] or sink.squeal == [True, False, True]
 
 
@@ -79,41 +90,65 @@ def test_inputs_rejected_and_held():
     sink = Sink()
     e = sink.engine()
     now = 5 * MS
-    assert e.accept_pressure(now, 1e6, now) and e.force == pytest.approx(100.0)
-    for bad in (float("nan"), float("inf"), -1.0, 1e12):
-        assert not e.accept_pressure(now, bad, now)
-    assert e.force == pytest.approx(100.0)
+    out = e.tick(now, [pressure(now, 1e6)])
+    assert out.accepted == 1 and e.force == pytest.approx(100.0)
+    out = e.tick(now + MS, [pressure(now, bad) for bad in (float("nan"), float("inf"), -1.0, 1e12)])
+    assert out.accepted == 0 and e.force == pytest.approx(100.0)
     assert set(e.in_pressure.rejected) == {"non_finite", "negative", "out_of_range"}
-    assert e.accept_wheel(now, 1, [25.0], now) and e.speed == pytest.approx(2.5)
-    assert not e.accept_wheel(now, 0, [], now)
-    assert not e.accept_wheel(now, 1, [float("nan")], now)
-    assert not e.accept_wheel(now - 10 * MS, 1, [10.0], now)        # stamp backwards
+    e.tick(now + 2 * MS, [wheel(now, 25.0)])
     assert e.speed == pytest.approx(2.5)
+    out = e.tick(now + 3 * MS, [("wheel", pack_joint_state(0, 0, [], [])), wheel(now, float("nan")),
+                                wheel(now - 10 * MS, 10.0)])     # empty, NaN, stamp backwards
+    assert out.accepted == 0 and e.speed == pytest.approx(2.5)
     assert e.in_wheel.rejected == {"empty": 1, "non_finite": 1, "stamp_backwards": 1}
     named = sink.engine(wheel_joint="front_left")
-    assert not named.accept_wheel(now, ["rear"], [1.0], now)
+    named.tick(now, [wheel(now, 1.0, "rear")])
     assert named.in_wheel.rejected == {"joint_not_found": 1}
-    assert named.accept_wheel(now, ["rear", "front_left"], [1.0, 20.0], now) and named.speed == 2.0
+    named.tick(now + MS, [("wheel", pack_joint_state(*divmod(now, 10**9), ["rear", "front_left"],
+                                                     [1.0, 20.0]))])
+    assert named.speed == 2.0
+    named.tick(now + 2 * MS, [("wheel", pack_joint_state(0, 0, ["front_left"], []))])
+    assert named.in_wheel.rejected["no_velocity"] == 1
+
+
+def test_undecodable_uses_the_fallback_then_counts():
+    calls = []
+
+    class Msg:                       # what a full decoder returns
+        class header:
+            class stamp:
+                sec, nanosec = 1, 0
+        fluid_pressure = 2e6
+
+    def decoder(raw):
+        calls.append(raw)
+        if raw == b"bad":
+            raise ValueError("garbage")
+        return Msg
+    e = Engine(ModelParams(), NodeConfig(), decoders={"pressure": decoder})
+    out = e.tick(2 * 10**9, [("pressure", b"\x01\x00odd"), ("pressure", b"bad")])
+    assert calls == [b"\x01\x00odd", b"bad"] and out.accepted == 1
+    assert e.force == pytest.approx(200.0) and e.in_pressure.rejected == {"undecodable": 1}
+    assert Engine(ModelParams(), NodeConfig()).tick(10**9, [("wheel", b"x")]).accepted == 0
 
 
 def test_stale_when_input_stops():
     sink = Sink()
     e = sink.engine(input_timeout=0.1)
-    t = drive(e, 100, 2.5)
-    assert e.assessment.level is RiskLevel.SQUEAL
+    t = drive(sink, e, 100, 2.5)
+    assert e.risk.assessment.level is RiskLevel.SQUEAL
     for k in range(100):                       # 200 ms of ticks without input
-        now = (1_000 + t + 2 * k) * MS
-        e.integrate_to(now)
-        e.periodic_risk(now)
-    assert e.assessment.level is RiskLevel.STALE and "silent" in e.assessment.reason
+        sink.tick(e, (1_000 + t + 2 * k) * MS)
+    assert e.risk.assessment.level is RiskLevel.STALE and "silent" in e.risk.assessment.reason
+    assert sink.risks[-1][1] is RiskLevel.STALE
 
 
 def test_window_summary_is_signals_summary():
     sink = Sink()
     e = sink.engine()
-    drive(e, 200, 2.5)
-    ref = signals.window_summary(e.window(), e.sample_rate_hz)
-    assert e.window_summary() == pytest.approx(ref, rel=1e-12)
+    drive(sink, e, 200, 2.5)
+    ref = signals.window_summary(e.window.samples(), e.sample_rate_hz)
+    assert e.window.summary(e.sample_rate_hz) == pytest.approx(ref, rel=1e-12)
     assert 7100 < ref[2] < 7300
 
 
@@ -121,27 +156,62 @@ def test_deterministic():
     runs = []
     for _ in range(2):
         sink = Sink()
-        drive(sink.engine(), 200, 2.0)
+        drive(sink, sink.engine(), 200, 2.0)
         runs.append((sink.states, sink.risks))
     assert runs[0] == runs[1]
+
+
+def test_tick_contract():
+    """What a tick returns: states stamped after the previous tick's end and up to
+    now, risks at now (periodic at risk_rate_hz, plus level changes), squeal changes
+    with their assessment; a non-positive clock does nothing."""
+    sink = Sink()
+    e = sink.engine()
+    assert e.tick(0, [pressure(0, 1e6)]).accepted == 0 and e.in_pressure.received == 0
+    prev_end = None
+    n_risk = 0
+    for k in range(200):
+        now = (1_000 + 2 * k) * MS
+        out = e.tick(now, [pressure(now, 1e6), wheel(now, 25.0)])
+        assert out.accepted == 2
+        for ns, _vals in out.states:
+            assert ns <= now and (prev_end is None or ns > prev_end - 2 * MS)
+        if out.states:
+            prev_end = out.states[-1][0]
+        assert all(isinstance(r, RiskReport) and r.stamp_ns == now for r in out.risks)
+        assert all(ns == now for ns, _f in out.squeal)
+        n_risk += len(out.risks)
+    assert n_risk == pytest.approx(0.4 * 50, abs=3)        # 0.4 s at 50 Hz, + level changes
+    s = e.stats(now)
+    assert isinstance(s, EngineStats) and s.states_published == pytest.approx(400, abs=3)
+    assert s.input("/brake/pressure").accepted == 200 and s.risks_published == n_risk
+
+
+def test_risk_report_builds_speed_margin_once():
+    sink = Sink()
+    e = sink.engine()
+    drive(sink, e, 100, 2.5)
+    r = e.tick((1_000 + 100) * MS, [pressure((1_000 + 100) * MS, 1e6)])
+    rep = RiskReport.build(1, e.risk.assessment, e.risk.op, -2.5, 100.0, e.risk.critical_speed)
+    assert rep.speed_margin == pytest.approx(2.5 - e.risk.critical_speed)
+    assert rep.floats()[-2:] == (-2.5, 100.0)
+    stale = RiskReport.build(1, e.risk.classifier.stale("x"), None, float("nan"), 1.0, 3.0)
+    assert stale.floats() == (0.0,) * 6 + (1.0,) and r.states is not None
 
 
 def test_clock_jump_back_resyncs_input_stamps():
     """Simulated time jumps back 5 s and the inputs' stamps with it: after the jump
     new samples stamped near the clock are accepted again (not 'stamp_backwards')."""
-    sink = Sink()
-    e = sink.engine()
+    e = Engine(ModelParams(), NodeConfig())
     t = 20_000 * MS
     for k in range(100):                      # 200 ms at the old time, stamped with it
         t += 2 * MS
-        e.integrate_to(t)
-        assert e.accept_pressure(t, 1e6, t)
+        assert e.tick(t, [pressure(t, 1e6)]).accepted == 1
     t_new = t - 5_000 * MS
-    e.integrate_to(t_new)
+    e.tick(t_new)
     assert e.clock_jumps == 1
-    assert not e.accept_pressure(t - 1 * MS, 1e6, t_new)            # a stale sample from before
+    assert e.tick(t_new, [pressure(t - 1 * MS, 1e6)]).accepted == 0     # a stale sample from before
     for k in range(10):
         t_new += 2 * MS
-        e.integrate_to(t_new)
-        assert e.accept_pressure(t_new, 1e6, t_new)
+        assert e.tick(t_new, [pressure(t_new, 1e6)]).accepted == 1
     assert e.in_pressure.stamp_resyncs == 1

@@ -16,18 +16,19 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from brake_squeal.bag.reader import Bag, BagReadError
-from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, pack_vibration
+from brake_squeal.bag.reader import Bag, BagReadError, RecordedMessage
+from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.engine import Engine
+from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
 from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, split_values
 from brake_squeal.params import PARAM_SPECS, ModelParams, read_ros_parameters
-from brake_squeal.bag.writer import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR_DATA, BagWriter
+from brake_squeal.bag.writer import BagWriter
 
 __all__ = ["ResimStats", "recorded_parameters", "resimulate", "PRESSURE_TYPE", "WHEEL_TYPE"]
 
-PRESSURE_TYPE = "sensor_msgs/msg/FluidPressure"
-WHEEL_TYPE = "sensor_msgs/msg/JointState"
+PRESSURE_TYPE = TOPICS["pressure"].type_name
+WHEEL_TYPE = TOPICS["wheel"].type_name
 _NOT_REPLAYED = {"record_path", "record_compression", "record_flush_period"}
 
 
@@ -142,9 +143,8 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     if out.resolve() == Path(path).resolve():
         raise ParameterError("--out must differ from the input recording")
 
-    ns_prefix = _namespace(sorted(pressure_topics | wheel_topics))
-    topics = {"vibration": f"{ns_prefix}/brake_squeal/vibration", "risk": f"{ns_prefix}/brake_squeal/risk",
-              "squeal": f"{ns_prefix}/brake_squeal/squeal"}
+    ns = namespace_of(sorted(pressure_topics | wheel_topics)[0])
+    topics = {k: resolve(k, ns) for k in ("vibration", "risk", "squeal")}
     from brake_squeal import __version__
     writer = BagWriter(out, overwrite=overwrite, metadata={
         "brake_squeal_params": {**p.to_dict(), **c.to_dict()},
@@ -152,59 +152,48 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
                                  "node": "brake-squeal resimulate"},
         "brake_squeal_resimulate": {"source": str(path)}})
     for t in sorted(pressure_topics):
-        writer.add_topic(t, PRESSURE_TYPE, QOS_SENSOR_DATA)
+        writer.add_topic(t, PRESSURE_TYPE, TOPICS["pressure"].qos)
     for t in sorted(wheel_topics):
-        writer.add_topic(t, WHEEL_TYPE, QOS_SENSOR_DATA)
-    writer.add_topic(topics["vibration"], "brake_squeal_msgs/msg/VibrationState", QOS_RELIABLE)
-    writer.add_topic(topics["risk"], "brake_squeal_msgs/msg/SquealRisk", QOS_RELIABLE)
-    writer.add_topic(topics["squeal"], "std_msgs/msg/Bool", QOS_LATCHED)
-    state = {"now": 0}
+        writer.add_topic(t, WHEEL_TYPE, TOPICS["wheel"].qos)
+    for k, name in topics.items():
+        writer.add_topic(name, TOPICS[k].type_name, TOPICS[k].qos)
 
-    def on_state(ns, vals):
-        writer.write(topics["vibration"], pack_vibration(ns // 1_000_000_000, ns % 1_000_000_000, vals), ns)
-
-    def on_risk(now, a, op, speed, force, crit):
-        margins = (0.0,) * 5 if op is None else (
-            _fin(op.max_real_part), _fin(op.min_damping_ratio), _fin(op.freq_hz),
-            _fin(op.hopf_margin), _fin(abs(speed) - crit))
-        sec, nsec = divmod(int(now), 1_000_000_000)
-        writer.write(topics["risk"], pack_squeal_risk(sec, nsec, a.squeal, int(a.level),
-                                                      margins + (speed, force), a.reason), now)
-
-    def on_squeal(flag):
-        writer.write(topics["squeal"], pack_bool(flag), state["now"])
-
-    engine = Engine(p, c, sorted(pressure_topics)[0] if pressure_topics else "-",
-                    sorted(wheel_topics)[0] if wheel_topics else "-", on_state, on_risk, on_squeal)
     msgs = sorted(bag.messages(pressure_topics | wheel_topics), key=lambda m: m.log_time_ns)
     if not msgs:
         writer.close()
         raise BagReadError(f"{path}: the input topics hold no messages")
     decode = bag.decoder()
+    engine = Engine(p, c, sorted(pressure_topics)[0] if pressure_topics else "-",
+                    sorted(wheel_topics)[0] if wheel_topics else "-",
+                    decoders={"pressure": _raw_decoder(decode, "pressure", PRESSURE_TYPE),
+                              "wheel": _raw_decoder(decode, "wheel", WHEEL_TYPE)})
     block_ns = int(round(c.block_period * 1e9))
     t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     counts = {t: 0 for t in pressure_topics | wheel_topics}
+    key_of_topic = {t: ("pressure" if t in pressure_topics else "wheel") for t in counts}
+    write = writer.write
     t_wall = time.perf_counter()
     i, n = 0, len(msgs)
     tick = t0
     last_progress = t_wall
     while i < n:
-        state["now"] = tick
-        engine.integrate_to(tick)
-        moved = False
-        while i < n and msgs[i].log_time_ns <= tick:
-            m = msgs[i]
-            i += 1
+        # the node's schedule: a tick every block_period, taking what arrived up to it
+        j = i
+        while j < n and msgs[j].log_time_ns <= tick:
+            j += 1
+        taken = msgs[i:j]
+        i = j
+        out = engine.tick(tick, [(key_of_topic[m.topic], m.data) for m in taken])
+        # file order as the node's: states integrated up to the tick, the inputs, the risk
+        for ns_, vals in out.states:
+            write(topics["vibration"], pack_state(ns_, vals), ns_)
+        for m in taken:
             counts[m.topic] += 1
-            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
-            fallback = (lambda _raw, m=m: decode(m))
-            if m.topic in pressure_topics:
-                moved |= engine.take_pressure(m.data, tick, fallback)
-            else:
-                moved |= engine.take_wheel(m.data, tick, fallback)
-        if moved:
-            engine.maybe_assess(tick)
-        engine.periodic_risk(tick)
+            write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+        for report in out.risks:
+            write(topics["risk"], pack_risk(report), report.stamp_ns)
+        for ns_, flag in out.squeal:
+            write(topics["squeal"], pack_bool(flag), ns_)
         tick += block_ns
         if progress and time.perf_counter() - last_progress > 0.5:
             last_progress = time.perf_counter()
@@ -218,15 +207,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
                       params={**p.to_dict(), **c.to_dict()}, damage=bag.damage)
 
 
-def _fin(x):
-    x = float(x)
-    return x if math.isfinite(x) else 0.0
 
-
-def _namespace(input_topics):
-    """Namespace of the recorded inputs (``/rig1/brake/pressure`` -> ``/rig1``)."""
-    for t in input_topics:
-        for suffix in ("/brake/pressure", "/wheel/speed"):
-            if t.endswith(suffix):
-                return t[: -len(suffix)]
-    return ""
+def _raw_decoder(decode, topic, type_name):
+    """``raw -> message`` for the engine's fallback, from the bag's decoder."""
+    return lambda raw: decode(RecordedMessage(topic, type_name, 0, 0, raw))

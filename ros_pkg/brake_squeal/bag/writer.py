@@ -26,6 +26,7 @@ from pathlib import Path
 import yaml
 
 from brake_squeal.errors import BrakeSquealError, ParameterError
+from brake_squeal.sim.topics import QOS_LATCHED, QOS_RELIABLE, QOS_SENSOR_DATA, QosSpec
 
 __all__ = [
     "PROFILE",
@@ -54,7 +55,6 @@ ROS_DISTRO = "jazzy"
 #: Version of the rosbag2 metadata format of Jazzy.
 ROSBAG2_METADATA_VERSION = 9
 _SEPARATOR = "=" * 80
-_INFINITE = {"sec": 9223372036, "nsec": 854775807}
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
                "int32", "uint32", "int64", "uint64", "string", "wstring"}
 
@@ -69,55 +69,6 @@ class Compression(str, enum.Enum):
     NONE = "none"
     ZSTD = "zstd"
     LZ4 = "lz4"
-
-
-@dataclass(frozen=True)
-class QosSpec:
-    """Offered QoS of a recorded topic (the policies that matter for matching).
-
-    Attributes
-    ----------
-    reliability : str
-        ``reliable`` or ``best_effort``.
-    durability : str
-        ``volatile`` or ``transient_local``.
-    history : str
-        ``keep_last`` or ``keep_all``.
-    depth : int
-        History depth.
-    """
-
-    reliability: str = "reliable"
-    durability: str = "volatile"
-    history: str = "keep_last"
-    depth: int = 10
-
-    def to_dict(self):
-        """Return the rosbag2 (metadata version 9) form of this profile."""
-        return {"history": self.history, "depth": self.depth, "reliability": self.reliability,
-                "durability": self.durability, "deadline": dict(_INFINITE),
-                "lifespan": dict(_INFINITE), "liveliness": "automatic",
-                "liveliness_lease_duration": dict(_INFINITE),
-                "avoid_ros_namespace_conventions": False}
-
-    @classmethod
-    def from_dict(cls, d):
-        """Build from a rosbag2 profile mapping (unknown or numeric values -> defaults)."""
-        def pick(key, allowed, default):
-            v = d.get(key, default)
-            return v if v in allowed else default
-        return cls(reliability=pick("reliability", ("reliable", "best_effort"), "reliable"),
-                   durability=pick("durability", ("volatile", "transient_local"), "volatile"),
-                   history=pick("history", ("keep_last", "keep_all"), "keep_last"),
-                   depth=int(d.get("depth", 10) or 10))
-
-
-#: Sensor-data QoS (inputs): best effort, volatile, depth 5.
-QOS_SENSOR_DATA = QosSpec("best_effort", "volatile", "keep_last", 5)
-#: Reliable volatile, depth 10 (outputs).
-QOS_RELIABLE = QosSpec()
-#: Latched state: reliable, transient local, depth 1.
-QOS_LATCHED = QosSpec("reliable", "transient_local", "keep_last", 1)
 
 
 def _share_dirs():

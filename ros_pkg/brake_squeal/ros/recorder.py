@@ -1,5 +1,10 @@
 """Standalone recorder: subscribes to topics and writes them to MCAP (no rosbag2 on PyPI).
 
+Owns: :class:`Recorder` (uses a node: discovers the requested topics' types and
+publishers' QoS and subscribes raw) and :func:`record` (the ``brake-squeal
+record`` loop). The node's own run recording is :class:`brake_squeal.bag.recorder.RunRecorder`.
+May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``.
+
 Each topic is subscribed with ``raw=True`` (the CDR bytes as received), with a
 QoS compatible with its publishers (best effort if any publisher is; transient
 local only if all are), and recorded with the publishers' offered QoS.
@@ -11,12 +16,12 @@ from dataclasses import dataclass, field
 
 from brake_squeal.errors import ParameterError
 from brake_squeal.bag.writer import BagWriter, Compression
+from brake_squeal.sim.topics import TOPICS, resolve
 
-__all__ = ["RecordStats", "Recorder", "RunRecorder", "DEFAULT_TOPICS", "record"]
+__all__ = ["RecordStats", "Recorder", "DEFAULT_TOPICS", "record"]
 
-#: Topics recorded by default: the node's inputs and outputs.
-DEFAULT_TOPICS = ("/brake/pressure", "/wheel/speed", "/brake_squeal/vibration", "/brake_squeal/risk",
-                  "/brake_squeal/squeal", "/diagnostics")
+#: Topics recorded by default: the node's inputs and outputs (the topic table, root namespace).
+DEFAULT_TOPICS = tuple(resolve(k) for k in TOPICS)
 
 
 @dataclass
@@ -88,71 +93,6 @@ class Recorder:
     def missing(self):
         """list of str: requested topics not (yet) subscribed."""
         return [t for t in self.topics if t not in self._subs]
-
-
-class RunRecorder:
-    """Thread-safe recording of a node's own run (what it takes and what it publishes).
-
-    The node hands over the CDR bytes it received or sent; a failure to write
-    (path, permissions, disk full) stops the recording, keeps the error for
-    diagnostics and never raises into the node's hot path.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        ``*.mcap`` or a bag directory (never overwritten).
-    topics : dict of str to (str, QosSpec)
-        Topic name to (type name, offered QoS).
-    metadata : dict of str to dict
-        Metadata records (parameters, software version).
-    compression : Compression or str
-    flush_period_s : float
-
-    Raises
-    ------
-    RecordingError, ParameterError
-        The recording cannot be started.
-    """
-
-    def __init__(self, path, topics, metadata, compression=Compression.ZSTD, flush_period_s=1.0):
-        import threading
-        self.path = str(path)
-        self._lock = threading.Lock()
-        self.writer = BagWriter(path, compression=compression, flush_period_s=flush_period_s,
-                                metadata=metadata)
-        for topic, (type_name, qos) in topics.items():
-            self.writer.add_topic(topic, type_name, qos)
-        self.error = None
-        self.written = 0
-
-    def write(self, topic, data, log_time_ns, publish_time_ns=None):
-        """Record one message (no-op after a failure)."""
-        if self.error is not None:
-            return
-        with self._lock:
-            try:
-                self.writer.write(topic, data, log_time_ns, publish_time_ns)
-                self.written += 1
-            except OSError as exc:
-                self.error = str(exc)
-
-    def flush(self):
-        """Flush the current chunk (called periodically)."""
-        if self.error is not None:
-            return
-        with self._lock:
-            try:
-                self.writer.flush()
-            except OSError as exc:
-                self.error = str(exc)
-
-    def close(self):
-        """Finish the file (summary, rosbag2 metadata)."""
-        with self._lock:
-            try:
-                self.writer.close()
-            except OSError as exc:
-                self.error = self.error or str(exc)
 
 
 def record(path, topics=DEFAULT_TOPICS, duration=None, compression=Compression.ZSTD, overwrite=False,

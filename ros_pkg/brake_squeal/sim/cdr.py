@@ -1,5 +1,9 @@
 """CDR fast paths for the node's hot topics (pure ``struct``, no ROS).
 
+Owns: packing the outputs (VibrationState, SquealRisk, Bool) and the bench's
+inputs, and parsing the inputs (FluidPressure, JointState), as serialized CDR.
+May import: nothing of the package (``struct`` only).
+
 rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
 input and 1 kHz of output that alone would eat the CPU budget. The hot topics
 are therefore taken and published as serialized CDR (XCDR1 little endian, the
@@ -11,7 +15,7 @@ against rclpy.serialization.
 
 import struct
 
-__all__ = ["pack_vibration", "pack_squeal_risk", "pack_bool", "pack_fluid_pressure",
+__all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_risk", "pack_bool", "pack_fluid_pressure",
            "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "CdrError"]
 
 #: What a malformed payload raises.
@@ -56,14 +60,22 @@ def pack_fluid_pressure(sec, nanosec, pressure, variance=0.0):
 
 
 def pack_joint_state(sec, nanosec, name, velocity):
-    """Serialized sensor_msgs/JointState: one joint ``name`` with one velocity [rad/s],
-    empty position and effort, empty frame_id."""
-    nb = name.encode() + b"\x00"
+    """Serialized sensor_msgs/JointState with empty position and effort, empty frame_id.
+
+    ``name`` and ``velocity`` [rad/s] are one joint (str, float) or sequences of
+    any lengths (the engine must cope with mismatched arrays too).
+    """
+    names = [name] if isinstance(name, str) else list(name)
+    vel = [velocity] if isinstance(velocity, (int, float)) else list(velocity)
     out = bytearray(_CDR_LE + _HDR.pack(sec, nanosec, 1) + b"\x00")
-    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(1) + _U32.pack(len(nb)) + nb
+    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(len(names))
+    for nm in names:
+        nb = nm.encode("utf-8", "surrogatepass") + b"\x00"
+        out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(len(nb)) + nb
     out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(0)          # position: empty
-    out += _U32.pack(1)                                                 # velocity: 1 entry
-    out += b"\x00" * ((-(len(out) - 4)) % 8) + _F64.pack(velocity)
+    out += _U32.pack(len(vel))                                         # velocity
+    if vel:
+        out += b"\x00" * ((-(len(out) - 4)) % 8) + struct.pack(f"<{len(vel)}d", *vel)
     out += _U32.pack(0)                                                 # effort: empty
     return bytes(out)
 
@@ -126,3 +138,15 @@ def parse_joint_state(b, want_names):
     return stamp, (names if want_names else n), vel
 
 
+
+
+def pack_state(stamp_ns, values):
+    """Serialized VibrationState at ``stamp_ns`` [ns]; ``values`` = the 11
+    :data:`~brake_squeal.sim.messages.VIBRATION_FIELDS` in order."""
+    return pack_vibration(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, values)
+
+
+def pack_risk(report):
+    """Serialized SquealRisk of a :class:`~brake_squeal.sim.messages.RiskReport`."""
+    sec, nsec = divmod(report.stamp_ns, 1_000_000_000)
+    return pack_squeal_risk(sec, nsec, report.squeal, report.level, report.floats(), report.reason)

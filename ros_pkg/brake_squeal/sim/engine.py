@@ -1,108 +1,141 @@
-"""The node's simulation engine, without ROS: held inputs, block integration
-against a clock, decimated state output, the Ydot window summary and the
-squeal-risk assessment.
+"""The real-time simulation engine without ROS: one step method, typed statistics.
 
-:class:`brake_squeal.ros.node.BrakeSquealNode` drives it in real time from DDS
-topics; ``brake-squeal resimulate`` drives it offline from recorded inputs.
-Both feed the same input checks and the same integration schedule, so an
-offline re-run sees what the node saw. Outputs leave through three callbacks:
+Owns: :class:`Engine` (held inputs, block integration against a clock, the
+decimated state output, the window summary and the risk monitor, stepped by
+:meth:`Engine.tick`) and :class:`EngineStats` (a consistent snapshot of its
+counters for diagnostics and final counts).
 
-``on_state(ns, values)``
-    a VibrationState is due at node-clock time ``ns`` [ns]; ``values`` are
-    its 11 float64 fields in message order (all finite).
-``on_risk(ns, assessment, op, speed, force, critical_speed)``
-    a SquealRisk is due (periodic at ``risk_rate_hz`` or on a level change).
-``on_squeal(flag)``
-    the squeal flag changed.
+The tick contract, in the spirit of scipy's ``OdeSolver.step()``: a driver calls
+``out = engine.tick(now_ns, samples)`` once per ``block_period`` with the node
+clock and the input payloads taken since the last call, and publishes what
+``out`` (a :class:`~brake_squeal.sim.messages.TickOutputs`) holds. The node
+(``brake_squeal.ros.node``) drives it in real time from DDS, ``resimulate``
+(:mod:`brake_squeal.bag.resimulate`) from a recording as fast as it can, the
+tests without either; all three through this one method, so an offline re-run
+sees what the node saw. Per tick, in this order:
+
+1. integrate the simulated time up to ``now_ns`` with the inputs held so far
+   (one kernel call of at most ``4 * block_period``; more than ``max_lag``
+   behind: skip ahead and count an overrun; a clock that jumps back re-bases
+   the schedule) and emit the VibrationStates that fall due at ``state_rate_hz``;
+2. take the samples (decode, check, hold; counted by reason when rejected);
+3. if an accepted input moved by more than the risk steps: assess at once
+   (a level change is reported immediately);
+4. the periodic assessment at ``risk_rate_hz``.
+
+May import: the core, ``sim.*``; no ROS, no MCAP.
 """
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from brake_squeal import cea, signals, stability
-from brake_squeal.sim.cdr import CdrError, parse_fluid_pressure, parse_joint_state
-from brake_squeal.errors import BrakeSquealError, DivergenceError
-from brake_squeal.sim.risk import RiskAssessment, RiskClassifier, RiskLevel
+from brake_squeal import cea, stability
+from brake_squeal.errors import DivergenceError
+from brake_squeal.sim.inputs import PressureInput, WheelInput
+from brake_squeal.sim.messages import TickOutputs
+from brake_squeal.sim.monitor import RiskMonitor
+from brake_squeal.sim.topics import TOPICS
+from brake_squeal.sim.window import YdotWindow
 from brake_squeal.transient import Integrator, default_dt
 
-__all__ = ["InputTrack", "Engine", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
+__all__ = ["Engine", "EngineStats", "InputStats", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
 
 #: Output samples per period of the coalescence frequency (resolves ~7.2 kHz).
 SAMPLES_PER_PERIOD = 8
 #: The clock may go back by this much before it counts as jumped [ns].
 CLOCK_JUMP_NS = 1_000_000
-#: Stamps this far ahead of a clock that jumped back are stale; a stamp this close
-#: to the new clock re-synchronises the input's stamp order [ns].
-STAMP_RESYNC_NS = 500_000_000
 
 
-def _fin(x, default=0.0):
-    x = float(x)
-    return x if math.isfinite(x) else default
+@dataclass(frozen=True)
+class InputStats:
+    """Snapshot of one input track (see :class:`~brake_squeal.sim.inputs.InputTrack`)."""
+
+    topic: str
+    received: int
+    accepted: int
+    rejected_total: int
+    rejected: dict
+    last_reject: str
+    queue_full: int
+    stamp_resyncs: int
+    value: float
+    last_accept_ns: int
 
 
-class InputTrack:
-    """Counters and held value of one input topic.
+@dataclass(frozen=True)
+class EngineStats:
+    """A consistent snapshot of the engine, read in one go (diagnostics, final counts).
+
+    Times in ns on the node clock unless named otherwise.
 
     Attributes
     ----------
-    topic : str
-    received, accepted : int
-    rejected : dict of str to int
-        Rejections by reason (``non_finite``, ``negative``, ``out_of_range``,
-        ``empty``, ``no_velocity``, ``joint_not_found``, ``stamp_backwards``,
-        ``undecodable``).
-    value : float or None
-        Last good value (Pa or rad/s).
-    last_accept_ns : int or None
-        Node-clock time of the last accepted sample [ns].
+    now_ns : int
+        Clock time of the snapshot.
+    sim_ns : int
+        Simulated time reached (same clock); ``now_ns - sim_ns`` is the lag.
+    integrated_s, skipped_s : float
+        Simulated time integrated, and skipped after overruns [s].
+    overruns, capped_ticks, clock_jumps, divergences, nonfinite_skipped : int
+    last_divergence : str
+    step_wall_s : float
+        Wall time spent in the kernel [s].
+    steps : int
+        RK4 steps so far; ``sim_time_s`` their simulated time [s].
+    sim_time_s : float
+    dt_s, sample_rate_hz : float
+        Step [s] and output sample rate [Hz].
+    states_published, risks_published : int
+    speed, force : float
+        Held sliding speed [m/s] and brake force [N].
+    state : tuple of float
+        (X, Y, X', Y') [m, m, m/s, m/s].
+    summary : (float, float, float)
+        Ydot peak [m/s], RMS [m/s], dominant frequency [Hz] of the window.
+    assessment : RiskAssessment
+    op : OperatingPoint or None
+    critical_speed : float
+        [m/s]
+    thresholds : RiskThresholds
+    level_changes : int
+    inputs : tuple of InputStats
+        Pressure, wheel.
     """
 
-    def __init__(self, topic):
-        self.topic = topic
-        self.received = 0
-        self.accepted = 0
-        self.rejected = {}
-        self.queue_full = 0
-        self.value = None
-        self.last_accept_ns = None
-        self.last_stamp_ns = None
-        self.last_reject = ""
-        self.stamp_resyncs = 0
+    now_ns: int
+    sim_ns: int
+    integrated_s: float
+    skipped_s: float
+    overruns: int
+    capped_ticks: int
+    clock_jumps: int
+    divergences: int
+    nonfinite_skipped: int
+    last_divergence: str
+    step_wall_s: float
+    steps: int
+    sim_time_s: float
+    dt_s: float
+    sample_rate_hz: float
+    states_published: int
+    risks_published: int
+    speed: float
+    force: float
+    state: tuple
+    summary: tuple
+    assessment: object
+    op: object
+    critical_speed: float
+    thresholds: object
+    level_changes: int
+    inputs: tuple
 
-    @property
-    def rejected_total(self):
-        """int: all rejections."""
-        return sum(self.rejected.values())
-
-    def reject(self, reason, detail=""):
-        """Count a rejected sample."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-        self.last_reject = f"{reason}{': ' + detail if detail else ''}"
-
-    def check_stamp(self, st, now=None):
-        """False (and counted) if the header stamp ``st`` [ns] goes backwards; 0 = unstamped.
-
-        After the node clock jumped back (``now`` [ns] far behind the last stamp), a
-        stamp close to the new clock re-synchronises instead: the source's clock
-        jumped too (simulated time, a replayed recording started over).
-        """
-        if st and self.last_stamp_ns is not None and st < self.last_stamp_ns:
-            if now is not None and self.last_stamp_ns - now > STAMP_RESYNC_NS \
-                    and abs(st - now) <= STAMP_RESYNC_NS:
-                self.stamp_resyncs += 1
-            else:
-                self.reject("stamp_backwards", f"{(self.last_stamp_ns - st) * 1e-9:.3g} s back")
-                return False
-        if st:
-            self.last_stamp_ns = st
-        return True
-
-    def age_s(self, now_ns):
-        """Seconds since the last accepted sample (inf if none)."""
-        return math.inf if self.last_accept_ns is None else (now_ns - self.last_accept_ns) * 1e-9
+    def input(self, topic):
+        """InputStats of ``topic``."""
+        return next(i for i in self.inputs if i.topic == topic)
 
 
 class Engine:
@@ -113,34 +146,25 @@ class Engine:
     params : ModelParams
     config : NodeConfig
     pressure_topic, wheel_topic : str
-        Names used in the input tracks (diagnostics, reasons).
-    on_state, on_risk, on_squeal : callable, optional
-        Output callbacks.
+        Resolved input topic names (diagnostics, reasons).
+    decoders : mapping of str to callable, optional
+        Full decoders ``raw -> message`` by input key (``pressure``, ``wheel``)
+        for payloads the CDR fast path does not take.
     """
 
-    def __init__(self, params, config, pressure_topic="/brake/pressure", wheel_topic="/wheel/speed",
-                 on_state=None, on_risk=None, on_squeal=None):
-        self.on_state = on_state or (lambda ns, values: None)
-        self.on_risk = on_risk or (lambda *a: None)
-        self.on_squeal = on_squeal or (lambda flag: None)
-        self.in_pressure = InputTrack(pressure_topic)
-        self.in_wheel = InputTrack(wheel_topic)
+    def __init__(self, params, config, pressure_topic="/" + TOPICS["pressure"].name,
+                 wheel_topic="/" + TOPICS["wheel"].name, decoders=None):
+        decoders = decoders or {}
+        self.in_pressure = PressureInput(pressure_topic, decoders.get("pressure"))
+        self.in_wheel = WheelInput(wheel_topic, decoders.get("wheel"))
         self.inputs = (self.in_pressure, self.in_wheel)
+        self._by_key = {"pressure": self.in_pressure, "wheel": self.in_wheel}
         self.params, self.config = params, config
         self.speed = 0.0
         self.force = params.F_brake
-        self.classifier = RiskClassifier(config.thresholds)
-        self.assessment = self.classifier.stale("no input yet")
-        self.op = None
-        self.level_changes = 0
-        self._last_squeal = None
-        self._v_eval = self._f_eval = None
-        self._crit = None          # (force, threshold, critical speed)
-        self.critical_speed = 0.0
         self._origin_ns = None
         self._steps = 0
         self._next_state_step = 0.0
-        self._next_risk_ns = None
         self.sim_ns = 0
         self.overruns = 0
         self.capped_ticks = 0
@@ -152,15 +176,15 @@ class Engine:
         self.nonfinite_skipped = 0
         self.step_wall_s = 0.0
         self.published_states = 0
-        self.published_risks = 0
         self.summary = (0.0, 0.0, 0.0)
         self._next_summary_ns = 0
-        self._hann = None
+        self.window = None
+        self.risk = None
         self.configure(params, config, first=True)
 
     # ------------------------------------------------------------ set-up
     def configure(self, p, c, first=False):
-        """(Re)build everything derived from the parameters (between blocks only).
+        """(Re)build everything derived from the parameters (between ticks only).
 
         Parameters
         ----------
@@ -177,16 +201,16 @@ class Engine:
             self.integrator.set_params(p)
         if model_changed:
             self.hopf = cea.hopf_point(p, 0.0, 5.0)
-            self._crit = None
         if first or dt_new != self.integrator.dt:
             if not first and self._origin_ns is not None:
                 self._origin_ns = self.sim_ns        # re-base the step count on the new dt
                 self._steps = 0
                 self._next_state_step = 0.0
             self.integrator.dt = dt_new
-        if first or c.thresholds != self.config.thresholds:
-            self.classifier.set_thresholds(c.thresholds)
-            self._crit = None
+        if self.risk is None:
+            self.risk = RiskMonitor(p, c, self.hopf)
+        else:
+            self.risk.configure(p, c, self.hopf, model_changed)
         self.params, self.config = p, c
         dt = self.integrator.dt
         self._dec = max(1, int(round(c.steps_per_period / SAMPLES_PER_PERIOD)))
@@ -194,16 +218,12 @@ class Engine:
         self._cap_steps = max(1, int(4 * c.block_period / dt))
         self._block_steps = max(1, int(c.block_period / dt))
         self._state_steps = 1.0 / (c.state_rate_hz * dt)
-        self._risk_period_ns = int(1e9 / c.risk_rate_hz)
         m = self._cap_steps // self._dec + 2
         if first or self._out.shape[0] < m:
             self._out, self._out_mu = np.empty((m, 4)), np.empty(m)
         w = max(8, int(round(c.summary_window * self.sample_rate_hz)))
-        if first or w != self._ring.size:
-            self._ring = np.zeros(w)
-            self._ring_i = 0
-            self._ring_n = 0
-        self._v_eval = None   # re-evaluate the risk with the new parameters
+        if self.window is None or w != self.window.size:
+            self.window = YdotWindow(w)
 
     def warm_up(self):
         """Load the compiled kernel and the eigenvalue code (keeps the first tick short)."""
@@ -211,152 +231,64 @@ class Engine:
         self.integrator.state[:] = 0.0
         stability.operating_point(self.params, 2.5, 100.0, self.hopf)
 
-    # ------------------------------------------------------------ inputs
-    def accept_pressure(self, stamp_ns, pa, now):
-        """Check a pressure sample [Pa]; hold it as the brake force if good.
+    # ------------------------------------------------------------ the step
+    def tick(self, now_ns, samples=()):
+        """One step of the engine at clock time ``now_ns`` (see the module docstring).
 
         Parameters
         ----------
-        stamp_ns : int
-            Header stamp [ns] (0 = unstamped).
-        pa : float
-            Brake pressure [Pa].
-        now : int
-            Node clock [ns].
+        now_ns : int
+            Node clock [ns] (wall or simulated time); ``<= 0`` does nothing
+            (a simulated clock that has not started).
+        samples : iterable of (str, bytes)
+            ``(input key, serialized CDR payload)`` taken since the last tick,
+            in arrival order; keys ``pressure`` and ``wheel``.
 
         Returns
         -------
-        bool
-            True if accepted.
+        TickOutputs
+            States, risk reports and squeal-flag changes due in this tick.
         """
-        inp, c = self.in_pressure, self.config
-        if not math.isfinite(pa):
-            inp.reject("non_finite", repr(pa))
-            return False
-        if pa < 0.0:
-            inp.reject("negative", f"{pa:g} Pa")
-            return False
-        if pa > c.max_pressure:
-            inp.reject("out_of_range", f"{pa:g} Pa > max_pressure")
-            return False
-        if not inp.check_stamp(stamp_ns, now):
-            return False
-        inp.value, inp.last_accept_ns, inp.accepted = pa, now, inp.accepted + 1
-        self.force = pa * c.force_per_pascal
-        return True
+        out = TickOutputs()
+        if now_ns <= 0:
+            return out
+        self._integrate_to(now_ns, out)
+        c, moved = self.config, 0
+        for key, raw in samples:
+            track = self._by_key[key]
+            if track.take(raw, now_ns, c):
+                moved += 1
+                if track is self.in_pressure:
+                    self.force = track.value * c.force_per_pascal
+                else:
+                    self.speed = track.value * c.pad_radius
+        out.accepted = moved
+        risk = self.risk
+        if moved:
+            risk.on_inputs(now_ns, self.speed, self.force, self.stale_reason, out)
+        risk.on_tick(now_ns, self.speed, self.force, self.stale_reason, out)
+        return out
 
-    def accept_wheel(self, stamp_ns, names, vel, now):
-        """Check a JointState sample; hold its wheel speed as the sliding speed if good.
-
-        Parameters
-        ----------
-        stamp_ns : int
-            Header stamp [ns].
-        names : list of str or int
-            Joint names (or just their count when ``wheel_joint`` is empty).
-        vel : sequence of float
-            Velocities [rad/s].
-        now : int
-            Node clock [ns].
-
-        Returns
-        -------
-        bool
-        """
-        inp, c = self.in_wheel, self.config
-        want = bool(c.wheel_joint)
-        if len(vel) == 0:
-            n_names = len(names) if want else names
-            inp.reject("empty" if n_names == 0 else "no_velocity")
-            return False
-        if want:
-            try:
-                i = names.index(c.wheel_joint)
-            except ValueError:
-                inp.reject("joint_not_found", repr(c.wheel_joint))
-                return False
-            if i >= len(vel):
-                inp.reject("no_velocity", f"{c.wheel_joint!r} has no velocity entry")
-                return False
-        else:
-            i = 0
-        w = vel[i]
-        if not math.isfinite(w):
-            inp.reject("non_finite", repr(w))
-            return False
-        v = w * c.pad_radius
-        if abs(v) > c.max_sliding_speed:
-            inp.reject("out_of_range", f"|v| = {abs(v):g} m/s > max_sliding_speed")
-            return False
-        if not inp.check_stamp(stamp_ns, now):
-            return False
-        inp.value, inp.last_accept_ns, inp.accepted = w, now, inp.accepted + 1
-        self.speed = v
-        return True
-
-    def take_pressure(self, raw, now, fallback):
-        """Count, parse and check a serialized FluidPressure.
-
-        Parameters
-        ----------
-        raw : bytes
-            CDR payload (fast path: :func:`brake_squeal.sim.cdr.parse_fluid_pressure`).
-        now : int
-            Node clock [ns].
-        fallback : callable
-            ``fallback(raw) -> message`` for payloads the fast path does not take
-            (any exception there counts the sample as undecodable).
-
-        Returns
-        -------
-        bool
-            True if accepted.
-        """
-        self.in_pressure.received += 1
-        try:
-            st, pa = parse_fluid_pressure(raw)
-        except CdrError:
-            try:
-                msg = fallback(raw)
-                st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                pa = float(msg.fluid_pressure)
-            except Exception:  # noqa: BLE001 - whatever the decoder raises
-                self.in_pressure.reject("undecodable")
-                return False
-        return self.accept_pressure(st, pa, now)
-
-    def take_wheel(self, raw, now, fallback):
-        """Count, parse and check a serialized JointState (see :meth:`take_pressure`)."""
-        self.in_wheel.received += 1
-        want = bool(self.config.wheel_joint)
-        try:
-            st, names, vel = parse_joint_state(raw, want)
-        except CdrError:
-            try:
-                msg = fallback(raw)
-                st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                names = list(msg.name) if want else len(msg.name)
-                vel = [float(x) for x in msg.velocity]
-            except Exception:  # noqa: BLE001
-                self.in_wheel.reject("undecodable")
-                return False
-        return self.accept_wheel(st, names, vel, now)
+    def stale_reason(self, now):
+        """Why the risk is STALE at ``now`` [ns] ("" when both inputs are fresh)."""
+        timeout = self.config.input_timeout
+        for inp in self.inputs:
+            age = inp.age_s(now)
+            if age == math.inf:
+                return f"no valid sample on {inp.topic} yet"
+            if age > timeout:
+                return f"{inp.topic} silent for {age:.2f} s (> input_timeout {timeout:g} s)"
+        return ""
 
     # ------------------------------------------------------------ integration
-    def integrate_to(self, now):
-        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call).
-
-        At most ``4 * block_period`` of simulated time per call; if the
-        simulation is behind by more than ``max_lag`` it skips ahead and counts
-        an overrun; a clock that jumps back re-bases the schedule.
-        """
+    def _integrate_to(self, now, out):
+        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call)."""
         dt = self.integrator.dt
         if self._origin_ns is None or now < self.sim_ns - CLOCK_JUMP_NS:
             if self._origin_ns is not None:
                 self.clock_jumps += 1
                 for inp in self.inputs:
-                    if inp.last_accept_ns is not None and inp.last_accept_ns > now:
-                        inp.last_accept_ns = now
+                    inp.clock_jumped_back(now)
             self._origin_ns, self._steps, self._next_state_step = now, 0, 0.0
             self.sim_ns = now
             return
@@ -376,9 +308,9 @@ class Engine:
         if n > self._cap_steps:
             n = self._cap_steps
             self.capped_ticks += 1
-        self._advance(n)
+        self._advance(n, out)
 
-    def _advance(self, n):
+    def _advance(self, n, out):
         """Integrate ``n`` steps (rounded down to whole output samples) in one kernel call
         and emit the states that fall due, from the decimated samples."""
         dec = self._dec
@@ -397,147 +329,51 @@ class Engine:
             states = self._out[:0]
         k = states.shape[0]
         if k:
-            self._push(states[:, 3])
+            self.window.push(states[:, 3])
         self._steps = steps0 + n
         self.integrated_s += n * dt
-        self.sim_ns = self._origin_ns + int(round(self._steps * dt * 1e9))
+        origin = self._origin_ns
+        self.sim_ns = origin + int(round(self._steps * dt * 1e9))
         while self._next_state_step <= self._steps:
             j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)
             if j < k:
-                ns = self._origin_ns + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
-                self._emit_state(states[j], float(mus[j]), ns)
+                ns = origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
+                self._emit_state(states[j], float(mus[j]), ns, out)
             self._next_state_step += self._state_steps
         self.step_wall_s += time.perf_counter() - t0
 
-    def _push(self, y):
-        ring, w = self._ring, self._ring.size
-        k = y.size
-        if k >= w:
-            ring[:] = y[-w:]
-            self._ring_i, self._ring_n = 0, w
-            return
-        i = self._ring_i
-        first = min(k, w - i)
-        ring[i:i + first] = y[:first]
-        if k > first:
-            ring[:k - first] = y[first:]
-        self._ring_i = (i + k) % w
-        self._ring_n = min(w, self._ring_n + k)
-
-    def window(self):
-        """Ydot samples of the summary window, oldest first [m/s]."""
-        if self._ring_n < self._ring.size:
-            return self._ring[:self._ring_n]
-        i = self._ring_i
-        return np.concatenate((self._ring[i:], self._ring[:i]))
-
-    def _emit_state(self, s, mu, ns):
+    def _emit_state(self, s, mu, ns, out):
         x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
         if ns >= self._next_summary_ns:
             # the window summary is refreshed once per window, not per message
-            self.summary = self.window_summary()
+            self.summary = self.window.summary(self.sample_rate_hz)
             self._next_summary_ns = ns + int(1e9 * self.config.summary_window)
         peak, rms, freq = self.summary
-        vals = (x, y, xd, yd, mu, self.speed, self.force, self._ring_n / self.sample_rate_hz,
+        vals = (x, y, xd, yd, mu, self.speed, self.force, self.window.count / self.sample_rate_hz,
                 peak, rms, freq)
         if not math.isfinite(math.fsum(vals)):
             self.nonfinite_skipped += 1
             return
-        self.on_state(ns, vals)
+        out.states.append((ns, vals))
         self.published_states += 1
 
-    def window_summary(self):
-        """(peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz]) of the window."""
-        y = self.window()
-        if self._hann is None or self._hann.size != y.size:
-            self._hann = np.hanning(y.size) if y.size >= 4 else None
-        return signals.window_summary(y, self.sample_rate_hz, hann=self._hann)
-
-    # ------------------------------------------------------------ risk
-    def stale_reason(self, now):
-        """Why the risk is STALE at ``now`` [ns] ("" when both inputs are fresh)."""
-        timeout = self.config.input_timeout
-        for inp in self.inputs:
-            age = inp.age_s(now)
-            if age == math.inf:
-                return f"no valid sample on {inp.topic} yet"
-            if age > timeout:
-                return f"{inp.topic} silent for {age:.2f} s (> input_timeout {timeout:g} s)"
-        return ""
-
-    def maybe_assess(self, now):
-        """Re-assess at once if an accepted input moved by more than the risk steps."""
-        c = self.config
-        if self.assessment.level is RiskLevel.STALE or self._v_eval is None:
-            self.assess(now, periodic=False)
-            return
-        if (abs(self.speed - self._v_eval) > c.risk_speed_step
-                or abs(self.force - self._f_eval) > c.risk_force_step * max(self._f_eval,
-                                                                           self.params.f_contact)):
-            self.assess(now, periodic=False)
-
-    def periodic_risk(self, now):
-        """The periodic assessment at ``risk_rate_hz`` (call once per tick)."""
-        if self._next_risk_ns is None or now < self._next_risk_ns - 10 * self._risk_period_ns:
-            self._next_risk_ns = now
-        if now >= self._next_risk_ns:
-            self.assess(now, periodic=True)
-            self._next_risk_ns += self._risk_period_ns
-            if self._next_risk_ns <= now:
-                self._next_risk_ns = now + self._risk_period_ns
-
-    def _critical_speed(self, force, refresh):
-        th = self.classifier.thresholds.squeal_on
-        cached = self._crit
-        if cached is not None and cached[1] == th and (
-                not refresh or abs(force - cached[0]) <= 0.02 * max(force, 1.0) + 0.5):
-            return cached[2]
-        if cached is not None and not refresh:
-            return cached[2]
-        try:
-            vc = stability.critical_speed_exact(self.params, force, threshold=th)
-            if vc is None:
-                g = stability.operating_point(self.params, 20.0, force, self.hopf).max_real_part
-                vc = 20.0 if g > th else 0.0
-        except (BrakeSquealError, ValueError, ArithmeticError):
-            vc = 0.0
-        self._crit = (force, th, float(vc))
-        return float(vc)
-
-    def assess(self, now, periodic):
-        """Assess the squeal risk at the held inputs; emit risk/squeal as due.
-
-        Parameters
-        ----------
-        now : int
-            Node clock [ns].
-        periodic : bool
-            A periodic evaluation (always emitted) rather than an input-triggered
-            one (emitted only on a level change).
-        """
-        prev = self.assessment
-        reason = self.stale_reason(now)
-        op = None
-        if reason:
-            a = prev if prev.level is RiskLevel.STALE and prev.reason == reason \
-                else self.classifier.stale(reason)
-        else:
-            v, f = self.speed, self.force
-            try:
-                op = stability.operating_point(self.params, v, f, self.hopf)
-                a = self.classifier.classify(op)
-            except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                self.classifier.reset()
-                a = RiskAssessment(RiskLevel.WARN, False, f"cannot assess: {exc}")
-            self._v_eval, self._f_eval = v, f
-            self.critical_speed = self._critical_speed(f, refresh=periodic)
-        self.assessment, self.op = a, op
-        changed = a.level != prev.level
-        if changed:
-            self.level_changes += 1
-        if periodic or changed:
-            self.on_risk(now, a, op, _fin(self.speed), _fin(self.force), self.critical_speed)
-            self.published_risks += 1
-        if a.squeal != self._last_squeal:
-            self._last_squeal = a.squeal
-            self.on_squeal(bool(a.squeal))
+    # ------------------------------------------------------------ statistics
+    def stats(self, now_ns):
+        """EngineStats at clock time ``now_ns`` [ns] (read between ticks or under the driver's lock)."""
+        r = self.risk
+        return EngineStats(
+            now_ns=int(now_ns), sim_ns=self.sim_ns, integrated_s=self.integrated_s,
+            skipped_s=self.skipped_s, overruns=self.overruns, capped_ticks=self.capped_ticks,
+            clock_jumps=self.clock_jumps, divergences=self.divergences,
+            nonfinite_skipped=self.nonfinite_skipped, last_divergence=self.last_divergence,
+            step_wall_s=self.step_wall_s, steps=self.integrator.steps,
+            sim_time_s=self.integrator.time_s, dt_s=self.integrator.dt,
+            sample_rate_hz=self.sample_rate_hz, states_published=self.published_states,
+            risks_published=r.published, speed=self.speed, force=self.force,
+            state=tuple(float(v) for v in self.integrator.state), summary=self.summary,
+            assessment=r.assessment, op=r.op, critical_speed=r.critical_speed,
+            thresholds=r.thresholds, level_changes=r.level_changes,
+            inputs=tuple(InputStats(i.topic, i.received, i.accepted, i.rejected_total,
+                                    dict(i.rejected), i.last_reject, i.queue_full,
+                                    i.stamp_resyncs, i.value, i.last_accept_ns)
+                         for i in self.inputs))

@@ -1,0 +1,64 @@
+"""Message objects of the node's outputs, filled from the engine's field lists.
+
+Owns: building ``VibrationState`` / ``SquealRisk`` / ``Bool`` objects from
+:data:`brake_squeal.sim.messages.VIBRATION_FIELDS` and
+:class:`~brake_squeal.sim.messages.RiskReport` (the fallback when the raw CDR
+packers of :mod:`brake_squeal.sim.cdr` do not match this RMW's serialisation),
+and the check that they do (:func:`raw_packers_match`).
+
+May import: rclpy, the generated messages, ``sim.*``.
+"""
+
+from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Bool
+
+from brake_squeal_msgs.msg import SquealRisk, VibrationState
+from brake_squeal.sim.cdr import pack_risk, pack_state
+from brake_squeal.sim.messages import RISK_FLOAT_FIELDS, VIBRATION_FIELDS, RiskReport
+
+__all__ = ["stamp", "vibration_msg", "risk_msg", "bool_msg", "raw_packers_match"]
+
+
+def stamp(ns):
+    """builtin_interfaces/Time of ``ns`` [ns]."""
+    ns = int(ns)
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def vibration_msg(stamp_ns, values):
+    """VibrationState at ``stamp_ns`` with the :data:`VIBRATION_FIELDS` ``values``."""
+    m = VibrationState()
+    m.header.stamp = stamp(stamp_ns)
+    for name, v in zip(VIBRATION_FIELDS, values):
+        setattr(m, name, v)
+    return m
+
+
+def risk_msg(report):
+    """SquealRisk of a :class:`RiskReport`."""
+    m = SquealRisk()
+    m.header.stamp = stamp(report.stamp_ns)
+    m.squeal = report.squeal
+    m.level = report.level
+    for name, v in zip(RISK_FLOAT_FIELDS, report.floats()):
+        setattr(m, name, v)
+    m.reason = report.reason
+    return m
+
+
+def bool_msg(flag):
+    """std_msgs/Bool."""
+    return Bool(data=bool(flag))
+
+
+def raw_packers_match():
+    """True if the CDR packers give what rclpy deserialises to the same messages."""
+    vals = tuple(float(i) + 0.5 for i in range(len(VIBRATION_FIELDS)))
+    rep = RiskReport(12_000_000_345, True, 2, *(float(i) - 2.5 for i in range(7)), "why")
+    try:
+        return (deserialize_message(pack_state(12_000_000_345, vals), VibrationState)
+                == vibration_msg(12_000_000_345, vals)
+                and deserialize_message(pack_risk(rep), SquealRisk) == risk_msg(rep))
+    except Exception:  # pragma: no cover - depends on the RMW
+        return False

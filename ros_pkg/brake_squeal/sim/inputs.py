@@ -1,0 +1,216 @@
+"""The engine's two inputs: decoding, gating and the held values.
+
+Owns: :class:`InputTrack` (counters, rejections by reason, stamp order, the last
+good value and when it came) and its two kinds, :class:`PressureInput`
+(FluidPressure [Pa] -> brake force [N]) and :class:`WheelInput` (JointState
+[rad/s] -> sliding speed [m/s]). Each takes a serialized CDR payload through the
+struct fast path of :mod:`brake_squeal.sim.cdr`, with a full decoder handed in
+for anything else (the node passes rclpy's, ``resimulate`` the MCAP one).
+
+May import: :mod:`brake_squeal.sim.cdr`; no ROS, no MCAP.
+"""
+
+import math
+
+from brake_squeal.sim.cdr import CdrError, parse_fluid_pressure, parse_joint_state
+
+__all__ = ["InputTrack", "PressureInput", "WheelInput", "STAMP_RESYNC_NS", "stamp_ns"]
+
+#: Stamps this far ahead of a clock that jumped back are stale; a stamp this close
+#: to the new clock re-synchronises the input's stamp order [ns].
+STAMP_RESYNC_NS = 500_000_000
+
+
+def stamp_ns(stamp):
+    """Nanoseconds of a ``builtin_interfaces/Time``-like object (``sec``, ``nanosec``)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class InputTrack:
+    """Counters and held value of one input topic.
+
+    Parameters
+    ----------
+    topic : str
+        Resolved topic name (diagnostics, reasons).
+    fallback : callable, optional
+        ``fallback(raw) -> message`` for payloads the fast path does not take
+        (any exception there counts the sample as undecodable).
+
+    Attributes
+    ----------
+    topic : str
+    received, accepted : int
+    rejected : dict of str to int
+        Rejections by reason (``non_finite``, ``negative``, ``out_of_range``,
+        ``empty``, ``no_velocity``, ``joint_not_found``, ``stamp_backwards``,
+        ``undecodable``).
+    value : float or None
+        Last good value (Pa or rad/s).
+    last_accept_ns : int or None
+        Node-clock time of the last accepted sample [ns].
+    queue_full : int
+        Ticks at which the subscription queue was found full (set by the driver).
+    """
+
+    def __init__(self, topic, fallback=None):
+        self.topic = topic
+        self.fallback = fallback
+        self.received = 0
+        self.accepted = 0
+        self.rejected = {}
+        self.queue_full = 0
+        self.value = None
+        self.last_accept_ns = None
+        self.last_stamp_ns = None
+        self.last_reject = ""
+        self.stamp_resyncs = 0
+
+    @property
+    def rejected_total(self):
+        """int: all rejections."""
+        return sum(self.rejected.values())
+
+    def reject(self, reason, detail=""):
+        """Count a rejected sample; returns False (so gates can ``return self.reject(...)``)."""
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        self.last_reject = f"{reason}{': ' + detail if detail else ''}"
+        return False
+
+    def check_stamp(self, st, now=None):
+        """False (and counted) if the header stamp ``st`` [ns] goes backwards; 0 = unstamped.
+
+        After the node clock jumped back (``now`` [ns] far behind the last stamp), a
+        stamp close to the new clock re-synchronises instead: the source's clock
+        jumped too (simulated time, a replayed recording started over).
+        """
+        if st and self.last_stamp_ns is not None and st < self.last_stamp_ns:
+            if now is not None and self.last_stamp_ns - now > STAMP_RESYNC_NS \
+                    and abs(st - now) <= STAMP_RESYNC_NS:
+                self.stamp_resyncs += 1
+            else:
+                return self.reject("stamp_backwards",
+                                   f"{(self.last_stamp_ns - st) * 1e-9:.3g} s back")
+        if st:
+            self.last_stamp_ns = st
+        return True
+
+    def _hold(self, value, now):
+        self.value, self.last_accept_ns = value, now
+        self.accepted += 1
+        return True
+
+    def age_s(self, now_ns):
+        """Seconds since the last accepted sample (inf if none)."""
+        return math.inf if self.last_accept_ns is None else (now_ns - self.last_accept_ns) * 1e-9
+
+    def clock_jumped_back(self, now):
+        """The node clock jumped back to ``now`` [ns]: no acceptance lies in the future."""
+        if self.last_accept_ns is not None and self.last_accept_ns > now:
+            self.last_accept_ns = now
+
+
+class PressureInput(InputTrack):
+    """Brake pressure (sensor_msgs/FluidPressure, Pa); the held value sets the brake force."""
+
+    def accept(self, stamp, pa, now, config):
+        """Check a pressure sample [Pa]; hold it if good.
+
+        Parameters
+        ----------
+        stamp : int
+            Header stamp [ns] (0 = unstamped).
+        pa : float
+            Brake pressure [Pa].
+        now : int
+            Node clock [ns].
+        config : NodeConfig
+
+        Returns
+        -------
+        bool
+            True if accepted.
+        """
+        if not math.isfinite(pa):
+            return self.reject("non_finite", repr(pa))
+        if pa < 0.0:
+            return self.reject("negative", f"{pa:g} Pa")
+        if pa > config.max_pressure:
+            return self.reject("out_of_range", f"{pa:g} Pa > max_pressure")
+        if not self.check_stamp(stamp, now):
+            return False
+        return self._hold(pa, now)
+
+    def take(self, raw, now, config):
+        """Count, decode and check a serialized FluidPressure; True if accepted."""
+        self.received += 1
+        try:
+            st, pa = parse_fluid_pressure(raw)
+        except CdrError:
+            try:
+                msg = self.fallback(raw)
+                st, pa = stamp_ns(msg.header.stamp), float(msg.fluid_pressure)
+            except Exception:  # noqa: BLE001 - whatever the decoder raises (or no decoder)
+                return self.reject("undecodable")
+        return self.accept(st, pa, now, config)
+
+
+class WheelInput(InputTrack):
+    """Wheel speed (sensor_msgs/JointState, rad/s of ``wheel_joint``); sets the sliding speed."""
+
+    def accept(self, stamp, names, vel, now, config):
+        """Check a JointState sample; hold its wheel speed if good.
+
+        Parameters
+        ----------
+        stamp : int
+            Header stamp [ns].
+        names : list of str or int
+            Joint names (or just their count when ``wheel_joint`` is empty).
+        vel : sequence of float
+            Velocities [rad/s].
+        now : int
+            Node clock [ns].
+        config : NodeConfig
+
+        Returns
+        -------
+        bool
+        """
+        joint = config.wheel_joint
+        if len(vel) == 0:
+            n_names = len(names) if joint else names
+            return self.reject("empty" if n_names == 0 else "no_velocity")
+        i = 0
+        if joint:
+            try:
+                i = names.index(joint)
+            except ValueError:
+                return self.reject("joint_not_found", repr(joint))
+            if i >= len(vel):
+                return self.reject("no_velocity", f"{joint!r} has no velocity entry")
+        w = vel[i]
+        if not math.isfinite(w):
+            return self.reject("non_finite", repr(w))
+        v = w * config.pad_radius
+        if abs(v) > config.max_sliding_speed:
+            return self.reject("out_of_range", f"|v| = {abs(v):g} m/s > max_sliding_speed")
+        if not self.check_stamp(stamp, now):
+            return False
+        return self._hold(w, now)
+
+    def take(self, raw, now, config):
+        """Count, decode and check a serialized JointState; True if accepted."""
+        self.received += 1
+        want = bool(config.wheel_joint)
+        try:
+            st, names, vel = parse_joint_state(raw, want)
+        except CdrError:
+            try:
+                msg = self.fallback(raw)
+                st = stamp_ns(msg.header.stamp)
+                names = list(msg.name) if want else len(msg.name)
+                vel = [float(x) for x in msg.velocity]
+            except Exception:  # noqa: BLE001
+                return self.reject("undecodable")
+        return self.accept(st, names, vel, now, config)
