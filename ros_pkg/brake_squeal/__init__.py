@@ -1,6 +1,13 @@
 """brake_squeal: a fitted 2-DoF minimal model of disc-brake squeal, its complex
 eigenvalue analysis, parameter determination, transient simulation and a ROS 2 node.
 
+Layers (README "Layout"): this namespace is the flat numerical core, one module per
+concept (``params``, ``model``, ``friction``, ``cea``, ``fitting``, ``transient``,
+``stability``, ``signals``, ``analysis``, ``plots``, ``errors``, ``validation``);
+``sim/`` is the real-time engine without ROS, ``bag/`` MCAP recordings, ``ros/``
+everything that imports rclpy, ``cli/`` the command line.
+May import: the core modules it re-exports; never a subpackage, ROS or MCAP.
+
 The numerical core (this namespace) imports no ROS module; the node lives in
 :mod:`brake_squeal.ros.node`. Units are SI throughout; frequencies named ``*_hz`` are
 in Hz, eigenvalues in 1/s (imaginary part in rad/s).

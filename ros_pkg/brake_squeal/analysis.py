@@ -1,5 +1,7 @@
 """Speed sweeps and stability boundaries from transient simulations (paper Sec. 4).
 
+May import: the core (cea, signals, stability, transient, errors); no ROS, no MCAP.
+
 Two criteria for the critical braking speed, side by side:
 
 linear

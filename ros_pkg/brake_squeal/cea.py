@@ -1,5 +1,7 @@
 """Complex eigenvalue analysis (CEA): mu sweeps and the Hopf (coalescence) point.
 
+May import: ``model``, ``errors``, ``validation``; no ROS, no MCAP.
+
 Undamped case (c1 = c2 = 0): ``det(M s + K(mu)) = 0`` with ``s = lambda^2`` is a
 quadratic in ``s`` whose discriminant ``D(mu)`` is itself a quadratic in ``mu``.
 Flutter (a pair with Re(lambda) > 0) exists exactly where ``D(mu) < 0``, so the

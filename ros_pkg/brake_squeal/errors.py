@@ -1,5 +1,8 @@
 """Exception tree of brake_squeal.
 
+Owns: the exception tree (each class subclasses a built-in too).
+May import: nothing of the package.
+
 Every error the package raises on purpose derives from :class:`BrakeSquealError`
 and also from the matching built-in, so callers may catch either.
 """

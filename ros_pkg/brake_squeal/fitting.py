@@ -1,5 +1,7 @@
 """Parameter determination of the minimal model (paper Sec. 2.3 and 3).
 
+May import: ``cea``, ``model``, ``params``, ``errors``, ``validation``; no ROS, no MCAP.
+
 Two methods:
 
 ``rsm``
@@ -49,6 +51,8 @@ __all__ = [
     "fit_rsm",
     "fit_direct",
     "fit",
+    "FitComparison",
+    "compare_methods",
 ]
 
 #: Table 2 of the paper: (k1 [N/m], k2 [N/m], real part at mu = 0.9 [1/s]).
@@ -605,3 +609,72 @@ def fit(method=FitMethod.DIRECT, base=None, targets=FitTargets(), progress=None)
     if method is FitMethod.RSM:
         return fit_rsm(base, targets, progress=progress)
     return fit_direct(base, targets)
+
+
+@dataclass
+class FitComparison:
+    """Result of :func:`compare_methods`.
+
+    Attributes
+    ----------
+    result : FitResult
+        The fit by the requested method.
+    other : FitResult
+        The fit by the other method.
+    paper_params : ModelParams
+        The base parameters with the paper's printed final k1, k2 and theta.
+    table : dict
+        JSON-ready comparison, in this order: ``targets`` (``coalescence_hz``,
+        ``hopf_mu``, ``re_at_mu_0_9``), the achieved values of ``result`` and
+        of ``other`` under their method names (``"direct"``, ``"rsm"``),
+        ``paper_printed_params`` (the achieved values of ``paper_params``) and
+        ``paper_stated`` (the values the paper states for them).
+    """
+
+    result: FitResult
+    other: FitResult
+    paper_params: ModelParams
+    table: dict
+
+    @property
+    def rsm(self):
+        """FitResult: whichever of the two fits is the rsm one."""
+        return self.result if self.result.method is FitMethod.RSM else self.other
+
+
+def compare_methods(method=FitMethod.DIRECT, base=None, targets=FitTargets()):
+    """Fit by ``method`` and by the other method; compare both with the paper.
+
+    Parameters
+    ----------
+    method : FitMethod or str
+        ``rsm`` or ``direct``: the fit of interest.
+    base : ModelParams, optional
+        Masses and damping (default: the paper's).
+    targets : FitTargets
+
+    Returns
+    -------
+    FitComparison
+
+    Raises
+    ------
+    ParameterError
+        Unknown ``method``.
+    ConvergenceError
+        A fit did not converge.
+    """
+    base = ModelParams() if base is None else base
+    result = fit(method, base=base, targets=targets)
+    paper_params = base.replace(**{k: PAPER_FINAL[k] for k in ("k1", "k2", "theta")})
+    other_method = FitMethod.DIRECT if result.method is FitMethod.RSM else FitMethod.RSM
+    other = fit(other_method, base=base, targets=targets)
+    table = {
+        "targets": {"coalescence_hz": targets.freq_hz, "hopf_mu": targets.mu0,
+                    "re_at_mu_0_9": targets.re},
+        result.method.value: result.achieved,
+        other.method.value: other.achieved,
+        "paper_printed_params": achieved_values(paper_params, targets),
+        "paper_stated": {k: PAPER_FINAL[k] for k in ("coalescence_hz", "hopf_mu", "re_at_mu_0_9")},
+    }
+    return FitComparison(result, other, paper_params, table)

@@ -1,5 +1,7 @@
 """Velocity-dependent friction laws (paper Sec. 4, Eq. 23) and their slope.
 
+May import: ``validation``; no ROS, no MCAP.
+
 ``v_rel = v - X'/cos(theta)`` is the relative sliding velocity [m/s].
 
 ``paper``

@@ -1,5 +1,7 @@
 """Linear 2-DoF mode-coupling model of disc-brake squeal (paper Sec. 2.2).
 
+May import: ``errors``, ``validation``; no ROS, no MCAP.
+
 Coordinates ``x = (X, Y)``: X is the disc torsional displacement [m], Y the pad
 normal displacement [m]. The equations of motion are
 ``M x'' + C(mu) x' + K(mu) x = F`` (paper Eq. 4-8) with the erratum of Eq. 7

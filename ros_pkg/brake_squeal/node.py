@@ -3,6 +3,8 @@
 The node lives in the ROS layer (``brake_squeal/ros/node.py``). This module is the one
 top-level module allowed to import ``brake_squeal.ros`` (the boundary test names it):
 it only re-exports, so the entry point of earlier releases keeps working.
+
+May import: :mod:`brake_squeal.ros.node` only.
 """
 
 import sys

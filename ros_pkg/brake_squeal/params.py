@@ -1,5 +1,10 @@
 """Model parameters of the 2-DoF brake squeal model and their ROS parameter YAML form.
 
+Owns: :class:`ModelParams` (its fields are the parameter table, specs in the one
+format :class:`~brake_squeal.validation.ParamSpec`), reading and writing ROS
+parameter YAML.
+May import: ``errors``, ``validation``, PyYAML; no ROS, no MCAP, no subpackage.
+
 The YAML layout is the one ``ros2 run ... --ros-args --params-file`` reads::
 
     brake_squeal_node:

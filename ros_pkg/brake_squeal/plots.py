@@ -1,5 +1,7 @@
 """Figure-quality plots (matplotlib, non-interactive Agg backend).
 
+May import: matplotlib and the core; no ROS, no MCAP.
+
 Every function writes one PNG and returns its path. Axes carry units.
 """
 

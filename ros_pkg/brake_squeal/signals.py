@@ -1,4 +1,7 @@
-"""Signal summaries of simulated vibration: peak, RMS, dominant frequency, envelope growth."""
+"""Signal summaries of simulated vibration: peak, RMS, dominant frequency, envelope growth.
+
+May import: ``model``, ``errors``, numpy; no ROS, no MCAP.
+"""
 
 import math
 

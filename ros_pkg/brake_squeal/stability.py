@@ -1,5 +1,7 @@
 """Stability of steady sliding with velocity-dependent friction (paper Sec. 4).
 
+May import: ``cea``, ``model``, ``friction``; no ROS, no MCAP.
+
 Steady sliding at disc speed v and brake force F is the static equilibrium
 ``x_s = K(mu_s(v))^-1 F`` with ``X' = 0``, where ``mu_s(v)`` is the friction
 coefficient at zero torsional velocity. Linearising the nonlinear model about

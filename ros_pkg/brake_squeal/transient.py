@@ -1,5 +1,7 @@
 """Transient analysis: compiled fixed-step integration of the nonlinear model.
 
+May import: ``cea``, ``model``, ``friction``, ``errors``, ``validation``, numba; no ROS, no MCAP.
+
 The equations of motion are those of :mod:`brake_squeal.model` with mu evaluated
 from the current state at every right-hand-side call (:mod:`brake_squeal.friction`),
 ``M x'' + C(mu) x' + K(mu) x = F``, state ``s = (X, Y, X', Y')`` [m, m, m/s, m/s].

@@ -1,1 +1,8 @@
-"""placeholder"""
+"""MCAP recordings in the ROS 2 profile, without ROS.
+
+Owns: the writer (``writer``), the damage-tolerant reader (``reader``), the node run
+recording (``recorder``), offline re-simulation (``resimulate``) and the
+analysis report (``report``).
+
+May import: the core, ``sim``, ``mcap``; never rclpy, ``ros`` or ``cli``.
+"""

@@ -1,5 +1,8 @@
 """Reading MCAP recordings (files or rosbag2 bag directories), robust to damage.
 
+Owns: :class:`Bag` (info, messages, a pure-Python CDR decoder), the damage report.
+May import: ``mcap``, ``mcap_ros2``, ``bag.writer`` (encodings), the core errors; never rclpy.
+
 Records are read with a linear scan, so a file whose writer was killed (no
 summary, possibly a half-written last chunk) yields everything up to the
 damage; :attr:`Bag.damage` then says what stopped the scan. Files that are

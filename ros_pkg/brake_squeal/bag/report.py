@@ -1,5 +1,8 @@
 """Offline analysis of a recorded run: squeal episodes, critical speed, input health.
 
+Owns: the ``analyze`` report (episodes, critical speed, input gaps, plots).
+May import: ``bag.reader``, the core (plots, errors), ``sim.topics``; never rclpy.
+
 Works on recordings made by the node, by ``brake-squeal record`` and by rosbag2
 (same profile). Decoding is pure Python (no ROS needed).
 """

@@ -1,6 +1,10 @@
 """Offline re-simulation of a recorded run: the node's engine driven by the
 recorded inputs, as fast as possible, with no DDS.
 
+Owns: :func:`resimulate` (a driver of :meth:`Engine.tick <brake_squeal.sim.engine.Engine.tick>`
+over recorded inputs) and the recorded-parameter reading.
+May import: ``bag.*``, ``sim.*``, the core; never rclpy.
+
 The inputs (the FluidPressure and JointState topics of the recording) are
 replayed into :class:`brake_squeal.sim.engine.Engine` on the node's own schedule:
 ticks every ``block_period`` of recorded time, each integrating up to the tick

@@ -1,5 +1,9 @@
 """MCAP recording in the ROS 2 profile, as rosbag2_storage_mcap writes it.
 
+Owns: :class:`BagWriter`, message definitions and type hashes of the schemas,
+compression, :class:`RecordingError`.
+May import: ``mcap``, PyYAML, the core errors, ``sim.topics`` (QoS); never rclpy.
+
 Profile ``ros2``; one schema per message type, encoding ``ros2msg``, holding the
 complete definition with its dependencies appended (each after a line of 80
 ``=`` and ``MSG: pkg/msg/Type``), so Foxglove and other readers decode custom

@@ -1,4 +1,9 @@
-"""Small rclpy helpers shared by the ROS-side modules (node, replay, recorder)."""
+"""Small rclpy helpers shared by the ROS-side modules (node, replay, recorder).
+
+Owns: message classes by name, QoS conversions, raw subscriptions and their take
+loop, waiting for subscribers.
+May import: rclpy, ``sim.topics``, the core errors.
+"""
 
 import importlib
 import os

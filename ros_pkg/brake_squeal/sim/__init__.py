@@ -1,1 +1,11 @@
-"""placeholder"""
+"""The real-time engine without ROS.
+
+Owns: the engine (:mod:`~brake_squeal.sim.engine`, one step method ``tick``), its
+settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
+inputs and their gating (``inputs``), the Ydot window (``window``), the risk
+classifier and monitor (``risk``, ``monitor``), the content of the output messages
+(``messages``), health statuses as pure functions (``health``) and the bench
+profiles (``profiles``).
+
+May import: the core; never ROS, MCAP, ``bag``, ``ros`` or ``cli``.
+"""

@@ -1,5 +1,8 @@
 """Bench braking profiles: sliding speed and brake pressure as functions of time.
 
+Owns: :class:`Profile` and the shipped profiles (decel, dwell, sweep, steps), CSV/YAML profiles.
+May import: the core (errors, validation); no ROS, no MCAP.
+
 Pure core (no ROS): ``brake-squeal bench`` samples a :class:`Profile` and
 publishes the two input topics of the node (``/wheel/speed`` as a wheel speed
 omega = v / pad_radius [rad/s], ``/brake/pressure`` [Pa]).

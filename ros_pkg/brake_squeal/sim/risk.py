@@ -1,5 +1,8 @@
 """Squeal-risk classification from the eigenvalue margins of steady sliding.
 
+Owns: :class:`RiskClassifier`, :class:`RiskThresholds` (their specs) and the levels.
+May import: the core (errors, validation); no ROS, no MCAP.
+
 Pure core (no ROS): the node feeds it :class:`~brake_squeal.stability.OperatingPoint`
 objects (the model linearised at the current sliding speed and brake force) and
 publishes what it returns.
