@@ -118,7 +118,11 @@ def jacobian(p, v, force=None):
         ``d s'/d s`` at the steady state [1/s, 1/s^2].
     """
     force = p.F_brake if force is None else force
-    s, mu = steady_state(p, v, force)
+    return _jacobian_at(p, v, force, *steady_state(p, v, force))
+
+
+def _jacobian_at(p, v, force, s, mu):
+    """:func:`jacobian` at the steady state ``s`` (4,) with friction coefficient ``mu``."""
     a = model.state_matrix(p, mu)
     t = math.tan(p.theta)
     dk_x = np.array([t * (p.k2 - p.k1) * s[0] + p.k1 * s[1], 0.0])   # (dK/dmu) x_s
@@ -146,9 +150,9 @@ def operating_point(p, v, force=None, hopf=None):
     """
     v, force = check_inputs(v, p.F_brake if force is None else force)
     hopf = cea.hopf_point(p, 0.0, 5.0) if hopf is None else hopf
-    lam = np.linalg.eigvals(jacobian(p, v, force))
+    s, mu = steady_state(p, v, force)
+    lam = np.linalg.eigvals(_jacobian_at(p, v, force, s, mu))
     i = int(np.argmax(lam.real))
-    _, mu = steady_state(p, v, force)
     return OperatingPoint(
         speed=v, force=force, mu=mu, eigenvalues=lam, max_real_part=float(lam.real[i]),
         min_damping_ratio=float(model.damping_ratios(lam).min()),

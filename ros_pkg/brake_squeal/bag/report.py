@@ -13,16 +13,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from brake_squeal.bag.reader import Bag, BagReadError
+from brake_squeal.sim.topics import resolve
 
 __all__ = ["TOPIC_PRESSURE", "TOPIC_WHEEL", "TOPIC_VIBRATION", "TOPIC_RISK", "TOPIC_SQUEAL",
            "TOPIC_DIAGNOSTICS", "RunData", "load_run", "summarize", "plot_report"]
 
-TOPIC_PRESSURE = "/brake/pressure"
-TOPIC_WHEEL = "/wheel/speed"
-TOPIC_VIBRATION = "/brake_squeal/vibration"
-TOPIC_RISK = "/brake_squeal/risk"
-TOPIC_SQUEAL = "/brake_squeal/squeal"
-TOPIC_DIAGNOSTICS = "/diagnostics"
+#: The node's topics in the root namespace, from the topic table.
+(TOPIC_PRESSURE, TOPIC_WHEEL, TOPIC_VIBRATION, TOPIC_RISK, TOPIC_SQUEAL,
+ TOPIC_DIAGNOSTICS) = (resolve(k) for k in ("pressure", "wheel", "vibration", "risk", "squeal",
+                                            "diagnostics"))
 _DEFAULT_PAD_RADIUS_M = 0.1
 #: Flag transitions below this sliding speed are the disc stopping, not a critical speed [m/s].
 _STANDSTILL_M_S = 0.1

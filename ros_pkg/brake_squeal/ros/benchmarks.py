@@ -17,6 +17,8 @@ import statistics
 import sys
 import time
 
+from brake_squeal.sim.topics import TOPICS, resolve
+
 __all__ = ["main", "median_time", "SECTIONS"]
 
 
@@ -138,7 +140,7 @@ def _bench_recording():
 
     from brake_squeal.bag import writer as R
     from brake_squeal.bag.reader import Bag
-    type_name = "brake_squeal_msgs/msg/VibrationState"
+    type_name, topic = TOPICS["vibration"].type_name, resolve("vibration")
     enc = serialize_dynamic(type_name, R.message_definition(type_name))[type_name]
     data = enc({"header": {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "disc"}, "x": 1e-4, "y": 2e-6,
                 "x_dot": 3.0, "y_dot": 0.3, "friction_coefficient": 0.4, "sliding_speed": 2.5,
@@ -152,9 +154,9 @@ def _bench_recording():
 
             def write(path=path, comp=comp):
                 w = R.BagWriter(path, compression=comp, overwrite=True)
-                w.add_topic("/brake_squeal/vibration", type_name)
+                w.add_topic(topic, type_name)
                 for i in range(n):
-                    w.write("/brake_squeal/vibration", data, i * 1_000_000)
+                    w.write(topic, data, i * 1_000_000)
                 w.close()
             wall = median_time(write, repeats=3)
             out[comp] = {"messages_per_s": n / wall, "MB_per_s": n * len(data) / wall / 1e6,
@@ -171,16 +173,17 @@ def _synthetic_inputs(path, seconds=10.0, rate_hz=1000.0):
     from brake_squeal.bag import writer as R
     from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
     w = R.BagWriter(path, overwrite=True)
-    w.add_topic("/brake/pressure", "sensor_msgs/msg/FluidPressure", R.QOS_SENSOR_DATA)
-    w.add_topic("/wheel/speed", "sensor_msgs/msg/JointState", R.QOS_SENSOR_DATA)
+    tp, tw = resolve("pressure"), resolve("wheel")
+    for key, name in (("pressure", tp), ("wheel", tw)):
+        w.add_topic(name, TOPICS[key].type_name, TOPICS[key].qos)
     n = int(seconds * rate_hz)
     t0 = 1_800_000_000 * 10**9
     for i in range(n):
         t = t0 + int(i * 1e9 / rate_hz)
         sec, nsec = divmod(t, 10**9)
         v = 5.0 - 4.5 * i / n
-        w.write("/brake/pressure", pack_fluid_pressure(sec, nsec, 1e6), t)
-        w.write("/wheel/speed", pack_joint_state(sec, nsec, "wheel", v / 0.1), t)
+        w.write(tp, pack_fluid_pressure(sec, nsec, 1e6), t)
+        w.write(tw, pack_joint_state(sec, nsec, "wheel", v / 0.1), t)
     w.close()
 
 

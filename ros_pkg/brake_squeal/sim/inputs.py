@@ -100,6 +100,23 @@ class InputTrack:
         self.accepted += 1
         return True
 
+    def take(self, raw, now, config):
+        """Count, decode and check one serialized sample; True if accepted.
+
+        The CDR fast path (:meth:`_parse`) first; anything it does not take goes
+        to the full decoder (:meth:`_from_message`); a sample neither decodes is
+        counted ``undecodable``.
+        """
+        self.received += 1
+        try:
+            decoded = self._parse(raw, config)
+        except CdrError:
+            try:
+                decoded = self._from_message(self.fallback(raw), config)
+            except Exception:  # noqa: BLE001 - whatever the decoder raises (or no decoder)
+                return self.reject("undecodable")
+        return self.accept(*decoded, now, config)
+
     def age_s(self, now_ns):
         """Seconds since the last accepted sample (inf if none)."""
         return math.inf if self.last_accept_ns is None else (now_ns - self.last_accept_ns) * 1e-9
@@ -141,18 +158,13 @@ class PressureInput(InputTrack):
             return False
         return self._hold(pa, now)
 
-    def take(self, raw, now, config):
-        """Count, decode and check a serialized FluidPressure; True if accepted."""
-        self.received += 1
-        try:
-            st, pa = parse_fluid_pressure(raw)
-        except CdrError:
-            try:
-                msg = self.fallback(raw)
-                st, pa = stamp_ns(msg.header.stamp), float(msg.fluid_pressure)
-            except Exception:  # noqa: BLE001 - whatever the decoder raises (or no decoder)
-                return self.reject("undecodable")
-        return self.accept(st, pa, now, config)
+    @staticmethod
+    def _parse(raw, config):
+        return parse_fluid_pressure(raw)
+
+    @staticmethod
+    def _from_message(msg, config):
+        return stamp_ns(msg.header.stamp), float(msg.fluid_pressure)
 
 
 class WheelInput(InputTrack):
@@ -199,18 +211,11 @@ class WheelInput(InputTrack):
             return False
         return self._hold(w, now)
 
-    def take(self, raw, now, config):
-        """Count, decode and check a serialized JointState; True if accepted."""
-        self.received += 1
-        want = bool(config.wheel_joint)
-        try:
-            st, names, vel = parse_joint_state(raw, want)
-        except CdrError:
-            try:
-                msg = self.fallback(raw)
-                st = stamp_ns(msg.header.stamp)
-                names = list(msg.name) if want else len(msg.name)
-                vel = [float(x) for x in msg.velocity]
-            except Exception:  # noqa: BLE001
-                return self.reject("undecodable")
-        return self.accept(st, names, vel, now, config)
+    @staticmethod
+    def _parse(raw, config):
+        return parse_joint_state(raw, bool(config.wheel_joint))
+
+    @staticmethod
+    def _from_message(msg, config):
+        names = list(msg.name) if config.wheel_joint else len(msg.name)
+        return stamp_ns(msg.header.stamp), names, [float(x) for x in msg.velocity]
