@@ -17,8 +17,11 @@ identical outputs. Diagnostics are not re-created offline.
 
 import math
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from brake_squeal.bag.reader import Bag, BagReadError, RecordedMessage
 from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
@@ -174,26 +177,26 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     block_ns = int(round(c.block_period * 1e9))
     t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     counts = {t: 0 for t in pressure_topics | wheel_topics}
+    counts.update(Counter(m.topic for m in msgs))
     key_of_topic = {t: ("pressure" if t in pressure_topics else "wheel") for t in counts}
+    samples = [(key_of_topic[m.topic], m.data) for m in msgs]
+    # the node's schedule: a tick every block_period, taking what arrived up to it
+    n_ticks = -(-(t_end - t0) // block_ns) + 1      # the last tick takes the last input
+    ends = np.searchsorted(np.array([m.log_time_ns for m in msgs], dtype=np.int64),
+                           t0 + block_ns * np.arange(n_ticks, dtype=np.int64), side="right")
     write = writer.write
     t_wall = time.perf_counter()
-    i, n = 0, len(msgs)
+    i = 0
     tick = t0
     last_progress = t_wall
-    while i < n:
-        # the node's schedule: a tick every block_period, taking what arrived up to it
-        j = i
-        while j < n and msgs[j].log_time_ns <= tick:
-            j += 1
-        taken = msgs[i:j]
-        i = j
-        out = engine.tick(tick, [(key_of_topic[m.topic], m.data) for m in taken])
+    for j in ends.tolist():
+        out = engine.tick(tick, samples[i:j])
         # file order as the node's: states integrated up to the tick, the inputs, the risk
         for ns_, vals in out.states:
             write(topics["vibration"], pack_state(ns_, vals), ns_)
-        for m in taken:
-            counts[m.topic] += 1
+        for m in msgs[i:j]:
             write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+        i = j
         for report in out.risks:
             write(topics["risk"], pack_risk(report), report.stamp_ns)
         for ns_, flag in out.squeal:

@@ -73,6 +73,9 @@ from brake_squeal.transient import default_dt
 
 __all__ = ["BrakeSquealNode", "main", "run", "NODE_NAME"]
 
+#: Raw packers and message builders of the outputs, by topic key: ``f(stamp_ns, content)``.
+_PACK = {"vibration": pack_state, "risk": lambda _ns, report: pack_risk(report)}
+_BUILD = {"vibration": vibration_msg, "risk": lambda _ns, report: risk_msg(report)}
 _MSG_TYPES = {"pressure": FluidPressure, "wheel": JointState, "vibration": VibrationState,
               "risk": SquealRisk, "squeal": Bool}
 
@@ -363,29 +366,21 @@ class BrakeSquealNode(Node):
 
     # ------------------------------------------------------------ outputs
     def _publish(self, out):
-        """Publish (and record) what one tick produced."""
-        raw, rec, topics = self._raw_ok, self.recorder, self.topics
-        pub = self._pubs["vibration"]
-        for ns, vals in out.states:
-            if raw:
-                data = pack_state(ns, vals)
-                pub.publish(data)
+        """Publish (and record) what one tick produced: raw CDR from the packers that
+        ``resimulate`` uses when they match this RMW, else message objects."""
+        rec, topics = self.recorder, self.topics
+        items = [("vibration", ns, vals) for ns, vals in out.states]
+        items += [("risk", r.stamp_ns, r) for r in out.risks]
+        for key, ns, content in items:
+            if self._raw_ok:
+                data = _PACK[key](ns, content)
+                self._pubs[key].publish(data)
             else:
-                m = vibration_msg(ns, vals)
-                pub.publish(m)
+                m = _BUILD[key](ns, content)
+                self._pubs[key].publish(m)
                 data = serialize_message(m) if rec is not None else None
             if rec is not None:
-                rec.write(topics["vibration"], data, ns)
-        pub = self._pubs["risk"]
-        for report in out.risks:
-            if raw:
-                data = pack_risk(report)
-                pub.publish(data)
-            else:
-                pub.publish(risk_msg(report))
-                data = serialize_message(risk_msg(report))
-            if rec is not None:
-                rec.write(topics["risk"], data, report.stamp_ns)
+                rec.write(topics[key], data, ns)
         for ns, flag in out.squeal:
             self._pubs["squeal"].publish(bool_msg(flag))
             if rec is not None:
