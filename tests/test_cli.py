@@ -134,3 +134,54 @@ def test_sweep_and_stability_json(cli, tmp_path):
 def test_transient_bad_input(cli, argv, match):
     code, _, err = cli(*argv)
     assert code == 2 and match in err and len(err.strip().splitlines()) == 1
+
+
+def test_every_subcommand_has_a_handler_and_help_lists_every_group():
+    import argparse
+    from brake_squeal.cli import GROUPS, build_parser, group_modules
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    declared = [name for group in group_modules() for name in group.COMMANDS.names]
+    assert list(sub.choices) == declared and len(set(declared)) == len(declared)
+    for name, p in sub.choices.items():
+        assert callable(p.get_default("func")), name
+    assert [g.__name__.rsplit(".", 1)[1] for g in group_modules()] == list(GROUPS)
+    r = subprocess.run([sys.executable, "-m", "brake_squeal.cli", "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0
+    for group in group_modules():
+        for name in group.COMMANDS.names:
+            assert f"    {name} " in r.stdout, (group.__name__, name)
+
+
+def test_core_commands_never_load_ros():
+    code = ("import sys; from brake_squeal.cli import main; rc = main(['cea', '--mu', '0.3,0.4']); "
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_parser', "
+            "'rcl_interfaces', 'builtin_interfaces') or m.split('.')[0].endswith('_msgs') "
+            "or m.startswith('brake_squeal.ros')); print(rc, bad)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "0 []"
+
+
+def test_ros_group_runs_standalone_without_warnings():
+    r = subprocess.run([sys.executable, "-m", "brake_squeal.cli.ros", "replay", "/no/such.mcap"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "brake-squeal replay: error: recording not found: /no/such.mcap"
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["replay", "x.mcap", "--wait", "-1"], "--wait must be >= 0"),
+    (["replay", "x.mcap", "--wait", "4000"], "--wait must be <= 3600"),
+    (["replay", "x.mcap", "--min-subscribers", "0"], "--min-subscribers must be >= 1"),
+    (["replay", "x.mcap", "--rate", "0"], "--rate must be > 0"),
+    (["record", "x.mcap", "--duration", "0"], "--duration must be > 0"),
+    (["record"], "FILE is required"),
+    (["bench", "--min-subscribers", "-1"], "--min-subscribers must be >= 0"),
+    (["bench", "--rate", "0"], "--rate must be >= 1"),
+    (["monitor", "--refresh", "100"], "--refresh must be <= 10"),
+    (["monitor", "--timeout", "0"], "--timeout must be > 0"),
+])
+def test_ros_commands_bad_input_before_ros(cli, argv, match):
+    code, out, err = cli(*argv)
+    assert code == 2 and match in err and len(err.strip().splitlines()) == 1 and not out

@@ -1,4 +1,7 @@
-"""``python -m brake_squeal.cli ...``: the ``brake-squeal`` command line (see :mod:`brake_squeal.cli`)."""
+"""``python -m brake_squeal.cli ...``: the ``brake-squeal`` command line (see :mod:`brake_squeal.cli`).
+
+Owns: nothing but the call. May import: :mod:`brake_squeal.cli`.
+"""
 
 import sys
 

@@ -1,0 +1,150 @@
+"""Recording commands of ``brake-squeal`` that need no ROS: ``info``, ``analyze``, ``resimulate``.
+
+Owns: their arguments, handlers and output (``ros2 bag info``-like text, JSON,
+``analyze --out`` summary.json); the work is done by :mod:`brake_squeal.bag`
+(reader, report, resimulate). ``record`` and ``replay`` talk DDS and live in
+:mod:`brake_squeal.cli.ros`.
+
+May import: the core, :mod:`brake_squeal.bag` (inside the handlers) and
+:mod:`brake_squeal.cli.common`; no ROS module (rclpy, messages, brake_squeal.ros).
+"""
+
+import json
+import math
+from pathlib import Path
+
+from brake_squeal.cli.common import CommandGroup, damage_exit, emit_json, fmt_num, json_default, progress
+
+__all__ = ["COMMANDS", "register"]
+
+#: The commands of this group, in the order of ``brake-squeal --help``.
+COMMANDS = CommandGroup()
+
+
+#: ``register(subparsers)`` adds ``info``, ``analyze`` and ``resimulate``.
+register = COMMANDS.register
+
+
+# -------------------------------------------------------------------- info
+def _info_arguments(p):
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--json", action="store_true")
+
+
+@COMMANDS.command("info", _info_arguments, help="what `ros2 bag info` shows for an MCAP recording")
+def _cmd_info(args):
+    from brake_squeal.bag.reader import Bag
+    bag = Bag(args.file)
+    info = bag.info()
+    ros = info.metadata.get("rosbag2", {})
+    distro = ""
+    if ros.get("serialized_metadata"):
+        import yaml
+        try:
+            distro = (yaml.safe_load(ros["serialized_metadata"]) or {}).get("ros_distro", "")
+        except yaml.YAMLError:
+            distro = ""
+    out = {"files": [str(f) for f in info.files], "size_bytes": info.size_bytes, "storage_id": "mcap",
+           "profile": info.profile, "library": info.library, "ros_distro": distro,
+           "duration_s": info.duration_s, "start_ns": info.start_ns, "end_ns": info.end_ns,
+           "message_count": info.message_count,
+           "topics": [{"name": t.name, "type": t.type_name, "count": t.count,
+                       "serialization_format": "cdr"} for t in info.topics],
+           "compression": [c or "none" for c in info.compression], "has_summary": info.has_summary,
+           "damage": info.damage, "metadata": sorted(info.metadata)}
+    if args.json:
+        emit_json(out)
+        return damage_exit(info.damage)
+    w = 19
+    print(f"{'Files:':{w}}{', '.join(out['files'])}")
+    print(f"{'Bag size:':{w}}{info.size_bytes / 1024:.1f} KiB")
+    print(f"{'Storage id:':{w}}mcap (profile {info.profile or '-'}, library {info.library or '-'})")
+    print(f"{'ROS Distro:':{w}}{distro or '-'}")
+    print(f"{'Duration:':{w}}{info.duration_s:.9f}s")
+    print(f"{'Start:':{w}}{_fmt_time(info.start_ns)}")
+    print(f"{'End:':{w}}{_fmt_time(info.end_ns)}")
+    print(f"{'Messages:':{w}}{info.message_count}")
+    print(f"{'Chunk compression:':{w}}{', '.join(out['compression']) or 'none'}")
+    lines = [f"Topic: {t.name} | Type: {t.type_name} | Count: {t.count} | Serialization Format: cdr"
+             for t in info.topics]
+    print(f"{'Topic information:':{w}}" + f"\n{'':{w}}".join(lines or ["-"]))
+    if info.metadata:
+        print(f"{'Metadata:':{w}}{', '.join(sorted(info.metadata))}")
+    if not info.has_summary:
+        print(f"{'Summary:':{w}}missing (the writer did not finish the file)")
+    return damage_exit(info.damage)
+
+
+def _fmt_time(ns):
+    import datetime
+    if ns is None:
+        return "-"
+    dt = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
+    return f"{dt:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} ({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})"
+
+
+# ----------------------------------------------------------------- analyze
+def _analyze_arguments(p):
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--out", metavar="DIR", help="write plots and summary.json")
+    p.add_argument("--json", action="store_true")
+
+
+@COMMANDS.command("analyze", _analyze_arguments,
+                  help="report on a recorded run: squeal episodes, critical speed")
+def _cmd_analyze(args):
+    from brake_squeal.bag import report
+    run = report.load_run(args.file)
+    summary = report.summarize(run)
+    if args.out:
+        out_dir = Path(args.out)
+        summary["plots"] = [str(pth) for pth in report.plot_report(run, summary, out_dir)]
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=json_default))
+        summary["summary_json"] = str(out_dir / "summary.json")
+    if args.json:
+        emit_json(summary)
+        return damage_exit(summary.get("damage"))
+    print(f"duration {summary['duration_s']:.3f} s; messages: " +
+          ", ".join(f"{k} {v}" for k, v in summary["message_counts"].items()))
+    for topic, st in summary["inputs"].items():
+        if st["count"]:
+            print(f"input {topic}: {st['count']} messages, {st['rate_hz'] or 0:.1f} Hz, "
+                  f"max gap {1e3 * (st['max_gap_s'] or 0):.1f} ms, {st['gaps_over_10ms']} gaps > 10 ms")
+    print(f"squeal episodes: {len(summary['squeal_episodes'])} "
+          f"({summary['squeal_time_s']:.3f} s in total)")
+    for e in summary["squeal_episodes"]:
+        sp = e["speed_range"] or [math.nan, math.nan]
+        print(f"  {e['start_s']:8.3f}-{e['end_s']:8.3f} s  v {sp[0]:.2f}-{sp[1]:.2f} m/s  "
+              f"f {e['freq_hz']:.0f} Hz  max Re {e['max_real_part']:.1f} 1/s")
+    print(f"critical speed observed: {fmt_num(summary['critical_speed_observed'])} m/s")
+    for pth in summary.get("plots", []):
+        print(f"plot: {pth}")
+    return damage_exit(summary.get("damage"))
+
+
+# -------------------------------------------------------------- resimulate
+def _resimulate_arguments(p):
+    p.add_argument("file", metavar="FILE|BAGDIR")
+    p.add_argument("--params", metavar="YAML", help="parameters overriding the recorded ones")
+    p.add_argument("--out", metavar="FILE.mcap", help="default: <name>_resim.mcap beside the input")
+    p.add_argument("--force", action="store_true", help="overwrite --out")
+    p.add_argument("--json", action="store_true")
+
+
+@COMMANDS.command("resimulate", _resimulate_arguments,
+                  help="re-run the model offline over a recording's inputs")
+def _cmd_resimulate(args):
+    from brake_squeal.bag import resimulate as R
+    with progress(100, "resimulate", unit="%", enabled=not args.json) as update:
+        stats = R.resimulate(args.file, args.params, args.out, overwrite=args.force,
+                             progress=(lambda f: update(int(100 * f))) if update else None)
+    out = {"out": stats.out, "inputs": stats.inputs, "outputs": stats.outputs,
+           "recording_s": stats.recording_s, "wall_s": stats.wall_s, "speedup": stats.speedup,
+           "damage": stats.damage}
+    if args.json:
+        emit_json(out)
+    else:
+        print(f"re-simulated {stats.recording_s:.3f} s of recorded inputs in {stats.wall_s:.2f} s "
+              f"({stats.speedup:.1f}x real time) -> {stats.out}")
+        print("outputs: " + ", ".join(f"{k} {v}" for k, v in stats.outputs.items()))
+    return damage_exit(stats.damage)

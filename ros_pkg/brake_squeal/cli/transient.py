@@ -1,0 +1,250 @@
+"""Transient commands of ``brake-squeal``: ``simulate``, ``sweep`` and ``stability``.
+
+Owns: their arguments, handlers and output (tables, JSON, ``simulate --out``
+files); the work is done by :mod:`brake_squeal.transient`,
+:mod:`brake_squeal.analysis` and :mod:`brake_squeal.stability`.
+
+May import: the core (transient, analysis, stability, signals, plots, errors,
+validation) and :mod:`brake_squeal.cli.common`; no sim, bag or ROS module.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from brake_squeal.cli.common import (CommandGroup, add_param_options, emit_json, finite_or_none,
+                                     fmt_num, params_from_args, parse_range, progress)
+from brake_squeal.errors import DivergenceError, ParameterError
+from brake_squeal.validation import check_finite, check_nonnegative, check_positive, check_range
+
+__all__ = ["COMMANDS", "register"]
+
+#: The commands of this group, in the order of ``brake-squeal --help``.
+COMMANDS = CommandGroup()
+
+#: ``simulate`` keeps at most about this many samples unless ``--decimation`` is given.
+_AUTO_SAMPLES = 2_000_000
+
+
+#: ``register(subparsers)`` adds ``simulate``, ``sweep`` and ``stability``.
+register = COMMANDS.register
+
+
+# ---------------------------------------------------------------- simulate
+def _simulate_arguments(p):
+    add_param_options(p)
+    p.add_argument("--speed", type=float, required=True, metavar="V", help="disc speed [m/s]")
+    p.add_argument("--force", type=float, metavar="F", help="brake force [N] (default F_brake)")
+    p.add_argument("--duration", type=float, default=0.5, metavar="S", help="simulated time [s]")
+    p.add_argument("--dt-per-period", type=float, default=40, metavar="N",
+                   help="RK4 steps per coalescence period (default 40)")
+    p.add_argument("--decimation", type=int, metavar="K", help="keep every K-th step (default: auto)")
+    p.add_argument("--initial", choices=["rest", "equilibrium"], default="rest")
+    p.add_argument("--out", metavar="FILE.npz|.csv")
+    p.add_argument("--plot", metavar="PNG", help="Ydot time history and mu (Figure 10)")
+    p.add_argument("--phase-plot", metavar="PNG", help="phase portraits (Figure 11)")
+    p.add_argument("--json", action="store_true")
+
+
+@COMMANDS.command("simulate", _simulate_arguments, help="transient simulation at one disc speed")
+def _cmd_simulate(args):
+    from brake_squeal import transient
+    p = params_from_args(args)
+    speed = check_finite("--speed", args.speed)
+    force = check_nonnegative("--force", p.F_brake if args.force is None else args.force)
+    duration = check_positive("--duration", check_nonnegative("--duration", args.duration))
+    if args.out and Path(args.out).suffix not in _RUN_FORMATS:
+        raise ParameterError(f"--out must end in .npz or .csv, got {Path(args.out).name!r}")
+    dt = transient.default_dt(p, args.dt_per_period)
+    steps = int(round(duration / dt))
+    decimation = args.decimation or max(1, -(-steps // _AUTO_SAMPLES))
+    try:
+        r = transient.simulate(p, speed, force, duration, dt=dt, decimation=decimation,
+                               initial=args.initial)
+        status = 0
+    except DivergenceError as exc:
+        r, status = exc.result, 1
+        print(f"brake-squeal simulate: {exc}", file=sys.stderr)
+    summary = _run_summary(r, speed, force, duration)
+    summary["steps_per_period"] = args.dt_per_period
+    if args.out:
+        _RUN_FORMATS[Path(args.out).suffix](args.out, r)
+        summary["out"] = args.out
+    if args.plot and r.t.size:
+        from brake_squeal import plots
+        plots.plot_transient(r, args.plot, title=f"v = {speed:g} m/s, F = {force:g} N, "
+                             f"friction law {p.friction_law}")
+        summary["plot"] = args.plot
+    if args.phase_plot and r.t.size:
+        from brake_squeal import plots
+        plots.plot_limit_cycles({speed: r}, args.phase_plot)
+        summary["phase_plot"] = args.phase_plot
+    if args.json:
+        emit_json(summary)
+        return status
+    print(f"v = {speed:g} m/s, F = {force:g} N, {duration:g} s in {r.steps} steps "
+          f"(dt = {r.dt * 1e6:.3f} us), wall {r.wall_s * 1e3:.1f} ms, "
+          f"real-time factor {r.realtime_factor:.1f}")
+    if summary["max_abs_Ydot_last_0_1s"] is not None:
+        print(f"last 0.1 s: max |Ydot| = {summary['max_abs_Ydot_last_0_1s']:.4g} m/s, "
+              f"max |Xdot| = {summary['max_abs_Xdot_last_0_1s']:.4g} m/s, "
+              f"dominant frequency {summary['dominant_freq_hz'] or 0:.1f} Hz")
+    for key in ("out", "plot", "phase_plot"):
+        if key in summary:
+            print(f"{key}: {summary[key]}")
+    return status
+
+
+def _run_summary(r, speed, force, duration, tail_s=0.1):
+    tail = r.t >= r.t[-1] - tail_s if r.t.size else np.zeros(0, dtype=bool)
+    from brake_squeal import signals
+    return {
+        "speed": speed, "force": force, "duration": duration, "steps": r.steps, "dt": r.dt,
+        "wall_s": r.wall_s, "realtime_factor": finite_or_none(r.realtime_factor),
+        "max_abs_Ydot_last_0_1s": float(np.abs(r.states[tail, 3]).max()) if tail.any() else None,
+        "max_abs_Xdot_last_0_1s": float(np.abs(r.states[tail, 2]).max()) if tail.any() else None,
+        "final_state": r.final_state.tolist(),
+        "dominant_freq_hz": signals.dominant_frequency_hz(r.states[tail, 3], 1.0 / r.sample_dt)
+        if tail.sum() > 4 else None,
+        "mu_range": [float(r.mu.min()), float(r.mu.max())] if r.mu.size else None,
+        "samples": int(r.t.size), "sample_dt": r.sample_dt, "diverged": r.diverged,
+    }
+
+
+def _write_npz(path, r):
+    np.savez_compressed(path, t=r.t, X=r.states[:, 0], Y=r.states[:, 1], Xdot=r.states[:, 2],
+                        Ydot=r.states[:, 3], mu=r.mu, speed=r.speed, force=r.force)
+
+
+def _write_csv(path, r):
+    data = np.column_stack([r.t, r.states, r.mu, r.speed, r.force])
+    np.savetxt(path, data, delimiter=",", fmt="%.10g",
+               header="t_s,X_m,Y_m,Xdot_m_per_s,Ydot_m_per_s,mu,speed_m_per_s,force_N",
+               comments="")
+
+
+#: ``simulate --out``: writer of a run by file suffix.
+_RUN_FORMATS = {".npz": _write_npz, ".csv": _write_csv}
+
+
+# ------------------------------------------------------------------- sweep
+def _sweep_arguments(p):
+    add_param_options(p)
+    p.add_argument("--speed", required=True, metavar="START:STOP:STEP|LIST")
+    p.add_argument("--duration", type=float, default=0.5, metavar="S")
+    p.add_argument("--force", type=float, metavar="F")
+    p.add_argument("--plot", metavar="PNG")
+    p.add_argument("--phase-plot", metavar="PNG", help="phase portraits of the first 6 speeds")
+    p.add_argument("--json", action="store_true")
+
+
+@COMMANDS.command("sweep", _sweep_arguments,
+                  help="limit-cycle amplitude and growth versus disc speed")
+def _cmd_sweep(args):
+    from brake_squeal import analysis, stability
+    p = params_from_args(args)
+    speeds = parse_range(args.speed, "--speed")
+    check_range("--duration", args.duration, 0.1, None, low_open=True)
+    with progress(speeds.size, "sweep") as update:
+        sw = analysis.speed_sweep(p, speeds, args.duration, args.force, progress=update)
+    v_lin = stability.critical_speed_exact(p, args.force)
+    hopf = analysis.hopf_criticality(p, args.force)
+    bif = {"kind": hopf.kind, "speed_hopf": hopf.speed_hopf, "reason": hopf.reason,
+           "amplitude_below": finite_or_none(hopf.amplitude_below),
+           "amplitude_above": finite_or_none(hopf.amplitude_above)}
+    if args.plot:
+        from brake_squeal import plots
+        plots.plot_sweep(sw, args.plot, v_lin)
+    if args.phase_plot:
+        from brake_squeal import plots, transient
+        chosen = speeds[:6]
+        runs = transient.simulate_ensemble(p, chosen, args.force, args.duration, decimation=2)
+        plots.plot_limit_cycles({float(v): r for v, r in zip(chosen, runs)}, args.phase_plot)
+    out = {"speed": sw.speed.tolist(), "amplitude_y_dot": sw.amplitude_y_dot.tolist(),
+           "amplitude_x_dot": sw.amplitude_x_dot.tolist(), "growth_rate": sw.growth_rate.tolist(),
+           "linear_growth_rate": sw.linear_growth_rate.tolist(),
+           "dominant_freq_hz": sw.dominant_freq_hz.tolist(), "diverged": sw.diverged.tolist(),
+           "duration": sw.duration,
+           "tail_s": sw.tail_s, "critical_speed_linear": v_lin, "bifurcation": bif,
+           "params": p.to_dict(), "plot": args.plot, "phase_plot": args.phase_plot}
+    if args.json:
+        emit_json(out)
+        return 0
+    print(f"{'v [m/s]':>8} {'max|Ydot|':>10} {'max|Xdot|':>10} {'growth':>9} {'linear':>9} {'f [Hz]':>8}")
+    for i in range(sw.speed.size):
+        note = "  diverged (no bounded limit cycle)" if sw.diverged[i] else ""
+        print(f"{sw.speed[i]:8.3f} {sw.amplitude_y_dot[i]:10.4g} {sw.amplitude_x_dot[i]:10.4g} "
+              f"{sw.growth_rate[i]:9.2f} {sw.linear_growth_rate[i]:9.2f} {sw.dominant_freq_hz[i]:8.1f}{note}")
+    print(f"critical speed (linear, {stability.DEFAULT_GROWTH_THRESHOLD:g} 1/s): {fmt_num(v_lin)} m/s")
+    print(f"Hopf bifurcation in v: {hopf.kind}: {hopf.reason}")
+    for key in ("plot", "phase_plot"):
+        if out[key]:
+            print(f"{key}: {out[key]}")
+    return 0
+
+
+# --------------------------------------------------------------- stability
+def _stability_arguments(p):
+    add_param_options(p)
+    p.add_argument("--speed", default="0.5:5:0.1", metavar="START:STOP:STEP|LIST")
+    p.add_argument("--duration", type=float, default=1.0, metavar="S",
+                   help="simulated time per speed for the transient criterion")
+    p.add_argument("--force", type=float, metavar="F")
+    p.add_argument("--threshold", type=float, default=6.0, metavar="1/S",
+                   help="growth rate that counts as squeal (default 6)")
+    p.add_argument("--damping", type=float, nargs="*", default=[], metavar="C",
+                   help="also report the linear boundary with c1 = c2 = C [N s/m]")
+    p.add_argument("--plot", metavar="PNG")
+    p.add_argument("--json", action="store_true")
+
+
+@COMMANDS.command("stability", _stability_arguments,
+                  help="critical speed: linearised vs transient criterion")
+def _cmd_stability(args):
+    from brake_squeal import analysis, stability
+    p = params_from_args(args)
+    speeds = parse_range(args.speed, "--speed")
+    threshold = check_positive("--threshold", args.threshold)
+    if speeds.size < 2:
+        raise ParameterError("--speed needs at least 2 speeds")
+    with progress(speeds.size, "stability") as update:
+        b = analysis.stability_boundary(p, speeds, args.duration, args.force, threshold,
+                                        progress=update)
+    damped = {}
+    for c in args.damping:
+        q = p.replace(c1=c, c2=c)
+        damped[c] = {"growth": [stability.operating_point(q, v, args.force).max_real_part
+                                for v in speeds],
+                     "critical_speed_linear": stability.critical_speed_exact(q, args.force, threshold),
+                     "critical_speed_coupling": stability.coupling_critical_speed(q, args.force)}
+    if args.plot:
+        from brake_squeal import plots
+        plots.plot_stability(b, args.plot, {f"linear, c1=c2={c:g} N s/m": (speeds, d["growth"])
+                                            for c, d in damped.items()})
+    sw = b.sweep
+    out = {"critical_speed_linear": b.critical_speed_linear,
+           "critical_speed_transient": b.critical_speed_transient,
+           "critical_speed_coupling": b.critical_speed_coupling,
+           "threshold": threshold, "paper_critical_speed": 3.1,
+           "speed": sw.speed.tolist(), "growth_rate_linear": sw.linear_growth_rate.tolist(),
+           "growth_rate_transient": sw.growth_rate.tolist(),
+           "amplitude_y_dot": sw.amplitude_y_dot.tolist(), "duration": sw.duration,
+           "damping": {str(c): d for c, d in damped.items()}, "params": p.to_dict(),
+           "plot": args.plot}
+    if args.json:
+        emit_json(out)
+        return 0
+    print(f"{'v [m/s]':>8} {'linear [1/s]':>13} {'transient [1/s]':>16} {'max|Ydot| [m/s]':>16}")
+    for i in range(sw.speed.size):
+        print(f"{sw.speed[i]:8.3f} {sw.linear_growth_rate[i]:13.2f} {sw.growth_rate[i]:16.2f} "
+              f"{sw.amplitude_y_dot[i]:16.4g}")
+    print(f"critical speed, growth rate {threshold:g} 1/s: linear {fmt_num(b.critical_speed_linear)} m/s, "
+          f"transient {fmt_num(b.critical_speed_transient)} m/s; mu(v) = mu0 at "
+          f"{fmt_num(b.critical_speed_coupling)} m/s; paper: about 3.1 m/s")
+    for c, d in damped.items():
+        print(f"with c1 = c2 = {c:g} N s/m: linear {fmt_num(d['critical_speed_linear'])} m/s, "
+              f"mu(v) = mu0 at {fmt_num(d['critical_speed_coupling'])} m/s")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
