@@ -15,16 +15,15 @@ The YAML layout is the one ``ros2 run ... --ros-args --params-file`` reads::
 so the same file configures the node and the command-line tools.
 """
 
-import dataclasses
 import math
 import sys
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from brake_squeal.errors import ParameterError, ParameterFileError
-from brake_squeal.validation import spec_field, specs_of, validate_fields
+from brake_squeal.validation import Specified, read_text_file, spec_field, specs_of
 
 __all__ = [
     "ModelParams",
@@ -60,7 +59,7 @@ FITTED_PARAMS_FILE = _params_dir() / "fitted.yaml"
 
 
 @dataclass(frozen=True)
-class ModelParams:
+class ModelParams(Specified):
     """Parameters of the 2-DoF minimal model (paper Sec. 2.2 and 4), SI units.
 
     Attributes
@@ -121,34 +120,10 @@ class ModelParams:
     f_contact: float = spec_field("f_contact", 1.0, "N", "below this brake force friction fades out linearly "
                              "(brake released: no contact friction)", 0.0, None, low_open=True)
 
-    def __post_init__(self):
-        validate_fields(self)
-
     @property
     def undamped(self):
         """bool: True when c1 == c2 == 0 (closed-form CEA applies)."""
         return self.c1 == 0.0 and self.c2 == 0.0
-
-    def replace(self, **changes):
-        """Return a copy with ``changes`` applied (validated; unknown names raise).
-
-        Parameters
-        ----------
-        **changes : float
-            New values by parameter name.
-
-        Returns
-        -------
-        ModelParams
-        """
-        unknown = sorted(set(changes) - set(PARAM_SPECS))
-        if unknown:
-            raise ParameterError(f"unknown parameter(s): {', '.join(unknown)}")
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self):
-        """Return ``{name: value}`` in SI units, in declaration order."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @classmethod
     def from_dict(cls, values, *, base=None):
@@ -194,12 +169,7 @@ def read_ros_parameters(path, node_name=NODE_NAME):
         Missing or unreadable file, malformed YAML, or no such node section.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ParameterFileError(f"parameter file not found: {path}") from None
-    except OSError as exc:
-        raise ParameterFileError(f"cannot read parameter file {path}: {exc.strerror}") from None
+    text = read_text_file(path, "parameter")
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:

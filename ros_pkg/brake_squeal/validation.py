@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from brake_squeal.errors import ParameterError
 
 __all__ = ["check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float",
-           "ParamSpec", "spec_field", "specs_of", "validate_fields"]
+           "ParamSpec", "spec_field", "specs_of", "validate_fields", "Specified", "read_text_file"]
 
 
 def parse_float(name, value):
@@ -188,3 +188,45 @@ def validate_fields(obj):
     """Validate every :func:`spec_field` of a frozen dataclass instance in place."""
     for f in dataclasses.fields(obj):
         object.__setattr__(obj, f.name, f.metadata["spec"].validate(getattr(obj, f.name)))
+
+
+class Specified:
+    """Mixin of the frozen dataclasses declared with :func:`spec_field`.
+
+    Validates every field on construction and gives :meth:`replace` (a validated
+    copy; unknown names raise, named) and :meth:`to_dict`. ``_KIND`` names the
+    kind in the unknown-name message.
+    """
+
+    _KIND = "parameter"
+
+    def __post_init__(self):
+        validate_fields(self)
+
+    def replace(self, **changes):
+        """Validated copy with ``changes`` (unknown names raise :class:`ParameterError`)."""
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise ParameterError(f"unknown {self._KIND}(s): {', '.join(unknown)}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self):
+        """``{name: value}`` in SI units, in declaration order."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+def read_text_file(path, what):
+    """Text of the file ``path``; a missing or unreadable file raises, naming ``what`` it is.
+
+    Raises
+    ------
+    ParameterFileError
+        ``"<what> file not found: <path>"`` or ``"cannot read <what> file <path>: <reason>"``.
+    """
+    from brake_squeal.errors import ParameterFileError
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        raise ParameterFileError(f"{what} file not found: {path}") from None
+    except OSError as exc:
+        raise ParameterFileError(f"cannot read {what} file {path}: {exc.strerror}") from None

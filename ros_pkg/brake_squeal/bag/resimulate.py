@@ -29,7 +29,7 @@ from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
 from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, split_values
-from brake_squeal.params import PARAM_SPECS, ModelParams, read_ros_parameters
+from brake_squeal.params import ModelParams, read_ros_parameters
 from brake_squeal.bag.writer import BagWriter
 
 __all__ = ["ResimStats", "recorded_parameters", "resimulate", "PRESSURE_TYPE", "WHEEL_TYPE"]

@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from brake_squeal.errors import ParameterError
 from brake_squeal.params import PARAM_SPECS, ModelParams, read_ros_parameters
 from brake_squeal.sim.risk import RiskThresholds
-from brake_squeal.validation import spec_field, specs_of, validate_fields
+from brake_squeal.validation import Specified, spec_field, specs_of
 
 #: The threshold fields of :class:`RiskThresholds`, reused (same specs) as node settings.
 _THRESHOLD_FIELDS = {f.name: dataclasses.field(default=f.default, metadata=f.metadata)
@@ -28,7 +28,7 @@ __all__ = ["NODE_PARAM_SPECS", "ALL_PARAM_SPECS", "FILE_KEYS", "NodeConfig", "sp
 
 
 @dataclass(frozen=True)
-class NodeConfig:
+class NodeConfig(Specified):
     """Validated node settings (SI units); the fields are the table (:data:`NODE_PARAM_SPECS`).
 
     Raises
@@ -91,8 +91,10 @@ class NodeConfig:
     warn_on: float = _THRESHOLD_FIELDS["warn_on"]
     warn_off: float = _THRESHOLD_FIELDS["warn_off"]
 
+    _KIND = "node parameter"
+
     def __post_init__(self):
-        validate_fields(self)
+        super().__post_init__()
         if self.input_rate_min_hz >= self.input_rate_max_hz:
             raise ParameterError(f"input_rate_min_hz must be < input_rate_max_hz, got "
                                  f"{self.input_rate_min_hz:g} >= {self.input_rate_max_hz:g}")
@@ -105,17 +107,6 @@ class NodeConfig:
     def thresholds(self):
         """RiskThresholds: the squeal/warn thresholds (validated)."""
         return RiskThresholds(self.squeal_on, self.squeal_off, self.warn_on, self.warn_off)
-
-    def replace(self, **changes):
-        """Validated copy with ``changes``."""
-        unknown = sorted(set(changes) - set(NODE_PARAM_SPECS))
-        if unknown:
-            raise ParameterError(f"unknown node parameter(s): {', '.join(unknown)}")
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self):
-        """``{name: value}``."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 #: Node settings' specs (:class:`~brake_squeal.validation.ParamSpec`) by name, in field order.

@@ -173,21 +173,9 @@ class WheelInput(InputTrack):
     def accept(self, stamp, names, vel, now, config):
         """Check a JointState sample; hold its wheel speed if good.
 
-        Parameters
-        ----------
-        stamp : int
-            Header stamp [ns].
-        names : list of str or int
-            Joint names (or just their count when ``wheel_joint`` is empty).
-        vel : sequence of float
-            Velocities [rad/s].
-        now : int
-            Node clock [ns].
-        config : NodeConfig
-
-        Returns
-        -------
-        bool
+        ``names`` are the joint names (or just their count when ``wheel_joint`` is
+        empty), ``vel`` the velocities [rad/s]; ``stamp``, ``now``, ``config`` and
+        the result as for :meth:`PressureInput.accept`.
         """
         joint = config.wheel_joint
         if len(vel) == 0:

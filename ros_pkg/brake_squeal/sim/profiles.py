@@ -38,7 +38,7 @@ import numpy as np
 import yaml
 
 from brake_squeal.errors import ParameterError, ParameterFileError
-from brake_squeal.validation import check_positive
+from brake_squeal.validation import check_positive, read_text_file
 
 __all__ = ["Profile", "BUILTIN_PROFILES", "builtin_profile", "load_profile_file",
            "get_profile", "profile_names"]
@@ -147,12 +147,7 @@ def _columns_from_rows(rows, path):
 
 def _read_columns(path):
     suffix = path.suffix.lower()
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ParameterFileError(f"profile file not found: {path}") from None
-    except OSError as exc:
-        raise ParameterFileError(f"cannot read profile file {path}: {exc.strerror}") from None
+    text = read_text_file(path, "profile")
     if suffix == ".csv":
         lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
         reader = csv.DictReader(lines)

@@ -46,13 +46,12 @@ constant speed also crosses the boundary. A stopped disc (v = 0) or a released
 brake (F = 0) has no friction and is classified OK.
 """
 
-import dataclasses
 import enum
 import math
 from dataclasses import dataclass
 
 from brake_squeal.errors import ParameterError
-from brake_squeal.validation import spec_field, specs_of, validate_fields
+from brake_squeal.validation import Specified, spec_field, specs_of
 
 __all__ = ["RiskLevel", "RiskThresholds", "RiskAssessment", "RiskClassifier",
            "THRESHOLD_SPECS"]
@@ -68,7 +67,7 @@ class RiskLevel(enum.IntEnum):
 
 
 @dataclass(frozen=True)
-class RiskThresholds:
+class RiskThresholds(Specified):
     """Growth-rate thresholds [1/s] with hysteresis (see the module docstring).
 
     Ordering enforced: ``warn_off < warn_on <= squeal_off < squeal_on``, all > 0.
@@ -89,8 +88,10 @@ class RiskThresholds:
     warn_off: float = spec_field("warn_off", 3.6, "1/s", "growth rate below which WARN is "
                                  "released (< warn_on)", 0.0, None, low_open=True)
 
+    _KIND = "threshold"
+
     def __post_init__(self):
-        validate_fields(self)
+        super().__post_init__()
         if not self.squeal_off < self.squeal_on:
             raise ParameterError(f"squeal_off must be < squeal_on, got squeal_off = "
                                  f"{self.squeal_off:g} >= squeal_on = {self.squeal_on:g}")
@@ -100,13 +101,6 @@ class RiskThresholds:
         if not self.warn_off < self.warn_on:
             raise ParameterError(f"warn_off must be < warn_on, got warn_off = {self.warn_off:g} "
                                  f">= warn_on = {self.warn_on:g}")
-
-    def replace(self, **changes):
-        """Validated copy with ``changes`` (threshold names only)."""
-        unknown = sorted(set(changes) - set(THRESHOLD_SPECS))
-        if unknown:
-            raise ParameterError(f"unknown threshold(s): {', '.join(unknown)}")
-        return dataclasses.replace(self, **changes)
 
 
 #: Threshold specs (:class:`~brake_squeal.validation.ParamSpec`) by name; node parameters use these names.
