@@ -5,13 +5,14 @@ import json
 import math
 import subprocess
 import sys
+import time
 
-import pytest
-
+import rostools
 from brake_squeal.ros import benchmarks as bench
 from brake_squeal.ros.node_bench import _percentile, bench_node
 
 PY = sys.executable
+TICK = 0.002                     # the node's block_period [s]
 
 
 def test_median_time_counts_runs_and_takes_the_median():
@@ -45,13 +46,28 @@ def test_unknown_section_is_refused():
 
 
 def test_node_section_measures_latency_cpu_and_lag_over_dds():
+    probe = rostools.machine_probe()
+    t0 = time.monotonic()
     res = bench_node(duration=4.0, domain_id=161)
+    t1 = time.monotonic()
+    held = probe.held_s(t0, t1, over=0.02)
     lat = res["latency_ms"]
     # 4 s of 0.2 s speed steps (the first second is not probed): ~15 latency samples
     assert lat["n"] >= 8, res
-    assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1000.0
+    # a latency is a tick and three wake-ups (the node's DDS thread and tick, the driver's
+    # DDS thread): more only by the machine's hold-ups during the run
+    lat_max = 1e3 * (TICK + rostools.slack(t0, t1, hops=3))
+    assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] <= lat_max, (lat, lat_max, probe.summary(t0, t1))
     assert 0.0 < res["node_cpu_percent_one_core"] < 200.0
     assert res["lag_ms"]["max"] is not None and res["overruns"] is not None
-    assert res["risk_rate_hz"] == pytest.approx(50.0 + 5.0, rel=0.5)   # 50 Hz + change events
-    jit = res["machine_wakeup_lateness_ms"]           # ~1500 sleeps of 2 ms in 3 s
-    assert 500 <= jit["n"] <= 1500 and 0.0 <= jit["p50"] <= jit["p99"] <= jit["max"]
+    # 50 Hz + change events (~55 Hz; the driver also counts what came while it waited for
+    # the node, hence the upper 1.5 x), less only for the time the machine held the node up
+    wall = 4.0 + 2.0                  # the driver's duration
+    assert 0.9 * 50.0 * (1.0 - held / wall) <= res["risk_rate_hz"] <= 1.5 * 55.0, \
+        (res["risk_rate_hz"], held)
+    # the jitter probe: 2 ms sleeps over its 3 s window, each late by its lateness
+    jit = res["machine_wakeup_lateness_ms"]
+    window = 4.0 - 1.0
+    assert 0.0 <= jit["p50"] <= jit["p99"] <= jit["max"]
+    assert 0.9 * (window - held) / (0.002 + 0.001 + 1e-3 * jit["p50"]) <= jit["n"] <= window / 0.002 + 1, \
+        (jit, held)

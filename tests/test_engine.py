@@ -183,8 +183,8 @@ def test_tick_contract():
         n_risk += len(out.risks)
     assert n_risk == pytest.approx(0.4 * 50, abs=3)        # 0.4 s at 50 Hz, + level changes
     s = e.stats(now)
-    assert isinstance(s, EngineStats) and s.states_published == pytest.approx(400, abs=3)
-    assert s.input("/brake/pressure").accepted == 200 and s.risks_published == n_risk
+    assert isinstance(s, EngineStats) and s.states_emitted == pytest.approx(400, abs=3)
+    assert s.input("/brake/pressure").accepted == 200 and s.risks_emitted == n_risk
 
 
 def test_risk_report_builds_speed_margin_once():

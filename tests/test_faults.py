@@ -38,6 +38,7 @@ if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
     pytest.skip("rclpy not installed", allow_module_level=True)
 
 import fault_tools as ft  # noqa: E402
+import rostools  # noqa: E402
 
 DOMAIN_SOAK, DOMAIN_PUB_DIES, DOMAIN_NODE_KILL, DOMAIN_DISK = 201, 202, 203, 204
 DOMAIN_SIM_TIME, DOMAIN_CPU, DOMAIN_NS, DOMAIN_SOAK_SLOW = 205, 206, 207, 208
@@ -49,6 +50,7 @@ IN_P = "brake_squeal_node: input /brake/pressure"
 IN_W = "brake_squeal_node: input /wheel/speed"
 REC = "brake_squeal_node: recorder"
 STALE = 3
+TICK, MAX_LAG = 0.002, 0.1      # the node's defaults: block_period, max_lag [s]
 
 
 def _figures(name, **values):
@@ -83,16 +85,18 @@ def _cleanup(*procs):
 def test_soak_memory_lag_and_exact_counts(tmp_path, duration):
     domain = DOMAIN_SOAK if duration == 60 else DOMAIN_SOAK_SLOW
     f = tmp_path / "soak.mcap"
+    probe = rostools.machine_probe()
+    t_node = time.monotonic()
     node = ft.node(domain, ["--record", str(f)])
     bench = None
     try:
-        t_start_ns = time.time_ns()
+        t_start_ns, t_start = time.time_ns(), time.monotonic()
         bench = ft.bench(domain, "--profile", "dwell", "--loop", "--duration", str(duration),
                          quiet=False)
         time.sleep(5.0)
         rss0, cpu0, mono0 = ft.rss_mb(node.pid), ft.cpu_s(node.pid), time.monotonic()
         bench.proc.wait(timeout=duration + 60)
-        t_end_ns = time.time_ns()
+        t_end_ns, t_end = time.time_ns(), time.monotonic()
         rss1, cpu1, mono1 = ft.rss_mb(node.pid), ft.cpu_s(node.pid), time.monotonic()
         assert bench.proc.returncode == 0, bench.text()
         time.sleep(0.3)
@@ -113,22 +117,31 @@ def test_soak_memory_lag_and_exact_counts(tmp_path, duration):
     in_file = {t.name: t.count for t in info.topics}
     assert counts["recorded"] == in_file, (counts["recorded"], in_file)
     assert counts["record_error"] is None
+    # the node takes every input but those that overflowed its 200-deep input queues (0.2 s
+    # at 1 kHz) while the machine held it up for longer than that
+    lost_max = 0.02 * sent + 1000 * probe.held_s(t_start, t_end, over=0.2)
     for topic in ("/brake/pressure", "/wheel/speed"):
         assert counts["recorded"][topic] == counts["inputs_received"][topic]
-        assert counts["inputs_received"][topic] >= 0.98 * sent, (topic, sent, counts)
+        assert counts["inputs_received"][topic] >= sent - lost_max, (topic, sent, lost_max, counts)
     assert in_file["/brake_squeal/vibration"] == counts["states_published"]
     assert in_file["/brake_squeal/risk"] == counts["risks_published"]
     # one state per ms of integrated time; skipped time (overruns, a starved machine) has none
     assert counts["states_published"] == pytest.approx(1000 * counts["integrated_s"],
                                                        abs=2 + counts["overruns"])
-    # the node keeps up on average (this VM stalls processes for 50-150 ms now and then:
-    # up to ~1 s skipped per minute was seen; a node that cannot keep up loses far more)
-    assert counts["integrated_s"] >= duration and counts["skipped_s"] <= 0.1 * duration
+    # the node's clock covered the run, and it kept up on average: it skipped ahead only
+    # for the time the machine held it up (this VM stalls processes for 50-150 ms now and
+    # then; a node that cannot keep up loses far more), 2 % more allowed
+    held = probe.held_s(t_node, t_end, over=0.02)
+    assert counts["integrated_s"] + counts["skipped_s"] >= duration
+    assert counts["skipped_s"] <= 0.02 * duration + held, (counts["skipped_s"], held)
 
     # no lag growth: lag of the recorded real-time status while the inputs flowed
     series = [(t, lag, ov, cpu) for t, lag, ov, cpu in ft.lag_series(f)
               if t_start_ns * 1e-9 + 5.0 <= t <= t_end_ns * 1e-9]
-    assert len(series) >= 0.8 * (duration - 5), len(series)
+    # one status a second (the default diagnostic_period), but for the machine's hold-ups
+    span = (t_end_ns - t_start_ns) * 1e-9 - 5.0
+    assert len(series) >= 0.95 * (span - probe.held_s(t_start + 5.0, t_end, over=0.1)) - 2, \
+        (len(series), span)
     lags = [s[1] for s in series]
     overruns_window = (series[0][2], series[-1][2])
     third = max(3, len(lags) // 3)
@@ -143,32 +156,43 @@ def test_soak_memory_lag_and_exact_counts(tmp_path, duration):
              inputs_sent_per_topic=sent, inputs_received=counts["inputs_received"],
              recorded=counts["recorded"])
     # last values bounded: lag is sampled when the diagnostics fire, so a loaded machine shows
-    # single spikes of tens of ms; past max_lag (100 ms) the node skips ahead at its next tick
-    # (a sample taken during a stall of the whole process reads up to ~160 ms on this VM)
-    assert _median(tail) <= 50.0 and max(tail) <= 300.0, tail
-    assert last - first <= 10.0, (first, last)                     # no upward trend
+    # single spikes of tens of ms; past max_lag (100 ms) the node skips ahead at its next tick,
+    # and a sample taken during a stall of the whole process reads more by that stall (up to
+    # ~160 ms on this VM): bounded by the machine's largest hold-up over those samples
+    t_tail = t_end - (t_end_ns * 1e-9 - series[-len(tail)][0])      # as time.monotonic()
+    tail_max = 1e3 * (MAX_LAG + TICK + rostools.slack(t_tail - 1.0, t_end, hops=1))
+    assert _median(tail) <= 0.5 * 1e3 * MAX_LAG and max(tail) <= tail_max, (tail, tail_max)
+    # no upward trend: the median lag of the last third no more than 10 ms above the first's
+    # (and above the machine's median wake-up lateness then, which the lag samples contain)
+    machine = 1e3 * probe.percentile(50, t_end - (t_end - t_start - 5.0) / 3, t_end)
+    assert last - first <= 10.0 + machine, (first, last, machine)
 
 
 # ---------------------------------------------------------------- 2. input publisher dies
 def test_input_publisher_killed_goes_stale_then_recovers(tmp_path):
     timeout, period = 0.3, 0.25
     stop = tmp_path / "stop"
+    probe = rostools.machine_probe()
     node = ft.node(DOMAIN_PUB_DIES, ["--ros-args", "-p", f"input_timeout:={timeout}",
                                      "-p", f"diagnostic_period:={period}"])
     lis = b1 = b2 = None
     try:
-        lis = ft.start_script(tmp_path, DOMAIN_PUB_DIES, ft.LISTENER, "listener.py",
-                              dict(duration=40, vib=False, stop_file=str(stop)), ready="listening")
+        lis = ft.listener(DOMAIN_PUB_DIES, duration=40, vib=False, inputs=True, stop_file=str(stop))
         b1 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "60", quiet=False)
-        time.sleep(2.5)
+        # the node may be matched to the bench seconds after the bench to the node: wait for
+        # the node's first assessment of the bench's inputs, then 1.5 s of normal operation
+        assert lis.wait_for("live", 30.0), lis.text()
+        t_live = time.monotonic()
+        time.sleep(1.5)
         assert b1.alive()
         t_kill = time.monotonic()
         assert b1.kill() == -signal.SIGKILL
         time.sleep(1.5)
         t_restart = time.monotonic()
         b2 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "3", quiet=False)
-        t_started = time.monotonic()      # the new bench publishes from about now
         assert b2.proc.wait(timeout=30) == 0, b2.text()
+        t_b2_done = time.monotonic()
+        time.sleep(0.2)
         stop.write_text("")
         out = ft.result(lis)
         assert node.alive()
@@ -177,51 +201,109 @@ def test_input_publisher_killed_goes_stale_then_recovers(tmp_path):
         node.stop()
     assert ft.clean_exit(node), node.text()[-3000:]
     diag, risk = out["diag"], out["risk"]
+    wall = time.time() - time.monotonic()          # header stamps [ns, wall clock] -> monotonic
 
-    before = [d for d in diag if t_kill - 1.0 <= d["t"] <= t_kill]
+    def mono(stamp_ns):
+        return stamp_ns * 1e-9 - wall
+    # the last sample of the killed bench and the first of the new one, as the listener got
+    # them (receive time, header stamp = the bench's clock when it published)
+    inputs = sorted((t, st) for samples in out["inputs"].values() for t, st in samples)
+    old = [x for x in inputs if x[0] < t_restart]
+    new = [x for x in inputs if x[0] >= t_restart]
+    assert old and new, (len(old), len(new))
+    (t_last, st_last), (t_first, _st_first) = old[-1], new[0]
+    assert mono(st_last) <= t_kill + rostools.slack(t_kill - 0.1, t_kill + 0.1, hops=1)
+
+    def held(t0, t1):
+        """The machine's hold-ups in [t0, t1]: the probe, and the node's 50 Hz risk stream
+        and its diagnostics as the listener received them."""
+        return rostools.held_up(t0, t1, [([r["t"] for r in risk], 0.02),
+                                         ([d["t"] for d in diag], period)])
+
+    def levels(d):
+        return {k.rsplit(" ", 1)[-1]: d["status"][k]["level"] for k in (IN_P, IN_W, RISK)}
+
+    def timeline(t_from):
+        return [(round(d["t"] - t_from, 3), round(mono(d["stamp"]) - t_from, 3), levels(d),
+                 d["status"][IN_P]["values"].get("age [s]"),
+                 d["status"][IN_P]["values"].get("received"))
+                for d in diag if d["t"] > t_from - 0.6][:14]
+
+    # fed: inputs OK from the first full diagnostics window after the node's first assessment
+    # on, squeal at every assessment until the kill
+    before = [d for d in diag if t_live + 2 * period <= d["t"] <= t_kill]
     assert before and all(d["status"][IN_P]["level"] == 0 and d["status"][IN_W]["level"] == 0
-                          for d in before)
-    assert all(r["level"] == 2 for r in risk if t_kill - 1.0 <= r["t"] <= t_kill)
+                          for d in before), timeline(t_live)
+    assert all(r["level"] == 2 for r in risk if t_live <= r["t"] <= t_kill)
 
     def all_stale(d):
         return all(d["status"][k]["level"] == STALE for k in (IN_P, IN_W, RISK))
-    stale = [d for d in diag if t_kill < d["t"] < t_restart and all_stale(d)]
-    assert stale, [(round(d["t"] - t_kill, 2), {k: d["status"][k]["level"] for k in (IN_P, IN_W, RISK)})
-                   for d in diag if d["t"] > t_kill][:10]
-    t_stale_diag = stale[0]["t"] - t_kill
-    # the last sample left the bench just before t_kill: STALE after input_timeout, reported
-    # by the next diagnostics (one period later at most); 0.3 s for delivery and scheduling
-    # (this VM holds processes up for 50-150 ms now and then)
-    assert t_stale_diag <= timeout + period + 0.3, t_stale_diag
-    # and it stays STALE until the publisher returns
-    assert all(all_stale(d) for d in diag if t_kill + timeout + period + 0.3 < d["t"] < t_restart)
-    assert "no valid sample for" in stale[0]["status"][IN_P]["message"]
-    stale_risk = [r for r in risk if t_kill < r["t"] < t_restart and r["level"] == STALE]
+    stale = [d for d in diag if t_last < d["t"] < t_restart and all_stale(d)]
+    assert stale, timeline(t_last)
+    stale_risk = [r for r in risk if t_last < r["t"] < t_restart and r["level"] == STALE]
     assert stale_risk and not any(r["squeal"] for r in stale_risk)
-    t_stale_risk = stale_risk[0]["t"] - t_kill
-    assert t_stale_risk <= timeout + 0.3, t_stale_risk       # risk is assessed at 50 Hz
-    assert all(r["level"] == STALE for r in risk if t_kill + timeout + 0.3 < r["t"] < t_restart)
+    # In the node's own time (its header stamps): STALE input_timeout after the last sample
+    # was published - never before (the node accepted it after its stamp: exact for the
+    # risk, which is stamped when assessed; the diagnostics' stamp precedes the age check
+    # by the time to build them) - at the next risk assessment (50 Hz) and at the next
+    # diagnostics (one period) after it; later only by the machine's hold-ups of the node
+    # (the sample's delivery, its tick or timer: two hops).
+    d_risk = (stale_risk[0]["stamp"] - st_last) * 1e-9
+    d_diag = (stale[0]["stamp"] - st_last) * 1e-9
+    node_slack = rostools.slack(mono(st_last) - 0.1, mono(stale[0]["stamp"]), hops=2)
+    assert timeout <= d_risk <= timeout + 0.02 + TICK + node_slack, \
+        (d_risk, node_slack, timeline(t_last))
+    build = 0.005 + rostools.held_up(mono(stale[0]["stamp"]) - 0.1, mono(stale[0]["stamp"]) + 0.1)
+    assert timeout - build <= d_diag <= timeout + period + node_slack, \
+        (d_diag, build, node_slack, timeline(t_last))
+    # and the listener got them as soon as the machine let it (one hop)
+    for m in (stale_risk[0], stale[0]):
+        late = m["t"] - mono(m["stamp"])
+        assert late <= rostools.BASE_S + held(mono(m["stamp"]) - 0.1, m["t"]), (late, timeline(t_last))
+    t_stale_diag, t_stale_risk = stale[0]["t"] - t_last, stale_risk[0]["t"] - t_last
+    assert "no valid sample for" in stale[0]["status"][IN_P]["message"]
 
-    # recovery: the new publisher is discovered and its samples accepted
-    back = [d for d in diag if d["t"] > t_restart and not any(
-        d["status"][k]["level"] in (2, 3) for k in (IN_P, IN_W, RISK))]
-    assert back, "no recovery after the publisher returned"
-    # the first diagnostics after the new samples arrive (plus one period for the rate
-    # window); when they arrive is DDS discovery's business (a few seconds at worst here)
+    # the new publisher's samples reach the node when DDS has matched them (the node counts
+    # them; it may be matched later or earlier than the listener): ``seen``, the first
+    # diagnostics that counted one, whose window began at ``prev``
     def received(d):
         return int(d["status"][IN_P]["values"]["received"])
     n_before = received([d for d in diag if d["t"] <= t_restart][-1])
-    seen = next(d["t"] for d in diag if d["t"] > t_restart and received(d) > n_before)
-    assert seen - t_started < 5.0, seen - t_started
-    t_back = back[0]["t"] - seen
-    assert t_back < 2 * period + 0.3, t_back
+    seen = next((d for d in diag if d["t"] > t_restart and received(d) > n_before), None)
+    assert seen is not None, timeline(t_restart)
+    prev = [d for d in diag if d["stamp"] < seen["stamp"]][-1]
+    # it stays STALE until then
+    assert all(all_stale(d) for d in diag if stale[0]["t"] <= d["t"] and d["stamp"] < seen["stamp"]), \
+        timeline(t_last)
+    assert all(r["level"] == STALE for r in risk
+               if stale_risk[0]["t"] <= r["t"] and r["stamp"] < prev["stamp"]), timeline(t_first)
+
+    # recovery: only once the node counted new samples, then within the rate window (up to
+    # two periods), while the new bench still publishes
+    back = [d for d in diag if d["t"] > t_restart and not any(
+        d["status"][k]["level"] in (2, 3) for k in (IN_P, IN_W, RISK))]
+    assert back, "no recovery after the publisher returned: " + repr(timeline(t_restart))
+    assert received(back[0]) > n_before, timeline(t_first)
+    t_back = (back[0]["stamp"] - seen["stamp"]) * 1e-9
+    hi_back = 2 * period + rostools.slack(mono(seen["stamp"]) - period, back[0]["t"], hops=2)
+    assert t_back <= hi_back, (t_back, hi_back, timeline(t_first))
+    assert mono(back[0]["stamp"]) <= t_b2_done + period + rostools.slack(t_b2_done - 0.5, t_b2_done, hops=2)
     assert back[-1]["status"][RISK]["level"] in (0, 1)      # diagnostic level of SQUEAL is WARN
     assert back[-1]["status"][RISK]["message"].startswith("SQUEAL")
-    risk_back = [r for r in risk if r["t"] > t_started and r["level"] != STALE]
+    # the risk recovers at the first new sample the node takes (a tick): not before the
+    # diagnostics window in which the node counted it began, not after a tick past its end
+    risk_back = [r for r in risk if r["t"] > t_restart and r["level"] != STALE]
     assert risk_back and risk_back[-1]["level"] == 2 and risk_back[-1]["squeal"]
+    assert prev["stamp"] <= risk_back[0]["stamp"], (timeline(t_first), risk_back[0])
+    assert risk_back[0]["stamp"] <= seen["stamp"] + 1e9 * (TICK + rostools.slack(
+        mono(prev["stamp"]), mono(seen["stamp"]) + 0.1, hops=1)), (timeline(t_first), risk_back[0])
     _figures("input publisher killed", stale_after_s_diag=round(t_stale_diag, 3),
-             stale_after_s_risk=round(t_stale_risk, 3), recovered_after_restart_s=round(t_back, 3),
-             input_timeout_s=timeout, diagnostic_period_s=period)
+             stale_after_s_risk=round(t_stale_risk, 3), stale_node_s_risk=round(d_risk, 3),
+             stale_node_s_diag=round(d_diag, 3), node_slack_s=round(node_slack, 3),
+             recovered_after_first_count_s=round(t_back, 3), bound_s_recovery=round(hi_back, 3),
+             node_matched_new_bench_after_listener_s=round(mono(seen["stamp"]) - t_first, 3),
+             input_timeout_s=timeout, diagnostic_period_s=period,
+             machine=probe.summary(t_kill - 1.0, t_b2_done))
 
 
 # ---------------------------------------------------------------- 3. node killed while recording
@@ -229,21 +311,25 @@ def test_node_killed_while_recording_restarts_and_bench_is_unaffected(tmp_path):
     from brake_squeal.bag.reader import Bag
     f1, f2 = tmp_path / "killed.mcap", tmp_path / "restarted.mcap"
     flush = 0.2
+    probe = rostools.machine_probe()
+    psi0 = rostools.cpu_pressure_s()
     n1 = ft.node(DOMAIN_NODE_KILL, ["--record", str(f1), "--ros-args",
                                     "-p", f"record_flush_period:={flush}"])
     n2 = bench = None
     duration = 11.0
     try:
+        t_bench = time.monotonic()
         bench = ft.bench(DOMAIN_NODE_KILL, "--profile", "dwell", "--loop", "--duration",
                          str(duration), quiet=False)
         time.sleep(3.0)
-        t_kill_ns = time.time_ns()
+        t_kill_ns, t_kill = time.time_ns(), time.monotonic()
         assert n1.kill() == -signal.SIGKILL
         time.sleep(0.5)
         assert bench.alive()
         n2 = ft.node(DOMAIN_NODE_KILL, ["--record", str(f2)])
         assert bench.alive()
         assert bench.proc.wait(timeout=duration + 30) == 0, bench.text()
+        t_done, psi1 = time.monotonic(), rostools.cpu_pressure_s()
         time.sleep(0.3)
     finally:
         _cleanup(bench, n1)
@@ -254,12 +340,18 @@ def test_node_killed_while_recording_restarts_and_bench_is_unaffected(tmp_path):
     # the rig side: ran to the end at its rate, no error. Samples it skipped are its own CPU
     # starvation (the new node's imports take both cores of a 2-core machine for ~1 s), which
     # it reports as resynchronisations; best-effort publishers never block on a missing reader.
+    # It skips only while it was kept waiting for a CPU: no more than the machine's CPU
+    # pressure ("some" of /proc/pressure/cpu: time in which a task waited) plus the probe's
+    # stalls (a VM's, which the guest does not count), 2 % more allowed.
     blog = bench.text()
     done = [line for line in bench.log if "done: " in line]
     assert done, blog
     sent = int(done[0].split("done: ")[1].split()[0])
     skipped = int(done[0].split(", ")[1].split()[0]) if "skipped" in done[0] else 0
-    assert sent + skipped == int(duration * 1000) and sent >= 0.7 * duration * 1000, blog
+    waited = (psi1 - psi0 if psi0 is not None and psi1 is not None else duration) \
+        + probe.held_s(t_bench, t_done, over=0.05)
+    assert sent + skipped == int(duration * 1000), blog
+    assert skipped <= 1000 * (0.02 * duration + waited), (skipped, waited, blog)
     assert "error" not in blog.lower() and "Traceback" not in blog
 
     # the killed recording: readable up to the last flush
@@ -268,8 +360,11 @@ def test_node_killed_while_recording_restarts_and_bench_is_unaffected(tmp_path):
     assert not i1.has_summary
     assert c1["/brake/pressure"] > 1000 and c1["/wheel/speed"] > 1000
     assert c1["/brake_squeal/vibration"] > 1000
+    # lost: what came since the last flush before the kill, a flush period but for the
+    # hold-ups of the flush timer, the write and the kill
     lost_s = (t_kill_ns - i1.end_ns) * 1e-9
-    assert lost_s < flush + 0.3, lost_s
+    lost_max = flush + rostools.slack(t_kill - flush - 0.5, t_kill, hops=3)
+    assert lost_s <= lost_max, (lost_s, lost_max, probe.summary(t_kill - flush - 0.5, t_kill))
     # the restarted node's recording holds the bench's inputs (and is complete)
     counts = ft.final_counts(n2.log)
     i2 = Bag(f2).info()
@@ -293,13 +388,13 @@ def test_disk_full_under_the_recorder_keeps_publishing_and_reports_error(tmp_pat
     r = subprocess.run([*wrap, "true"], capture_output=True, text=True, timeout=30)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs in a mount namespace: {r.stderr.strip()}")
+    rostools.machine_probe()
     node = ft.node(DOMAIN_DISK, ["--record", str(small / "run.mcap"), "--ros-args",
                                  "-p", "diagnostic_period:=0.25", "-p", "record_flush_period:=0.2"],
                    prefix=wrap)
     lis = bench = None
     try:
-        lis = ft.start_script(tmp_path, DOMAIN_DISK, ft.LISTENER, "listener.py", dict(duration=10),
-                              ready="listening")
+        lis = ft.listener(DOMAIN_DISK, duration=10)
         bench = ft.bench(DOMAIN_DISK, "--profile", "dwell", "--duration", "60", quiet=False)
         out = ft.result(lis, timeout=60)
         assert node.alive()
@@ -319,10 +414,14 @@ def test_disk_full_under_the_recorder_keeps_publishing_and_reports_error(tmp_pat
     t_end = max(v[0] for v in out["vib"])
     assert t_end - t_full > 3.0, (t_full, t_end)
     vib_after = [v for v in out["vib"] if v[0] > t_full + 0.5]
-    rate = len(vib_after) / (t_end - t_full - 0.5)
-    assert rate > 800, rate
+    span = t_end - t_full - 0.5
+    rate = len(vib_after) / span
+    # ~1 kHz but for the time the machine held the node up (2 % for delivery)
+    held = rostools.machine_probe().held_s(t_full + 0.5, t_end, over=0.02)
+    assert rate >= 0.98 * 1000 * (1 - held / span), (rate, held, span)
     risk_after = [r for r in out["risk"] if r["t"] > t_full + 0.5]
-    assert len(risk_after) > 50 and all(r["level"] == 2 for r in risk_after)
+    assert len(risk_after) >= 0.9 * 50 * (span - held), (len(risk_after), held, span)
+    assert all(r["level"] == 2 for r in risk_after)
     assert out["vib_nonfinite"] == 0
     assert all(d["status"]["brake_squeal_node: integrator"]["level"] == 0 for d in diag)
     counts = ft.final_counts(node.log)
@@ -338,18 +437,19 @@ def test_disk_full_under_the_recorder_keeps_publishing_and_reports_error(tmp_pat
 #: passes its old maximum: the risk stays STALE for as long as the jump.
 
 @pytest.mark.parametrize("stamps", ["sim", "wall"])
-def test_sim_time_pause_and_backwards_jump(tmp_path, stamps):
+def test_sim_time_pause_and_backwards_jump(stamps):
     """Inputs stamped with the simulated clock (a rig on sim time) or the wall clock."""
     start = 1000.0
     domain = DOMAIN_SIM_TIME if stamps == "sim" else DOMAIN_SIM_TIME_WALL_STAMPS
+    rate = 500
+    probe = rostools.machine_probe()
     node = ft.node(domain, ["--ros-args", "-p", "use_sim_time:=true",
                             "-p", "diagnostic_period:=0.25", "-p", "input_timeout:=0.3"])
     try:
-        out = ft.run_script(tmp_path, domain, ft.SIM_CLOCK, "sim_clock.py", dict(
-            start_s=start, rate=500, speed=2.5, pressure=1e6, stamp=stamps,
-            phases=[dict(kind="run", dur=2.0), dict(kind="pause", dur=1.0),
-                    dict(kind="run", dur=0.7), dict(kind="jump", by=5.0),
-                    dict(kind="run", dur=2.0)]), timeout=90)
+        out = ft.sim_clock(domain, start_s=start, rate=rate, speed=2.5, pressure=1e6, stamp=stamps,
+                           phases=[dict(kind="run", dur=2.0), dict(kind="pause", dur=1.0),
+                                   dict(kind="run", dur=0.7), dict(kind="jump", by=5.0),
+                                   dict(kind="run", dur=2.0)])
         assert node.alive()
     finally:
         node.stop()
@@ -360,39 +460,64 @@ def test_sim_time_pause_and_backwards_jump(tmp_path, stamps):
     tol = 2_000_000     # 2 ms: one output sample, rounding
     vib, risk = out["vib"], out["risk"]
     assert out["nonfinite"] == 0
-    assert len(vib) > 2000
+    # driver times (s since its start) -> time.monotonic(), for the probe
+    t0 = out["t0"]
+
+    def held(a, b):
+        return rostools.held_up(t0 + a, t0 + b)
+
+    def near_clock(a, b):
+        """How far behind the driver's clock an output may be stamped when it is received in
+        [a, b] [ns]: the node's lag (<= max_lag), a tick, a clock period, and the hold-ups of
+        /clock's delivery to the node, of the output's to the driver and of the driver."""
+        return 1e9 * (0.1 + 0.002 + 1.0 / rate + rostools.slack(t0 + a, t0 + b, hops=3))
+    running = 2.0 + 0.7 + 2.0                            # s of the clock running
+    assert len(vib) >= 0.5 * 1000 * (running - probe.held_s(t0, t0 + end["t"], over=0.02)), len(vib)
 
     # stamps never run ahead of the clock published so far
     clock_max = max(p["clock"] for p in ph)
     assert all(s <= c + tol for _t, c, s in vib if _t < jump["t"]), "stamp ahead of /clock"
     assert max(s for _t, _c, s in vib) <= clock_max + tol
-    # while the clock follows real time the outputs follow it closely
-    follow = [c - s for t, c, s in vib if run1["t"] + 0.8 <= t <= pause["t"]]
-    assert all(r["level"] == 2 for r in risk if run1["t"] + 0.8 <= r["t"] <= pause["t"])
-    # (within max_lag = 0.1 s, plus scheduling on a busy machine: a node that ignored /clock
-    # would be off by the 1000 s offset)
-    assert follow and max(follow) < 0.25e9, max(follow)
-    # paused: nothing beyond the paused clock, and (almost) nothing at all
+    # while the clock follows real time the outputs follow it closely: from the first
+    # assessed risk on (the node must have discovered the driver), squeal until the pause
+    live = [r for r in risk if r["level"] != STALE and r["t"] < pause["t"]]
+    assert live and live[0]["t"] < pause["t"] - 0.5, risk[:5]
+    t_live = max(live[0]["t"], run1["t"] + 0.8)
+    assert all(r["level"] == 2 for r in risk if t_live <= r["t"] <= pause["t"])
+    follow = [c - s for t, c, s in vib if t_live <= t <= pause["t"]]
+    # (a node that ignored /clock would be off by the 1000 s offset)
+    assert follow and max(follow) <= near_clock(t_live, pause["t"]), \
+        (max(follow), near_clock(t_live, pause["t"]))
+    # paused: nothing beyond the paused clock, and (almost) nothing at all: what was in
+    # flight (the node's lag, up to 50 ms allowed) and what the machine's hold-ups delayed
     paused_clock = pause["clock"]
     in_pause = [(t, s) for t, _c, s in vib if pause["t"] + 0.1 <= t <= run2["t"]]
     assert all(s <= paused_clock + tol for _t, s in in_pause)
-    assert len(in_pause) < 50, len(in_pause)
-    # after the backwards jump: outputs resume, stamped near the new clock
-    after = [(t, c, s) for t, c, s in vib if t >= jump["t"] + 0.5]
-    assert len(after) > 500, len(after)
-    assert all(abs(c - s) < 0.2e9 for _t, c, s in after), max(abs(c - s) for _t, c, s in after)
+    in_flight = 50 + 1000 * 2 * held(pause["t"] - 0.2, pause["t"] + 0.5)
+    assert len(in_pause) <= in_flight, (len(in_pause), in_flight)
+    # after the backwards jump: outputs resume (after the node re-based, 0.5 s, and the
+    # machine's hold-ups then), stamped near the new clock
+    settle = 0.5 + 2 * held(jump["t"] - 0.1, jump["t"] + 1.5)
+    after = [(t, c, s) for t, c, s in vib if t >= jump["t"] + settle]
+    span = end["t"] - jump["t"] - settle
+    assert len(after) >= 0.5 * 1000 * (span - probe.held_s(t0 + jump["t"], t0 + end["t"], over=0.02)), \
+        (len(after), span)
+    bound = near_clock(jump["t"], end["t"] + 0.3)
+    assert all(abs(c - s) <= bound for _t, c, s in after), (max(abs(c - s) for _t, c, s in after), bound)
     assert all(s < jump["clock"] for _t, _c, s in after)
     # the real-time status counts the jump
-    diag_after = [d for d in out["diag"] if d["t"] >= jump["t"] + 0.5]
+    diag_after = [d for d in out["diag"] if d["t"] >= jump["t"] + settle]
     assert diag_after, "no diagnostics after the backwards jump"
     jumps = int(diag_after[-1]["status"][RT]["values"]["clock_jumps"])
     assert jumps >= 1
     # risk: squeal while the clock runs, stamps near the clock after the jump
-    risk_after = [r for r in risk if r["t"] >= jump["t"] + 0.5]
-    assert risk_after and all(abs(r["clock"] - r["stamp"]) < 0.2e9 for r in risk_after)
-    late_levels = [r["level"] for r in risk if r["t"] >= jump["t"] + 1.0]
+    risk_after = [r for r in risk if r["t"] >= jump["t"] + settle]
+    assert risk_after and all(abs(r["clock"] - r["stamp"]) <= bound for r in risk_after)
+    late_levels = [r["level"] for r in risk if r["t"] >= jump["t"] + 0.5 + settle]
     _figures(f"sim time ({stamps} stamps)", clock_jumps=jumps, vib_in_pause=len(in_pause),
              follow_lag_ms_max=round(max(follow) * 1e-6, 2),
+             follow_bound_ms=round(near_clock(t_live, pause["t"]) * 1e-6, 2),
+             settle_after_jump_s=round(settle, 3),
              levels_after_jump=sorted(set(late_levels)),
              input_status_after_jump=diag_after[-1]["status"][IN_P]["message"],
              pressure_rejected_stamp_backwards=diag_after[-1]["status"][IN_P]["values"].get(
@@ -413,15 +538,16 @@ HOG_NICE, HOG_COUNT, HOG_SECONDS = -5, 3, 5.0
 
 def test_cpu_contention_overruns_reported_and_lag_recovers(tmp_path):
     stop = tmp_path / "stop"
-    node = ft.node(DOMAIN_CPU, ["--ros-args", "-p", "diagnostic_period:=0.25"])
+    period = 0.25
+    probe = rostools.machine_probe()
+    node = ft.node(DOMAIN_CPU, ["--ros-args", "-p", f"diagnostic_period:={period}"])
     lis = bench = None
     hogs = []
     ncpu = os.cpu_count() or 1
     node_cpu = {0}
     try:
         ft.pin_threads(node.pid, node_cpu)
-        lis = ft.start_script(tmp_path, DOMAIN_CPU, ft.LISTENER, "listener.py",
-                              dict(duration=60, stop_file=str(stop)), ready="listening")
+        lis = ft.listener(DOMAIN_CPU, duration=60, stop_file=str(stop))
         bench = ft.bench(DOMAIN_CPU, "--profile", "dwell", "--duration", "60", quiet=False)
         for p in (lis, bench):            # driver side off the node's CPU when there is another
             if ncpu > 1:
@@ -470,18 +596,36 @@ def test_cpu_contention_overruns_reported_and_lag_recovers(tmp_path):
         assert ov_end > ov_before, (ov_before, ov_end)
         assert any(s["level"] == 1 and "overrun" in s["message"] for t, s in rt
                    if t_busy <= t < t_free + 1.0)
-    # lag never unbounded (the node skips ahead past max_lag = 0.1 s) ...
-    assert max(x for _t, x in lag) < 1000.0
-    # ... and back below 20 ms once free (median over 1 s windows: single samples show
-    # scheduling spikes of tens of ms on a loaded machine), staying bounded afterwards
+    # lag never unbounded: the node skips ahead past max_lag (0.1 s); a status sampled while
+    # the whole node was held up reads more by that hold-up (what the probe saw on a CPU)
+    # or as the node's own outputs show it: its longest silence in the vibration stream
+    # (the listener runs on another CPU), as ``streams`` of held_up
+    t_first, t_last = rt[0][0], rt[-1][0]
+    vib_stream = [([v[0] for v in out["vib"]], 0.001)]
+    lag_max = 1e3 * (MAX_LAG + TICK + rostools.slack(t_first, t_last, hops=1, streams=vib_stream))
+    assert max(x for _t, x in lag) <= lag_max, (max(x for _t, x in lag), lag_max,
+                                                probe.summary(t_first, t_last))
+
+    # ... and back to a small lag once free (median over 1 s windows: single samples show the
+    # machine's scheduling spikes), staying bounded afterwards. Small: 20 ms, more by twice
+    # the machine's median wake-up lateness in that second.
+    def small(t):
+        return 20.0 + 2e3 * probe.percentile(50, t, t + 1.0)
+
     def window_median(t):
         return _median([x for tt, x in after if t <= tt < t + 1.0])
-    good = [t for t, _x in after if t <= after[-1][0] - 1.0 and window_median(t) <= 20.0]
+    good = [t for t, _x in after if t <= after[-1][0] - 1.0 and window_median(t) <= small(t)]
     assert good, after
     t_rec = good[0] - t_free
-    assert t_rec < 3.0, (t_rec, after)
-    settled = [x for t, x in after if t >= good[0] + 1.0]   # after the first good window
-    assert _median(settled) <= 20.0 and max(settled) <= 300.0, settled
+    # at the diagnostics after the first that the node built unhindered (two periods at most)
+    rec_max = 2 * period + rostools.slack(t_free, good[0], hops=2)
+    assert t_rec <= rec_max, (t_rec, rec_max, after[:12])
+    settled = [(t, x) for t, x in after if t >= good[0] + 1.0]   # after the first good window
+    t_s = settled[0][0] if settled else t_last
+    settled_max = 1e3 * (MAX_LAG + TICK + rostools.slack(t_s, t_last, hops=1, streams=vib_stream))
+    assert settled and _median([x for _t, x in settled]) <= small(t_s), settled
+    assert max(x for _t, x in settled) <= settled_max, (settled, settled_max)
+    settled = [x for _t, x in settled]
     _figures("cpu contention", hogs_nice=[n for _h, n in hogs], pinned_cpu=sorted(node_cpu),
              lag_ms_before_median=round(_median(base), 2),
              lag_ms_busy_max=round(max(busy), 2), lag_ms_busy_median=round(_median(busy), 2),
@@ -503,9 +647,7 @@ def test_several_nodes_in_namespaces_on_one_domain(tmp_path):
     try:
         for ns in ("/fl", "/fr"):
             nodes.append(ft.node(DOMAIN_NS, ["--ros-args", "-r", f"__ns:={ns}"]))
-        lis = ft.start_script(tmp_path, DOMAIN_NS, ft.LISTENER, "listener.py",
-                              dict(duration=7, ns=["/fl", "/fr"], vib=False, diag=False),
-                              ready="listening")
+        lis = ft.listener(DOMAIN_NS, duration=7, ns=["/fl", "/fr"], vib=False, diag=False)
         for ns, profile in (("/fl", "dwell"), ("/fr", str(prof))):
             benches.append(ft.bench(DOMAIN_NS, "--profile", profile, "--duration", "6",
                                     "--ros-args", "-r", f"__ns:={ns}"))
@@ -520,15 +662,17 @@ def test_several_nodes_in_namespaces_on_one_domain(tmp_path):
     for n, ns in zip(nodes, ("/fl", "/fr")):
         assert f"inputs {ns}/brake/pressure, {ns}/wheel/speed" in n.text()
     risk = out["risk"]
-    t_last = max(r["t"] for r in risk)
     summary = {}
     for ns, squeal, v in (("/fl", True, 2.5), ("/fr", False, 3.5)):
+        # each node assesses its own inputs only (constant profiles: every assessment alike)
         rs = [r for r in risk if r["ns"] == ns and r["level"] != STALE]
-        assert len(rs) > 100, (ns, len(rs))
-        late = [r for r in rs if r["t"] > rs[0]["t"] + 1.0 and r["t"] < t_last - 1.0]
-        assert late and all(r["squeal"] is squeal and r["v"] == pytest.approx(v) for r in late), \
-            (ns, late[:3])
+        assert rs and all(r["squeal"] is squeal and r["v"] == pytest.approx(v) for r in rs), \
+            (ns, rs[:3])
         assert all(r["finite"] for r in rs)
-        summary[ns] = dict(n=len(rs), squeal=late[-1]["squeal"], speed=late[-1]["v"],
-                           growth=round(late[-1]["g"], 2))
+        # at 50 Hz while its bench ran, but for the time the machine held the node up
+        span = rs[-1]["t"] - rs[0]["t"]
+        held = rostools.machine_probe().held_s(rs[0]["t"], rs[-1]["t"], over=0.02)
+        assert span >= 2.0 and len(rs) >= 0.9 * 50 * (span - held), (ns, len(rs), span, held)
+        summary[ns] = dict(n=len(rs), span_s=round(span, 2), squeal=rs[-1]["squeal"],
+                           speed=rs[-1]["v"], growth=round(rs[-1]["g"], 2))
     _figures("namespaces", **summary)

@@ -20,177 +20,36 @@ pytestmark = pytest.mark.ros
 if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
     pytest.skip("rclpy not installed", allow_module_level=True)
 
-from rostools import PY, NodeProc, ros_env
+import rostools  # noqa: E402
+from rostools import PY, ros_env  # noqa: E402
+
 DOMAIN_MAIN, DOMAIN_NS, DOMAIN_CLI = 171, 172, 173
-
-# A test-side process: plays phases of inputs at 1 kHz and records what the node publishes.
-DRIVER = r'''
-import json, math, sys, time
-import rclpy
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import Bool
-from diagnostic_msgs.msg import DiagnosticArray
-from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.ros.util import raw_subscription, take_all, wait_for_subscribers
-
-cfg = json.loads(sys.argv[1])
-rclpy.init(args=["driver"] + sys.argv[2:])
-node = rclpy.create_node("test_driver")
-pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
-pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
-latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-subs = {key: (typ, raw_subscription(node, typ, topic, qos)) for key, typ, topic, qos in (
-    ("risk", SquealRisk, "brake_squeal/risk", QoSProfile(depth=500)),
-    ("vib", VibrationState, "brake_squeal/vibration", QoSProfile(depth=2000)),
-    ("squeal", Bool, "brake_squeal/squeal", latched),
-    ("diag", DiagnosticArray, "/diagnostics", QoSProfile(depth=50)))}
-wait_for_subscribers((pp, pw), 1, 15.0)
-time.sleep(0.3)
-out = dict(risk=[], vib_t=[], vib_nonfinite=0, squeal=[], diag=[], phases=[])
-t0 = time.monotonic()
-
-def finite(m, fields):
-    return all(math.isfinite(getattr(m, f)) for f in fields)
-
-VF = ("x", "y", "x_dot", "y_dot", "friction_coefficient", "sliding_speed", "brake_force",
-      "window_s", "y_dot_peak", "y_dot_rms", "dominant_freq_hz")
-RF = ("max_real_part", "min_damping_ratio", "squeal_freq_hz", "hopf_margin", "speed_margin",
-      "sliding_speed", "brake_force")
-
-def poll():
-    now = time.monotonic() - t0
-    for key, (typ, h) in subs.items():
-        for raw, _info in take_all(h, typ):
-            m = deserialize_message(raw, typ)
-            if key == "risk":
-                out["risk"].append(dict(t=now, squeal=m.squeal, level=m.level, g=m.max_real_part,
-                                        v=m.sliding_speed, f=m.brake_force, finite=finite(m, RF),
-                                        reason=m.reason))
-            elif key == "vib":
-                out["vib_t"].append(now)
-                if not finite(m, VF):
-                    out["vib_nonfinite"] += 1
-            elif key == "squeal":
-                out["squeal"].append([now, m.data])
-            else:
-                st = []
-                for s in m.status:
-                    lvl = s.level[0] if isinstance(s.level, (bytes, bytearray)) else int(s.level)
-                    st.append(dict(name=s.name, level=lvl, message=s.message, hw=s.hardware_id,
-                                   values={kv.key: kv.value for kv in s.values}))
-                out["diag"].append(dict(t=now, status=st))
-
-# both directions matched: wait for the node's risk stream (50 Hz, STALE without inputs) too
-t_wait = time.monotonic() + 15
-while not out["risk"] and time.monotonic() < t_wait:
-    poll()
-    time.sleep(0.01)
-out = dict(risk=[], vib_t=[], vib_nonfinite=0, squeal=out["squeal"], diag=[], phases=[])
-t0 = time.monotonic()
-stamp_ns = time.time_ns()
-k = 0
-for ph in cfg["phases"]:
-    start = time.monotonic() - t0
-    out["phases"].append(start)
-    n = int(ph["dur"] * 1000)
-    for i in range(n):
-        d = t0 + k * 1e-3 - time.monotonic()
-        if d > 0:
-            time.sleep(d)
-        k += 1
-        stamp_ns += 1_000_000
-        bad = ph.get("bad", [])
-        kind = bad[i % len(bad)] if bad and i % 2 == 1 else None
-        st = stamp_ns - 5_000_000_000 if kind == "back_stamp" else stamp_ns
-        fp = FluidPressure()
-        fp.header.stamp.sec, fp.header.stamp.nanosec = st // 1_000_000_000, st % 1_000_000_000
-        fp.fluid_pressure = {"nan_pressure": math.nan, "inf_pressure": math.inf,
-                             "neg_pressure": -1.0e5}.get(kind, ph["pressure"])
-        js = JointState()
-        js.header.stamp = fp.header.stamp
-        js.name, js.velocity = [cfg.get("joint", "wheel")], [ph["speed"] / cfg.get("pad", 0.1)]
-        if kind == "empty_js":
-            js.name, js.velocity = [], []
-        elif kind == "wrong_joint":
-            js.name = ["spindle"]
-        elif kind == "nan_speed":
-            js.velocity = [math.nan]
-        if ph.get("pressure_on", True):
-            pp.publish(fp)
-        if ph.get("wheel_on", True):
-            pw.publish(js)
-        if i % 2 == 0:
-            poll()
-end = time.monotonic() - t0
-out["phases"].append(end)
-t_wait = time.monotonic() + cfg.get("tail", 0.3)
-while time.monotonic() < t_wait:
-    poll()
-    time.sleep(0.005)
-print(json.dumps(out))
-node.destroy_node()
-rclpy.try_shutdown()
-'''
-
-PARAMS_DRIVER = r'''
-import json, sys
-import rclpy
-from rclpy.parameter import Parameter
-from rcl_interfaces.srv import GetParameters, SetParameters
-rclpy.init()
-node = rclpy.create_node("param_driver")
-name = sys.argv[1]
-set_cli = node.create_client(SetParameters, f"{name}/set_parameters")
-get_cli = node.create_client(GetParameters, f"{name}/get_parameters")
-assert set_cli.wait_for_service(timeout_sec=15) and get_cli.wait_for_service(timeout_sec=15)
-
-def call(cli, req):
-    fut = cli.call_async(req)
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
-    return fut.result()
-
-out = []
-for item in json.loads(sys.argv[2]):
-    if item[0] == "set":
-        req = SetParameters.Request(parameters=[Parameter(item[1], value=item[2]).to_parameter_msg()])
-        r = call(set_cli, req).results[0]
-        out.append(dict(name=item[1], ok=r.successful, reason=r.reason))
-    else:
-        r = call(get_cli, GetParameters.Request(names=[item[1]]))
-        v = r.values[0]
-        out.append(dict(name=item[1], value=[None, v.bool_value, v.integer_value, v.double_value,
-                                             v.string_value][v.type] if v.type <= 4 else None))
-print(json.dumps(out))
-node.destroy_node()
-rclpy.try_shutdown()
-'''
+#: The main node's input_timeout and diagnostic_period [s]; its defaults: 2 ms tick, 50 Hz
+#: risk, max_lag 0.1 s.
+TIMEOUT, PERIOD = 0.3, 0.25
+TICK, RISK_PERIOD, MAX_LAG = 0.002, 0.02, 0.1
+STALE = 3
 
 
 @pytest.fixture(scope="module")
 def node():
-    n = NodeProc(DOMAIN_MAIN, ["--ros-args", "-p", "wheel_joint:=wheel", "-p", "input_timeout:=0.3",
-                                "-p", "diagnostic_period:=0.25"])
+    rostools.machine_probe()                 # running before the node: see _keeps_real_time
+    t_start = time.monotonic()
+    n = rostools.node(DOMAIN_MAIN, ["--ros-args", "-p", "wheel_joint:=wheel",
+                                    "-p", f"input_timeout:={TIMEOUT}",
+                                    "-p", f"diagnostic_period:={PERIOD}"])
+    n.t_start = t_start
     yield n
     n.stop()
-    assert n.proc.returncode == 0, "".join(n.log)
+    assert n.proc.returncode == 0, n.text()
 
 
-def _script(tmp_path, text, name):
-    f = tmp_path / name
-    f.write_text(text)
-    return f
-
-
-def drive(tmp_path, env, phases, extra=(), **cfg):
-    f = _script(tmp_path, DRIVER, "driver.py")
-    cfg["phases"] = phases
-    r = subprocess.run([PY, str(f), json.dumps(cfg), *extra], env=env, capture_output=True,
-                       text=True, timeout=120)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return json.loads(r.stdout.strip().splitlines()[-1])
+def drive(env, phases, extra=(), **cfg):
+    """tests/drivers/phases.py: play ``phases`` into the node once it assesses the driver's
+    inputs (warm-up), return what it published (receive times ``t`` [s] since the driver's
+    ``t0``, a ``time.monotonic()`` value)."""
+    cfg.update(phases=phases, warmup=True)
+    return rostools.run_driver("phases", env, json.dumps(cfg), *extra)
 
 
 def _in(items, t0, t1):
@@ -198,7 +57,41 @@ def _in(items, t0, t1):
 
 
 def _status(diag_entry, suffix):
-    return next(s for s in diag_entry["status"] if s["name"].endswith(suffix))
+    return next(s for name, s in diag_entry["status"].items() if name.endswith(suffix))
+
+
+def _live(out):
+    """The risk messages that assess inputs (not STALE)."""
+    return [r for r in out["risk"] if r["level"] != STALE]
+
+
+def _slack(out, t0, t1, hops, base=rostools.BASE_S):
+    """rostools.slack over driver times [t0, t1], with the node's 50 Hz risk stream as it
+    reached the driver as a second witness of hold-ups (besides the lateness probe)."""
+    z = out["t0"]
+    return rostools.slack(z + t0, z + t1, hops, [([z + r["t"] for r in out["risk"]], RISK_PERIOD)],
+                          base=base)
+
+
+def _timeline(out, t_from, keys=("input /brake/pressure",)):
+    """Receive time, risk level and the given diagnostic levels from ``t_from`` on (for messages)."""
+    ev = [(round(r["t"] - t_from, 3), "risk", r["level"]) for r in out["risk"] if r["t"] >= t_from]
+    ev += [(round(d["t"] - t_from, 3), "diag", [_status(d, k)["level"] for k in keys])
+           for d in out["diag"] if d["t"] >= t_from]
+    return sorted(ev)[:40]
+
+
+def _keeps_real_time(n, out, d):
+    """The real-time status ``d`` accounts for the node's time: it integrates the clock time
+    but for what it skipped ahead (overruns), and it skips only when the machine held it up
+    (the lateness probe's long stalls since the node started) or by a little at start-up."""
+    v = _status(d, "real-time")["values"]
+    since, rtf_run = float(v["since_start [s]"]), float(v["realtime_factor_since_start"])
+    skipped = float(v["skipped [s]"])
+    tol = (MAX_LAG + 2 * TICK) / since               # the lag it may carry at either end
+    assert since >= 1.0 and 1.0 - skipped / since - tol <= rtf_run <= 1.0 + tol, v
+    held = rostools.machine_probe().held_s(n.t_start, out["t0"] + d["t"], over=0.02)
+    assert skipped <= 0.02 * since + held, (skipped, since, held, v)
 
 
 # ---------------------------------------------------------------- in-process (no DDS)
@@ -243,69 +136,135 @@ def test_descriptors_cover_all_parameters():
 
 
 # ---------------------------------------------------------------- over DDS
-def test_squeal_flag_flips_at_the_right_speed_and_rates(node, tmp_path):
-    out = drive(tmp_path, node.env, [dict(dur=1.5, speed=2.5, pressure=1e6),
-                                     dict(dur=1.5, speed=3.5, pressure=1e6)])
+def test_squeal_flag_flips_at_the_right_speed_and_rates(node):
+    out = drive(node.env, [dict(dur=1.5, speed=2.5, pressure=1e6),
+                           dict(dur=1.5, speed=3.5, pressure=1e6)], tail=1.0)
     p0, p1, p2 = out["phases"]
-    low = _in(out["risk"], p0 + 0.5, p1)
-    high = _in(out["risk"], p1 + 0.5, p2)
-    assert low and all(r["squeal"] and r["level"] == 2 for r in low)
-    assert high and all(not r["squeal"] and r["level"] in (0, 1) for r in high)
+    s0, s1, s2 = out["phase_stamps"]
+    live = _live(out)
+    # by what each message assessed (its sliding speed), not by when it came
+    low = [r for r in live if r["v"] == pytest.approx(2.5)]
+    high = [r for r in live if r["v"] == pytest.approx(3.5)]
+    assert low and high and len(low) + len(high) == len(live), {r["v"] for r in live}
+    assert all(r["squeal"] and r["level"] == 2 for r in low)
+    assert all(not r["squeal"] and r["level"] in (0, 1) for r in high)   # released at once
     assert all(r["finite"] for r in out["risk"]) and out["vib_nonfinite"] == 0
     assert low[-1]["g"] == pytest.approx(105.1, rel=0.01) and high[-1]["g"] == pytest.approx(3.85, rel=0.01)
     assert high[-1]["v"] == pytest.approx(3.5) and high[-1]["f"] == pytest.approx(100.0)
+    # in order: 2.5 m/s until the step, 3.5 m/s after it (never before it was sent), re-assessed
+    # at once: within a tick and the hold-ups of publisher, node and driver
+    assert max(r["t"] for r in low) <= high[0]["t"] and high[0]["t"] >= p1
+    step = high[0]["t"] - p1
+    assert step <= TICK + _slack(out, p1 - 0.1, high[0]["t"], hops=3), (step, _timeline(out, p1))
     flags = [b for _t, b in out["squeal"]]
     assert True in flags and flags[-1] is False
-    # rates, roughly: risk 50 Hz (+ change events), vibration 1000 Hz
-    risk_rate = len(_in(out["risk"], p1 + 0.2, p2)) / (p2 - p1 - 0.2)
-    vib = [t for t in out["vib_t"] if p0 + 0.5 <= t <= p2]
-    vib_rate = len(vib) / (p2 - p0 - 0.5)
-    assert 35 <= risk_rate <= 70, risk_rate
-    assert 800 <= vib_rate <= 1200, vib_rate
+    # rates in the node's own time (stamps): one vibration state per ms of integrated time
+    # (none for time skipped ahead), risk every 20 ms (plus level changes) with gaps only as
+    # long as the machine held the node up
+    a, b = s0 + 500_000_000, s2
+    span = (b - a) * 1e-9
+    vib = sorted(st for st in out["vib_stamp"] if a <= st <= b)
+    skipped = _skipped_between(out["diag"], a, b)
+    assert skipped is not None, "no diagnostics after the run"
+    assert 0.99 * 1000 * (span - skipped) - 2 <= len(vib) <= 1000 * span + 2, (len(vib), span, skipped)
+    a = s1 + 200_000_000
+    span = (b - a) * 1e-9
+    risk = sorted(r["stamp"] for r in out["risk"] if a <= r["stamp"] <= b)
+    changes = sum(1 for x, y in zip(out["risk"], out["risk"][1:]) if x["level"] != y["level"])
+    assert len(risk) <= span / RISK_PERIOD + changes + 2, (len(risk), span)
+    gaps = np.diff(risk) * 1e-9
+    assert abs(np.median(gaps) - RISK_PERIOD) <= 0.1 * RISK_PERIOD, np.median(gaps)
+    t_a, t_b = out["t0"] + p1, out["t0"] + p2
+    assert gaps.max() <= RISK_PERIOD + TICK + rostools.slack(t_a, t_b, hops=1), \
+        (gaps.max(), rostools.machine_probe().summary(t_a, t_b))
     d = [e for e in out["diag"] if e["t"] <= p2][-1]            # while inputs still flow
-    assert all(s["hw"] == "brake_squeal_sim" and s["name"].startswith("brake_squeal_node: ")
-               for s in d["status"])
+    assert all(s["hw"] == "brake_squeal_sim" and name.startswith("brake_squeal_node: ")
+               for name, s in d["status"].items())
     rt = _status(d, "real-time")
-    # Over one 0.25 s window the factor may exceed 1 while a lag (<= max_lag 0.1 s) is caught
-    # up; since start it converges to 1 (skipped time is not counted): the node keeps real time.
     assert rt["level"] in (0, 1), rt
-    assert 0.5 < float(rt["values"]["realtime_factor"]) < 2.0, rt
-    # (above 1 only by the lag caught up, <= max_lag; below 1 by overruns, i.e. a VM's stalls)
-    since = float(rt["values"]["since_start [s]"])
-    assert since >= 1.0 and 0.8 <= float(rt["values"]["realtime_factor_since_start"]) \
-        <= 1.0 + 0.15 / since, rt
+    # over one window the node integrates the window's clock time, but for what it skipped
+    # and for the change of its lag (<= max_lag at either end)
+    prev = [e for e in out["diag"] if e["stamp"] < d["stamp"]]
+    if prev:
+        win = (d["stamp"] - prev[-1]["stamp"]) * 1e-9
+        d_skip = (float(rt["values"]["skipped [s]"])
+                  - float(_status(prev[-1], "real-time")["values"]["skipped [s]"]))
+        rtf = float(rt["values"]["realtime_factor"])
+        assert 1.0 - (d_skip + MAX_LAG + TICK) / win <= rtf <= 1.0 + (MAX_LAG + TICK) / win, rt
+    _keeps_real_time(node, out, d)
     assert _status(d, "squeal risk")["level"] == 1            # no squeal at 3.5 m/s, WARN band
     assert _status(d, "input /wheel/speed")["level"] == 0
 
 
-def test_diagnostics_report_stale_input(node, tmp_path):
-    out = drive(tmp_path, node.env, [dict(dur=0.8, speed=2.5, pressure=1e6),
-                                     dict(dur=1.0, speed=2.5, pressure=1e6, pressure_on=False),
-                                     dict(dur=0.6, speed=2.5, pressure=1e6)])
+def _skipped_between(diag, a_ns, b_ns):
+    """At most how much simulated time the node skipped ahead between node times [a, b] [s]:
+    the growth of its cumulative "skipped [s]" from the last diagnostics stamped before ``a``
+    to the first stamped after ``b`` (None if none came after ``b``)."""
+    def skipped(d):
+        return float(_status(d, "real-time")["values"]["skipped [s]"])
+    before = [d for d in diag if d["stamp"] <= a_ns]
+    after = [d for d in diag if d["stamp"] >= b_ns]
+    if not after:
+        return None
+    return skipped(after[0]) - (skipped(before[-1]) if before else 0.0)
+
+
+def test_diagnostics_report_stale_input(node):
+    out = drive(node.env, [dict(dur=0.8, speed=2.5, pressure=1e6),
+                           dict(dur=1.0, speed=2.5, pressure=1e6, pressure_on=False),
+                           dict(dur=0.6, speed=2.5, pressure=1e6)])
     p0, p1, p2, p3 = out["phases"]
-    stale_diag = [d for d in out["diag"] if p1 + 0.6 <= d["t"] <= p2]
-    assert stale_diag
-    st = _status(stale_diag[-1], "input /brake/pressure")
-    assert st["level"] == 3 and "no valid sample" in st["message"]
-    assert _status(stale_diag[-1], "input /wheel/speed")["level"] == 0
-    assert _status(stale_diag[-1], "squeal risk")["level"] == 3
-    stale_risk = _in(out["risk"], p1 + 0.5, p2)
-    assert stale_risk and all(r["level"] == 3 and not r["squeal"] for r in stale_risk)
-    assert "/brake/pressure" in stale_risk[-1]["reason"]
-    back = _in(out["risk"], p2 + 0.3, p3)
-    assert back and all(r["level"] == 2 for r in back)
+    risk = out["risk"]
+    # the risk: live until input_timeout after the last pressure sample (sent just before
+    # p1), then STALE (not squealing, naming the input) until the pressure returns at p2
+    assert [r for r in _in(risk, p0, p1) if r["level"] != STALE], _timeline(out, p0)
+    stale = [r for r in risk if p1 < r["t"] and r["level"] == STALE]
+    assert stale and stale[0]["t"] < p2, _timeline(out, p1)
+    t_s = stale[0]["t"] - p1
+    # not before the timeout (less only the driver's own delay in receiving, one hop) ...
+    assert t_s >= TIMEOUT - _slack(out, p1 - 0.1, p1 + TIMEOUT, hops=1, base=TICK), \
+        (t_s, _timeline(out, p1))
+    # ... and at the next risk assessment after it (the node's tick, then the driver)
+    assert t_s <= TIMEOUT + RISK_PERIOD + _slack(out, p1, stale[0]["t"], hops=2), \
+        (t_s, _timeline(out, p1))
+    in_gap = [r for r in risk if stale[0]["t"] <= r["t"] < p2]
+    assert all(r["level"] == STALE and not r["squeal"] for r in in_gap), _timeline(out, p1)
+    assert "/brake/pressure" in in_gap[-1]["reason"]
+    # recovery: only after the first new sample was sent, at once, and for good
+    back = [r for r in risk if r["t"] >= p2 and r["level"] != STALE]
+    assert back, _timeline(out, p2)
+    t_b = back[0]["t"] - p2
+    assert t_b <= TICK + _slack(out, p2, back[0]["t"], hops=3), (t_b, _timeline(out, p2))
+    assert all(r["level"] == 2 for r in _in(risk, back[0]["t"], p3)), _timeline(out, p2)
+    # the diagnostics: pressure STALE from the first diagnostics after the timeout (one
+    # period at most, then the listener) until the pressure returns; the wheel stays OK
+    diag = out["diag"]
+    sd = [d for d in diag if d["t"] > p1 and _status(d, "input /brake/pressure")["level"] == STALE]
+    assert sd and sd[0]["t"] < p2, _timeline(out, p1)
+    t_d = sd[0]["t"] - p1
+    assert t_d >= TIMEOUT - _slack(out, p1 - 0.1, p1 + TIMEOUT, hops=1, base=TICK), \
+        (t_d, _timeline(out, p1))
+    assert t_d <= TIMEOUT + PERIOD + _slack(out, p1, sd[0]["t"], hops=3), (t_d, _timeline(out, p1))
+    gap = [d for d in diag if sd[0]["t"] <= d["t"] < p2]
+    assert all(_status(d, "input /brake/pressure")["level"] == STALE for d in gap)
+    st = _status(gap[-1], "input /brake/pressure")
+    assert "no valid sample" in st["message"] and float(st["values"]["age [s]"]) > TIMEOUT
+    assert _status(gap[-1], "input /wheel/speed")["level"] == 0
+    assert _status(gap[-1], "squeal risk")["level"] == STALE
 
 
-def test_bad_inputs_are_rejected_counted_and_never_published(node, tmp_path):
+def test_bad_inputs_are_rejected_counted_and_never_published(node):
     bad = ["nan_pressure", "inf_pressure", "neg_pressure", "empty_js", "wrong_joint", "nan_speed",
            "back_stamp"]
-    out = drive(tmp_path, node.env, [dict(dur=0.5, speed=2.5, pressure=1e6),
-                                     dict(dur=1.0, speed=2.5, pressure=1e6, bad=bad)])
+    out = drive(node.env, [dict(dur=0.5, speed=2.5, pressure=1e6),
+                           dict(dur=1.0, speed=2.5, pressure=1e6, bad=bad)])
     assert all(r["finite"] for r in out["risk"]) and out["vib_nonfinite"] == 0
     p0, p1, p2 = out["phases"]
-    during = _in(out["risk"], p1 + 0.1, p2 + 0.3)
-    assert during and all(r["v"] == pytest.approx(2.5) and r["f"] == pytest.approx(100.0)
-                          for r in during)                        # last good input held
+    s0, s1, s2 = out["phase_stamps"]
+    live = _live(out)
+    assert _in(live, p1, p2), _timeline(out, p1)
+    assert all(r["v"] == pytest.approx(2.5) and r["f"] == pytest.approx(100.0)
+               for r in live)                                   # last good input held
     d = out["diag"][-1]
     ps, ws = _status(d, "input /brake/pressure"), _status(d, "input /wheel/speed")
     pv, wv = ps["values"], ws["values"]
@@ -314,21 +273,24 @@ def test_bad_inputs_are_rejected_counted_and_never_published(node, tmp_path):
     for key in ("rejected.empty", "rejected.joint_not_found", "rejected.non_finite",
                 "rejected.stamp_backwards"):
         assert int(wv[key]) >= 5, (key, wv)
-    warned = [e for e in out["diag"] if p1 + 0.3 <= e["t"] <= p2]
-    assert warned and _status(warned[-1], "input /brake/pressure")["level"] in (1, 2)
-    assert _status(warned[-1], "input /wheel/speed")["level"] in (1, 2)
+    # every diagnostics window (node stamps) that lies within the bad phase reports the
+    # rejections; the phase's first samples may reach the node as late as the machine's
+    # hold-ups allow (driver, then node)
+    lead = int(1e9 * _slack(out, p1, p2, hops=2))
+    inside = [d for prev, d in zip(out["diag"], out["diag"][1:])
+              if prev["stamp"] >= s1 + lead and d["stamp"] <= s2]
+    assert inside, ([(d["t"], d["stamp"] - s1) for d in out["diag"]], lead)
+    for d in inside:
+        assert _status(d, "input /brake/pressure")["level"] in (1, 2), _status(d, "input /brake/pressure")
+        assert _status(d, "input /wheel/speed")["level"] in (1, 2), _status(d, "input /wheel/speed")
 
 
-def test_parameter_changes_are_validated(node, tmp_path):
-    f = _script(tmp_path, PARAMS_DRIVER, "params.py")
+def test_parameter_changes_are_validated(node):
     ops = [["set", "m1", -1.0], ["set", "squeal_off", 7.0], ["set", "pad_radius", "big"],
            ["set", "theta", 2.0], ["set", "friction_law", "magic"], ["get", "m1"],
            ["set", "risk_rate_hz", 25.0], ["get", "risk_rate_hz"], ["set", "risk_rate_hz", 50.0],
            ["set", "c1", 1.0], ["set", "c1", 0.0]]
-    r = subprocess.run([PY, str(f), "/brake_squeal_node", json.dumps(ops)], env=node.env,
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr[-2000:]
-    res = json.loads(r.stdout.strip().splitlines()[-1])
+    res = rostools.run_driver("params", node.env, "/brake_squeal_node", json.dumps(ops), timeout=60)
     assert res[0]["ok"] is False and "m1" in res[0]["reason"]
     assert res[1]["ok"] is False and "squeal_off" in res[1]["reason"]
     assert res[2]["ok"] is False
@@ -338,9 +300,9 @@ def test_parameter_changes_are_validated(node, tmp_path):
     assert res[6]["ok"] is True and res[7]["value"] == 25.0 and res[8]["ok"] is True
     assert res[9]["ok"] is True and res[10]["ok"] is True
     # the node still runs and still classifies correctly after the changes
-    out = drive(tmp_path, node.env, [dict(dur=1.0, speed=2.5, pressure=1e6)])
-    late = _in(out["risk"], out["phases"][0] + 0.5, out["phases"][1])
-    assert late and all(x["squeal"] for x in late)
+    out = drive(node.env, [dict(dur=1.0, speed=2.5, pressure=1e6)])
+    live = _live(out)
+    assert live and all(x["squeal"] and x["v"] == pytest.approx(2.5) for x in live)
     rt = _status(out["diag"][-1], "real-time")["values"]
     assert int(rt["parameter_changes rejected"]) >= 3   # m1, squeal_off, friction_law (rclpy itself rejects type and range)
 
@@ -350,13 +312,13 @@ def test_params_file_and_namespace(tmp_path):
     f = tmp_path / "fitted.yaml"
     save_params(f, ModelParams())
     f.write_text(f.read_text() + "    pad_radius: 0.2\n    hardware_id: rig7\n")
-    n = NodeProc(DOMAIN_NS, ["--params-file", str(f), "--ros-args", "-r", "__ns:=/rig1"])
+    n = rostools.node(DOMAIN_NS, ["--params-file", str(f), "--ros-args", "-r", "__ns:=/rig1"])
     try:
-        out = drive(tmp_path, n.env, [dict(dur=1.0, speed=2.5, pressure=1e6)],
+        out = drive(n.env, [dict(dur=1.0, speed=2.5, pressure=1e6)],
                     extra=["--ros-args", "-r", "__ns:=/rig1"], pad=0.2)
-        late = _in(out["risk"], out["phases"][0] + 0.5, out["phases"][1])
-        assert late and all(x["squeal"] and x["v"] == pytest.approx(2.5) for x in late)
-        assert out["diag"] and out["diag"][-1]["status"][0]["hw"] == "rig7"
+        live = _live(out)
+        assert live and all(x["squeal"] and x["v"] == pytest.approx(2.5) for x in live)
+        assert out["diag"] and all(s["hw"] == "rig7" for s in out["diag"][-1]["status"].values())
     finally:
         n.stop()
     assert n.proc.returncode == 0
@@ -391,7 +353,7 @@ def test_cli_errors_are_one_line(tmp_path):
 
 def test_bench_and_monitor_commands(tmp_path):
     env = ros_env(DOMAIN_CLI)
-    n = NodeProc(DOMAIN_CLI, [])
+    n = rostools.node(DOMAIN_CLI, [])
     try:
         b = subprocess.Popen([PY, "-m", "brake_squeal.cli.ros", "bench", "--profile", "dwell",
                               "--loop", "--quiet"], env=env, stdout=subprocess.DEVNULL,

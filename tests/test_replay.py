@@ -14,12 +14,7 @@ only and a ROS_DOMAIN_ID private to its part of this module (180-199):
 
 import importlib.util
 import json
-import os
-import signal
 import subprocess
-import sys
-import tempfile
-import threading
 import time
 
 import numpy as np
@@ -29,152 +24,39 @@ pytestmark = pytest.mark.ros
 if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
     pytest.skip("rclpy not installed", allow_module_level=True)
 
-PY = sys.executable
+import rostools  # noqa: E402
+from rostools import PY, Proc, ros_env  # noqa: E402
+
 DOMAIN_REC, DOMAIN_REPLAY, DOMAIN_CLOCK, DOMAIN_ERR = 181, 182, 183, 184
 INPUTS = ["/brake/pressure", "/wheel/speed"]
+TICK = 0.002                     # the node's block_period [s]
 BENCH_S = 7.0            # steps profile: 2.5 m/s, 3.5, 2.5, ... (an edge every 0.5 s, 13 in all)
 #: A process that joins a domain may take a few seconds to be matched on a busy machine (seen:
 #: ~3 s, one retransmission period of Fast DDS endpoint discovery): the recorder or the node
 #: then misses the first input samples of the bench, a node the first messages of a replay [s].
 DISCOVERY_S = 3.0
 
-# Watches a domain: inputs (receive time, speed), squeal flag, risk, vibration stamps, /clock.
-# Prints "ready" on stderr once the node's squeal publisher is matched; stops on a line on stdin.
-WATCHER = r'''
-import json, select, sys, time
-import rclpy
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import Bool
-from brake_squeal_msgs.msg import SquealRisk, VibrationState
-from brake_squeal.ros.util import raw_subscription, take_all
-
-rclpy.init(args=["watcher"])
-node = rclpy.create_node("test_watcher")
-latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     reliability=ReliabilityPolicy.RELIABLE)
-specs = [("wheel", JointState, "/wheel/speed", qos_profile_sensor_data),
-         ("pressure", FluidPressure, "/brake/pressure", qos_profile_sensor_data),
-         ("squeal", Bool, "/brake_squeal/squeal", latched),
-         ("risk", SquealRisk, "/brake_squeal/risk", QoSProfile(depth=500)),
-         ("vib", VibrationState, "/brake_squeal/vibration", QoSProfile(depth=2000)),
-         ("clock", Clock, "/clock", QoSProfile(depth=1000))]
-subs = {key: (typ, raw_subscription(node, typ, topic, qos)) for key, typ, topic, qos in specs}
-t_end = time.monotonic() + 30
-while node.count_publishers("/brake_squeal/squeal") == 0 and time.monotonic() < t_end:
-    time.sleep(0.02)
-time.sleep(0.5)                      # let the matching settle on both sides
-print("ready", file=sys.stderr, flush=True)
-out = dict(wheel=[], pressure=0, squeal=[], risk=[], vib_stamps=[], clock=[])
-t0 = time.monotonic()
-
-def stamp(m):
-    return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-
-def poll():
-    now = time.monotonic() - t0
-    for key, (typ, h) in subs.items():
-        for raw, _info in take_all(h, typ):
-            m = deserialize_message(raw, typ)
-            if key == "wheel":
-                out["wheel"].append([now, float(m.velocity[0]) if len(m.velocity) else None, stamp(m),
-                                     time.time_ns()])
-            elif key == "pressure":
-                out["pressure"] += 1
-            elif key == "squeal":
-                out["squeal"].append([now, bool(m.data)])
-            elif key == "risk":
-                out["risk"].append([now, bool(m.squeal), int(m.level), stamp(m), m.sliding_speed])
-            elif key == "vib":
-                out["vib_stamps"].append(stamp(m))
-            else:
-                out["clock"].append(m.clock.sec * 1_000_000_000 + m.clock.nanosec)
-
-while time.monotonic() - t0 < 60:
-    poll()
-    if select.select([sys.stdin], [], [], 0.001)[0]:
-        break
-poll()
-print(json.dumps(out))
-node.destroy_node()
-rclpy.try_shutdown()
-'''
-
-
-def _env(domain, **extra):
-    env = dict(os.environ)
-    env.setdefault("HOME", tempfile.gettempdir())
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               FASTDDS_BUILTIN_TRANSPORTS="UDPv4", **extra)
-    return env
-
-
 def _cli(*args):
     return [PY, "-m", "brake_squeal.cli", *args]
 
 
-def _stop(proc, timeout=10):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
-
-
-class _Proc:
-    """A background process whose stderr is collected; ``wait_for(text)`` waits for a line."""
-
-    def __init__(self, argv, env, stdin=None, stdout=subprocess.PIPE):
-        self.proc = subprocess.Popen(argv, env=env, stdin=stdin, stdout=stdout,
-                                     stderr=subprocess.PIPE, text=True)
-        self.log = []
-        self._seen = threading.Condition()
-        threading.Thread(target=self._pump, daemon=True).start()
-
-    def _pump(self):
-        for line in self.proc.stderr:
-            with self._seen:
-                self.log.append(line)
-                self._seen.notify_all()
-        with self._seen:
-            self.log.append("")           # EOF marker
-            self._seen.notify_all()
-
-    def wait_for(self, text, timeout=60):
-        with self._seen:
-            ok = self._seen.wait_for(lambda: any(text in ln for ln in self.log) or
-                                     (self.log and self.log[-1] == ""), timeout)
-        if not ok or not any(text in ln for ln in self.log):
-            self.stop()
-            raise RuntimeError(f"{self.proc.args[2:5]} never said {text!r}:\n" + "".join(self.log))
-
-    def stop(self):
-        return _stop(self.proc)
-
-
 def _node(domain, *ros_args):
-    return _Proc(_cli("node", *(("--ros-args", *ros_args) if ros_args else ())), _env(domain),
-                 stdout=subprocess.DEVNULL)
+    """The node through the CLI (``brake-squeal node``), not waited for: see ``RUNNING``."""
+    return Proc(_cli("node", *(("--ros-args", *ros_args) if ros_args else ())), ros_env(domain))
 
 
 RUNNING = "]: running"          # the node's start-up log line
 
 
-def _watcher(tmp_path, domain):
-    f = tmp_path / "watcher.py"
-    f.write_text(WATCHER)
-    return _Proc([PY, str(f)], _env(domain), stdin=subprocess.PIPE)
+def _watcher(domain):
+    """tests/drivers/watcher.py on ``domain``, returned once it is matched to the node."""
+    w = rostools.driver("watcher", domain, stdin=subprocess.PIPE)
+    w.expect("ready")
+    return w
 
 
 def _finish_watcher(w):
-    out, _ = w.proc.communicate("stop\n", timeout=30)
-    assert w.proc.returncode == 0, "".join(w.log)[-3000:]
-    return json.loads(out.strip().splitlines()[-1])
+    return rostools.result(w, timeout=30, stdin="stop\n")
 
 
 def _edges(samples):
@@ -201,15 +83,28 @@ def _input_edges(wheel):
     return out
 
 
-def _flips_by_edge(edges, risk, window_s=0.4):
+def _flips_by_edge(edges, risk, window_s):
     """{edge stamp: [(flag value, delay [s]), ...]}: the squeal-flag changes of the node's risk
-    stream (``risk`` = [(node stamp [ns], squeal)]) from 0.1 s before to ``window_s`` after
-    each edge's wall time (edges of the steps profile are 0.5 s apart). Node stamps, so the
-    delays of the recorder or watcher receiving the outputs do not count."""
+    stream (``risk`` = [(node stamp [ns], squeal)]) within ``window_s[edge stamp]`` (at least
+    0.1 s and 0.4 s, at most 0.49 s: edges of the steps profile are 0.5 s apart) before and
+    after each edge's wall time. Node stamps, so the delays of the recorder or watcher
+    receiving the outputs do not count."""
     flips = _edges(risk)
-    return {stamp: [(val, (ts - wall) * 1e-9) for ts, val in flips
-                    if -0.1 <= (ts - wall) * 1e-9 < window_s]
-            for stamp, (_t, _v, wall) in edges.items()}
+    out = {}
+    for stamp, (_t, _v, wall) in edges.items():
+        w = window_s.get(stamp, 0.0)
+        lo, hi = -min(0.49, max(0.1, w)), min(0.49, max(0.4, w))
+        out[stamp] = [(val, (ts - wall) * 1e-9) for ts, val in flips
+                      if lo <= (ts - wall) * 1e-9 < hi]
+    return out
+
+
+def _assert_keeps_time(wall_s, span_s, t0, t1):
+    """A replay of ``span_s`` of recording took that long (never less: it publishes on
+    schedule), more only by its lateness at the end, which the machine's hold-ups in
+    [t0, t1] bound (one hop)."""
+    late_max = rostools.slack(t0, t1, hops=1)
+    assert span_s - 0.005 <= wall_s <= span_s + late_max, (wall_s, span_s, late_max)
 
 
 # ---------------------------------------------------------------- fixtures
@@ -221,7 +116,7 @@ def nodes():
     yield {"replay": b, "clock": c}
     for n in (b, c):
         rc = n.stop()
-        assert rc == 0, "".join(n.log)[-3000:]
+        assert rc == 0, n.text()[-3000:]
 
 
 def _wait_recording(path, rec, timeout=30):
@@ -229,42 +124,47 @@ def _wait_recording(path, rec, timeout=30):
     from brake_squeal.bag.reader import Bag, BagReadError
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
-        assert rec.proc.poll() is None, "".join(rec.log)
+        assert rec.proc.poll() is None, rec.text()
         try:
             if any(t.count for t in Bag(path).info().topics if t.name == "/brake_squeal/vibration"):
                 return
         except (BagReadError, OSError):
             pass
         time.sleep(0.1)
-    raise RuntimeError("the recorder never recorded the node's outputs:\n" + "".join(rec.log))
+    raise RuntimeError("the recorder never recorded the node's outputs:\n" + rec.text())
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """`brake-squeal record` (default topics) of node A while the steps profile plays."""
     path = tmp_path_factory.mktemp("rec") / "steps.mcap"
-    env = _env(DOMAIN_REC)
+    env = ros_env(DOMAIN_REC)
     node = _node(DOMAIN_REC, "-p", "wheel_joint:=wheel")
     rec = None
+    rostools.machine_probe()
     try:
-        node.wait_for(RUNNING)
-        rec = _Proc(_cli("record", str(path), "--json"), env)
+        node.expect(RUNNING)
+        t_rec = time.monotonic()
+        rec = Proc(_cli("record", str(path), "--json"), env, stdout=subprocess.PIPE)
         _wait_recording(path, rec)                # recorder up and writing the node's outputs
         t_bench = time.monotonic()
         b = subprocess.run(_cli("bench", "--profile", "steps", "--duration", str(BENCH_S),
-                                "--min-subscribers", "2", "--wait", "15", "--quiet"),
+                                "--min-subscribers", "2", "--wait", "15"),
                            env=env, capture_output=True, text=True, timeout=60)
         assert b.returncode == 0, b.stderr
-        bench_wall_s = time.monotonic() - t_bench    # incl. waiting for both subscribers
+        t_bench_done = time.monotonic()
+        sent = int(b.stderr.split("done: ", 1)[1].split()[0])
         time.sleep(0.5)                           # the last outputs reach the recorder
-        assert rec.stop() == 0, "".join(rec.log)
+        assert rec.stop() == 0, rec.text()
+        t_rec_done = time.monotonic()
         stats = json.loads(rec.proc.stdout.read().strip().splitlines()[-1])
     finally:
         if rec is not None:
             rec.stop()
         rc = node.stop()
-    assert rc == 0, "".join(node.log)[-3000:]
-    return dict(path=path, stats=stats, bench_wall_s=bench_wall_s)
+    assert rc == 0, node.text()[-3000:]
+    return dict(path=path, stats=stats, sent=sent, t_rec=t_rec, t_rec_done=t_rec_done,
+                t_bench=t_bench, t_bench_done=t_bench_done)
 
 
 def _recorded(path):
@@ -310,17 +210,21 @@ def test_record_has_expected_topics_types_and_counts(recording):
                      "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     counts = {t.name: t.count for t in info.topics}
     assert counts == recording["stats"]["counts"] and info.has_summary and info.damage is None
-    n_bench = int(BENCH_S * 1000)
+    sent = recording["sent"]           # what the bench published (not what it skipped, starved)
     # the recorder subscribes to an input once it has discovered the bench's publisher
     for topic in INPUTS:
-        assert n_bench - 1000 * DISCOVERY_S <= counts[topic] <= n_bench, counts
+        assert sent - 1000 * DISCOVERY_S <= counts[topic] <= sent, (sent, counts)
     assert abs(counts["/brake/pressure"] - counts["/wheel/speed"]) <= 100, counts
     stamps = [st for _t, _v, st in rec["wheel"]]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))     # in order, none twice
+    # the recording spans the bench run, and no more than the recorder ran
     span = info.duration_s
-    assert BENCH_S <= span <= recording["bench_wall_s"] + DISCOVERY_S + 3.0, span
-    assert counts["/brake_squeal/vibration"] >= 0.8 * 1000 * BENCH_S, counts   # 1 kHz
-    assert counts["/brake_squeal/risk"] >= 0.8 * 50 * BENCH_S, counts          # 50 Hz + changes
+    assert BENCH_S <= span <= recording["t_rec_done"] - recording["t_rec"], (span, recording)
+    # the node's outputs while the bench ran: 1 kHz and 50 Hz (+ changes), but for the time
+    # the machine held the node up
+    held = rostools.machine_probe().held_s(recording["t_bench"], recording["t_bench_done"], over=0.02)
+    assert counts["/brake_squeal/vibration"] >= 0.95 * 1000 * (BENCH_S - held), (counts, held)
+    assert counts["/brake_squeal/risk"] >= 0.9 * 50 * (BENCH_S - held), (counts, held)
     assert counts["/diagnostics"] >= 2, counts
     # the squeal flag flips at the speed edges: on at 2.5 m/s, off at 3.5 m/s
     edges = _edges(rec["squeal"])
@@ -350,23 +254,24 @@ def test_record_has_expected_topics_types_and_counts(recording):
 
 
 # ---------------------------------------------------------------- (b) replay re-drives a node
-def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, nodes, tmp_path):
+def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, nodes):
     rec = _recorded(recording["path"])
-    nodes["replay"].wait_for(RUNNING)
-    w = _watcher(tmp_path, DOMAIN_REPLAY)
-    w.wait_for("ready")
+    nodes["replay"].expect(RUNNING)
+    w = _watcher(DOMAIN_REPLAY)
     # wait for both subscribers (the fresh node and the watcher) before playing: discovery of a
     # new participant can take seconds on a loaded machine
+    t_replay = time.monotonic()
     r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--wait", "15",
                             "--min-subscribers", "2", "--json"),
-                       env=_env(DOMAIN_REPLAY), capture_output=True, text=True, timeout=60)
+                       env=ros_env(DOMAIN_REPLAY), capture_output=True, text=True, timeout=60)
+    t_replay_done = time.monotonic()
     time.sleep(0.3)
     got = _finish_watcher(w)
     assert r.returncode == 0, r.stderr
     stats = json.loads(r.stdout)
     counts = {t.name: t.count for t in rec["info"].topics}
     assert stats["published"] == {t: counts[t] for t in INPUTS}
-    assert stats["wall_s"] == pytest.approx(_input_span(rec), abs=0.2)
+    _assert_keeps_time(stats["wall_s"], _input_span(rec), t_replay, t_replay_done)
     # The replayed messages are the recorded bytes: their header stamps identify the speed
     # edges in both runs. The fresh node must flip the flag after the same edges, to the
     # same value, with about the same delay (node stamps of the risk stream).
@@ -380,20 +285,43 @@ def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, 
     assert len(common) >= 3, (len(rec_edges), len(rep_edges), len(common))
     for st in common:
         assert rec_edges[st][1] == rep_edges[st][1]
-    assert np.allclose(np.diff([rep_edges[st][2] for st in common]) * 1e-9,
-                       np.diff([rec_edges[st][2] for st in common]) * 1e-9, atol=0.1)  # timing kept
-    rec_fl = _flips_by_edge(rec_edges, [(stamp, sq) for _t, sq, _l, stamp in rec["risk"]])
-    rep_fl = _flips_by_edge(rep_edges, [(stamp, sq) for _t, sq, _l, stamp, _v in got["risk"]])
+    # timing kept: the replayed edges came as far apart as the recorded ones, but for the
+    # replay's lateness behind its schedule (which it measures itself) and the watcher's
+    # receive delay, at either end. The watcher's delays show in the machine's hold-ups and
+    # in the gaps of the node's 50 Hz risk stream as the watcher got it.
+    risk_rx = [([got["t0"] + x[0] for x in got["risk"]], 0.02)]
+    gaps_rep = np.diff([rep_edges[st][2] for st in common]) * 1e-9
+    gaps_rec = np.diff([rec_edges[st][2] for st in common]) * 1e-9
+    replay_late = stats.get("max_lateness_s")
+    if replay_late is None:                      # (not reported: the machine's hold-ups)
+        replay_late = rostools.held_up(t_replay, t_replay_done)
+    atol = 2 * (replay_late + rostools.slack(t_replay, t_replay_done, hops=1, streams=risk_rx))
+    assert np.allclose(gaps_rep, gaps_rec, atol=atol), (np.abs(gaps_rep - gaps_rec).max(), atol)
+    # immediate re-evaluation on a speed step: a tick after the node got the edge; beyond
+    # that only the hold-ups then (recording: bench stamp -> node's stamp of the flip, the
+    # node's delivery and tick; replay: the watcher's receive time of the edge, its
+    # reference, may lag or lead the node's by their hold-ups)
+    wall = time.time() - time.monotonic()
+
+    def step_slack(wall_ns, streams=()):
+        t = wall_ns * 1e-9 - wall
+        return TICK + rostools.slack(t - 0.1, t + 0.5, hops=2, streams=streams)
+    bound = {st: (step_slack(rec_edges[st][2]), step_slack(rep_edges[st][2], risk_rx))
+             for st in common}
+    rec_fl = _flips_by_edge(rec_edges, [(stamp, sq) for _t, sq, _l, stamp in rec["risk"]],
+                            {st: b[0] for st, b in bound.items()})
+    rep_fl = _flips_by_edge(rep_edges, [(stamp, sq) for _t, sq, _l, stamp, _v in got["risk"]],
+                            {st: b[1] for st, b in bound.items()})
     assert [rep_fl[st] and rep_fl[st][0][0] for st in common] == \
         [rec_fl[st] and rec_fl[st][0][0] for st in common]
     for st in common:
         want = rec_edges[st][1] == 25.0                 # 2.5 m/s squeals, 3.5 m/s does not
         assert [v for v, _d in rec_fl[st]] == [want], (st, rec_fl[st])
         assert [v for v, _d in rep_fl[st]] == [want], (st, rep_fl[st])
-        # immediate re-evaluation on a speed step: a few ms (0.1 s allows for a loaded machine,
-        # where the watcher's receive time of the edge, the replay's reference, lags too)
-        assert abs(rec_fl[st][0][1]) <= 0.1 and abs(rep_fl[st][0][1]) <= 0.1, (rec_fl[st], rep_fl[st])
-        assert rep_fl[st][0][1] == pytest.approx(rec_fl[st][0][1], abs=0.1)
+        b_rec, b_rep = bound[st]
+        assert -0.005 <= rec_fl[st][0][1] <= b_rec, (rec_fl[st], b_rec)   # not before the edge
+        assert abs(rep_fl[st][0][1]) <= b_rep, (rep_fl[st], b_rep)
+        assert rep_fl[st][0][1] == pytest.approx(rec_fl[st][0][1], abs=b_rec + b_rep)
     # the latched /brake_squeal/squeal topic agrees with the risk stream
     assert [v for _t, v in _edges(got["squeal"])][-len(common):] == \
         [v for _t, v in _edges([(t, sq) for t, sq, *_ in got["risk"]])][-len(common):]
@@ -401,25 +329,26 @@ def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, 
 
 # ---------------------------------------------------------------- (c) rate and /clock
 def test_replay_rate_2_takes_half_the_time(recording, nodes):
+    t0 = time.monotonic()
     r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--rate", "2",
-                            "--json"), env=_env(DOMAIN_REPLAY), capture_output=True, text=True,
+                            "--json"), env=ros_env(DOMAIN_REPLAY), capture_output=True, text=True,
                        timeout=60)
+    t1 = time.monotonic()
     assert r.returncode == 0, r.stderr
     stats = json.loads(r.stdout)
     span = _input_span(_recorded(recording["path"]))
     assert span > BENCH_S - DISCOVERY_S
-    assert stats["wall_s"] == pytest.approx(span / 2, abs=0.15), (span, stats)
+    _assert_keeps_time(stats["wall_s"], span / 2, t0, t1)
     assert sum(stats["published"].values()) > 0
 
 
-def test_replay_clock_drives_a_sim_time_node(recording, nodes, tmp_path):
+def test_replay_clock_drives_a_sim_time_node(recording, nodes):
     rec = _recorded(recording["path"])
     start, end = rec["info"].start_ns, rec["info"].end_ns
-    nodes["clock"].wait_for(RUNNING)
-    w = _watcher(tmp_path, DOMAIN_CLOCK)
-    w.wait_for("ready")
+    nodes["clock"].expect(RUNNING)
+    w = _watcher(DOMAIN_CLOCK)
     r = subprocess.run(_cli("replay", str(recording["path"]), "--topics", *INPUTS, "--clock",
-                            "--json"), env=_env(DOMAIN_CLOCK), capture_output=True, text=True,
+                            "--json"), env=ros_env(DOMAIN_CLOCK), capture_output=True, text=True,
                        timeout=60)
     time.sleep(0.3)
     got = _finish_watcher(w)
@@ -451,7 +380,7 @@ def test_error_paths_are_one_line_with_exit_code_2(recording, tmp_path):
     empty.write_bytes(b"")
     existing = recording["path"]
     # These must fail before any rclpy/DDS set-up: a bogus RMW would make that fail loudly.
-    no_dds = _env(DOMAIN_ERR, RMW_IMPLEMENTATION="rmw_does_not_exist")
+    no_dds = ros_env(DOMAIN_ERR, RMW_IMPLEMENTATION="rmw_does_not_exist")
     cases_no_dds = [
         (("replay", str(tmp_path / "missing.mcap")), "not found"),
         (("replay", str(not_mcap)), "not an MCAP file"),
@@ -469,7 +398,7 @@ def test_error_paths_are_one_line_with_exit_code_2(recording, tmp_path):
     ]
     procs = [(subprocess.Popen(_cli(*a), env=no_dds, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True), a, want) for a, want in cases_no_dds]
-    procs += [(subprocess.Popen(_cli(*a), env=_env(DOMAIN_ERR), stdout=subprocess.PIPE,
+    procs += [(subprocess.Popen(_cli(*a), env=ros_env(DOMAIN_ERR), stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True), a, want) for a, want in cases_ros]
     for p, a, want in procs:
         out, err = p.communicate(timeout=60)
@@ -510,8 +439,11 @@ def test_wait_for_subscribers_waits_for_every_publisher_then_gives_up():
             return self.last
 
     assert wait_for_subscribers([Pub([0, 1, 2]), Pub([2])], 2, 5.0, poll_s=0.001)
+    rostools.machine_probe()
     t0 = time.monotonic()
     assert not wait_for_subscribers([Pub([1])], 2, 0.05, poll_s=0.001)
-    assert 0.05 <= time.monotonic() - t0 < 1.0
+    t1 = time.monotonic()
+    # gives up at the timeout: not before, and after it by a poll and the machine's hold-ups
+    assert 0.05 <= t1 - t0 <= 0.05 + 0.001 + rostools.slack(t0, t1, hops=1), t1 - t0
     assert not wait_for_subscribers([Pub([0])], 1, 5.0, should_stop=lambda: True)
     assert wait_for_subscribers([Pub([0])], 0, 0.0)

@@ -164,6 +164,7 @@ class BrakeSquealNode(Node):
         self.loop_errors = 0
         self.last_loop_error = ""
         self.ticks = 0
+        self.published = dict.fromkeys(_PACK, 0) | {"squeal": 0}
         self.tick_wall_max_s = 0.0
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()
@@ -289,7 +290,8 @@ class BrakeSquealNode(Node):
         s = self.engine.stats(0)
         out = {"inputs_received": {i.topic: i.received for i in s.inputs},
                "inputs_accepted": {i.topic: i.accepted for i in s.inputs},
-               "states_published": s.states_published, "risks_published": s.risks_published,
+               "states_published": self.published["vibration"],
+               "risks_published": self.published["risk"],
                "overruns": s.overruns, "sim_s": s.sim_time_s,
                "integrated_s": s.integrated_s, "skipped_s": s.skipped_s}
         if self.recorder is not None:
@@ -381,10 +383,12 @@ class BrakeSquealNode(Node):
                 data = serialize_message(m) if rec is not None else None
             if rec is not None:
                 rec.write(topics[key], data, ns)
+            self.published[key] += 1     # counted once published (and recorded)
         for ns, flag in out.squeal:
             self._pubs["squeal"].publish(bool_msg(flag))
             if rec is not None:
                 rec.write(topics["squeal"], pack_bool(flag), ns)
+            self.published["squeal"] += 1
 
     # ------------------------------------------------------------ diagnostics
     def _diag_tick(self):

@@ -12,6 +12,13 @@ flips five times a second (300 latency samples per minute), and records
 * the node's real-time lag and overruns from its /diagnostics;
 * the node's CPU from /proc/<pid>/stat (utime + stime, all threads) over the
   measurement window (start-up excluded).
+
+The driver and the machine's wake-up lateness probe are the programs
+:mod:`brake_squeal.ros.drivers.node_load` and :mod:`brake_squeal.ros.drivers.wakeup_probe`
+(``python -m``).
+
+Owns: the node load benchmark (processes, placement on CPUs, the figures).
+May import: the standard library; rclpy only in the subprocesses it starts.
 """
 
 import json
@@ -23,105 +30,15 @@ import tempfile
 import threading
 import time
 
-__all__ = ["bench_node", "DRIVER"]
+__all__ = ["bench_node", "DRIVER_MODULE", "PROBE_MODULE"]
 
 #: Speed step period of the latency probe [s].
 STEP_PERIOD_S = 0.2
 
-#: Driver script (run with the venv's python): argv = duration [s], rate [Hz], step period [s].
-DRIVER = r'''
-import json, sys, time
-import rclpy
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import FluidPressure, JointState
-from diagnostic_msgs.msg import DiagnosticArray
-from brake_squeal_msgs.msg import SquealRisk
-from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
-from brake_squeal.ros.util import raw_subscription, take_all
-
-duration, rate, step = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
-rclpy.init()
-node = rclpy.create_node("bench_driver")
-pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
-pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
-subs = {key: (typ, raw_subscription(node, typ, topic, QoSProfile(depth=500)))
-        for key, typ, topic in (("risk", SquealRisk, "brake_squeal/risk"),
-                                ("diag", DiagnosticArray, "/diagnostics"))}
-t_end = time.monotonic() + 10
-while (pp.get_subscription_count() == 0 or pw.get_subscription_count() == 0
-       or subs and node.count_publishers("brake_squeal/risk") == 0) and time.monotonic() < t_end:
-    time.sleep(0.05)
-period = 1.0 / rate
-t0 = time.monotonic()
-k = 0
-pending = None          # (publish time ns, expected squeal)
-lat, diags, risks = [], [], 0
-speed = None
-def poll():
-    global pending, risks
-    for key, (typ, h) in subs.items():
-        for r in take_all(h, typ):
-            if key == "risk":
-                risks += 1
-                if pending is not None:
-                    m = deserialize_message(r[0], typ)
-                    if m.squeal == pending[1] and m.level != 3:
-                        lat.append((r[1]["received_timestamp"] - pending[0]) * 1e-6)
-                        pending = None
-            else:
-                m = deserialize_message(r[0], typ)
-                for s in m.status:
-                    if s.name.endswith("real-time"):
-                        v = {kv.key: kv.value for kv in s.values}
-                        diags.append(dict(t=time.monotonic() - t0, lag_ms=float(v["lag [ms]"]),
-                                          overruns=int(v["overruns"]),
-                                          cpu=float(v["process_cpu [% of one core]"])))
-while True:
-    t = k * period
-    if t >= duration:
-        break
-    d = t0 + t - time.monotonic()
-    if d > 0:
-        time.sleep(d)
-    new_speed = 2.5 if int(t / step) % 2 == 0 else 3.5
-    ns = time.time_ns()
-    if new_speed != speed and t > 1.0 and pending is None:
-        pending = (ns, new_speed < 3.0)
-    elif new_speed != speed and t > 1.0:
-        pending = (ns, new_speed < 3.0)   # previous step never seen: count a new one
-    speed = new_speed
-    sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
-    pp.publish(pack_fluid_pressure(sec, nsec, 1.0e6))
-    pw.publish(pack_joint_state(sec, nsec, "wheel", speed / 0.1))
-    k += 1
-    poll()
-time.sleep(0.2)
-poll()
-print(json.dumps(dict(latency_ms=lat, diagnostics=diags, risks=risks, samples=k,
-                      wall_s=time.monotonic() - t0)))
-node.destroy_node()
-rclpy.try_shutdown()
-'''
-
-
-#: Scheduling-jitter probe (cyclictest-like, argv = duration [s]): lateness of 2 ms sleeps
-#: on the node's CPU, i.e. what any process there sees from the machine, not from the node.
-JITTER = r'''
-import json, sys, time
-end = time.monotonic() + float(sys.argv[1])
-late = []
-while True:
-    t = time.monotonic()
-    if t >= end:
-        break
-    time.sleep(0.002)
-    late.append((time.monotonic() - t - 0.002) * 1e3)
-late.sort()
-q = lambda f: late[min(len(late) - 1, int(round(f * (len(late) - 1))))]
-print(json.dumps(dict(p50=q(0.5), p99=q(0.99), max=late[-1], n=len(late),
-                      over_10ms=sum(x > 10.0 for x in late))))
-'''
+#: The driver (inputs, latency, diagnostics) and the scheduling-jitter probe, run as modules:
+#: ``python -m MODULE ARGS`` (see their docstrings for the command lines).
+DRIVER_MODULE = "brake_squeal.ros.drivers.node_load"
+PROBE_MODULE = "brake_squeal.ros.drivers.wakeup_probe"
 
 
 def _cpu_ticks(pid):
@@ -183,22 +100,23 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
         if "running" not in line:
             raise RuntimeError(f"node did not start: {line.strip()}")
         threading.Thread(target=node.stderr.read, daemon=True).start()   # keep the pipe drained
-        with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:
-            f.write(DRIVER)
-            driver_path = f.name
-        drv = subprocess.Popen([python, driver_path, str(duration + 2.0), str(rate_hz),
+        drv = subprocess.Popen([python, "-m", DRIVER_MODULE, str(duration + 2.0), str(rate_hz),
                                 str(STEP_PERIOD_S)], env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                preexec_fn=_cpus("driver"))
-        time.sleep(3.0)                          # discovery + the first second of the profile
-        jit = subprocess.Popen([python, "-c", JITTER, str(max(1.0, duration - 1.0))],
+        # lateness of 2 ms sleeps on the node's CPU: what any process there sees from the
+        # machine (its scheduling jitter), not from the node. Started now so that its
+        # interpreter's start-up falls before the window it measures (it waits for it).
+        t_window = time.monotonic() + 3.0        # discovery + the first second of the profile
+        jit = subprocess.Popen([python, "-m", PROBE_MODULE, str(max(1.0, duration - 1.0)),
+                                "--start-at", repr(t_window)],
                                stdout=subprocess.PIPE, text=True, preexec_fn=_cpus("node"))
+        time.sleep(max(0.0, t_window - time.monotonic()))
         c0, w0 = _cpu_ticks(node.pid), time.monotonic()
         time.sleep(max(1.0, duration - 1.0))
         c1, w1 = _cpu_ticks(node.pid), time.monotonic()
         jitter = json.loads(jit.communicate(timeout=60)[0])
         out, err = drv.communicate(timeout=duration + 60)
-        os.unlink(driver_path)
         if drv.returncode != 0:
             raise RuntimeError(f"driver failed: {err.strip().splitlines()[-1:]}")
         res = json.loads(out.strip().splitlines()[-1])

@@ -88,7 +88,8 @@ class EngineStats:
     sim_time_s : float
     dt_s, sample_rate_hz : float
         Step [s] and output sample rate [Hz].
-    states_published, risks_published : int
+    states_emitted, risks_emitted : int
+        VibrationStates and SquealRisks handed to the driver (what it publishes).
     speed, force : float
         Held sliding speed [m/s] and brake force [N].
     state : tuple of float
@@ -120,8 +121,8 @@ class EngineStats:
     sim_time_s: float
     dt_s: float
     sample_rate_hz: float
-    states_published: int
-    risks_published: int
+    states_emitted: int
+    risks_emitted: int
     speed: float
     force: float
     state: tuple
@@ -175,7 +176,7 @@ class Engine:
         self.last_divergence = ""
         self.nonfinite_skipped = 0
         self.step_wall_s = 0.0
-        self.published_states = 0
+        self.emitted_states = 0
         self.summary = (0.0, 0.0, 0.0)
         self._next_summary_ns = 0
         self.window = None
@@ -355,7 +356,7 @@ class Engine:
             self.nonfinite_skipped += 1
             return
         out.states.append((ns, vals))
-        self.published_states += 1
+        self.emitted_states += 1
 
     # ------------------------------------------------------------ statistics
     def stats(self, now_ns):
@@ -368,8 +369,8 @@ class Engine:
             nonfinite_skipped=self.nonfinite_skipped, last_divergence=self.last_divergence,
             step_wall_s=self.step_wall_s, steps=self.integrator.steps,
             sim_time_s=self.integrator.time_s, dt_s=self.integrator.dt,
-            sample_rate_hz=self.sample_rate_hz, states_published=self.published_states,
-            risks_published=r.published, speed=self.speed, force=self.force,
+            sample_rate_hz=self.sample_rate_hz, states_emitted=self.emitted_states,
+            risks_emitted=r.emitted, speed=self.speed, force=self.force,
             state=tuple(float(v) for v in self.integrator.state), summary=self.summary,
             assessment=r.assessment, op=r.op, critical_speed=r.critical_speed,
             thresholds=r.thresholds, level_changes=r.level_changes,

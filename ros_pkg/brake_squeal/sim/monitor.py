@@ -38,7 +38,7 @@ class RiskMonitor:
         Its operating point (None while STALE).
     critical_speed : float
         Speed where the growth rate crosses ``squeal_on`` at the held force [m/s].
-    level_changes, published : int
+    level_changes, emitted : int
     """
 
     def __init__(self, params, config, hopf):
@@ -47,7 +47,7 @@ class RiskMonitor:
         self.op = None
         self.critical_speed = 0.0
         self.level_changes = 0
-        self.published = 0
+        self.emitted = 0
         self._last_squeal = None
         self._v_eval = self._f_eval = None
         self._crit = None          # (force, threshold, critical speed)
@@ -148,7 +148,7 @@ class RiskMonitor:
             self.level_changes += 1
         if periodic or changed:
             out.risks.append(RiskReport.build(now, a, op, speed, force, self.critical_speed))
-            self.published += 1
+            self.emitted += 1
         if a.squeal != self._last_squeal:
             self._last_squeal = a.squeal
             out.squeal.append((now, bool(a.squeal)))

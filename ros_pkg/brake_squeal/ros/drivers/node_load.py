@@ -1,0 +1,123 @@
+"""Load driver of the node benchmark: inputs at a fixed rate, input-to-risk latency measured.
+
+Owns the driver side of :func:`brake_squeal.ros.node_bench.bench_node` (which starts the
+node and this program in separate processes on one ROS_DOMAIN_ID): it publishes both
+inputs (``brake/pressure``, ``wheel/speed``, sensor QoS) at RATE each, playing speed steps
+2.5 <-> 3.5 m/s every STEP seconds at 1 MPa, and records
+
+* latency: from publishing the first input sample of a speed step (``time.time_ns()``
+  just before publish) to the DDS reception timestamp of the first SquealRisk that
+  reflects it (squeal flag of the new speed, not STALE); steps in the first second are
+  not probed;
+* the node's real-time status from /diagnostics (lag, overruns, CPU);
+* the number of SquealRisk messages received.
+
+Owns: the benchmark's input load and its latency, lag and risk-count measurement.
+May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``,
+``ros.util``.
+
+Command line::
+
+    python -m brake_squeal.ros.drivers.node_load DURATION RATE STEP
+
+DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps. Prints one JSON
+line: ``{"latency_ms": [...], "diagnostics": [{"t", "lag_ms", "overruns", "cpu"}, ...],
+"risks": n, "samples": n, "wall_s": s}``.
+"""
+
+import json
+import sys
+import time
+
+__all__ = ["main"]
+
+
+class _Recorder:
+    """Takes the node's risk and diagnostics and turns them into latency and lag figures."""
+
+    def __init__(self, node, t0):
+        from rclpy.qos import QoSProfile
+        from diagnostic_msgs.msg import DiagnosticArray
+        from brake_squeal_msgs.msg import SquealRisk
+        from brake_squeal.ros.util import raw_subscription
+        self.t0 = t0
+        self.pending = None          # (publish time [ns], expected squeal flag)
+        self.latency_ms, self.diagnostics, self.risks = [], [], 0
+        self.subs = [(typ, raw_subscription(node, typ, topic, QoSProfile(depth=500)), fn)
+                     for typ, topic, fn in ((SquealRisk, "brake_squeal/risk", self._risk),
+                                            (DiagnosticArray, "/diagnostics", self._diag))]
+
+    def poll(self):
+        from brake_squeal.ros.util import take_all
+        for typ, handle, fn in self.subs:
+            for raw, info in take_all(handle, typ):
+                fn(raw, info, typ)
+
+    def _risk(self, raw, info, typ):
+        from rclpy.serialization import deserialize_message
+        self.risks += 1
+        if self.pending is None:
+            return
+        m = deserialize_message(raw, typ)
+        if m.squeal == self.pending[1] and m.level != 3:
+            self.latency_ms.append((info["received_timestamp"] - self.pending[0]) * 1e-6)
+            self.pending = None
+
+    def _diag(self, raw, _info, typ):
+        from rclpy.serialization import deserialize_message
+        for s in deserialize_message(raw, typ).status:
+            if s.name.endswith("real-time"):
+                v = {kv.key: kv.value for kv in s.values}
+                self.diagnostics.append(dict(t=time.monotonic() - self.t0,
+                                             lag_ms=float(v["lag [ms]"]),
+                                             overruns=int(v["overruns"]),
+                                             cpu=float(v["process_cpu [% of one core]"])))
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    duration, rate, step = float(argv[0]), float(argv[1]), float(argv[2])
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import FluidPressure, JointState
+    from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
+    from brake_squeal.ros.util import wait_for_subscribers
+    rclpy.init()
+    node = rclpy.create_node("bench_driver")
+    pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
+    pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
+    rec = _Recorder(node, time.monotonic())
+    t_end = time.monotonic() + 10
+    wait_for_subscribers((pp, pw), 1, 10.0)
+    while node.count_publishers("brake_squeal/risk") == 0 and time.monotonic() < t_end:
+        time.sleep(0.05)
+    period = 1.0 / rate
+    t0 = rec.t0 = time.monotonic()
+    k = 0
+    speed = None
+    while k * period < duration:
+        t = k * period
+        d = t0 + t - time.monotonic()
+        if d > 0:
+            time.sleep(d)
+        new_speed = 2.5 if int(t / step) % 2 == 0 else 3.5
+        ns = time.time_ns()
+        if new_speed != speed and t > 1.0:
+            rec.pending = (ns, new_speed < 3.0)     # a step never seen is replaced by this one
+        speed = new_speed
+        sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
+        pp.publish(pack_fluid_pressure(sec, nsec, 1.0e6))
+        pw.publish(pack_joint_state(sec, nsec, "wheel", speed / 0.1))
+        k += 1
+        rec.poll()
+    time.sleep(0.2)
+    rec.poll()
+    print(json.dumps(dict(latency_ms=rec.latency_ms, diagnostics=rec.diagnostics,
+                          risks=rec.risks, samples=k, wall_s=time.monotonic() - t0)))
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
