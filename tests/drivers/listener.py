@@ -8,7 +8,8 @@ CFG_JSON: ``{"duration": s, "ns": ["", "/fl", ...], "vib": bool, "diag": bool,
 "inputs": bool, "stop_file": path}``: per namespace the risk stream (and the vibration
 stream with ``vib``, default on), ``/diagnostics`` with ``diag`` (default on), the input
 topics with ``inputs`` (default off). Logs "listening" on stderr once subscribed, and
-"live" when the first risk that assesses inputs (not STALE) arrives; stops after
+"live" when a risk that assesses inputs (not STALE) has arrived and, with ``inputs``,
+a sample on every input topic (discovery reaches the publishers unevenly); stops after
 ``duration`` or as soon as ``stop_file`` exists. Receive times ``t`` are
 ``time.monotonic()`` (system-wide, comparable with the test's). Prints
 ``{"t_start", "risk": [{t, ns, stamp, level, squeal, v, g, finite}], "vib": [[t, ns]],
@@ -51,6 +52,8 @@ def main():
     stop_file = cfg.get("stop_file")
     print("listening", file=sys.stderr, flush=True)
     live = False
+    assessed = False
+    want_inputs = {spec[0][1] for spec in specs if spec[0][0] == "input"}
     while time.monotonic() < t_end and not (stop_file and os.path.exists(stop_file)):
         got = False
         for (key, ns), m in inbox.take():
@@ -64,14 +67,15 @@ def main():
                 out["risk"].append(dict(t=now, ns=ns, stamp=common.stamp_ns(m), level=int(m.level),
                                         squeal=bool(m.squeal), v=m.sliding_speed, g=m.max_real_part,
                                         finite=common.finite(m, common.RISK_FIELDS)))
-                if not live and m.level != STALE:
-                    live = True
-                    print("live", file=sys.stderr, flush=True)
+                assessed |= m.level != STALE
             elif key == "input":
                 out["inputs"].setdefault(ns, []).append([now, common.stamp_ns(m)])
             else:
                 out["diag"].append(dict(t=now, stamp=common.stamp_ns(m),
                                         status=common.diag_status(m)))
+        if not live and assessed and want_inputs <= set(out["inputs"]):
+            live = True
+            print("live", file=sys.stderr, flush=True)
         if not got:
             time.sleep(0.002)
     common.finish(node, out)
