@@ -144,18 +144,8 @@ def message_definition(type_name):
 
 
 def type_description_hash(type_name):
-    """RIHS01 type hash of a message type from its installed ``.json`` description.
-
-    Parameters
-    ----------
-    type_name : str
-        ``pkg/msg/Type``.
-
-    Returns
-    -------
-    str
-        ``RIHS01_<hex>``, or ``""`` when the description is not installed.
-    """
+    """RIHS01 type hash of ``type_name`` (``pkg/msg/Type``) from its installed ``.json``
+    description: ``RIHS01_<hex>``, or ``""`` when the description is not installed."""
     try:
         doc = json.loads(_interface_file(type_name, ".json").read_text())
     except (ParameterError, ValueError, OSError):

@@ -17,16 +17,7 @@ __all__ = ["message_class", "to_qos_profile", "from_qos_profile", "time_ns", "en
 
 
 def message_class(type_name):
-    """Python class of a ROS message type.
-
-    Parameters
-    ----------
-    type_name : str
-        ``pkg/msg/Type``.
-
-    Returns
-    -------
-    type
+    """Python class of the ROS message type ``type_name`` (``pkg/msg/Type``).
 
     Raises
     ------
