@@ -211,7 +211,7 @@ def test_input_publisher_killed_goes_stale_then_recovers(tmp_path):
     old = [x for x in inputs if x[0] < t_restart]
     new = [x for x in inputs if x[0] >= t_restart]
     assert old and new, (len(old), len(new))
-    (t_last, st_last), (t_first, _st_first) = old[-1], new[0]
+    (t_last, st_last), (t_first, _) = old[-1], new[0]
     assert mono(st_last) <= t_kill + rostools.slack(t_kill - 0.1, t_kill + 0.1, hops=1)
 
     def held(t0, t1):
