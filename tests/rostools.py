@@ -147,11 +147,30 @@ def driver(name, env, *args, ready=None, stdin=None, timeout=30.0):
 
 def result(p, timeout=120.0, stdin=None):
     """Wait for a driver (sending ``stdin`` if given) and return its JSON result (last
-    stdout line); fails the test with the driver's stderr if it did not exit 0."""
-    out, _ = p.proc.communicate(stdin, timeout=timeout)
+    stdout line); fails the test with the driver's stderr if it did not exit 0.
+
+    Only stdout is read here: stderr belongs to the Proc's reader thread. (``communicate``
+    would read stderr too and can block in a read the reader thread emptied first, while
+    the driver blocks writing a large result to a full stdout pipe: a deadlock seen on a
+    loaded machine.) A driver that does not finish within ``timeout`` is killed.
+    """
+    if stdin is not None:
+        p.proc.stdin.write(stdin)
+        p.proc.stdin.close()
+    box = {}
+    reader = threading.Thread(target=lambda: box.setdefault("out", p.proc.stdout.read()),
+                              daemon=True)
+    reader.start()
+    reader.join(timeout)
+    if reader.is_alive():
+        p.kill()
+        reader.join(5)
+        raise AssertionError(f"driver {p.cmd[1:3]} did not finish within {timeout:g} s:\n"
+                             + p.text()[-3000:])
+    p.proc.wait(timeout=30)
     p._pump.join(timeout=5)
     assert p.proc.returncode == 0, p.text()[-3000:]
-    return json.loads(out.strip().splitlines()[-1])
+    return json.loads(box["out"].strip().splitlines()[-1])
 
 
 def run_driver(name, env, *args, timeout=120.0):
