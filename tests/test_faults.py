@@ -591,11 +591,24 @@ def test_cpu_contention_overruns_reported_and_lag_recovers(tmp_path):
     assert vib_rate > 50, vib_rate
     assert sum(1 for r in out["risk"] if t_busy <= r["t"] < t_free) > 10
     assert out["vib_nonfinite"] == 0 and all(r["finite"] for r in out["risk"])
-    if boosted:
-        # starved for longer than max_lag: it skipped ahead and says so
-        assert ov_end > ov_before, (ov_before, ov_end)
+    # Starved for longer than max_lag, the node skips ahead and says so. Whether the hogs
+    # starve it that long is the scheduler's choice (a thread that sleeps 2 ms between ticks
+    # gets a sleeper's credit), so the evidence is the node's own output: one VibrationState
+    # per ms of integrated time, so the states missing between the hogs' start and 2 s after
+    # they stop (the lag is small again by then) are the simulated time skipped. More than
+    # max_lag of it, beyond what the listener's delivery at the two window edges can shift,
+    # must show as counted overruns and a WARN.
+    t_settled = t_free + 2.0
+    published = sum(1 for v in out["vib"] if t_busy <= v[0] < t_settled)
+    missing_s = (t_settled - t_busy) - published / 1000.0
+    edges = (rostools.slack(t_busy - 0.2, t_busy + 0.2, hops=1)
+             + rostools.slack(t_settled - 0.2, t_settled + 0.2, hops=1))
+    if missing_s > MAX_LAG + edges:
+        assert ov_end > ov_before, (ov_before, ov_end, missing_s, edges)
         assert any(s["level"] == 1 and "overrun" in s["message"] for t, s in rt
                    if t_busy <= t < t_free + 1.0)
+    if ov_end > ov_before:   # and an overrun is counted only when (> max_lag - a block) was skipped
+        assert missing_s > MAX_LAG - TICK - edges, (ov_before, ov_end, missing_s, edges)
     # lag never unbounded: the node skips ahead past max_lag (0.1 s); a status sampled while
     # the whole node was held up reads more by that hold-up (what the probe saw on a CPU)
     # or as the node's own outputs show it: its longest silence in the vibration stream
@@ -626,7 +639,8 @@ def test_cpu_contention_overruns_reported_and_lag_recovers(tmp_path):
     assert settled and _median([x for _t, x in settled]) <= small(t_s), settled
     assert max(x for _t, x in settled) <= settled_max, (settled, settled_max)
     settled = [x for _t, x in settled]
-    _figures("cpu contention", hogs_nice=[n for _h, n in hogs], pinned_cpu=sorted(node_cpu),
+    _figures("cpu contention", hogs_nice=[n for _h, n in hogs], boosted=boosted,
+             pinned_cpu=sorted(node_cpu), skipped_s_from_stream=round(missing_s, 3),
              lag_ms_before_median=round(_median(base), 2),
              lag_ms_busy_max=round(max(busy), 2), lag_ms_busy_median=round(_median(busy), 2),
              lag_ms_after_max=round(max(settled), 2), lag_ms_after_median=round(_median(settled), 2),
