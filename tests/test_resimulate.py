@@ -26,6 +26,7 @@ def _messages(path, topics):
 def test_deterministic_and_flag_at_critical_speed(decel, tmp_path):
     a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
     sa = resimulate(decel, out=a)
+    assert sa.out == str(a)
     resimulate(decel, out=b)
     outs = ["/brake_squeal/vibration", "/brake_squeal/risk", "/brake_squeal/squeal"]
     assert _messages(a, outs) == _messages(b, outs)
@@ -65,5 +66,6 @@ def test_cli(cli, decel, tmp_path):
     assert code == 0, err
     d = json.loads(out)
     assert d["speedup"] > 1 and d["outputs"]["/brake_squeal/risk"] > 50
+    assert d["out"] == str(tmp_path / "c.mcap")
     code, _, err = cli("resimulate", str(tmp_path / "nope.mcap"))
     assert code == 2 and "recording not found" in err

@@ -190,16 +190,16 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     tick = t0
     last_progress = t_wall
     for j in ends.tolist():
-        out = engine.tick(tick, samples[i:j])
+        due = engine.tick(tick, samples[i:j])
         # file order as the node's: states integrated up to the tick, the inputs, the risk
-        for ns_, vals in out.states:
+        for ns_, vals in due.states:
             write(topics["vibration"], pack_state(ns_, vals), ns_)
         for m in msgs[i:j]:
             write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
         i = j
-        for report in out.risks:
+        for report in due.risks:
             write(topics["risk"], pack_risk(report), report.stamp_ns)
-        for ns_, flag in out.squeal:
+        for ns_, flag in due.squeal:
             write(topics["squeal"], pack_bool(flag), ns_)
         tick += block_ns
         if progress and time.perf_counter() - last_progress > 0.5:
