@@ -28,8 +28,8 @@ from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
-from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, split_values
-from brake_squeal.params import ModelParams, read_ros_parameters
+from brake_squeal.sim.config import ALL_PARAM_SPECS, from_values
+from brake_squeal.params import read_ros_parameters
 from brake_squeal.bag.writer import BagWriter
 
 __all__ = ["ResimStats", "recorded_parameters", "resimulate", "PRESSURE_TYPE", "WHEEL_TYPE"]
@@ -140,12 +140,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     values = recorded_parameters(info)
     if params_file:
         values.update(read_ros_parameters(params_file))
-    model, node_vals, other = split_values(values)
-    other = [k for k in other if k != "use_sim_time"]
-    if other:
-        raise ParameterError(f"unknown parameter(s): {', '.join(sorted(other))}")
-    p = ModelParams.from_dict(model)
-    c = NodeConfig().replace(**{k: v for k, v in node_vals.items() if k not in _NOT_REPLAYED})
+    p, c, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
     out = Path(out) if out else _default_out(path)
     if out.resolve() == Path(path).resolve():
         raise ParameterError("--out must differ from the input recording")

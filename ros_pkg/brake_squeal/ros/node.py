@@ -42,6 +42,7 @@ real-time thread between ticks.
 """
 
 import argparse
+import dataclasses
 import json
 import resource
 import sys
@@ -60,13 +61,13 @@ from std_msgs.msg import Bool
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 
 from brake_squeal.errors import BrakeSquealError, ParameterError
-from brake_squeal.params import NODE_NAME, PARAM_SPECS, ModelParams
+from brake_squeal.params import NODE_NAME, ModelParams
 from brake_squeal.ros import diagnostics
 from brake_squeal.ros.messages import bool_msg, raw_packers_match, risk_msg, vibration_msg
 from brake_squeal.ros.util import raw_subscription, take_all, to_qos_profile
 from brake_squeal.sim import health
 from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
-from brake_squeal.sim.config import ALL_PARAM_SPECS, NODE_PARAM_SPECS, NodeConfig, load_node_file, split_values
+from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, load_node_file, split_values
 from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.topics import INPUT_DEPTH, INPUTS, TOPICS
 from brake_squeal.transient import default_dt
@@ -125,6 +126,7 @@ class BrakeSquealNode(Node):
         super().__init__(NODE_NAME, parameter_overrides=over, **kwargs)
         self._lock = threading.Lock()
         self._pending = None
+        self._validated = None
         self.param_accepted = 0
         self.param_rejected = 0
         self.param_last_reject = ""
@@ -146,11 +148,8 @@ class BrakeSquealNode(Node):
                       for k, t in TOPICS.items() if t.direction == "out" and k in _MSG_TYPES}
         self._inputs = []
         for key in INPUTS:
-            spec = TOPICS[key].qos
-            qos = to_qos_profile(type(spec)(spec.reliability, spec.durability, spec.history,
-                                            INPUT_DEPTH))
+            qos = to_qos_profile(dataclasses.replace(TOPICS[key].qos, depth=INPUT_DEPTH))
             self._inputs.append((key, raw_subscription(self, _MSG_TYPES[key], TOPICS[key].name, qos)))
-        self._input_depth = INPUT_DEPTH
 
         # --- the simulation engine (no ROS): full decoders for what the fast path skips
         self.engine = Engine(self.params, self.config, self.topics["pressure"], self.topics["wheel"],
@@ -158,7 +157,6 @@ class BrakeSquealNode(Node):
                                        for k in INPUTS})
         self.engine.warm_up()
         self.in_pressure, self.in_wheel = self.engine.in_pressure, self.engine.in_wheel
-        self._tracks = {"pressure": self.in_pressure, "wheel": self.in_wheel}
 
         # --- real-time bookkeeping of the thread (read by diagnostics)
         self.loop_errors = 0
@@ -221,8 +219,7 @@ class BrakeSquealNode(Node):
     # ------------------------------------------------------------ parameters
     def _changes(self, params):
         """(new ModelParams, new NodeConfig) with ``params`` applied on top of the pending set."""
-        model_ch = {p.name: p.value for p in params if p.name in PARAM_SPECS}
-        node_ch = {p.name: p.value for p in params if p.name in NODE_PARAM_SPECS}
+        model_ch, node_ch, _ = split_values({p.name: p.value for p in params})
         if not model_ch and not node_ch:
             return None
         with self._lock:
@@ -233,9 +230,14 @@ class BrakeSquealNode(Node):
         return new_p, new_c
 
     def _validate_parameters(self, params):
-        """on-set callback: validate (the same validators as the core), change nothing."""
+        """on-set callback: validate (the same validators as the core), change nothing yet.
+
+        The validated change is kept for the post-set callback, which rclpy calls next
+        (executor thread) once every on-set callback accepted the same parameters.
+        """
+        self._validated = None
         try:
-            self._changes(params)
+            self._validated = self._changes(params)
         except (BrakeSquealError, ValueError, TypeError) as exc:
             self.param_rejected += 1
             self.param_last_reject = str(exc)
@@ -244,10 +246,7 @@ class BrakeSquealNode(Node):
 
     def _queue_parameters(self, params):
         """post-set callback: queue the accepted change for the real-time thread."""
-        try:
-            change = self._changes(params)
-        except (BrakeSquealError, ValueError, TypeError):  # pragma: no cover - validated before
-            return
+        change, self._validated = self._validated, None
         if change is None:
             return
         with self._lock:
@@ -341,16 +340,16 @@ class BrakeSquealNode(Node):
     def _take(self, now):
         """The input payloads queued since the last tick, as ``(key, raw)`` (recorded as taken)."""
         samples = []
-        depth, rec = self._input_depth, self.recorder
+        rec = self.recorder
         for key, handle in self._inputs:
             k = 0
-            for raw, _info in take_all(handle, _MSG_TYPES[key], 4 * depth):
+            for raw, _info in take_all(handle, _MSG_TYPES[key], 4 * INPUT_DEPTH):
                 k += 1
                 samples.append((key, raw))
                 if rec is not None:
                     rec.write(self.topics[key], raw, now)
-            if k >= depth:
-                self._tracks[key].queue_full += 1
+            if k >= INPUT_DEPTH:
+                self.engine.tracks[key].queue_full += 1
         return samples
 
     def _tick(self, mono):
@@ -370,25 +369,29 @@ class BrakeSquealNode(Node):
     def _publish(self, out):
         """Publish (and record) what one tick produced: raw CDR from the packers that
         ``resimulate`` uses when they match this RMW, else message objects."""
+        for ns, vals in out.states:
+            self._publish_one("vibration", ns, vals)
+        for report in out.risks:
+            self._publish_one("risk", report.stamp_ns, report)
         rec, topics = self.recorder, self.topics
-        items = [("vibration", ns, vals) for ns, vals in out.states]
-        items += [("risk", r.stamp_ns, r) for r in out.risks]
-        for key, ns, content in items:
-            if self._raw_ok:
-                data = _PACK[key](ns, content)
-                self._pubs[key].publish(data)
-            else:
-                m = _BUILD[key](ns, content)
-                self._pubs[key].publish(m)
-                data = serialize_message(m) if rec is not None else None
-            if rec is not None:
-                rec.write(topics[key], data, ns)
-            self.published[key] += 1     # counted once published (and recorded)
         for ns, flag in out.squeal:
             self._pubs["squeal"].publish(bool_msg(flag))
             if rec is not None:
                 rec.write(topics["squeal"], pack_bool(flag), ns)
             self.published["squeal"] += 1
+
+    def _publish_one(self, key, ns, content):
+        rec = self.recorder
+        if self._raw_ok:
+            data = _PACK[key](ns, content)
+            self._pubs[key].publish(data)
+        else:
+            m = _BUILD[key](ns, content)
+            self._pubs[key].publish(m)
+            data = serialize_message(m) if rec is not None else None
+        if rec is not None:
+            rec.write(self.topics[key], data, ns)
+        self.published[key] += 1     # counted once published (and recorded)
 
     # ------------------------------------------------------------ diagnostics
     def _diag_tick(self):

@@ -24,7 +24,7 @@ _THRESHOLD_FIELDS = {f.name: dataclasses.field(default=f.default, metadata=f.met
                      for f in fields(RiskThresholds)}
 
 __all__ = ["NODE_PARAM_SPECS", "ALL_PARAM_SPECS", "FILE_KEYS", "NodeConfig", "split_values",
-           "load_node_file"]
+           "from_values", "load_node_file"]
 
 
 @dataclass(frozen=True)
@@ -142,35 +142,43 @@ def split_values(values):
     return model, node, other
 
 
-def load_node_file(path, base_config=None, keep=None):
-    """Model parameters and node settings from one ROS parameter YAML file.
+def from_values(values, where=""):
+    """Model parameters and node settings from one parameter mapping (a file, a recording).
 
     Parameters
     ----------
-    path : str or os.PathLike
-    base_config : NodeConfig, optional
-        Settings for names the file does not hold (default: the defaults).
-    keep : callable, optional
-        ``keep(name) -> bool``: node settings to take from the file (default all).
+    values : mapping of str to object
+        Model parameters, node settings and the other :data:`FILE_KEYS`.
+    where : str
+        Appended to the unknown-name message (e.g. ``" in FILE"``).
 
     Returns
     -------
     (ModelParams, NodeConfig, dict)
-        The validated parameters, settings, and the file's values (coerced).
+        The validated parameters, settings (defaults for names not given), and the
+        values (ints for doubles coerced to float).
+
+    Raises
+    ------
+    ParameterError
+        Unknown name (all listed) or invalid value (named).
+    """
+    model, node_vals, other = split_values(values)
+    other = [k for k in other if k not in FILE_KEYS]
+    if other:
+        raise ParameterError(f"unknown parameter(s){where}: {', '.join(sorted(other))}")
+    values = {k: ALL_PARAM_SPECS[k].coerce(v) if k in ALL_PARAM_SPECS else v
+              for k, v in values.items()}
+    return (ModelParams.from_dict({k: values[k] for k in model}),
+            NodeConfig().replace(**{k: values[k] for k in node_vals}), values)
+
+
+def load_node_file(path):
+    """:func:`from_values` of the ``brake_squeal_node`` section of a ROS parameter YAML file.
 
     Raises
     ------
     ParameterFileError, ParameterError
-        Unreadable file, unknown name (all listed) or invalid value (named).
+        Unreadable file, unknown name or invalid value.
     """
-    values = read_ros_parameters(path)
-    model, node_vals, other = split_values(values)
-    other = [k for k in other if k not in FILE_KEYS]
-    if other:
-        raise ParameterError(f"unknown parameter(s) in {path}: {', '.join(sorted(other))}")
-    values = {k: ALL_PARAM_SPECS[k].coerce(v) if k in ALL_PARAM_SPECS else v
-              for k, v in values.items()}
-    p = ModelParams.from_dict({k: values[k] for k in model})
-    base = NodeConfig() if base_config is None else base_config
-    c = base.replace(**{k: values[k] for k in node_vals if keep is None or keep(k)})
-    return p, c, values
+    return from_values(read_ros_parameters(path), f" in {path}")

@@ -37,7 +37,7 @@ from brake_squeal.errors import DivergenceError
 from brake_squeal.sim.inputs import PressureInput, WheelInput
 from brake_squeal.sim.messages import TickOutputs
 from brake_squeal.sim.monitor import RiskMonitor
-from brake_squeal.sim.topics import TOPICS
+from brake_squeal.sim.topics import resolve
 from brake_squeal.sim.window import YdotWindow
 from brake_squeal.transient import Integrator, default_dt
 
@@ -153,13 +153,14 @@ class Engine:
         for payloads the CDR fast path does not take.
     """
 
-    def __init__(self, params, config, pressure_topic="/" + TOPICS["pressure"].name,
-                 wheel_topic="/" + TOPICS["wheel"].name, decoders=None):
+    def __init__(self, params, config, pressure_topic=resolve("pressure"),
+                 wheel_topic=resolve("wheel"), decoders=None):
         decoders = decoders or {}
         self.in_pressure = PressureInput(pressure_topic, decoders.get("pressure"))
         self.in_wheel = WheelInput(wheel_topic, decoders.get("wheel"))
         self.inputs = (self.in_pressure, self.in_wheel)
-        self._by_key = {"pressure": self.in_pressure, "wheel": self.in_wheel}
+        #: The input tracks by topic key (``pressure``, ``wheel``).
+        self.tracks = {"pressure": self.in_pressure, "wheel": self.in_wheel}
         self.params, self.config = params, config
         self.speed = 0.0
         self.force = params.F_brake
@@ -256,7 +257,7 @@ class Engine:
         self._integrate_to(now_ns, out)
         c, moved = self.config, 0
         for key, raw in samples:
-            track = self._by_key[key]
+            track = self.tracks[key]
             if track.take(raw, now_ns, c):
                 moved += 1
                 if track is self.in_pressure:
