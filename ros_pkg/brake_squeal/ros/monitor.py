@@ -9,7 +9,7 @@ changes), the run loop (``once``, ``duration`` from the first message,
 belong to the CLI (:mod:`brake_squeal.cli.ros`).
 
 May import: rclpy, std_msgs, diagnostic_msgs, brake_squeal_msgs,
-:mod:`brake_squeal.ros.util`, :mod:`brake_squeal.sim` (topics, messages) and the core.
+:mod:`brake_squeal.ros.util`, :mod:`brake_squeal.sim` (topics, messages, risk, health) and the core.
 """
 
 import json
@@ -17,30 +17,29 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Bool
 
 from brake_squeal.errors import ParameterError
-from brake_squeal.ros.util import raw_subscription, take_all
-from brake_squeal.sim.messages import VIBRATION_FIELDS
+from brake_squeal.ros.util import raw_subscription, take_all, to_qos_profile
+from brake_squeal.sim.health import ERROR, OK, STALE, WARN, level_name
+from brake_squeal.sim.messages import RISK_FLOAT_FIELDS, VIBRATION_FIELDS
+from brake_squeal.sim.risk import RiskLevel
 from brake_squeal.sim.topics import TOPICS
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 
 __all__ = ["Monitor", "render", "summary_json", "LEVELS", "DIAG_LEVELS"]
 
-#: SquealRisk levels by number.
-LEVELS = {0: "OK", 1: "WARN", 2: "SQUEAL", 3: "STALE"}
+#: SquealRisk levels by number (the RiskLevel names).
+LEVELS = {int(level): level.name for level in RiskLevel}
 #: diagnostic_msgs/DiagnosticStatus levels by number.
-DIAG_LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+DIAG_LEVELS = {level: level_name(level) for level in (OK, WARN, ERROR, STALE)}
 
 def _risk_dict(m):
     return dict(stamp=m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, squeal=bool(m.squeal),
                 level=int(m.level), level_name=LEVELS.get(int(m.level), str(m.level)),
-                max_real_part=m.max_real_part, min_damping_ratio=m.min_damping_ratio,
-                squeal_freq_hz=m.squeal_freq_hz, hopf_margin=m.hopf_margin,
-                speed_margin=m.speed_margin, sliding_speed=m.sliding_speed,
-                brake_force=m.brake_force, reason=m.reason)
+                **{k: getattr(m, k) for k in RISK_FLOAT_FIELDS}, reason=m.reason)
 
 
 def _vib_dict(raw):
@@ -120,11 +119,9 @@ class Monitor:
     """
 
     def __init__(self, node):
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
         specs = [("vibration", VibrationState, QoSProfile(depth=2000)),
                  ("risk", SquealRisk, QoSProfile(depth=200)),
-                 ("squeal", Bool, latched),
+                 ("squeal", Bool, to_qos_profile(TOPICS["squeal"].qos)),      # latched
                  ("diagnostics", DiagnosticArray, QoSProfile(depth=20))]
         self._subs = {key: (typ, raw_subscription(node, typ, TOPICS[key].name, qos))
                       for key, typ, qos in specs}

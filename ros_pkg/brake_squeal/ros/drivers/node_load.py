@@ -29,6 +29,8 @@ import json
 import sys
 import time
 
+from brake_squeal.sim.topics import TOPICS
+
 __all__ = ["main"]
 
 
@@ -44,8 +46,9 @@ class _Recorder:
         self.pending = None          # (publish time [ns], expected squeal flag)
         self.latency_ms, self.diagnostics, self.risks = [], [], 0
         self.subs = [(typ, raw_subscription(node, typ, topic, QoSProfile(depth=500)), fn)
-                     for typ, topic, fn in ((SquealRisk, "brake_squeal/risk", self._risk),
-                                            (DiagnosticArray, "/diagnostics", self._diag))]
+                     for typ, topic, fn in ((SquealRisk, TOPICS["risk"].name, self._risk),
+                                            (DiagnosticArray, TOPICS["diagnostics"].name,
+                                             self._diag))]
 
     def poll(self):
         from brake_squeal.ros.util import take_all
@@ -84,12 +87,12 @@ def main(argv=None):
     from brake_squeal.ros.util import wait_for_subscribers
     rclpy.init()
     node = rclpy.create_node("bench_driver")
-    pp = node.create_publisher(FluidPressure, "brake/pressure", qos_profile_sensor_data)
-    pw = node.create_publisher(JointState, "wheel/speed", qos_profile_sensor_data)
+    pp = node.create_publisher(FluidPressure, TOPICS["pressure"].name, qos_profile_sensor_data)
+    pw = node.create_publisher(JointState, TOPICS["wheel"].name, qos_profile_sensor_data)
     rec = _Recorder(node, time.monotonic())
     t_end = time.monotonic() + 10
     wait_for_subscribers((pp, pw), 1, 10.0)
-    while node.count_publishers("brake_squeal/risk") == 0 and time.monotonic() < t_end:
+    while node.count_publishers(TOPICS["risk"].name) == 0 and time.monotonic() < t_end:
         time.sleep(0.05)
     period = 1.0 / rate
     t0 = rec.t0 = time.monotonic()
