@@ -16,7 +16,7 @@ import yaml
 
 from brake_squeal.bag.reader import Bag, BagReadError
 from brake_squeal.errors import ParameterError
-from brake_squeal.bag.writer import QosSpec
+from brake_squeal.sim.topics import QosSpec
 
 __all__ = ["ReplayStats", "replay", "CLOCK_TOPIC", "SKIPPED_TOPICS"]
 

@@ -2,7 +2,7 @@
 
 Owns: message classes by name, QoS conversions, raw subscriptions and their take
 loop, waiting for subscribers.
-May import: rclpy, ``sim.topics``, the core errors.
+May import: rclpy, ``sim.topics``, ``sim.inputs`` (stamps), the core errors.
 """
 
 import importlib
@@ -10,7 +10,8 @@ import os
 import time
 
 from brake_squeal.errors import ParameterError
-from brake_squeal.bag.writer import QosSpec
+from brake_squeal.sim.inputs import stamp_ns as stamp_to_ns  # builtin_interfaces/Time -> [ns]
+from brake_squeal.sim.topics import QosSpec
 
 __all__ = ["message_class", "to_qos_profile", "from_qos_profile", "time_ns", "ensure_ros_home",
            "stamp_to_ns", "raw_subscription", "take_all", "wait_for_subscribers"]
@@ -72,11 +73,6 @@ def from_qos_profile(qos):
 def time_ns(node):
     """Current time of the node's clock [ns] (wall, or /clock with use_sim_time)."""
     return node.get_clock().now().nanoseconds
-
-
-def stamp_to_ns(stamp):
-    """builtin_interfaces/Time to [ns]."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def ensure_ros_home():
