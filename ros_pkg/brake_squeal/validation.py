@@ -15,7 +15,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from brake_squeal.errors import ParameterError
+from brake_squeal.errors import ParameterError, ParameterFileError
 
 __all__ = ["check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float",
            "ParamSpec", "spec_field", "specs_of", "validate_fields", "Specified", "read_text_file"]
@@ -223,7 +223,6 @@ def read_text_file(path, what):
     ParameterFileError
         ``"<what> file not found: <path>"`` or ``"cannot read <what> file <path>: <reason>"``.
     """
-    from brake_squeal.errors import ParameterFileError
     try:
         return path.read_text()
     except FileNotFoundError:
