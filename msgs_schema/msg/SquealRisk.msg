@@ -18,3 +18,14 @@ float64 speed_margin           # sliding speed minus critical speed [m/s], posit
 float64 sliding_speed          # [m/s]
 float64 brake_force            # [N]
 string reason                  # human-readable explanation of the level [-]
+
+# Per mode of the bank (one entry per mode, in bank order; a single-mode model has
+# one entry equal to the fields above). The fields above are those of the most
+# unstable mode (largest max real part); squeal = any mode squeals.
+string[] mode_names            # mode names of the bank [-]
+uint8[] mode_level             # each mode's LEVEL_* (hysteresis per mode) [-]
+bool[] mode_squeal             # each mode's squeal flag [-]
+float64[] mode_freq_hz         # each mode's predicted squeal frequency [Hz]
+float64[] mode_max_real_part   # each mode's largest Re(lambda) [1/s]
+float64[] mode_hopf_margin     # each mode's mu0 - mu [-]
+float64[] mode_critical_speed  # each mode's critical sliding speed (growth = squeal_on) [m/s]

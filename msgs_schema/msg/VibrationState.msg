@@ -14,3 +14,11 @@ float64 window_s               # length of the summary window [s]
 float64 y_dot_peak             # peak |Ydot| over the window [m/s]
 float64 y_dot_rms              # RMS of Ydot over the window [m/s]
 float64 dominant_freq_hz       # dominant frequency of Ydot over the window [Hz]
+
+# Per mode of the bank (one entry per mode, in bank order as in SquealRisk.mode_names).
+# The scalar fields above are the sums over modes (the pad's velocity as a modal
+# superposition; x, y, x_dot likewise) and the window summary of that sum; with one
+# mode they are that mode's values. friction_coefficient is the first mode's.
+float64[] mode_y_dot           # each mode's pad normal velocity Ydot [m/s]
+float64[] mode_y_dot_peak      # each mode's peak |Ydot| over the window [m/s]
+float64[] mode_dominant_freq_hz  # each mode's dominant frequency of Ydot over the window [Hz]
