@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["save_figure", "plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_scans",
+__all__ = ["save_figure", "plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_fe_fit", "plot_scans",
            "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_stability"]
 
 _DPI = 130
@@ -126,6 +126,58 @@ def plot_fit_comparison(sweeps, targets, path):
     for ax in (ax_re, ax_f):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_fe_fit(fits, path, n_grid=401):
+    """FE CEA data versus the fitted minimal model (as Figure 9b, c), one panel pair per mode.
+
+    Parameters
+    ----------
+    fits : sequence of brake_squeal.fe_cea.ModeFit
+        Fitted modes (``name``, ``data`` rows, ``fit`` with ``params``, ``achieved``).
+    path : str or Path
+        Output PNG.
+    n_grid : int
+        mu points of the model curves.
+
+    Returns
+    -------
+    Path
+    """
+    from brake_squeal.fitting import upper_eigenvalues
+    fits = list(fits)
+    fig, axes = plt.subplots(max(len(fits), 1), 2, figsize=(11, 2.8 * max(len(fits), 1)),
+                             squeeze=False)
+    for (ax_re, ax_f), mf in zip(axes, fits):
+        d, res = mf.data, mf.fit
+        mu = np.linspace(0.0, float(d.mu.max()), int(n_grid))
+        lam = upper_eigenvalues(res.params, mu)
+        ax_re.plot(mu, lam.real.max(axis=1), "C0-", lw=1.5, label="fit (2-DoF)")
+        ax_re.plot(mu, lam.real.min(axis=1), "C0-", lw=1.5)
+        ax_f.plot(mu, lam.imag.min(axis=1) / (2 * np.pi), "C0-", lw=1.5, label="fit (2-DoF)")
+        ax_f.plot(mu, lam.imag.max(axis=1) / (2 * np.pi), "C0-", lw=1.5)
+        ax_re.plot(d.mu, d.real_part, "k.", ms=4, label="FE CEA data")
+        ax_f.plot(d.mu, d.freq_hz, "k.", ms=4, label="FE CEA data")
+        a = res.achieved
+        for ax in (ax_re, ax_f):
+            ax.axvline(a["hopf_mu"], color="0.4", ls=":", lw=1)
+            ax.grid(alpha=0.3)
+        ax_re.axhline(0.0, color="k", lw=0.6)
+        label = mf.name if d.label == mf.name else f"{mf.name} (FE mode {d.label})"
+        ax_re.set(ylabel="real part [1/s]",
+                  title=f"{label}: mu0 = {a['hopf_mu']:.4f}, Re = {a['re_at_mu_0_9']:.1f} 1/s "
+                        f"at mu = {res.mu_report:g}")
+        ax_f.set(ylabel="frequency [Hz]",
+                 title=f"coalescence {a['coalescence_hz']:.1f} Hz; rms {res.rms_residual['freq_hz']:.3g} Hz, "
+                       f"{res.rms_residual['real_part']:.3g} 1/s ({res.method})")
+        if res.method == "direct":
+            ax_f.annotate("three-target form: only the Hopf row's frequency is used", (0.02, 0.04),
+                          xycoords="axes fraction", fontsize=7)
+        ax_re.legend(fontsize=7, loc="upper left")
+    for ax in axes[-1]:
+        ax.set_xlabel("friction coefficient mu [-]")
+    fig.tight_layout()
     return save_figure(fig, path)
 
 

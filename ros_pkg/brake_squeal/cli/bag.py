@@ -117,9 +117,28 @@ def _cmd_analyze(args):
         print(f"  {e['start_s']:8.3f}-{e['end_s']:8.3f} s  v {sp[0]:.2f}-{sp[1]:.2f} m/s  "
               f"f {e['freq_hz']:.0f} Hz  max Re {e['max_real_part']:.1f} 1/s")
     print(f"critical speed observed: {fmt_num(summary['critical_speed_observed'])} m/s")
+    _print_mode_table(summary.get("modes", []))
     for pth in summary.get("plots", []):
         print(f"plot: {pth}")
     return damage_exit(summary.get("damage"))
+
+
+def _print_mode_table(modes):
+    """One row per mode: episodes, squeal time, frequency, speed range, observed critical speed."""
+    if not modes:
+        return
+    rows = [("mode", "episodes", "squeal [s]", "freq [Hz]", "speed range [m/s]", "v_c observed [m/s]")]
+    for m in modes:
+        eps = m["squeal_episodes"]
+        freqs = sorted({round(e["freq_hz"]) for e in eps if e.get("freq_hz") is not None})
+        ranges = [e["speed_range"] for e in eps if e.get("speed_range")]
+        speed = f"{min(r[0] for r in ranges):.2f}-{max(r[1] for r in ranges):.2f}" if ranges else "-"
+        rows.append((m["name"], str(len(eps)), f"{m['squeal_time_s']:.3f}",
+                     "/".join(str(f) for f in freqs) or "-", speed, fmt_num(m["critical_speed_observed"])))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    print("squeal per mode:")
+    for r in rows:
+        print("  " + "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
 
 
 # -------------------------------------------------------------- resimulate

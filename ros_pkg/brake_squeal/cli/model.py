@@ -2,22 +2,26 @@
 
 Owns: their arguments, handlers and output (tables, JSON); the work is done by
 :mod:`brake_squeal.cea` and :mod:`brake_squeal.fitting` (``fit`` compares both
-methods with :func:`brake_squeal.fitting.compare_methods`).
+methods with :func:`brake_squeal.fitting.compare_methods`; ``fit --fe-csv`` fits a
+bank to an FE CEA export with :func:`brake_squeal.fe_cea.fit_fe_modes`).
 
-May import: the core (cea, fitting, params, plots, errors) and
+May import: the core (cea, fitting, fe_cea, bank, params, plots, errors, validation) and
 :mod:`brake_squeal.cli.common`; no sim, bag or ROS module.
 """
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from brake_squeal import cea, fitting
+from brake_squeal import cea, fe_cea, fitting
+from brake_squeal.bank import save_bank
 from brake_squeal.cli.common import (CommandGroup, add_param_options, emit_json, fmt_num,
                                      params_from_args, parse_range)
 from brake_squeal.errors import ParameterError
 from brake_squeal.params import save_params
+from brake_squeal.validation import check_positive, check_range
 
 __all__ = ["COMMANDS", "register"]
 
@@ -83,19 +87,44 @@ def _cmd_cea(args):
 def _fit_arguments(p):
     add_param_options(p)
     p.add_argument("--method", choices=[m.value for m in fitting.FitMethod], default="direct")
-    p.add_argument("--target-freq", type=float, default=7168.6, metavar="HZ")
-    p.add_argument("--target-mu0", type=float, default=0.4)
-    p.add_argument("--target-re", type=float, default=713.41, metavar="1/S")
-    p.add_argument("--out", metavar="YAML", help="write the fitted parameters")
+    p.add_argument("--target-freq", type=float, default=None, metavar="HZ",
+                   help=f"(default {_TARGET_DEFAULTS.freq_hz})")
+    p.add_argument("--target-mu0", type=float, default=None, help=f"(default {_TARGET_DEFAULTS.mu0})")
+    p.add_argument("--target-re", type=float, default=None, metavar="1/S",
+                   help=f"(default {_TARGET_DEFAULTS.re})")
+    p.add_argument("--out", metavar="YAML", help="write the fitted parameters (with --fe-csv: the bank)")
     p.add_argument("--force", action="store_true", help="overwrite --out")
-    p.add_argument("--plot-dir", metavar="DIR", help="write scans, surfaces and comparison plots")
+    p.add_argument("--plot-dir", metavar="DIR", help="write scans, surfaces and comparison plots "
+                   "(with --fe-csv: fe_fit.png, data vs fit per mode)")
     p.add_argument("--json", action="store_true")
+    fe = p.add_argument_group("fit a bank to an FE CEA export (README: Fitting a bank from your "
+                              "FE CEA export)")
+    fe.add_argument("--fe-csv", metavar="FILE", help="CSV with columns mode, mu, freq_hz, real_part: "
+                    "fit (k1, k2, theta) per mode to the whole curves")
+    fe.add_argument("--modes", metavar="NAME,...", help="fit only these modes (names or ids), in this order")
+    fe.add_argument("--masses", metavar="M1,M2", help="m1, m2 [kg] of every mode (default: those of "
+                    "--params/--set, the paper's 1.2, 1.0)")
+    fe.add_argument("--rms-limit", type=float, default=None, metavar="FRACTION",
+                    help=f"skip a mode whose RMS residual exceeds this fraction of its data range "
+                         f"(default {fe_cea.RMS_LIMIT})")
+
+
+_TARGET_DEFAULTS = fitting.FitTargets()
+_FE_ONLY = ("modes", "masses", "rms_limit")
 
 
 @COMMANDS.command("fit", _fit_arguments, help="determine k1, k2, theta from the FE targets")
 def _cmd_fit(args):
+    if args.fe_csv:
+        return _cmd_fit_fe(args)
+    given = [f"--{k.replace('_', '-')}" for k in _FE_ONLY if getattr(args, k) is not None]
+    if given:
+        raise ParameterError(f"{', '.join(given)} need(s) --fe-csv")
     base = params_from_args(args)
-    targets = fitting.FitTargets(freq_hz=args.target_freq, mu0=args.target_mu0, re=args.target_re)
+    d = _TARGET_DEFAULTS
+    targets = fitting.FitTargets(freq_hz=d.freq_hz if args.target_freq is None else args.target_freq,
+                                 mu0=d.mu0 if args.target_mu0 is None else args.target_mu0,
+                                 re=d.re if args.target_re is None else args.target_re)
     cmp = fitting.compare_methods(args.method, base=base, targets=targets)
     result = cmp.result
     if args.out:
@@ -125,6 +154,75 @@ def _cmd_fit(args):
               f"{fmt_num(row['re_at_mu_0_9']):>14}")
     if args.out:
         print(f"\nwrote {args.out}")
+    for pth in plots_written:
+        print(f"plot: {pth}")
+    return 0
+
+
+def _parse_masses(text):
+    """``m1,m2`` [kg] of ``--masses``."""
+    parts = [t for t in str(text).split(",") if t.strip()]
+    if len(parts) != 2:
+        raise ParameterError(f"--masses expects M1,M2 in kg, got {text!r}")
+    return check_positive("--masses m1", parts[0]), check_positive("--masses m2", parts[1])
+
+
+def _fe_command(args):
+    cmd = f"brake-squeal fit --fe-csv {args.fe_csv}"
+    for opt in ("modes", "masses", "rms_limit"):
+        if getattr(args, opt) is not None:
+            cmd += f" --{opt.replace('_', '-')} {getattr(args, opt)}"
+    if args.params:
+        cmd += f" --params {args.params}"
+    for item in args.set or ():
+        cmd += f" --set {item}"
+    return cmd
+
+
+def _cmd_fit_fe(args):
+    """``fit --fe-csv``: a bank fitted to an FE CEA export (one minimal model per mode)."""
+    if args.method != fitting.FitMethod.DIRECT.value:
+        raise ParameterError("--fe-csv fits the curves by least squares from the direct fit; "
+                             "--method rsm does not apply")
+    given = [f"--target-{k}" for k in ("freq", "mu0", "re") if getattr(args, f"target_{k}") is not None]
+    if given:
+        raise ParameterError(f"{', '.join(given)}: with --fe-csv the targets come from the curves")
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and not args.force:
+        raise ParameterError(f"--out {out} exists; pass --force to overwrite")
+    base = params_from_args(args)
+    masses = _parse_masses(args.masses) if args.masses is not None else None
+    limit = (fe_cea.RMS_LIMIT if args.rms_limit is None
+             else check_range("--rms-limit", args.rms_limit, 0.0, None, low_open=True))
+    select = None if args.modes is None else [m for m in args.modes.split(",") if m.strip()]
+    modes = fe_cea.read_fe_csv(args.fe_csv)
+    report = fe_cea.fit_fe_modes(modes, base=base, masses=masses, select=select, rms_limit=limit)
+    for s in report.skipped:
+        label = "" if s.label in ("", s.name) else f" ({s.label})"
+        print(f"brake-squeal fit: skipped mode {s.name}{label}: {s.reason}", file=sys.stderr)
+    bank = report.bank()                      # ParameterError (exit 2) when no mode is left
+    if out is not None:
+        save_bank(out, bank, header=report.header(_fe_command(args)))
+    plots_written = []
+    if args.plot_dir:
+        from brake_squeal import plots
+        plots_written.append(plots.plot_fe_fit(report.fits, Path(args.plot_dir) / "fe_fit.png"))
+    if args.json:
+        emit_json({**report.to_json(), "file": args.fe_csv, "out": args.out, "plots": plots_written,
+                   "seconds": report.seconds})
+        return 0
+    print(f"{'mode':>10} {'FE id':>8} {'fit':>6} {'f_c [Hz]':>10} {'mu0':>8} {'Re [1/s]':>9} "
+          f"{'at mu':>6} {'rms f [Hz]':>10} {'rms Re [1/s]':>12} {'k1 [N/m]':>11} {'k2 [N/m]':>11} "
+          f"{'theta [rad]':>11}")
+    for f in report.fits:
+        a, r, p = f.fit.achieved, f.fit.rms_residual, f.params
+        print(f"{f.name:>10} {f.data.label:>8} {f.fit.method:>6} {a['coalescence_hz']:10.2f} "
+              f"{a['hopf_mu']:8.4f} {a['re_at_mu_0_9']:9.2f} {f.fit.mu_report:6.3g} {r['freq_hz']:10.3g} "
+              f"{r['real_part']:12.3g} {p.k1:11.4e} {p.k2:11.4e} {p.theta:11.4e}")
+    print(f"\nfitted {len(report.fits)} mode(s), skipped {len(report.skipped)}, in {report.seconds:.2f} s "
+          f"(masses m1 = {report.base.m1:g} kg, m2 = {report.base.m2:g} kg)")
+    if out is not None:
+        print(f"wrote {out}")
     for pth in plots_written:
         print(f"plot: {pth}")
     return 0
