@@ -12,7 +12,7 @@ from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
 from brake_squeal.sim.config import NodeConfig
 from brake_squeal.sim.engine import Engine, EngineStats
 from brake_squeal.sim.messages import VIBRATION_FIELDS, RiskReport
-from brake_squeal.sim.risk import RiskLevel
+from brake_squeal.sim.risk import RiskAssessment, RiskLevel
 
 MS = 1_000_000
 
@@ -64,8 +64,11 @@ def test_state_rate_and_clock_schedule():
     assert len(ns) == pytest.approx(1000, abs=3)                       # 1000 Hz for 1 s
     assert np.allclose(np.diff(ns), 1e6, atol=2e4)      # on the 17.4 us output-sample grid
     assert abs(e.sim_ns - (1_000 + 998) * MS) < 2 * e.config.block_period * 1e9
-    assert all(math.isfinite(x) for _, vals in sink.states for x in vals)
-    assert all(len(vals) == len(VIBRATION_FIELDS) for _, vals in sink.states)
+    assert all(math.isfinite(x) for _, vals, _m in sink.states for x in vals)
+    assert all(len(vals) == len(VIBRATION_FIELDS) for _, vals, _m in sink.states)
+    # a bank of one: the per-mode arrays hold that mode (Ydot, window peak, frequency)
+    assert all(m[0] == (vals[3],) and m[1] == (vals[8],) and m[2] == (vals[10],)
+               for _, vals, m in sink.states)
     assert e.overruns == 0 and e.clock_jumps == 0
 
 
@@ -174,7 +177,7 @@ def test_tick_contract():
         now = (1_000 + 2 * k) * MS
         out = e.tick(now, [pressure(now, 1e6), wheel(now, 25.0)])
         assert out.accepted == 2
-        for ns, _vals in out.states:
+        for ns, _vals, _m in out.states:
             assert ns <= now and (prev_end is None or ns > prev_end - 2 * MS)
         if out.states:
             prev_end = out.states[-1][0]
@@ -192,10 +195,14 @@ def test_risk_report_builds_speed_margin_once():
     e = sink.engine()
     drive(sink, e, 100, 2.5)
     r = e.tick((1_000 + 100) * MS, [pressure((1_000 + 100) * MS, 1e6)])
-    rep = RiskReport.build(1, e.risk.assessment, e.risk.op, -2.5, 100.0, e.risk.critical_speed)
+    top = e.risk.modes[0]
+    rep = RiskReport.build(1, e.risk.assessment, top, -2.5, 100.0, e.risk.modes)
     assert rep.speed_margin == pytest.approx(2.5 - e.risk.critical_speed)
     assert rep.floats()[-2:] == (-2.5, 100.0)
-    stale = RiskReport.build(1, e.risk.classifier.stale("x"), None, float("nan"), 1.0, 3.0)
+    assert rep.mode_names == ("mode",) and rep.mode_critical_speed == (e.risk.critical_speed,)
+    assert rep.mode_max_real_part == (rep.max_real_part,)
+    stale = RiskReport.build(1, RiskAssessment(RiskLevel.STALE, False, "x"), None, float("nan"),
+                             1.0, e.risk.modes)
     assert stale.floats() == (0.0,) * 6 + (1.0,) and r.states is not None
 
 

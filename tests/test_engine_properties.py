@@ -32,8 +32,9 @@ def _raw(smp):
 
 
 def _check(out):
-    for _ns, vals in out.states:
+    for _ns, vals, mode_vals in out.states:
         assert all(math.isfinite(v) for v in vals), vals
+        assert all(math.isfinite(v) for arr in mode_vals for v in arr), mode_vals
     for r in out.risks:
         assert all(math.isfinite(v) for v in r.floats()), r
 

@@ -50,8 +50,8 @@ from brake_squeal.params import (PAPER_PARAMS_FILE, PARAM_SPECS, ModelParams, re
                                  write_ros_parameters)
 
 __all__ = ["MODE_FIELDS", "SHARED_FIELDS", "SINGLE_MODE_NAME", "BANK_KEYS", "Bank",
-           "mode_param_name", "bank_from_values", "bank_values", "load_bank", "save_bank",
-           "check_mode_name"]
+           "mode_param_name", "bank_from_values", "bank_values", "flat_values", "load_bank",
+           "save_bank", "check_mode_name", "is_bank_key", "flatten"]
 
 #: Model parameters that belong to one mode (the rest are shared by the bank).
 MODE_FIELDS = ("m1", "m2", "k1", "k2", "theta", "c1", "c2")
@@ -237,6 +237,58 @@ def bank_values(bank):
     return values
 
 
+def flat_values(bank):
+    """The bank as flat ROS parameter names (what a node declares and a recording stores).
+
+    Parameters
+    ----------
+    bank : Bank
+
+    Returns
+    -------
+    dict
+        Shared parameters; a single-mode bank its mode fields at the top level,
+        else ``mode_names`` (list of str) and ``modes.<name>.<field>`` values.
+    """
+    if bank.single:
+        return bank.modes[0].to_dict()
+    shared = bank.shared.to_dict()
+    values = {k: shared[k] for k in SHARED_FIELDS}
+    values["mode_names"] = list(bank.names)
+    for n, p in bank:
+        for k in MODE_FIELDS:
+            values[mode_param_name(n, k)] = getattr(p, k)
+    return values
+
+
+def flatten(values):
+    """``values`` with nested ``modes`` groups replaced by ``modes.<name>.<field>`` names
+    (the form ROS gives parameters read from a file).
+
+    Parameters
+    ----------
+    values : mapping of str to object
+
+    Returns
+    -------
+    dict
+    """
+    out = {k: v for k, v in values.items() if k != "modes"}
+    nested = values.get("modes")
+    if isinstance(nested, dict):
+        for name, group in nested.items():
+            for field, v in (group.items() if isinstance(group, dict) else ()):
+                out[mode_param_name(name, field)] = v
+    elif nested is not None:
+        out["modes"] = nested
+    return out
+
+
+def is_bank_key(name):
+    """True for ``mode_names``, ``modes`` and ``modes.<name>.<field>`` names."""
+    return name in BANK_KEYS or name.startswith("modes.")
+
+
 def _groups(values, where):
     """``{mode: {field: value}}`` from nested ``modes`` groups and/or flat ``modes.X.f`` names."""
     groups = {}
@@ -295,7 +347,10 @@ def bank_from_values(values, where="", base=None):
         return Bank.of(defaults)
     if isinstance(names, str) or not all(isinstance(n, str) for n in names):
         raise ParameterError(f"mode_names{where} must be a list of strings, got {names!r}")
-    names = [check_mode_name(n) for n in names]
+    try:
+        names = [check_mode_name(n) for n in names]
+    except ParameterError as exc:
+        raise ParameterError(f"{exc}{where}") from None
     extra = sorted(set(groups) - set(names))
     if extra:
         raise ParameterError(f"mode group(s) {', '.join(extra)}{where} not in mode_names")
@@ -315,7 +370,10 @@ def bank_from_values(values, where="", base=None):
             modes.append(defaults.replace(**{k: PARAM_SPECS[k].coerce(v) for k, v in group.items()}))
         except ParameterError as exc:
             raise ParameterError(f"modes.{name}: {exc}{where}") from None
-    return Bank(tuple(names), tuple(modes))
+    try:
+        return Bank(tuple(names), tuple(modes))
+    except ParameterError as exc:
+        raise ParameterError(f"{exc}{where}") from None
 
 
 def load_bank(path=None, overrides=None, other_keys=("use_sim_time",)):

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["save_figure", "plot_cea", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_fe_fit", "plot_scans",
+__all__ = ["save_figure", "plot_cea", "plot_cea_bank", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_fe_fit", "plot_scans",
            "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_stability"]
 
 _DPI = 130
@@ -62,6 +62,46 @@ def plot_cea(sweep, hopf, path, title="Complex eigenvalue analysis"):
     ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency Im(lambda)/2pi [Hz]",
              title="frequency")
     _mark_hopf((ax_re, ax_f), hopf)
+    for ax in (ax_re, ax_f):
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    return save_figure(fig, path)
+
+
+def plot_cea_bank(sweeps, hopfs, names, path, title="Complex eigenvalue analysis of the bank"):
+    """Real part and frequency versus mu of every mode of a bank, one colour per mode.
+
+    Parameters
+    ----------
+    sweeps : sequence of MuSweep
+        One per mode.
+    hopfs : sequence of HopfPoint or None
+    names : sequence of str
+    path : str or Path
+        Output PNG.
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    fig, (ax_re, ax_f) = plt.subplots(1, 2, figsize=(12, 4.6))
+    for k, (sweep, hopf, name) in enumerate(zip(sweeps, hopfs, names)):
+        color = f"C{k % 10}"
+        upper = np.imag(sweep.eigenvalues).mean(axis=0) > 0
+        for i, j in enumerate(np.flatnonzero(upper)):
+            label = None if i else (name if hopf is None else f"{name} (mu0 {hopf.mu:.3f})")
+            ax_re.plot(sweep.mu, sweep.real_part[:, j], lw=1.4, color=color, label=label)
+            ax_f.plot(sweep.mu, sweep.freq_hz[:, j], lw=1.4, color=color)
+        if hopf is not None:
+            for ax in (ax_re, ax_f):
+                ax.axvline(hopf.mu, color=color, ls=":", lw=0.8)
+    ax_re.axhline(0.0, color="k", lw=0.6)
+    ax_re.set(xlabel="friction coefficient mu [-]", ylabel="real part Re(lambda) [1/s]",
+              title="real part")
+    ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency Im(lambda)/2pi [Hz]",
+             title="frequency")
+    ax_re.legend(fontsize=7, loc="upper left")
     for ax in (ax_re, ax_f):
         ax.grid(alpha=0.3)
     fig.suptitle(title)

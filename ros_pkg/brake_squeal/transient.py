@@ -1,6 +1,7 @@
 """Transient analysis: compiled fixed-step integration of the nonlinear model.
 
-May import: ``cea``, ``model``, ``friction``, ``errors``, ``validation``, numba; no ROS, no MCAP.
+May import: ``cea``, ``model``, ``friction``, ``bank``, ``errors``, ``validation``, numba; no ROS,
+no MCAP.
 
 The equations of motion are those of :mod:`brake_squeal.model` with mu evaluated
 from the current state at every right-hand-side call (:mod:`brake_squeal.friction`),
@@ -16,6 +17,16 @@ Methods: classic RK4 (the paper's) at 40 steps per period of the coalescence
 frequency by default. RK4 damps the 7 kHz oscillation numerically by about
 3 %/s at 40 steps/period (amplification |R(i w dt)| = 1 - (w dt)^6/144 per step);
 more steps per period cut that as the 6th power (80 steps/period: ~0.05 %/s).
+
+Banks of modes (:class:`~brake_squeal.bank.Bank`): :class:`BankIntegrator` and
+:func:`simulate_bank` integrate all modes of a bank in one compiled call, each
+mode at its own step, on a common output-sample grid. The modes are lanes of
+arrays (structure of arrays, padded to a multiple of 8 lanes) and the loop over
+lanes has no branches, so LLVM vectorises it (4 doubles per AVX2 instruction
+on x86: one RK4 step of 8 modes costs about 1.4 scalar steps with the 'paper'
+law; the 'signed' law calls libm tanh per lane and does not vectorise). A bank
+of one mode runs the single-mode kernel (bit-for-bit the results of
+:class:`Integrator`).
 """
 
 import enum
@@ -27,6 +38,7 @@ import numba
 import numpy as np
 
 from brake_squeal import cea, model
+from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.friction import FrictionLaw, check_inputs
 from brake_squeal.validation import check_nonnegative, check_positive
@@ -46,6 +58,12 @@ __all__ = [
     "simulate",
     "simulate_series",
     "simulate_ensemble",
+    "BankResult",
+    "BankIntegrator",
+    "reference_mode",
+    "bank_default_dt",
+    "warm_up_bank",
+    "simulate_bank",
 ]
 
 #: Default RK4 steps per period of the coalescence frequency.
@@ -56,6 +74,11 @@ MAX_STEPS = 2_000_000_000
 MAX_SAMPLES = 20_000_000
 #: |state| above this counts as diverged [m or m/s].
 _BLOWUP = 1e6
+#: Lanes of the bank kernel are padded to a multiple of this (the vectorised loop body
+#: handles 8 lanes per iteration; fewer lanes would run its scalar remainder).
+_BANK_LANES = 8
+#: Number of per-lane constants of the bank kernel (``_coeffs`` without the law flag).
+_NK = 17
 #: LLVM fast-math flags for the kernel: contraction (FMA) and reassociation, no
 #: finite-math assumptions (the blow-up check must still see inf and NaN).
 _FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
@@ -566,3 +589,632 @@ def simulate_ensemble(params, speeds, forces=None, duration=0.5, steps_per_perio
             dt=float(dts[i]), steps=int(steps[i]), wall_s=wall, final_state=states[i].copy(),
             diverged=bool(status[i]), speed=np.full(k, speeds[i]), force=np.full(k, forces[i])))
     return results
+
+
+# ---------------------------------------------------------------- banks of modes
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _rk4_step(k, h, x, y, xd, yd):
+    """One classic RK4 step of size ``h``: the expressions of :func:`_rk4_segments` (compiled
+    into a vector loop the results agree with it to rounding, not bit for bit).
+
+    ``h = 0`` leaves a finite state unchanged (the padding steps of a bank)."""
+    h2, h6 = 0.5 * h, h / 6.0
+    a1x, a1y, _m = _accel(k, x, y, xd, yd)
+    vx2, vy2 = xd + h2 * a1x, yd + h2 * a1y
+    a2x, a2y, _m = _accel(k, x + h2 * xd, y + h2 * yd, vx2, vy2)
+    vx3, vy3 = xd + h2 * a2x, yd + h2 * a2y
+    a3x, a3y, _m = _accel(k, x + h2 * vx2, y + h2 * vy2, vx3, vy3)
+    vx4, vy4 = xd + h * a3x, yd + h * a3y
+    a4x, a4y, _m = _accel(k, x + h * vx3, y + h * vy3, vx4, vy4)
+    return (x + h6 * (xd + 2.0 * vx2 + 2.0 * vx3 + vx4),
+            y + h6 * (yd + 2.0 * vy2 + 2.0 * vy3 + vy4),
+            xd + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+            yd + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y))
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _lane(kk, i, signed):
+    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``kk`` (17, L)."""
+    return (kk[0, i], kk[1, i], kk[2, i], kk[3, i], kk[4, i], kk[5, i], kk[6, i], kk[7, i],
+            kk[8, i], kk[9, i], kk[10, i], kk[11, i], kk[12, i], kk[13, i], kk[14, i], kk[15, i],
+            kk[16, i], signed)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _bank_replay(s, s0, kk, hs, ns, n_modes, signed):
+    """Redo a flagged sample lane by lane with the exact blow-up rule of :func:`_rk4_segments`.
+
+    From the sample-start states ``s0``. Returns the diverged mode whose first bad
+    step ends earliest (ties: the lowest index), or -1 if none diverged (then ``s``
+    holds the end of the sample). Diverged modes are left at their last good step,
+    the others at the sample start.
+    """
+    bad = np.zeros(n_modes, dtype=np.bool_)
+    first, first_t = -1, math.inf
+    for i in range(n_modes):
+        k = _lane(kk, i, signed)
+        x, y, xd, yd = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
+        h = hs[i]
+        for j in range(ns[i]):
+            nx, ny, nxd, nyd = _rk4_step(k, h, x, y, xd, yd)
+            if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
+                    and abs(nyd) < _BLOWUP):
+                bad[i] = True
+                if (j + 1) * h < first_t:
+                    first, first_t = i, (j + 1) * h
+                break
+            x, y, xd, yd = nx, ny, nxd, nyd
+        s[0, i], s[1, i], s[2, i], s[3, i] = x, y, xd, yd
+    if first >= 0:
+        for i in range(n_modes):
+            if not bad[i]:
+                s[0, i], s[1, i], s[2, i], s[3, i] = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
+    return first
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _rk4_bank_run(s, pvs, v, force, hs, ns, max_n, n_samples, n_modes, kk, s0, out, out_mu, signed):
+    """Body of the bank kernels (``signed`` is a constant in each of them).
+
+    Lanes i < L (``s`` (4, L) structure of arrays, L a multiple of 8): lane i takes
+    ``ns[i]`` steps of ``hs[i]`` per output sample and zero-length steps up to
+    ``max_n``; padding lanes (i >= n_modes) have ``ns = 0``. The loop over lanes
+    is branch-free (selects only) so that it vectorises; the blow-up test is
+    accumulated into one flag per sample (sum of |state| >= _BLOWUP or NaN, a
+    superset of the exact rule) and a flagged sample is redone by
+    :func:`_bank_replay`. Returns (samples written, samples done, status, mode).
+    """
+    n_lanes = s.shape[1]
+    for i in range(n_lanes):
+        k = _coeffs(pvs[i], v, force)
+        kk[0, i], kk[1, i], kk[2, i], kk[3, i] = k[0], k[1], k[2], k[3]
+        kk[4, i], kk[5, i], kk[6, i], kk[7, i] = k[4], k[5], k[6], k[7]
+        kk[8, i], kk[9, i], kk[10, i], kk[11, i] = k[8], k[9], k[10], k[11]
+        kk[12, i], kk[13, i], kk[14, i], kk[15, i], kk[16, i] = k[12], k[13], k[14], k[15], k[16]
+    cap = out.shape[0]
+    n_out = 0
+    for smp in range(n_samples):
+        for i in range(n_lanes):
+            s0[0, i], s0[1, i], s0[2, i], s0[3, i] = s[0, i], s[1, i], s[2, i], s[3, i]
+        flag = 0.0
+        for j in range(max_n):
+            for i in range(n_lanes):
+                h = hs[i] if j < ns[i] else 0.0
+                nx, ny, nxd, nyd = _rk4_step(_lane(kk, i, signed), h, s[0, i], s[1, i], s[2, i], s[3, i])
+                s[0, i], s[1, i], s[2, i], s[3, i] = nx, ny, nxd, nyd
+                flag += 0.0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1.0
+        if flag != 0.0:
+            mode = _bank_replay(s, s0, kk, hs, ns, n_modes, signed)
+            if mode >= 0:
+                return n_out, smp, 1, mode
+        if n_out < cap:
+            for i in range(n_modes):
+                x, y, xd, yd = s[0, i], s[1, i], s[2, i], s[3, i]
+                out[n_out, i, 0], out[n_out, i, 1], out[n_out, i, 2], out[n_out, i, 3] = x, y, xd, yd
+                out_mu[n_out, i] = _accel(_lane(kk, i, signed), x, y, xd, yd)[2]
+            n_out += 1
+    return n_out, n_samples, 0, -1
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _rk4_bank_paper(s, pvs, v, force, hs, ns, max_n, n_samples, n_modes, kk, s0, out, out_mu):
+    """Bank kernel for the 'paper' friction law (no tanh: the lane loop vectorises)."""
+    return _rk4_bank_run(s, pvs, v, force, hs, ns, max_n, n_samples, n_modes, kk, s0, out, out_mu,
+                         False)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _rk4_bank_signed(s, pvs, v, force, hs, ns, max_n, n_samples, n_modes, kk, s0, out, out_mu):
+    """Bank kernel for the 'signed' friction law (libm tanh per lane: not vectorised)."""
+    return _rk4_bank_run(s, pvs, v, force, hs, ns, max_n, n_samples, n_modes, kk, s0, out, out_mu,
+                         True)
+
+
+def _bank_kernel(law):
+    return _rk4_bank_signed if FrictionLaw(law) is FrictionLaw.SIGNED else _rk4_bank_paper
+
+
+def warm_up_bank(friction_law=None):
+    """Load (or compile) the bank kernels so that timings exclude it (once per process).
+
+    Parameters
+    ----------
+    friction_law : str, optional
+        ``paper`` or ``signed``: only that kernel (default both). The single-mode
+        kernel (:func:`warm_up`) is loaded too: a bank of one mode uses it.
+    """
+    warm_up()
+    laws = [FrictionLaw.PAPER, FrictionLaw.SIGNED] if friction_law is None else [friction_law]
+    n = _BANK_LANES
+    for law in laws:
+        _bank_kernel(law)(np.zeros((4, n)), np.ones((n, 14)), 0.0, 0.0, np.zeros(n),
+                          np.zeros(n, dtype=np.int64), 1, 0, 2, np.empty((_NK, n)),
+                          np.empty((4, n)), np.empty((1, 2, 4)), np.empty((1, 2)))
+
+
+def reference_mode(bank):
+    """Index of the bank's reference mode: the highest :func:`reference_frequency_hz`.
+
+    Parameters
+    ----------
+    bank : Bank or ModelParams
+
+    Returns
+    -------
+    int
+        The first of equal maxima.
+    """
+    bank = Bank.of(bank)
+    return int(np.argmax([reference_frequency_hz(p) for p in bank.modes]))
+
+
+def bank_default_dt(bank, steps_per_period=DEFAULT_STEPS_PER_PERIOD):
+    """The bank's step: :func:`default_dt` of its reference mode [s].
+
+    Parameters
+    ----------
+    bank : Bank or ModelParams
+    steps_per_period : float
+
+    Returns
+    -------
+    float
+    """
+    bank = Bank.of(bank)
+    return default_dt(bank.modes[reference_mode(bank)], steps_per_period)
+
+
+class BankIntegrator:
+    """Stateful block integrator of a bank of modes (the counterpart of :class:`Integrator`).
+
+    The modes are independent minimal models driven by the same disc speed and
+    brake force. The reference mode ``r`` (highest :func:`reference_frequency_hz`)
+    steps at ``dt``; an output sample is taken every ``decimation`` reference
+    steps, ``sample_dt = decimation * dt``, and every mode lands on that grid:
+    mode i takes ``n_i = ceil(sample_dt / dt_i)`` steps of ``h_i = sample_dt / n_i``
+    per sample, with ``dt_i = default_dt(mode_i, steps_per_period)`` its nominal
+    step (a ratio within 1e-9 of an integer counts as that integer), so each mode
+    gets at least ``steps_per_period`` steps per period of its own frequency. The
+    reference mode takes exactly ``decimation`` steps of ``dt``.
+
+    Parameters
+    ----------
+    bank : Bank or ModelParams
+        A ModelParams is a bank of one.
+    steps_per_period : float
+        Steps per period of each mode's reference frequency, in [4, 100000].
+    state : array_like, shape (n_modes, 4), optional
+        Initial states (default all at rest).
+    dt : float, optional
+        Reference step [s] (default :func:`bank_default_dt`).
+
+    Attributes
+    ----------
+    bank : Bank
+    names : tuple of str
+    n_modes : int
+    reference : int
+        Index of the reference mode.
+    frequencies_hz : ndarray, shape (n_modes,)
+        Reference frequency of each mode [Hz].
+    dts : ndarray, shape (n_modes,)
+        Nominal step of each mode, ``default_dt(mode_i, steps_per_period)`` [s]
+        (the steps taken at a decimation are :meth:`mode_dts`).
+    steps_per_period : float
+    dt : float
+        Step of the reference mode [s]; settable (the per-mode steps follow).
+    state : ndarray, shape (n_modes, 4)
+        Current states (X, Y, X', Y') per mode, advanced in place (a view of
+        the kernel's lanes; assigning to it copies into them).
+    steps : int
+        Reference-mode steps integrated.
+    time_s : float
+        Simulated time since construction [s].
+
+    Notes
+    -----
+    A bank of one mode runs the single-mode kernel: states, mu, ``steps`` and
+    ``time_s`` are bit-for-bit those of :class:`Integrator` with the same ``dt``,
+    including the decimation phase carried across calls. With several modes
+    each :meth:`advance` covers whole output samples.
+    """
+
+    def __init__(self, bank, steps_per_period=DEFAULT_STEPS_PER_PERIOD, state=None, dt=None):
+        bank = Bank.of(bank)
+        n = bank.n_modes
+        self.n_modes = n
+        self.steps_per_period = steps_per_period
+        self._lanes = 1 if n == 1 else -(-n // _BANK_LANES) * _BANK_LANES
+        lanes = self._lanes
+        self._s = np.zeros((4, lanes))           # structure of arrays: row = state component
+        self._state_view = self._s[:, :n].T      # (n, 4) view of the lanes
+        self._s_single = self._s[:, 0]           # (4,) contiguous when lanes == 1
+        self._s0 = np.empty((4, lanes))
+        self._kk = np.empty((_NK, lanes))
+        self._pvs = np.empty((lanes, 14))
+        self._hs = np.zeros(lanes)
+        self._ns = np.zeros(lanes, dtype=np.int64)
+        self._max_n = 0
+        self._plan_decimation = None
+        self._seg_v, self._seg_f = np.empty(1), np.empty(1)
+        self._seg_n = np.empty(1, dtype=np.int64)
+        self._phase = 0
+        self.steps = 0
+        self.time_s = 0.0
+        self._set_bank(bank)
+        # default: default_dt of the reference mode (bank_default_dt), computed once
+        self._dt = float(self.dts[self.reference]) if dt is None else check_positive("dt", dt)
+        if state is not None:
+            self.state = state
+
+    # ------------------------------------------------------------ set-up
+    def _set_bank(self, bank):
+        self.bank = bank
+        self.names = bank.names
+        self.frequencies_hz = np.array([reference_frequency_hz(p) for p in bank.modes])
+        self.dts = np.array([default_dt(p, self.steps_per_period) for p in bank.modes])
+        self.reference = int(np.argmax(self.frequencies_hz))
+        pvs = [_param_vector(p) for p in bank.modes]
+        self._pvs[:] = pvs[0]                     # padding lanes: finite constants, never stepped
+        self._pvs[:self.n_modes] = pvs
+        self._kernel = _bank_kernel(bank.shared.friction_law)
+        self._plan_decimation = None
+
+    def set_params(self, bank, steps_per_period=None):
+        """Switch to a new bank between blocks (same number of modes; the states are kept).
+
+        The modes' frequencies and nominal steps, the reference mode and ``dt``
+        (:func:`bank_default_dt`) are derived again; ``steps``, ``time_s`` and the
+        decimation phase are kept. (Unlike :meth:`Integrator.set_params`, which
+        keeps ``dt``: compare ``dt`` before and after to re-base a step count.)
+
+        Parameters
+        ----------
+        bank : Bank or ModelParams
+        steps_per_period : float, optional
+            New steps per period (default: unchanged).
+
+        Raises
+        ------
+        ParameterError
+            A different number of modes, or ``steps_per_period`` out of range.
+        """
+        bank = Bank.of(bank)
+        if bank.n_modes != self.n_modes:
+            raise ParameterError(f"set_params: the bank has {bank.n_modes} modes, the integrator "
+                                 f"{self.n_modes}")
+        if steps_per_period is not None:
+            self.steps_per_period = steps_per_period
+        self._set_bank(bank)
+        self._dt = float(self.dts[self.reference])
+
+    @property
+    def lanes(self):
+        """int: kernel lanes (``n_modes`` padded to a multiple of 8; 1 for one mode)."""
+        return self._lanes
+
+    @property
+    def dt(self):
+        """float: step of the reference mode [s]."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value):
+        self._dt = check_positive("dt", value)
+        self._plan_decimation = None
+
+    @property
+    def state(self):
+        """ndarray, shape (n_modes, 4): current states, advanced in place."""
+        return self._state_view
+
+    @state.setter
+    def state(self, value):
+        self._state_view[...] = np.asarray(value, dtype=float).reshape(self.n_modes, 4)
+
+    def sample_dt(self, decimation=1):
+        """Output sample interval ``decimation * dt`` [s]."""
+        return max(1, int(decimation)) * self._dt
+
+    def _plan(self, decimation):
+        """(Re)compute the per-lane steps for ``decimation`` (only when it or dt changed)."""
+        if decimation == self._plan_decimation:
+            return
+        n, r = self.n_modes, self.reference
+        sample_dt = decimation * self._dt
+        ns = np.maximum(1, np.ceil(sample_dt / self.dts - 1e-9)).astype(np.int64)
+        hs = sample_dt / ns
+        ns[r], hs[r] = decimation, self._dt
+        self._ns[:] = 0
+        self._hs[:] = 0.0
+        self._ns[:n], self._hs[:n] = ns, hs
+        self._max_n = int(ns.max())
+        self._plan_decimation = decimation
+
+    def steps_per_sample(self, decimation=1):
+        """Steps each mode takes per output sample.
+
+        Parameters
+        ----------
+        decimation : int
+            Reference steps per sample.
+
+        Returns
+        -------
+        ndarray of int, shape (n_modes,)
+            ``n_i``; the reference mode's is ``decimation``.
+        """
+        decimation = max(1, int(decimation))
+        self._plan(decimation)
+        return self._ns[:self.n_modes].copy()
+
+    def mode_dts(self, decimation=1):
+        """Step each mode takes at ``decimation``: ``h_i = decimation * dt / n_i`` [s].
+
+        Returns
+        -------
+        ndarray, shape (n_modes,)
+            The reference mode's is ``dt``.
+        """
+        decimation = max(1, int(decimation))
+        self._plan(decimation)
+        return self._hs[:self.n_modes].copy()
+
+    # ------------------------------------------------------------ the step
+    def advance(self, n_steps, v, force, decimation=1, out=None, out_mu=None):
+        """Integrate ``n_steps`` reference steps with constant inputs.
+
+        Parameters
+        ----------
+        n_steps : int
+            Reference-mode steps (>= 0); with several modes a multiple of
+            ``decimation`` (whole output samples).
+        v : float
+            Disc speed [m/s].
+        force : float
+            Brake force [N].
+        decimation : int
+            Reference steps per output sample (for one mode counted across calls,
+            as :meth:`Integrator.advance`).
+        out : ndarray, shape (m, n_modes, 4), optional
+            Preallocated output; default sized for the block. Samples beyond ``m``
+            are integrated but not stored.
+        out_mu : ndarray, shape (m, n_modes), optional
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            Views ``(states (k, n_modes, 4), mu (k, n_modes))`` of the samples written.
+
+        Raises
+        ------
+        ValueError
+            Several modes and ``n_steps`` not a non-negative multiple of
+            ``decimation``; ``out`` of the wrong shape.
+        DivergenceError
+            A mode's state became non-finite or blew up (|value| >= 1e6).
+            ``.result`` holds the samples before it, ``.mode`` the index and
+            ``.mode_name`` the name of the mode that diverged first in time. With
+            one mode as :meth:`Integrator.advance`; with several, every diverged
+            mode's state is left at its last good step and the other modes' at
+            the last complete sample, and ``steps``/``time_s`` stop there.
+        """
+        decimation = max(1, int(decimation))
+        n = self.n_modes
+        if out is None:
+            m = max(0, n_steps) // decimation + 1
+            out, out_mu = np.empty((m, n, 4)), np.empty((m, n))
+        if out.shape[1:] != (n, 4) or out_mu.shape != out.shape[:2]:
+            raise ValueError(f"out must be (m, {n}, 4) and out_mu (m, {n}), got {out.shape} "
+                             f"and {out_mu.shape}")
+        if n == 1:
+            self._seg_v[0], self._seg_f[0], self._seg_n[0] = v, force, n_steps
+            k, done, self._phase, status = _rk4_segments(
+                self._s_single, self._pvs[0], self._dt, self._seg_v, self._seg_f, self._seg_n,
+                decimation, self._phase, out[:, 0, :], out_mu[:, 0])
+            self.steps += done
+            self.time_s += done * self._dt
+            if status:
+                exc = DivergenceError(f"state became non-finite at t = {self.time_s:.6g} s "
+                                      f"(v = {v:g} m/s, F = {force:g} N)", result=(out[:k], out_mu[:k]))
+                exc.mode, exc.mode_name = 0, self.names[0]
+                raise exc
+            return out[:k], out_mu[:k]
+        if n_steps < 0 or n_steps % decimation:
+            raise ValueError(f"a bank of {n} modes advances whole output samples: n_steps "
+                             f"({n_steps}) must be a non-negative multiple of decimation ({decimation})")
+        self._plan(decimation)
+        k, samples, status, mode = self._kernel(
+            self._s, self._pvs, float(v), float(force), self._hs, self._ns, self._max_n,
+            n_steps // decimation, n, self._kk, self._s0, out, out_mu)
+        done = samples * decimation
+        self.steps += done
+        self.time_s += done * self._dt
+        if status:
+            exc = DivergenceError(f"mode {self.names[mode]} (index {mode}) became non-finite within "
+                                  f"the sample after t = {self.time_s:.6g} s (v = {v:g} m/s, "
+                                  f"F = {force:g} N)", result=(out[:k], out_mu[:k]))
+            exc.mode, exc.mode_name = int(mode), self.names[mode]
+            raise exc
+        return out[:k], out_mu[:k]
+
+
+@dataclass
+class BankResult:
+    """Decimated output of a bank simulation (all modes on one sample grid).
+
+    Attributes
+    ----------
+    t : ndarray, shape (k,)
+        Sample times [s].
+    states : ndarray, shape (k, n_modes, 4)
+        (X, Y, X', Y') of each mode [m, m, m/s, m/s].
+    mu : ndarray, shape (k, n_modes)
+        Friction coefficient of each mode at each sample [-].
+    names : tuple of str
+        Mode names, bank order.
+    dt : float
+        Reference-mode step [s].
+    dts : ndarray, shape (n_modes,)
+        Step of each mode [s] (the reference mode's is ``dt``).
+    steps_per_sample : ndarray of int, shape (n_modes,)
+        Steps of each mode per output sample.
+    reference : int
+        Index of the reference mode.
+    steps : int
+        Reference-mode steps integrated.
+    wall_s : float
+        Wall time of the integration [s] (excludes compilation).
+    final_state : ndarray, shape (n_modes, 4)
+        States after the last step.
+    diverged : bool
+        True if the run stopped early at a non-finite / blown-up state.
+    diverged_mode : int or None
+        Index of the mode that diverged.
+    speed, force : ndarray, shape (k,)
+        Inputs held at each sample [m/s], [N].
+    mode_steps : ndarray of int, shape (n_modes,)
+        Steps integrated by each mode.
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    mu: np.ndarray
+    names: tuple
+    dt: float
+    dts: np.ndarray
+    steps_per_sample: np.ndarray
+    reference: int
+    steps: int
+    wall_s: float
+    final_state: np.ndarray
+    diverged: bool = False
+    diverged_mode: int = None
+    speed: np.ndarray = field(default=None)
+    force: np.ndarray = field(default=None)
+    mode_steps: np.ndarray = field(default=None)
+
+    @property
+    def n_modes(self):
+        """int: number of modes."""
+        return len(self.names)
+
+    @property
+    def y_dot(self):
+        """ndarray, shape (k,): the pad's velocity, the superposition (sum) of the modes' Y' [m/s]."""
+        return self.states[:, :, 3].sum(axis=1)
+
+    @property
+    def sample_dt(self):
+        """float: time between output samples [s]."""
+        return float(self.steps_per_sample[self.reference]) * self.dt
+
+    @property
+    def realtime_factor(self):
+        """float: simulated seconds per wall second (all modes together)."""
+        return self.steps * self.dt / self.wall_s if self.wall_s > 0 else math.inf
+
+    def mode_result(self, mode):
+        """One mode's run as a :class:`SimResult` (views; ``wall_s`` is the bank's).
+
+        Parameters
+        ----------
+        mode : int or str
+            Index or name.
+
+        Returns
+        -------
+        SimResult
+        """
+        i = self.names.index(mode) if isinstance(mode, str) else int(mode)
+        return SimResult(t=self.t, states=self.states[:, i], mu=self.mu[:, i], dt=float(self.dts[i]),
+                         steps=int(self.mode_steps[i]), wall_s=self.wall_s,
+                         final_state=self.final_state[i], diverged=self.diverged_mode == i,
+                         speed=self.speed, force=self.force)
+
+
+def simulate_bank(bank, speed, force=None, duration=0.5, steps_per_period=DEFAULT_STEPS_PER_PERIOD,
+                  decimation=None, initial=InitialState.REST, max_samples=MAX_SAMPLES):
+    """Simulate every mode of a bank at constant disc speed and brake force (one kernel call).
+
+    Parameters
+    ----------
+    bank : Bank or ModelParams
+    speed : float
+        Disc sliding speed v [m/s].
+    force : float, optional
+        Brake force [N] (default the bank's ``F_brake``).
+    duration : float
+        Simulated time [s]: ``round(duration / dt)`` reference steps, with
+        several modes rounded down to whole output samples.
+    steps_per_period : float
+        Steps per period of each mode's own reference frequency (see :class:`BankIntegrator`).
+    decimation : int, optional
+        Reference steps per output sample (default ``round(steps_per_period / 8)``:
+        8 samples per period of the reference mode).
+    initial : InitialState or str or array_like (n_modes, 4)
+        As :func:`simulate`, for every mode.
+    max_samples : int
+        Guard on stored values (samples times modes).
+
+    Returns
+    -------
+    BankResult
+        For a bank of one, ``states[:, 0]``, ``mu[:, 0]`` and ``t`` equal those of
+        :func:`simulate` at the same decimation (bit for bit).
+
+    Raises
+    ------
+    DivergenceError
+        With ``.result`` the :class:`BankResult` up to the last complete sample
+        and ``.mode`` the index of the mode that diverged.
+    """
+    bank = Bank.of(bank)
+    force = bank.shared.F_brake if force is None else force
+    speed, force = _check_inputs(speed, force)
+    integ = BankIntegrator(bank, steps_per_period)
+    n, dt = integ.n_modes, integ.dt
+    n_steps = _steps_for(duration, dt)
+    if decimation is None:
+        decimation = max(1, int(round(steps_per_period / 8)))
+    decimation = _decimation_for(n_steps, decimation, max(1, max_samples // n))
+    if n > 1:
+        n_steps -= n_steps % decimation
+    if isinstance(initial, (str, InitialState)):
+        integ.state = np.stack([initial_state(p, initial, speed, force) for p in bank.modes])
+    else:
+        integ.state = initial
+    m = n_steps // decimation
+    # touched before the timed call: first-touch page faults inside the kernel cost more
+    # than the integration itself on some machines (VMs)
+    out, out_mu = np.empty((m, n, 4)), np.empty((m, n))
+    out.fill(0.0)
+    out_mu.fill(0.0)
+    ns, hs = integ.steps_per_sample(decimation), integ.mode_dts(decimation)
+    if n == 1:
+        warm_up()
+    else:
+        warm_up_bank(bank.shared.friction_law)
+    err = None
+    t0 = time.perf_counter()
+    try:
+        states, mu = integ.advance(n_steps, speed, force, decimation, out, out_mu)
+    except DivergenceError as exc:
+        (states, mu), err = exc.result, exc
+    wall = time.perf_counter() - t0
+    k = states.shape[0]
+    if n == 1:
+        mode_steps = np.array([integ.steps], dtype=np.int64)
+    else:
+        mode_steps = (integ.steps // decimation) * ns
+    res = BankResult(t=(np.arange(k) + 1) * decimation * dt, states=states, mu=mu, names=bank.names,
+                     dt=dt, dts=hs, steps_per_sample=ns, reference=integ.reference, steps=integ.steps,
+                     wall_s=wall, final_state=integ.state.copy(), diverged=err is not None,
+                     diverged_mode=None if err is None else err.mode,
+                     speed=np.full(k, speed), force=np.full(k, force), mode_steps=mode_steps)
+    if err is not None:
+        exc = DivergenceError(f"simulation diverged (non-finite state) in mode {err.mode_name} at "
+                              f"t = {integ.time_s:.6g} s; {k} samples up to there are kept", result=res)
+        exc.mode, exc.mode_name = err.mode, err.mode_name
+        raise exc
+    return res

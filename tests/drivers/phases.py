@@ -20,8 +20,9 @@ seconds after the publisher to the node), plays the phases, listens ``tail`` s m
 (default 0.3) and prints
 ``{"t0": monotonic start [s], "phases": [start of each phase, end] [s since t0],
 "phase_stamps": [input stamp at each phase start, at the end] [ns],
-"risk": [{t, stamp, squeal, level, g, v, f, finite, reason}], "vib_t": [s], "vib_stamp": [ns],
-"vib_nonfinite": n, "squeal": [[t, flag]], "diag": [{t, stamp, status}]}``
+"risk": [{t, stamp, squeal, level, g, v, f, finite, reason, modes, mode_squeal, mode_g}],
+"vib_t": [s], "vib_stamp": [ns], "vib_nonfinite": n, "vib_last": {y_dot, mode_y_dot,
+mode_y_dot_peak, mode_freq}, "squeal": [[t, flag]], "diag": [{t, stamp, status}]}``
 (``t``: receive time [s since t0]; ``status`` as ``common.diag_status``).
 """
 
@@ -67,10 +68,15 @@ class Recorder:
                 out["risk"].append(dict(t=now, stamp=common.stamp_ns(m), squeal=m.squeal,
                                         level=m.level, g=m.max_real_part, v=m.sliding_speed,
                                         f=m.brake_force, finite=common.finite(m, common.RISK_FIELDS),
-                                        reason=m.reason))
+                                        reason=m.reason, modes=list(m.mode_names),
+                                        mode_squeal=[bool(b) for b in m.mode_squeal],
+                                        mode_g=list(m.mode_max_real_part)))
             elif key == "vib":
                 out["vib_t"].append(now)
                 out["vib_stamp"].append(common.stamp_ns(m))
+                out["vib_last"] = dict(y_dot=m.y_dot, mode_y_dot=list(m.mode_y_dot),
+                                       mode_y_dot_peak=list(m.mode_y_dot_peak),
+                                       mode_freq=list(m.mode_dominant_freq_hz))
                 if not common.finite(m, common.VIB_FIELDS):
                     out["vib_nonfinite"] += 1
             elif key == "squeal":

@@ -28,7 +28,8 @@ from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
-from brake_squeal.sim.config import ALL_PARAM_SPECS, from_values
+from brake_squeal.bank import MODE_FIELDS, is_bank_key
+from brake_squeal.sim.config import from_values, parameters_from_record, run_parameters
 from brake_squeal.params import read_ros_parameters
 from brake_squeal.bag.writer import BagWriter
 
@@ -68,16 +69,6 @@ class ResimStats:
     damage: str = None
 
 
-def _typed(name, text):
-    spec = ALL_PARAM_SPECS[name]
-    if spec.type == "string":
-        return text
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        raise BagReadError(f"recorded parameter {name} = {text!r} is not a number") from None
-
-
 def recorded_parameters(info):
     """Model and node parameters stored in a recording's ``brake_squeal_params`` record.
 
@@ -91,8 +82,21 @@ def recorded_parameters(info):
         Typed values (empty when the recording has none).
     """
     raw = info.metadata.get("brake_squeal_params", {})
-    return {k: _typed(k, v) for k, v in raw.items()
-            if k in ALL_PARAM_SPECS and k not in _NOT_REPLAYED}
+    try:
+        return parameters_from_record(raw, skip=_NOT_REPLAYED)
+    except ParameterError as exc:
+        raise BagReadError(f"recorded parameter: {exc}") from None
+
+
+def _override(recorded, override):
+    """Recorded values with a parameter file's on top. A file with its own bank replaces the
+    recorded bank; a single-mode file's mode fields (say ``c1``) apply to every recorded mode."""
+    if any(is_bank_key(k) for k in override):
+        drop = is_bank_key
+    else:
+        fields = {k for k in override if k in MODE_FIELDS}
+        drop = lambda k: k.startswith("modes.") and k.rsplit(".", 1)[-1] in fields  # noqa: E731
+    return {**{k: v for k, v in recorded.items() if not drop(k)}, **override}
 
 
 def _default_out(path):
@@ -139,8 +143,8 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     wheel_topics = set(by_type.get(WHEEL_TYPE, ()))
     values = recorded_parameters(info)
     if params_file:
-        values.update(read_ros_parameters(params_file))
-    p, c, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
+        values = _override(values, read_ros_parameters(params_file))
+    bank, c, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
     out = Path(out) if out else _default_out(path)
     if out.resolve() == Path(path).resolve():
         raise ParameterError("--out must differ from the input recording")
@@ -149,7 +153,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     topics = {k: resolve(k, ns) for k in ("vibration", "risk", "squeal")}
     from brake_squeal import __version__
     writer = BagWriter(out, overwrite=overwrite, metadata={
-        "brake_squeal_params": {**p.to_dict(), **c.to_dict()},
+        "brake_squeal_params": run_parameters(bank, c),
         "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
                                  "node": "brake-squeal resimulate"},
         "brake_squeal_resimulate": {"source": str(path)}})
@@ -165,7 +169,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
         writer.close()
         raise BagReadError(f"{path}: the input topics hold no messages")
     decode = bag.decoder()
-    engine = Engine(p, c, sorted(pressure_topics)[0] if pressure_topics else "-",
+    engine = Engine(bank, c, sorted(pressure_topics)[0] if pressure_topics else "-",
                     sorted(wheel_topics)[0] if wheel_topics else "-",
                     decoders={"pressure": _raw_decoder(decode, "pressure", PRESSURE_TYPE),
                               "wheel": _raw_decoder(decode, "wheel", WHEEL_TYPE)})
@@ -187,8 +191,8 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     for j in ends.tolist():
         due = engine.tick(tick, samples[i:j])
         # file order as the node's: states integrated up to the tick, the inputs, the risk
-        for ns_, vals in due.states:
-            write(topics["vibration"], pack_state(ns_, vals), ns_)
+        for ns_, vals, mode_vals in due.states:
+            write(topics["vibration"], pack_state(ns_, vals, mode_vals), ns_)
         for m in msgs[i:j]:
             write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
         i = j
@@ -206,7 +210,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     outputs = {topics[k]: writer.message_counts[topics[k]] for k in topics}
     return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
                       speedup=span / wall if wall > 0 else math.inf,
-                      params={**p.to_dict(), **c.to_dict()}, damage=bag.damage)
+                      params=run_parameters(bank, c), damage=bag.damage)
 
 
 

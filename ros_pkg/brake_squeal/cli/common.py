@@ -8,7 +8,7 @@ convention (:func:`dispatch`), ``START:STOP:STEP`` ranges (:func:`parse_range`),
 the ``--params``/``--set`` options, JSON output, number formatting, the
 terminal progress bar and the exit code of a damaged recording.
 
-May import: the core (errors, params, validation) and :mod:`brake_squeal.sim.config`;
+May import: the core (errors, params, bank, validation) and :mod:`brake_squeal.sim.config`;
 no sim engine, bag or ROS module.
 """
 
@@ -21,13 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from brake_squeal.bank import load_bank
 from brake_squeal.errors import BrakeSquealError, ParameterError
-from brake_squeal.params import load_params, parse_assignments
+from brake_squeal.params import parse_assignments
 from brake_squeal.sim.config import FILE_KEYS
 from brake_squeal.validation import check_finite
 
 __all__ = ["EXIT_BAD_INPUT", "Parser", "CommandGroup", "make_parser", "dispatch", "parse_range",
-           "add_param_options", "params_from_args", "emit_json", "json_default",
+           "add_param_options", "params_from_args", "bank_from_args", "emit_json", "json_default",
            "finite_or_none", "fmt_num", "progress", "damage_exit"]
 
 #: Exit code for bad input (argparse's convention).
@@ -183,9 +184,20 @@ def add_param_options(p):
 
 
 def params_from_args(args):
-    """ModelParams from ``--params`` and ``--set`` (see :func:`add_param_options`)."""
-    overrides = parse_assignments(getattr(args, "set", None))
-    return load_params(args.params, overrides, other_keys=FILE_KEYS)
+    """ModelParams from ``--params`` and ``--set`` (see :func:`add_param_options`), for the
+    commands that take one mode: a bank file of one mode gives it, a larger bank is an error."""
+    bank = bank_from_args(args)
+    if bank.n_modes > 1:
+        raise ParameterError(f"{args.params} holds a bank of {bank.n_modes} modes "
+                             f"({', '.join(bank.names)}); this command takes one mode")
+    return bank.modes[0]
+
+
+def bank_from_args(args):
+    """The :class:`~brake_squeal.bank.Bank` of ``--params`` and ``--set`` (a single-mode file:
+    a bank of one; ``--set`` changes shared parameters, or with one mode its fields too)."""
+    return load_bank(args.params, parse_assignments(getattr(args, "set", None)),
+                     other_keys=FILE_KEYS | {"use_sim_time"})
 
 
 def json_default(o):

@@ -17,7 +17,7 @@ import numpy as np
 
 from brake_squeal import cea, fe_cea, fitting
 from brake_squeal.bank import save_bank
-from brake_squeal.cli.common import (CommandGroup, add_param_options, emit_json, fmt_num,
+from brake_squeal.cli.common import (CommandGroup, add_param_options, bank_from_args, emit_json, fmt_num,
                                      params_from_args, parse_range)
 from brake_squeal.errors import ParameterError
 from brake_squeal.params import save_params
@@ -42,9 +42,13 @@ def _cea_arguments(p):
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-@COMMANDS.command("cea", _cea_arguments, help="complex eigenvalue analysis over a mu sweep")
+@COMMANDS.command("cea", _cea_arguments, help="complex eigenvalue analysis over a mu sweep "
+                  "(every mode of a bank)")
 def _cmd_cea(args):
-    p = params_from_args(args)
+    bank = bank_from_args(args)
+    if bank.n_modes > 1:
+        return _cea_bank(args, bank)
+    p = bank.modes[0]
     mu = parse_range(args.mu, "--mu")
     sweep = cea.mu_sweep(p, mu)
     hopf = cea.hopf_point(p, float(mu.min()), float(mu.max())) if mu.max() > mu.min() else None
@@ -78,6 +82,36 @@ def _cmd_cea(args):
     else:
         print(f"Hopf point mu0 = {hopf.mu:.6f}, coalescence frequency {hopf.freq_hz:.2f} Hz "
               f"({hopf.method.value})")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
+def _cea_bank(args, bank):
+    """``cea`` of a bank: each mode's loci, Hopf point and coalescence frequency."""
+    mu = parse_range(args.mu, "--mu")
+    lo, hi = float(mu.min()), float(mu.max())
+    sweeps = [cea.mu_sweep(p, mu) for p in bank.modes]
+    hopfs = [cea.hopf_point(p, lo, hi) if hi > lo else None for p in bank.modes]
+    if args.plot:
+        from brake_squeal import plots
+        plots.plot_cea_bank(sweeps, hopfs, bank.names, args.plot)
+    if args.json:
+        emit_json({
+            "mu": mu.tolist(),
+            "modes": [{"name": n, "hopf_mu": None if h is None else h.mu,
+                       "coalescence_hz": None if h is None else h.freq_hz,
+                       "hopf_method": None if h is None else h.method.value,
+                       "freq_hz": s.freq_hz.tolist(), "max_real_part": s.max_real_part.tolist(),
+                       "damping_ratio": s.damping_ratio.tolist(), "params": p.to_dict()}
+                      for (n, p), s, h in zip(bank, sweeps, hopfs)],
+            "plot": args.plot,
+        })
+        return 0
+    print(f"{'mode':>12} {'mu0':>9} {'f_c [Hz]':>10} {'max Re at mu = ' + format(hi, 'g') + ' [1/s]':>24}")
+    for (name, _p), s, h in zip(bank, sweeps, hopfs):
+        print(f"{name:>12} {fmt_num(None if h is None else h.mu, 5):>9} "
+              f"{fmt_num(None if h is None else h.freq_hz, 1):>10} {s.max_real_part[-1]:24.2f}")
     if args.plot:
         print(f"plot: {args.plot}")
     return 0

@@ -1,7 +1,8 @@
 """Transient commands of ``brake-squeal``: ``simulate``, ``sweep`` and ``stability``.
 
 Owns: their arguments, handlers and output (tables, JSON, ``simulate --out``
-files); the work is done by :mod:`brake_squeal.transient`,
+files; ``simulate`` with a bank file of several modes: per-mode and summed
+output); the work is done by :mod:`brake_squeal.transient`,
 :mod:`brake_squeal.analysis` and :mod:`brake_squeal.stability`.
 
 May import: the core (transient, analysis, stability, signals, plots, errors,
@@ -13,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from brake_squeal.cli.common import (CommandGroup, add_param_options, emit_json, finite_or_none,
-                                     fmt_num, params_from_args, parse_range, progress)
+from brake_squeal.cli.common import (CommandGroup, add_param_options, bank_from_args, emit_json,
+                                     finite_or_none, fmt_num, params_from_args, parse_range, progress)
 from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.validation import check_finite, check_nonnegative, check_positive, check_range
 
@@ -42,7 +43,8 @@ def _simulate_arguments(p):
     p.add_argument("--decimation", type=int, metavar="K", help="keep every K-th step (default: auto)")
     p.add_argument("--initial", choices=["rest", "equilibrium"], default="rest")
     p.add_argument("--out", metavar="FILE.npz|.csv")
-    p.add_argument("--plot", metavar="PNG", help="Ydot time history and mu (Figure 10)")
+    p.add_argument("--plot", metavar="PNG", help="Ydot time history and mu (Figure 10); for a bank "
+                   "of modes the summed Ydot and each mode's")
     p.add_argument("--phase-plot", metavar="PNG", help="phase portraits (Figure 11)")
     p.add_argument("--json", action="store_true")
 
@@ -50,7 +52,10 @@ def _simulate_arguments(p):
 @COMMANDS.command("simulate", _simulate_arguments, help="transient simulation at one disc speed")
 def _cmd_simulate(args):
     from brake_squeal import transient
-    p = params_from_args(args)
+    bank = bank_from_args(args)
+    if bank.n_modes > 1:
+        return _simulate_bank(args, bank)
+    p = bank.modes[0]
     speed = check_finite("--speed", args.speed)
     force = check_nonnegative("--force", p.F_brake if args.force is None else args.force)
     duration = check_positive("--duration", check_nonnegative("--duration", args.duration))
@@ -126,6 +131,142 @@ def _write_csv(path, r):
 
 #: ``simulate --out``: writer of a run by file suffix.
 _RUN_FORMATS = {".npz": _write_npz, ".csv": _write_csv}
+
+
+# ------------------------------------------------------- simulate, a bank of modes
+#: Keys of a mode's entry in ``simulate --json`` ``"modes"`` taken from its run summary.
+_MODE_KEYS = ("max_abs_Ydot_last_0_1s", "max_abs_Xdot_last_0_1s", "dominant_freq_hz", "mu_range",
+              "final_state", "diverged")
+
+
+def _superposition(r):
+    """The bank run's modal superposition (summed states) as a SimResult; mu of all modes."""
+    from brake_squeal.transient import SimResult
+    return SimResult(t=r.t, states=r.states.sum(axis=1), mu=r.mu, dt=r.dt, steps=r.steps,
+                     wall_s=r.wall_s, final_state=r.final_state, diverged=r.diverged,
+                     speed=r.speed, force=r.force)
+
+
+def _simulate_bank(args, bank):
+    """``simulate`` with a bank of several modes: one kernel call, per-mode and summed output."""
+    from brake_squeal import transient
+    speed = check_finite("--speed", args.speed)
+    force = check_nonnegative("--force", bank.shared.F_brake if args.force is None else args.force)
+    duration = check_positive("--duration", check_nonnegative("--duration", args.duration))
+    if args.out and Path(args.out).suffix not in _BANK_FORMATS:
+        raise ParameterError(f"--out must end in .npz or .csv, got {Path(args.out).name!r}")
+    dt = transient.bank_default_dt(bank, args.dt_per_period)
+    steps = int(round(duration / dt))
+    decimation = args.decimation or max(1, -(-steps * bank.n_modes // _AUTO_SAMPLES))
+    try:
+        r = transient.simulate_bank(bank, speed, force, duration, steps_per_period=args.dt_per_period,
+                                    decimation=decimation, initial=args.initial)
+        status = 0
+    except DivergenceError as exc:
+        r, status = exc.result, 1
+        print(f"brake-squeal simulate: {exc}", file=sys.stderr)
+    total = _superposition(r)
+    summary = _run_summary(total, speed, force, duration)
+    summary["steps_per_period"] = args.dt_per_period
+    summary["n_modes"] = r.n_modes
+    summary["reference_mode"] = r.names[r.reference]
+    summary["diverged_mode"] = None if r.diverged_mode is None else r.names[r.diverged_mode]
+    modes = []
+    for i, name in enumerate(r.names):
+        m = _run_summary(r.mode_result(i), speed, force, duration)
+        modes.append({"name": name, "dt": float(r.dts[i]), "steps_per_sample": int(r.steps_per_sample[i]),
+                      **{k: m[k] for k in _MODE_KEYS}})
+    summary["modes"] = modes
+    if args.out:
+        _BANK_FORMATS[Path(args.out).suffix](args.out, r)
+        summary["out"] = args.out
+    title = (f"v = {speed:g} m/s, F = {force:g} N, {r.n_modes} modes, "
+             f"friction law {bank.shared.friction_law}")
+    if args.plot and r.t.size:
+        _plot_bank(r, args.plot, title)
+        summary["plot"] = args.plot
+    if args.phase_plot and r.t.size:
+        from brake_squeal import plots
+        plots.plot_limit_cycles({speed: total}, args.phase_plot)
+        summary["phase_plot"] = args.phase_plot
+    if args.json:
+        emit_json(summary)
+        return status
+    print(f"v = {speed:g} m/s, F = {force:g} N, {duration:g} s, {r.n_modes} modes: {r.steps} steps "
+          f"of the reference mode {summary['reference_mode']} (dt = {r.dt * 1e6:.3f} us), "
+          f"wall {r.wall_s * 1e3:.1f} ms, real-time factor {r.realtime_factor:.1f}")
+    width = max(4, *(len(n) for n in r.names))
+    print(f"{'mode':<{width}} {'dt [us]':>8} {'steps/sample':>12} {'max|Ydot| [m/s]':>16} {'f [Hz]':>8}"
+          f"   (last 0.1 s)")
+    rows = [(m["name"], f"{m['dt'] * 1e6:8.3f}", f"{m['steps_per_sample']:12d}", m) for m in modes]
+    rows.append(("sum", f"{'':8}", f"{'':12}", summary))
+    for name, dt_col, n_col, m in rows:
+        amp, f = m["max_abs_Ydot_last_0_1s"], m["dominant_freq_hz"]
+        note = "  diverged" if name == summary["diverged_mode"] else ""
+        print(f"{name:<{width}} {dt_col} {n_col} {'-' if amp is None else format(amp, '.4g'):>16} "
+              f"{'-' if f is None else format(f, '.1f'):>8}{note}")
+    for key in ("out", "plot", "phase_plot"):
+        if key in summary:
+            print(f"{key}: {summary[key]}")
+    return status
+
+
+def _bank_columns(r):
+    """(name, column) of a bank run: t, the summed X, Y, Xdot, Ydot, each mode's, the inputs."""
+    total = r.states.sum(axis=1)
+    cols = [("t_s", r.t), ("X_m", total[:, 0]), ("Y_m", total[:, 1]), ("Xdot_m_per_s", total[:, 2]),
+            ("Ydot_m_per_s", total[:, 3])]
+    for i, name in enumerate(r.names):
+        cols += [(f"{name}_X_m", r.states[:, i, 0]), (f"{name}_Y_m", r.states[:, i, 1]),
+                 (f"{name}_Xdot_m_per_s", r.states[:, i, 2]), (f"{name}_Ydot_m_per_s", r.states[:, i, 3]),
+                 (f"{name}_mu", r.mu[:, i])]
+    return cols + [("speed_m_per_s", r.speed), ("force_N", r.force)]
+
+
+def _write_bank_npz(path, r):
+    total = r.states.sum(axis=1)
+    per_mode = {}
+    for i, name in enumerate(r.names):
+        per_mode.update({f"X_{name}": r.states[:, i, 0], f"Y_{name}": r.states[:, i, 1],
+                         f"Xdot_{name}": r.states[:, i, 2], f"Ydot_{name}": r.states[:, i, 3],
+                         f"mu_{name}": r.mu[:, i]})
+    np.savez_compressed(path, t=r.t, X=total[:, 0], Y=total[:, 1], Xdot=total[:, 2], Ydot=total[:, 3],
+                        states=r.states, mu=r.mu, names=np.array(r.names), dts=r.dts,
+                        steps_per_sample=r.steps_per_sample, speed=r.speed, force=r.force, **per_mode)
+
+
+def _write_bank_csv(path, r):
+    cols = _bank_columns(r)
+    np.savetxt(path, np.column_stack([c for _, c in cols]), delimiter=",", fmt="%.10g",
+               header=",".join(n for n, _ in cols), comments="")
+
+
+#: ``simulate --out`` for a bank of modes (the summed X, Y, Xdot, Ydot, then each mode's).
+_BANK_FORMATS = {".npz": _write_bank_npz, ".csv": _write_bank_csv}
+
+
+def _plot_bank(r, path, title, zoom_s=0.003):
+    """Summed Ydot (full and zoomed, with each mode's in the zoom) and each mode's Ydot."""
+    from brake_squeal import plots
+    plt = plots.plt
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9))
+    t, total = r.t, r.y_dot
+    axes[0].plot(t, total, lw=0.4, color="k")
+    axes[0].set(xlabel="time [s]", ylabel="Y' [m/s]", title="pad velocity Y', sum of the modes")
+    for i, name in enumerate(r.names):
+        axes[1].plot(t, r.states[:, i, 3], lw=0.4, label=name)
+    axes[1].set(xlabel="time [s]", ylabel="Y' [m/s]", title="Y' of each mode")
+    axes[1].legend(fontsize=7, ncol=min(4, r.n_modes), loc="upper left")
+    z = t >= t[-1] - zoom_s
+    for i, name in enumerate(r.names):
+        axes[2].plot(t[z] * 1e3, r.states[z, i, 3], lw=0.6, label=name)
+    axes[2].plot(t[z] * 1e3, total[z], lw=1.2, color="k", label="sum")
+    axes[2].set(xlabel="time [ms]", ylabel="Y' [m/s]", title=f"zoom: last {zoom_s * 1e3:g} ms")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return plots.save_figure(fig, path)
 
 
 # ------------------------------------------------------------------- sweep

@@ -132,6 +132,89 @@ def _bench_transient():
     }
 
 
+#: Coalescence frequencies of the synthetic 8-mode bank of the kernel benchmark [Hz].
+BANK8_FREQUENCIES_HZ = (4060.0, 5525.0, 7213.0, 8429.0, 9042.0, 11056.0, 11198.0, 11496.0)
+
+
+def synthetic_bank(freqs=BANK8_FREQUENCIES_HZ, friction_law="paper"):
+    """The paper's mode moved to each frequency: k1, k2 scaled by (f / 7168 Hz)^2 (theta kept)."""
+    from brake_squeal.bank import Bank
+    from brake_squeal.params import ModelParams
+    p = ModelParams(friction_law=friction_law)
+    modes = tuple(p.replace(k1=p.k1 * (f / 7168.0) ** 2, k2=p.k2 * (f / 7168.0) ** 2) for f in freqs)
+    return Bank(tuple(f"m{int(f)}" for f in freqs), modes)
+
+
+def _blocked_wall(integ, n_blocks, block_steps, decimation, out, out_mu, v=2.5, force=100.0):
+    """Wall time of ``n_blocks`` advance calls of ``block_steps`` from rest (reused buffers)."""
+    integ.state[:] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(n_blocks):
+        integ.advance(block_steps, v, force, decimation, out, out_mu)
+    return time.perf_counter() - t0
+
+
+def _bench_kernel():
+    """Single-mode kernel and the 8-mode bank kernel, side by side in one run."""
+    import numpy as np
+    from brake_squeal import transient as T
+    from brake_squeal.params import ModelParams
+    duration, repeats, block_samples = 1.0, 7, 1000
+    T.warm_up_bank()
+
+    def measure(integ, decimation):
+        n = integ.n_modes if hasattr(integ, "n_modes") else 0
+        block = block_samples * decimation
+        n_blocks = max(1, int(round(duration / (integ.dt * block))))
+        shape = (block_samples, n, 4) if n else (block_samples, 4)
+        out, out_mu = np.zeros(shape), np.zeros(shape[:-1])
+        _blocked_wall(integ, 1, block, decimation, out, out_mu)             # warm-up
+        wall = statistics.median(_blocked_wall(integ, n_blocks, block, decimation, out, out_mu)
+                                 for _ in range(repeats))
+        simulated = n_blocks * block * integ.dt
+        res = {"realtime_factor": simulated / wall, "decimation": decimation,
+               "simulated_s": simulated, "wall_s": wall}
+        if not n:
+            res["ns_per_step"] = wall / (n_blocks * block) * 1e9
+            return res
+        per_sample = integ.steps_per_sample(decimation)
+        mode_steps = n_blocks * block_samples * int(per_sample.sum())
+        res.update({"ns_per_mode_step": wall / mode_steps * 1e9,
+                    "ns_per_reference_step": wall / (n_blocks * block) * 1e9,
+                    "mode_steps_per_simulated_s": mode_steps / simulated,
+                    "steps_per_sample": per_sample.tolist(),
+                    "lane_utilisation": float(per_sample.sum()) / (integ.lanes * int(per_sample.max()))})
+        return res
+
+    p = ModelParams()
+    dec = 5          # the node's: 8 samples per period at 40 steps per period
+    single = measure(T.Integrator(p), dec)
+    single["coalescence_hz"] = T.reference_frequency_hz(p)
+    bank = synthetic_bank()
+    b8 = measure(T.BankIntegrator(bank), dec)
+    b8["frequencies_hz"] = [float(f) for f in T.BankIntegrator(bank).frequencies_hz]
+    b8_d1 = measure(T.BankIntegrator(bank), 1)
+    b8_signed = measure(T.BankIntegrator(synthetic_bank(friction_law="signed")), dec)
+    single_signed = measure(T.Integrator(p.replace(friction_law="signed")), dec)
+    one_call = [T.simulate_bank(bank, 2.5, duration=duration, decimation=dec) for _ in range(3)]
+    return {
+        "single_mode": single,
+        "bank_8_modes": b8,
+        "realtime_factor_target_8_modes": 20.0,
+        "speedup_per_mode_step": single["ns_per_step"] / b8["ns_per_mode_step"],
+        "bank_8_modes_decimation_1": b8_d1,
+        "bank_8_modes_signed_law": b8_signed,
+        "single_mode_signed_law": single_signed,
+        "simulate_bank_8_modes_realtime_factor": statistics.median(r.realtime_factor for r in one_call),
+        "method": (f"median of {repeats} runs of {duration:g} s simulated at v = 2.5 m/s, F = 100 N, "
+                   f"40 steps per period of each mode, from rest, in advance() blocks of "
+                   f"{block_samples} output samples into reused buffers (as the node does), one "
+                   f"pinned core; bank: the paper's mode with k1, k2 scaled by (f/7168 Hz)^2 to the "
+                   f"listed frequencies, one BankIntegrator (SIMD across modes); ns_per_mode_step = "
+                   f"wall / steps summed over the modes; simulate_bank: one call, median of 3"),
+    }
+
+
 def _bench_recording():
     import tempfile
     from pathlib import Path
@@ -225,7 +308,8 @@ def _bench_node():
     return bench_node()
 
 
-SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "recording": _bench_recording,
+SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
+            "recording": _bench_recording,
             "replay_resimulate": _bench_replay_resim, "node": _bench_node}
 
 

@@ -15,7 +15,8 @@ from std_msgs.msg import Bool
 
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 from brake_squeal.sim.cdr import pack_risk, pack_state
-from brake_squeal.sim.messages import RISK_FLOAT_FIELDS, VIBRATION_FIELDS, RiskReport
+from brake_squeal.sim.messages import (RISK_FLOAT_FIELDS, RISK_MODE_FIELDS, VIBRATION_FIELDS,
+                                       VIBRATION_MODE_FIELDS, RiskReport)
 
 __all__ = ["stamp", "vibration_msg", "risk_msg", "bool_msg", "raw_packers_match"]
 
@@ -26,12 +27,15 @@ def stamp(ns):
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def vibration_msg(stamp_ns, values):
-    """VibrationState at ``stamp_ns`` with the :data:`VIBRATION_FIELDS` ``values``."""
+def vibration_msg(stamp_ns, values, mode_values=((), (), ())):
+    """VibrationState at ``stamp_ns`` with the :data:`VIBRATION_FIELDS` ``values`` and the
+    :data:`VIBRATION_MODE_FIELDS` ``mode_values``."""
     m = VibrationState()
     m.header.stamp = stamp(stamp_ns)
     for name, v in zip(VIBRATION_FIELDS, values):
         setattr(m, name, v)
+    for name, v in zip(VIBRATION_MODE_FIELDS, mode_values):
+        setattr(m, name, list(v))
     return m
 
 
@@ -44,6 +48,8 @@ def risk_msg(report):
     for name, v in zip(RISK_FLOAT_FIELDS, report.floats()):
         setattr(m, name, v)
     m.reason = report.reason
+    for name, v in zip(RISK_MODE_FIELDS, report.mode_arrays()):
+        setattr(m, name, list(v))
     return m
 
 
@@ -55,10 +61,13 @@ def bool_msg(flag):
 def raw_packers_match():
     """True if the CDR packers give what rclpy deserialises to the same messages."""
     vals = tuple(float(i) + 0.5 for i in range(len(VIBRATION_FIELDS)))
-    rep = RiskReport(12_000_000_345, True, 2, *(float(i) - 2.5 for i in range(7)), "why")
+    modes = ((0.25, -1.5), (2.0, 3.0), (7000.0, 4000.0))
+    rep = RiskReport(12_000_000_345, True, 2, *(float(i) - 2.5 for i in range(7)), "why",
+                     ("a", "mode_b"), (2, 0), (True, False), (7.0e3, 4.0e3), (9.5, -1.0),
+                     (-0.1, 0.2), (3.0, 1.0))
     try:
-        return (deserialize_message(pack_state(12_000_000_345, vals), VibrationState)
-                == vibration_msg(12_000_000_345, vals)
+        return (deserialize_message(pack_state(12_000_000_345, vals, modes), VibrationState)
+                == vibration_msg(12_000_000_345, vals, modes)
                 and deserialize_message(pack_risk(rep), SquealRisk) == risk_msg(rep))
     except Exception:  # pragma: no cover - depends on the RMW
         return False

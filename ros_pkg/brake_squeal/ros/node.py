@@ -60,14 +60,16 @@ from std_msgs.msg import Bool
 
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 
+from brake_squeal.bank import MODE_FIELDS, bank_from_values, mode_param_name
 from brake_squeal.errors import BrakeSquealError, ParameterError
-from brake_squeal.params import NODE_NAME, ModelParams
+from brake_squeal.params import NODE_NAME, PARAM_SPECS
 from brake_squeal.ros import diagnostics
 from brake_squeal.ros.messages import bool_msg, raw_packers_match, risk_msg, vibration_msg
 from brake_squeal.ros.util import raw_subscription, take_all, to_qos_profile
 from brake_squeal.sim import health
 from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
-from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, load_node_file, split_values
+from brake_squeal.sim.config import (ALL_PARAM_SPECS, NodeConfig, load_node_file, run_parameters,
+                                     split_values)
 from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.topics import INPUT_DEPTH, INPUTS, TOPICS
 from brake_squeal.transient import default_dt
@@ -75,8 +77,15 @@ from brake_squeal.transient import default_dt
 __all__ = ["BrakeSquealNode", "main", "run", "NODE_NAME"]
 
 #: Raw packers and message builders of the outputs, by topic key: ``f(stamp_ns, content)``.
-_PACK = {"vibration": pack_state, "risk": lambda _ns, report: pack_risk(report)}
-_BUILD = {"vibration": vibration_msg, "risk": lambda _ns, report: risk_msg(report)}
+_PACK = {"vibration": lambda ns, vals: pack_state(ns, *vals),
+         "risk": lambda _ns, report: pack_risk(report)}
+_BUILD = {"vibration": lambda ns, vals: vibration_msg(ns, *vals),
+          "risk": lambda _ns, report: risk_msg(report)}
+#: The bank's mode names: read at start (the modes' parameter groups are declared from it).
+_MODE_NAMES_DESCRIPTOR = ParameterDescriptor(
+    name="mode_names", type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+    description="modes of the bank in order; each has the parameters modes.<name>.m1, m2, k1, "
+                "k2, theta, c1, c2 (empty: one mode from the top-level m1 ... c2; set at start)")
 _MSG_TYPES = {"pressure": FluidPressure, "wheel": JointState, "vibration": VibrationState,
               "risk": SquealRisk, "squeal": Bool}
 
@@ -96,9 +105,16 @@ def _descriptor(spec):
     return d
 
 
+def _spec(name):
+    """ParamSpec of a declared parameter (``modes.<mode>.<field>``: the field's), or None."""
+    if name.startswith("modes.") and name.count(".") == 2:
+        return PARAM_SPECS.get(name.rsplit(".", 1)[1])
+    return ALL_PARAM_SPECS.get(name)
+
+
 def _coerce(name, value):
     """Parameter values from YAML: ints become floats for double parameters."""
-    spec = ALL_PARAM_SPECS.get(name)
+    spec = _spec(name)
     return value if spec is None else spec.coerce(value)
 
 
@@ -134,8 +150,21 @@ class BrakeSquealNode(Node):
         for name, spec in ALL_PARAM_SPECS.items():
             self.declare_parameter(name, spec.default, _descriptor(spec))
         values = {n: self.get_parameter(n).value for n in ALL_PARAM_SPECS}
+        # the bank: mode names first, then each mode's group (defaults: the top-level fields)
+        self.declare_parameter("mode_names", [], _MODE_NAMES_DESCRIPTOR)
+        names = list(self.get_parameter("mode_names").value)
+        values["mode_names"] = names
+        for mode in names:
+            for field in MODE_FIELDS:
+                spec = PARAM_SPECS[field]
+                name = mode_param_name(mode, field)
+                d = _descriptor(dataclasses.replace(spec, name=name,
+                                                    description=f"mode {mode}: {spec.description}"))
+                self.declare_parameter(name, values[field], d)
+                values[name] = self.get_parameter(name).value
         model, node_vals, _ = split_values(values)
-        self.params = ModelParams.from_dict(model)
+        self.bank = bank_from_values(model)
+        self.params = self.bank.shared
         self.config = NodeConfig(**node_vals)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._queue_parameters)
@@ -152,7 +181,7 @@ class BrakeSquealNode(Node):
             self._inputs.append((key, raw_subscription(self, _MSG_TYPES[key], TOPICS[key].name, qos)))
 
         # --- the simulation engine (no ROS): full decoders for what the fast path skips
-        self.engine = Engine(self.params, self.config, self.topics["pressure"], self.topics["wheel"],
+        self.engine = Engine(self.bank, self.config, self.topics["pressure"], self.topics["wheel"],
                              decoders={k: (lambda b, t=_MSG_TYPES[k]: deserialize_message(b, t))
                                        for k in INPUTS})
         self.engine.warm_up()
@@ -197,7 +226,7 @@ class BrakeSquealNode(Node):
         from brake_squeal import __version__
         from brake_squeal.bag.recorder import RunRecorder
         topics = {self.topics[k]: (t.type_name, t.qos) for k, t in TOPICS.items()}
-        meta = {"brake_squeal_params": {**self.params.to_dict(), **self.config.to_dict()},
+        meta = {"brake_squeal_params": run_parameters(self.bank, self.config),
                 "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
                                          "node": self.get_fully_qualified_name(),
                                          "python": sys.version.split()[0]}}
@@ -218,16 +247,29 @@ class BrakeSquealNode(Node):
 
     # ------------------------------------------------------------ parameters
     def _changes(self, params):
-        """(new ModelParams, new NodeConfig) with ``params`` applied on top of the pending set."""
+        """(new Bank, new NodeConfig) with ``params`` applied on top of the pending set.
+
+        Shared model parameters change every mode; ``modes.<mode>.<field>`` one mode;
+        with a bank of several modes a top-level mode field (``k1``) is refused.
+        """
         model_ch, node_ch, _ = split_values({p.name: p.value for p in params})
         if not model_ch and not node_ch:
             return None
         with self._lock:
-            base_p, base_c = self._pending or (self.params, self.config)
-        new_p = base_p.replace(**model_ch) if model_ch else base_p
+            base_b, base_c = self._pending or (self.bank, self.config)
+        shared = {k: v for k, v in model_ch.items() if not k.startswith("modes.")}
+        new_b = base_b.replace_shared(**shared) if shared else base_b
+        per_mode = {}
+        for k, v in model_ch.items():
+            if k.startswith("modes."):
+                _m, mode, field = k.split(".")
+                per_mode.setdefault(mode, {})[field] = v
+        for mode, ch in per_mode.items():
+            new_b = new_b.replace_mode(mode, **ch)
         new_c = base_c.replace(**node_ch) if node_ch else base_c
-        default_dt(new_p, new_c.steps_per_period)   # has a reference frequency
-        return new_p, new_c
+        for p in new_b.modes:
+            default_dt(p, new_c.steps_per_period)   # each mode has a reference frequency
+        return new_b, new_c
 
     def _validate_parameters(self, params):
         """on-set callback: validate (the same validators as the core), change nothing yet.
@@ -258,9 +300,9 @@ class BrakeSquealNode(Node):
             pending, self._pending = self._pending, None
         if pending is None:
             return
-        p, c = pending
-        self.engine.configure(p, c)
-        self.params, self.config = p, c
+        b, c = pending
+        self.engine.configure(b, c)
+        self.bank, self.params, self.config = b, b.shared, c
         self.updater.hardware_id = c.hardware_id
         if self._diag_timer.timer_period_ns != int(c.diagnostic_period * 1e9):
             self._diag_timer.timer_period_ns = int(c.diagnostic_period * 1e9)
@@ -369,8 +411,8 @@ class BrakeSquealNode(Node):
     def _publish(self, out):
         """Publish (and record) what one tick produced: raw CDR from the packers that
         ``resimulate`` uses when they match this RMW, else message objects."""
-        for ns, vals in out.states:
-            self._publish_one("vibration", ns, vals)
+        for ns, vals, mode_vals in out.states:
+            self._publish_one("vibration", ns, (vals, mode_vals))
         for report in out.risks:
             self._publish_one("risk", report.stamp_ns, report)
         rec, topics = self.recorder, self.topics

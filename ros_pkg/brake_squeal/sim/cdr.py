@@ -30,23 +30,69 @@ _VIB = struct.Struct("<4siII1s3x11d")
 _FP = struct.Struct("<4siII1s3x2d")
 
 
-def pack_vibration(sec, nanosec, values):
-    """Serialized VibrationState (empty frame_id); ``values`` = the 11 float64 fields in order."""
-    return _VIB.pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values)
+def _pad(out, n):
+    """Pad ``out`` (bytearray, with the 4-byte encapsulation header) to CDR alignment ``n``."""
+    out += b"\x00" * ((-(len(out) - 4)) % n)
+
+
+def _f64_array(out, values):
+    _pad(out, 4)
+    out += _U32.pack(len(values))
+    if values:
+        _pad(out, 8)
+        out += struct.pack(f"<{len(values)}d", *values)
+
+
+def _u8_array(out, values):
+    _pad(out, 4)
+    out += _U32.pack(len(values)) + bytes(int(v) for v in values)
+
+
+def _string_array(out, names):
+    _pad(out, 4)
+    out += _U32.pack(len(names))
+    for nm in names:
+        nb = nm.encode("utf-8", "surrogatepass") + b"\x00"
+        _pad(out, 4)
+        out += _U32.pack(len(nb)) + nb
+
+
+def pack_vibration(sec, nanosec, values, mode_values=((), (), ())):
+    """Serialized VibrationState (empty frame_id).
+
+    ``values`` = the 11 float64 fields in order, ``mode_values`` = the three
+    float64[] per-mode arrays (``mode_y_dot``, ``mode_y_dot_peak``,
+    ``mode_dominant_freq_hz``), one entry per mode.
+    """
+    out = bytearray(_VIB.pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values))
+    for arr in mode_values:
+        _f64_array(out, arr)
+    return bytes(out)
 
 
 #: SquealRisk with an empty frame_id: header, squeal, level, 7 float64, reason length.
 _RISK = struct.Struct("<4siII1sBBx7dI")
 
 
-def pack_squeal_risk(sec, nanosec, squeal, level, values, reason):
+def pack_squeal_risk(sec, nanosec, squeal, level, values, reason,
+                     mode_arrays=((), (), (), (), (), (), ())):
     """Serialized SquealRisk (empty frame_id); ``values`` = its 7 float64 fields in order.
 
-    Deterministic bytes (rclpy leaves padding bytes uninitialised), so offline
-    re-simulations compare equal byte for byte.
+    ``mode_arrays`` = the per-mode arrays in message order: ``mode_names``
+    (str), ``mode_level`` (int), ``mode_squeal`` (bool), then the four float64
+    arrays. Deterministic bytes (rclpy leaves padding bytes uninitialised), so
+    offline re-simulations compare equal byte for byte.
     """
     rb = reason.encode("utf-8") + b"\x00"
-    return _RISK.pack(_CDR_LE, sec, nanosec, 1, b"\x00", bool(squeal), int(level), *values, len(rb)) + rb
+    out = bytearray(_RISK.pack(_CDR_LE, sec, nanosec, 1, b"\x00", bool(squeal), int(level),
+                               *values, len(rb)) + rb)
+    names, levels, flags, *floats = mode_arrays
+    _string_array(out, names)
+    _u8_array(out, levels)
+    _u8_array(out, flags)
+    for arr in floats:
+        _f64_array(out, arr)
+    return bytes(out)
 
 
 def pack_bool(flag):
@@ -68,15 +114,10 @@ def pack_joint_state(sec, nanosec, name, velocity):
     names = [name] if isinstance(name, str) else list(name)
     vel = [velocity] if isinstance(velocity, (int, float)) else list(velocity)
     out = bytearray(_CDR_LE + _HDR.pack(sec, nanosec, 1) + b"\x00")
-    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(len(names))
-    for nm in names:
-        nb = nm.encode("utf-8", "surrogatepass") + b"\x00"
-        out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(len(nb)) + nb
-    out += b"\x00" * ((-(len(out) - 4)) % 4) + _U32.pack(0)          # position: empty
-    out += _U32.pack(len(vel))                                         # velocity
-    if vel:
-        out += b"\x00" * ((-(len(out) - 4)) % 8) + struct.pack(f"<{len(vel)}d", *vel)
-    out += _U32.pack(0)                                                 # effort: empty
+    _string_array(out, names)
+    _f64_array(out, ())          # position: empty
+    _f64_array(out, vel)         # velocity
+    _f64_array(out, ())          # effort: empty
     return bytes(out)
 
 
@@ -140,13 +181,15 @@ def parse_joint_state(b, want_names):
 
 
 
-def pack_state(stamp_ns, values):
+def pack_state(stamp_ns, values, mode_values=((), (), ())):
     """Serialized VibrationState at ``stamp_ns`` [ns]; ``values`` = the 11
-    :data:`~brake_squeal.sim.messages.VIBRATION_FIELDS` in order."""
-    return pack_vibration(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, values)
+    :data:`~brake_squeal.sim.messages.VIBRATION_FIELDS` in order, ``mode_values``
+    the :data:`~brake_squeal.sim.messages.VIBRATION_MODE_FIELDS`."""
+    return pack_vibration(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, values, mode_values)
 
 
 def pack_risk(report):
     """Serialized SquealRisk of a :class:`~brake_squeal.sim.messages.RiskReport`."""
     sec, nsec = divmod(report.stamp_ns, 1_000_000_000)
-    return pack_squeal_risk(sec, nsec, report.squeal, report.level, report.floats(), report.reason)
+    return pack_squeal_risk(sec, nsec, report.squeal, report.level, report.floats(), report.reason,
+                            report.mode_arrays())

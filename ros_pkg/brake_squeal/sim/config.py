@@ -7,15 +7,17 @@ run-time changes and the README table are generated from it), the combined
 table :data:`ALL_PARAM_SPECS` (model parameters are node parameters too, same
 names), and reading one parameter file into both (:func:`load_node_file`).
 
-May import: the core (``params``, ``validation``, ``errors``) and
+May import: the core (``params``, ``bank``, ``validation``, ``errors``) and
 :mod:`brake_squeal.sim.risk`; no ROS, no MCAP.
 """
 
 import dataclasses
 from dataclasses import dataclass, fields
 
+from brake_squeal.bank import (BANK_KEYS, MODE_FIELDS, bank_from_values, flat_values, flatten,
+                               is_bank_key)
 from brake_squeal.errors import ParameterError
-from brake_squeal.params import PARAM_SPECS, ModelParams, read_ros_parameters
+from brake_squeal.params import PARAM_SPECS, read_ros_parameters
 from brake_squeal.sim.risk import RiskThresholds
 from brake_squeal.validation import Specified, spec_field, specs_of
 
@@ -24,7 +26,7 @@ _THRESHOLD_FIELDS = {f.name: dataclasses.field(default=f.default, metadata=f.met
                      for f in fields(RiskThresholds)}
 
 __all__ = ["NODE_PARAM_SPECS", "ALL_PARAM_SPECS", "FILE_KEYS", "NodeConfig", "split_values",
-           "from_values", "load_node_file"]
+           "from_values", "load_node_file", "run_parameters", "parameters_from_record"]
 
 
 @dataclass(frozen=True)
@@ -113,11 +115,20 @@ class NodeConfig(Specified):
 NODE_PARAM_SPECS = specs_of(NodeConfig)
 #: Every parameter the node declares: model parameters, then node settings.
 ALL_PARAM_SPECS = {**PARAM_SPECS, **NODE_PARAM_SPECS}
-#: Names a parameter file may hold besides the model parameters.
-FILE_KEYS = frozenset(NODE_PARAM_SPECS) | {"use_sim_time"}
+#: Names a parameter file may hold besides the model parameters (``modes.<name>.<field>``
+#: names of a flattened bank too, see :func:`brake_squeal.bank.is_bank_key`).
+FILE_KEYS = frozenset(NODE_PARAM_SPECS) | {"use_sim_time"} | BANK_KEYS
 
 if set(NODE_PARAM_SPECS) & set(PARAM_SPECS):  # pragma: no cover - table consistency
     raise RuntimeError("node and model parameter names overlap")
+
+
+def _spec_of(name):
+    """ParamSpec of a node parameter name (``modes.<name>.<field>``: the field's), or None."""
+    if name.startswith("modes.") and name.count(".") == 2:
+        field = name.rsplit(".", 1)[1]
+        return PARAM_SPECS[field] if field in MODE_FIELDS else None
+    return ALL_PARAM_SPECS.get(name)
 
 
 def split_values(values):
@@ -130,10 +141,12 @@ def split_values(values):
     Returns
     -------
     (dict, dict, list of str)
+        Model values include the bank's names (``mode_names``, ``modes``,
+        ``modes.<name>.<field>``).
     """
     model, node, other = {}, {}, []
     for k, v in values.items():
-        if k in PARAM_SPECS:
+        if k in PARAM_SPECS or is_bank_key(k):
             model[k] = v
         elif k in NODE_PARAM_SPECS:
             node[k] = v
@@ -143,33 +156,36 @@ def split_values(values):
 
 
 def from_values(values, where=""):
-    """Model parameters and node settings from one parameter mapping (a file, a recording).
+    """The bank and node settings from one parameter mapping (a file, a recording).
 
     Parameters
     ----------
     values : mapping of str to object
-        Model parameters, node settings and the other :data:`FILE_KEYS`.
+        Model parameters, the bank's mode groups, node settings and the other
+        :data:`FILE_KEYS`.
     where : str
         Appended to the unknown-name message (e.g. ``" in FILE"``).
 
     Returns
     -------
-    (ModelParams, NodeConfig, dict)
-        The validated parameters, settings (defaults for names not given), and the
-        values (ints for doubles coerced to float).
+    (Bank, NodeConfig, dict)
+        The validated bank (a single-mode mapping is a bank of one), settings
+        (defaults for names not given), and the values (ints for doubles coerced
+        to float, mode groups flattened to ``modes.<name>.<field>``).
 
     Raises
     ------
     ParameterError
         Unknown name (all listed) or invalid value (named).
     """
+    values = flatten(values)
     model, node_vals, other = split_values(values)
     other = [k for k in other if k not in FILE_KEYS]
     if other:
         raise ParameterError(f"unknown parameter(s){where}: {', '.join(sorted(other))}")
-    values = {k: ALL_PARAM_SPECS[k].coerce(v) if k in ALL_PARAM_SPECS else v
+    values = {k: _spec_of(k).coerce(v) if _spec_of(k) is not None else v
               for k, v in values.items()}
-    return (ModelParams.from_dict({k: values[k] for k in model}),
+    return (bank_from_values({k: values[k] for k in model}, where),
             NodeConfig().replace(**{k: values[k] for k in node_vals}), values)
 
 
@@ -182,3 +198,57 @@ def load_node_file(path):
         Unreadable file, unknown name or invalid value.
     """
     return from_values(read_ros_parameters(path), f" in {path}")
+
+
+def run_parameters(bank, config):
+    """The parameters of a run as a recording stores them (``brake_squeal_params``).
+
+    Parameters
+    ----------
+    bank : Bank
+    config : NodeConfig
+
+    Returns
+    -------
+    dict of str to object
+        Flat names (:func:`brake_squeal.bank.flat_values`) and the node settings;
+        ``mode_names`` joined by commas (mode names hold none), so every value
+        is a scalar that :func:`parameters_from_record` reads back.
+    """
+    values = flat_values(bank)
+    if "mode_names" in values:
+        values["mode_names"] = ",".join(values["mode_names"])
+    return {**values, **config.to_dict()}
+
+
+def parameters_from_record(raw, skip=()):
+    """Typed parameter values of a ``brake_squeal_params`` record (the inverse of
+    :func:`run_parameters`); unknown names and ``skip`` are left out.
+
+    Parameters
+    ----------
+    raw : mapping of str to str
+    skip : iterable of str
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ParameterError
+        A recorded number that is not one (named).
+    """
+    skip = set(skip)
+    out = {}
+    for k, v in raw.items():
+        if k in skip:
+            continue
+        if k == "mode_names":
+            out[k] = [n for n in str(v).split(",") if n]
+            continue
+        spec = _spec_of(k)
+        if spec is None:
+            continue
+        out[k] = spec.parse(v) if isinstance(v, str) else spec.coerce(v)
+    return out

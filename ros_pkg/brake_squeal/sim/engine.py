@@ -1,9 +1,17 @@
 """The real-time simulation engine without ROS: one step method, typed statistics.
 
-Owns: :class:`Engine` (held inputs, block integration against a clock, the
-decimated state output, the window summary and the risk monitor, stepped by
-:meth:`Engine.tick`) and :class:`EngineStats` (a consistent snapshot of its
-counters for diagnostics and final counts).
+Owns: :class:`Engine` (held inputs, block integration of every mode of the bank
+against a clock in one kernel call, the decimated state output as the modal
+superposition plus each mode's own, the window summaries and the risk monitor,
+stepped by :meth:`Engine.tick`) and :class:`EngineStats` (a consistent snapshot
+of its counters for diagnostics and final counts).
+
+A bank of one mode (every single-mode parameter file) gives exactly the
+outputs of the single-mode engine; ``tests/data/single_mode_golden.json`` holds
+them. With several modes all modes are driven by the same speed and force, each
+at its own step (see :class:`~brake_squeal.transient.BankIntegrator`); the
+engine counts time in steps of the reference mode (the highest coalescence
+frequency), whose decimation sets the common output sample rate.
 
 The tick contract, in the spirit of scipy's ``OdeSolver.step()``: a driver calls
 ``out = engine.tick(now_ns, samples)`` once per ``block_period`` with the node
@@ -33,13 +41,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from brake_squeal import cea, stability
+from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError
 from brake_squeal.sim.inputs import PressureInput, WheelInput
 from brake_squeal.sim.messages import TickOutputs
 from brake_squeal.sim.monitor import RiskMonitor
 from brake_squeal.sim.topics import resolve
 from brake_squeal.sim.window import YdotWindow
-from brake_squeal.transient import Integrator, default_dt
+from brake_squeal.transient import BankIntegrator
 
 __all__ = ["Engine", "EngineStats", "InputStats", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
 
@@ -93,17 +102,28 @@ class EngineStats:
     speed, force : float
         Held sliding speed [m/s] and brake force [N].
     state : tuple of float
-        (X, Y, X', Y') [m, m, m/s, m/s].
+        (X, Y, X', Y') [m, m, m/s, m/s], summed over the modes.
     summary : (float, float, float)
-        Ydot peak [m/s], RMS [m/s], dominant frequency [Hz] of the window.
+        Ydot peak [m/s], RMS [m/s], dominant frequency [Hz] of the window (of the sum).
     assessment : RiskAssessment
+        The bank's.
     op : OperatingPoint or None
+        The most unstable mode's.
     critical_speed : float
-        [m/s]
+        The bank's (the highest mode's) [m/s].
     thresholds : RiskThresholds
     level_changes : int
     inputs : tuple of InputStats
         Pressure, wheel.
+    mode_names : tuple of str
+    mode_states : tuple of tuple of float
+        Each mode's (X, Y, X', Y').
+    mode_summaries : tuple of (float, float, float)
+        Each mode's window summary.
+    modes : tuple of ModeRisk
+        Each mode's assessment, operating point and critical speed.
+    mode_dt_s : tuple of float
+        Each mode's step [s].
     """
 
     now_ns: int
@@ -133,6 +153,11 @@ class EngineStats:
     thresholds: object
     level_changes: int
     inputs: tuple
+    mode_names: tuple = ()
+    mode_states: tuple = ()
+    mode_summaries: tuple = ()
+    modes: tuple = ()
+    mode_dt_s: tuple = ()
 
     def input(self, topic):
         """InputStats of ``topic``."""
@@ -144,7 +169,8 @@ class Engine:
 
     Parameters
     ----------
-    params : ModelParams
+    bank : Bank or ModelParams
+        The modes (a ModelParams is a bank of one).
     config : NodeConfig
     pressure_topic, wheel_topic : str
         Resolved input topic names (diagnostics, reasons).
@@ -153,17 +179,18 @@ class Engine:
         for payloads the CDR fast path does not take.
     """
 
-    def __init__(self, params, config, pressure_topic=resolve("pressure"),
+    def __init__(self, bank, config, pressure_topic=resolve("pressure"),
                  wheel_topic=resolve("wheel"), decoders=None):
+        bank = Bank.of(bank)
         decoders = decoders or {}
         self.in_pressure = PressureInput(pressure_topic, decoders.get("pressure"))
         self.in_wheel = WheelInput(wheel_topic, decoders.get("wheel"))
         self.inputs = (self.in_pressure, self.in_wheel)
         #: The input tracks by topic key (``pressure``, ``wheel``).
         self.tracks = {"pressure": self.in_pressure, "wheel": self.in_wheel}
-        self.params, self.config = params, config
+        self.bank, self.params, self.config = bank, bank.shared, config
         self.speed = 0.0
-        self.force = params.F_brake
+        self.force = bank.shared.F_brake
         self._origin_ns = None
         self._steps = 0
         self._next_state_step = 0.0
@@ -179,41 +206,45 @@ class Engine:
         self.step_wall_s = 0.0
         self.emitted_states = 0
         self.summary = (0.0, 0.0, 0.0)
+        self.mode_summaries = ((0.0, 0.0, 0.0),) * bank.n_modes
         self._next_summary_ns = 0
         self.window = None
+        self.mode_windows = ()
+        self._mode_vals = ((0.0,) * bank.n_modes, (0.0,) * bank.n_modes)
         self.risk = None
-        self.configure(params, config, first=True)
+        self.configure(bank, config, first=True)
 
     # ------------------------------------------------------------ set-up
-    def configure(self, p, c, first=False):
+    def configure(self, bank, c, first=False):
         """(Re)build everything derived from the parameters (between ticks only).
 
         Parameters
         ----------
-        p : ModelParams
+        bank : Bank or ModelParams
+            Same mode names as at start (the number of modes is fixed).
         c : NodeConfig
         first : bool
             Initial set-up.
         """
-        model_changed = first or p != self.params
-        dt_new = default_dt(p, c.steps_per_period)
+        bank = Bank.of(bank)
+        model_changed = first or bank != self.bank
         if first:
-            self.integrator = Integrator(p, dt=dt_new)
-        elif model_changed:
-            self.integrator.set_params(p)
-        if model_changed:
-            self.hopf = cea.hopf_point(p, 0.0, 5.0)
-        if first or dt_new != self.integrator.dt:
-            if not first and self._origin_ns is not None:
+            self.integrator = BankIntegrator(bank, c.steps_per_period)
+        else:
+            dt_old = self.integrator.dt
+            if model_changed or c.steps_per_period != self.config.steps_per_period:
+                self.integrator.set_params(bank, c.steps_per_period)
+            if self.integrator.dt != dt_old and self._origin_ns is not None:
                 self._origin_ns = self.sim_ns        # re-base the step count on the new dt
                 self._steps = 0
                 self._next_state_step = 0.0
-            self.integrator.dt = dt_new
+        if model_changed:
+            self.hopfs = tuple(cea.hopf_point(p, 0.0, 5.0) for p in bank.modes)
         if self.risk is None:
-            self.risk = RiskMonitor(p, c, self.hopf)
+            self.risk = RiskMonitor(bank, c, self.hopfs)
         else:
-            self.risk.configure(p, c, self.hopf, model_changed)
-        self.params, self.config = p, c
+            self.risk.configure(bank, c, self.hopfs, model_changed)
+        self.bank, self.params, self.config = bank, bank.shared, c
         dt = self.integrator.dt
         self._dec = max(1, int(round(c.steps_per_period / SAMPLES_PER_PERIOD)))
         self.sample_rate_hz = 1.0 / (self._dec * dt)
@@ -221,17 +252,22 @@ class Engine:
         self._block_steps = max(1, int(c.block_period / dt))
         self._state_steps = 1.0 / (c.state_rate_hz * dt)
         m = self._cap_steps // self._dec + 2
+        n_modes = bank.n_modes
         if first or self._out.shape[0] < m:
-            self._out, self._out_mu = np.empty((m, 4)), np.empty(m)
+            self._out, self._out_mu = np.empty((m, n_modes, 4)), np.empty((m, n_modes))
+            self._sum = np.empty(m)
         w = max(8, int(round(c.summary_window * self.sample_rate_hz)))
         if self.window is None or w != self.window.size:
             self.window = YdotWindow(w)
+            # one mode: its window is the sum's
+            self.mode_windows = (self.window,) if n_modes == 1 else \
+                tuple(YdotWindow(w) for _ in range(n_modes))
 
     def warm_up(self):
         """Load the compiled kernel and the eigenvalue code (keeps the first tick short)."""
-        self.integrator.advance(10, 2.5, 100.0, self._dec, self._out, self._out_mu)
+        self.integrator.advance(2 * self._dec, 2.5, 100.0, self._dec, self._out, self._out_mu)
         self.integrator.state[:] = 0.0
-        stability.operating_point(self.params, 2.5, 100.0, self.hopf)
+        stability.operating_point(self.params, 2.5, 100.0, self.hopfs[0])
 
     # ------------------------------------------------------------ the step
     def tick(self, now_ns, samples=()):
@@ -326,12 +362,23 @@ class Engine:
             states, mus = integ.advance(n, self.speed, self.force, dec, self._out, self._out_mu)
         except DivergenceError as exc:
             self.divergences += 1
-            self.last_divergence = str(exc)
-            integ.state[:] = 0.0   # restart from rest; the state is never published non-finite
+            mode = getattr(exc, "mode", None)
+            if self.bank.n_modes > 1 and mode is not None:
+                self.last_divergence = f"mode {self.bank.names[mode]}: {exc}"
+                integ.state[mode] = 0.0   # that mode restarts from rest
+            else:
+                self.last_divergence = str(exc)
+                integ.state[:] = 0.0   # restart from rest; the state is never published non-finite
             states = self._out[:0]
         k = states.shape[0]
         if k:
-            self.window.push(states[:, 3])
+            if len(self.mode_windows) == 1:
+                self.window.push(states[:, 0, 3])
+            else:
+                total = np.sum(states[:, :, 3], axis=1, out=self._sum[:k])
+                self.window.push(total)
+                for i, w in enumerate(self.mode_windows):
+                    w.push(states[:, i, 3])
         self._steps = steps0 + n
         self.integrated_s += n * dt
         origin = self._origin_ns
@@ -340,23 +387,35 @@ class Engine:
             j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)
             if j < k:
                 ns = origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
-                self._emit_state(states[j], float(mus[j]), ns, out)
+                self._emit_state(states[j], mus[j], ns, out)
             self._next_state_step += self._state_steps
         self.step_wall_s += time.perf_counter() - t0
 
     def _emit_state(self, s, mu, ns, out):
+        """Emit the state ``s`` (n_modes, 4) with ``mu`` (n_modes,) at ``ns``."""
+        if s.shape[0] == 1:
+            s = s[0]
+            mode_y_dot = (float(s[3]),)
+        else:
+            mode_y_dot = tuple(s[:, 3].tolist())
+            s = s.sum(axis=0)
         x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
         if ns >= self._next_summary_ns:
-            # the window summary is refreshed once per window, not per message
-            self.summary = self.window.summary(self.sample_rate_hz)
+            # the window summaries are refreshed once per window, not per message
+            sr = self.sample_rate_hz
+            self.summary = self.window.summary(sr)
+            self.mode_summaries = (self.summary,) if len(self.mode_windows) == 1 else \
+                tuple(w.summary(sr) for w in self.mode_windows)
+            self._mode_vals = (tuple(m[0] for m in self.mode_summaries),
+                               tuple(m[2] for m in self.mode_summaries))
             self._next_summary_ns = ns + int(1e9 * self.config.summary_window)
         peak, rms, freq = self.summary
-        vals = (x, y, xd, yd, mu, self.speed, self.force, self.window.count / self.sample_rate_hz,
-                peak, rms, freq)
-        if not math.isfinite(math.fsum(vals)):
+        vals = (x, y, xd, yd, float(mu[0]), self.speed, self.force,
+                self.window.count / self.sample_rate_hz, peak, rms, freq)
+        if not math.isfinite(math.fsum(vals) + math.fsum(mode_y_dot)):
             self.nonfinite_skipped += 1
             return
-        out.states.append((ns, vals))
+        out.states.append((ns, vals, (mode_y_dot,) + self._mode_vals))
         self.emitted_states += 1
 
     # ------------------------------------------------------------ statistics
@@ -372,10 +431,14 @@ class Engine:
             sim_time_s=self.integrator.time_s, dt_s=self.integrator.dt,
             sample_rate_hz=self.sample_rate_hz, states_emitted=self.emitted_states,
             risks_emitted=r.emitted, speed=self.speed, force=self.force,
-            state=tuple(float(v) for v in self.integrator.state), summary=self.summary,
+            state=tuple(float(v) for v in self.integrator.state.sum(axis=0)), summary=self.summary,
             assessment=r.assessment, op=r.op, critical_speed=r.critical_speed,
             thresholds=r.thresholds, level_changes=r.level_changes,
             inputs=tuple(InputStats(i.topic, i.received, i.accepted, i.rejected_total,
                                     dict(i.rejected), i.last_reject, i.queue_full,
                                     i.stamp_resyncs, i.value, i.last_accept_ns)
-                         for i in self.inputs))
+                         for i in self.inputs),
+            mode_names=self.bank.names,
+            mode_states=tuple(tuple(float(v) for v in row) for row in self.integrator.state),
+            mode_summaries=tuple(self.mode_summaries), modes=r.modes,
+            mode_dt_s=tuple(float(d) for d in self.integrator.mode_dts(self._dec)))

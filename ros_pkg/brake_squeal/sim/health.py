@@ -150,7 +150,8 @@ class HealthWindow:
 
 
 def risk_status(w):
-    """Status "squeal risk": level, margins, thresholds of the latest assessment."""
+    """Status "squeal risk": level, margins, thresholds of the latest assessment; with a
+    bank the squealing modes (named in the message) and each mode's level and margins."""
     e = w.cur.engine
     st = Status()
     a, op = e.assessment, e.op
@@ -170,6 +171,18 @@ def risk_status(w):
     st.add("thresholds [1/s]", f"squeal_on {th.squeal_on:g}, squeal_off {th.squeal_off:g}, "
                                f"warn_on {th.warn_on:g}, warn_off {th.warn_off:g}")
     st.add("level_changes", e.level_changes)
+    if len(e.modes) > 1:
+        squealing = [m.name for m in e.modes if m.assessment.squeal]
+        st.add("squealing_modes", ", ".join(squealing) or "none")
+        if squealing and a.level is not RiskLevel.STALE:
+            st.message += f" [squealing: {', '.join(squealing)}]"
+        for m in e.modes:
+            op = m.op
+            st.add(f"mode {m.name}", f"{m.assessment.level.name}, growth "
+                   f"{finite_or(op.max_real_part) if op else 0.0:.4g} 1/s at "
+                   f"{finite_or(op.freq_hz) if op else 0.0:.0f} Hz, mu0 - mu "
+                   f"{finite_or(op.hopf_margin) if op else 0.0:.4g}, critical speed "
+                   f"{m.critical_speed:.4g} m/s")
     return st
 
 
@@ -274,7 +287,8 @@ def realtime_status(w, config):
 
 
 def integrator_status(w):
-    """Status "integrator": finiteness, divergences, the state and the Ydot summary."""
+    """Status "integrator": finiteness, divergences, the state and the Ydot summary
+    (of the modes' sum), and with a bank each mode's state, summary and step."""
     ce, pe = w.cur.engine, w.prev.engine
     st = Status()
     s = ce.state
@@ -300,6 +314,15 @@ def integrator_status(w):
     st.add("divergences", ce.divergences)
     st.add("steps", ce.steps)
     st.add("simulated_time [s]", ce.sim_time_s)
+    if len(ce.mode_names) > 1:
+        bad = [n for n, ms in zip(ce.mode_names, ce.mode_states)
+               if not all(math.isfinite(x) for x in ms)]
+        if bad:
+            st.summary(ERROR, f"non-finite state of mode(s) {', '.join(bad)}")
+        for n, ms, sm, dt in zip(ce.mode_names, ce.mode_states, ce.mode_summaries, ce.mode_dt_s):
+            st.add(f"mode {n}", f"X {ms[0]:.4g} m, Y {ms[1]:.4g} m, Xdot {ms[2]:.4g} m/s, "
+                   f"Ydot {ms[3]:.4g} m/s; |Ydot| peak {sm[0]:.4g} m/s at {sm[2]:.0f} Hz; "
+                   f"dt {dt * 1e6:.4g} us")
     return st
 
 

@@ -1,9 +1,13 @@
-"""The engine's squeal-risk monitor: when to assess, what to report.
+"""The engine's squeal-risk monitor: when to assess, what to report, for every mode of the bank.
 
 Owns: :class:`RiskMonitor`: the periodic assessment at ``risk_rate_hz``, the
 immediate one when an accepted input moved by more than ``risk_speed_step`` /
 ``risk_force_step``, level changes (reported at once), the squeal flag's changes
-and the critical-speed cache. Classification itself is
+and the critical-speed cache; per mode of the bank a classifier (thresholds and
+hysteresis apply per mode) and the bank's verdict: the level is the highest of
+the modes' levels, ``squeal`` = any mode squeals, and the margins, frequency and
+reason are those of the most unstable mode (highest level, then largest growth
+rate). A bank of one reports exactly what the single-mode monitor did. Classification itself is
 :class:`brake_squeal.sim.risk.RiskClassifier`; the eigenvalue margins come from
 :func:`brake_squeal.stability.operating_point`.
 
@@ -14,10 +18,26 @@ import numpy as np
 
 from brake_squeal import stability
 from brake_squeal.errors import BrakeSquealError
-from brake_squeal.sim.messages import RiskReport
+from brake_squeal.sim.messages import ModeRisk, RiskReport
 from brake_squeal.sim.risk import RiskAssessment, RiskClassifier, RiskLevel
 
 __all__ = ["RiskMonitor"]
+
+
+class _Mode:
+    """One mode's classifier, latest assessment and critical-speed cache."""
+
+    def __init__(self, name, params, thresholds):
+        self.name, self.params = name, params
+        self.classifier = RiskClassifier(thresholds)
+        self.assessment = None
+        self.op = None
+        self.critical_speed = 0.0
+        self.hopf = None
+        self.crit = None           # (force, threshold, critical speed)
+
+    def risk(self):
+        return ModeRisk(self.name, self.assessment, self.op, self.critical_speed)
 
 
 class RiskMonitor:
@@ -25,50 +45,68 @@ class RiskMonitor:
 
     Parameters
     ----------
-    params : ModelParams
+    bank : Bank
     config : NodeConfig
-    hopf : HopfPoint or None
-        Hopf point of ``params``.
+    hopfs : sequence of HopfPoint or None
+        Hopf point of each mode.
 
     Attributes
     ----------
     assessment : RiskAssessment
-        The latest assessment.
+        The bank's latest assessment.
     op : OperatingPoint or None
-        Its operating point (None while STALE).
+        The most unstable mode's operating point (None while STALE).
     critical_speed : float
-        Speed where the growth rate crosses ``squeal_on`` at the held force [m/s].
+        The bank's critical speed: the highest of the modes' (speed where the
+        growth rate crosses ``squeal_on`` at the held force) [m/s].
+    modes : tuple of ModeRisk
+        Each mode's latest assessment, in bank order.
     level_changes, emitted : int
     """
 
-    def __init__(self, params, config, hopf):
-        self.classifier = RiskClassifier(config.thresholds)
-        self.assessment = self.classifier.stale("no input yet")
+    def __init__(self, bank, config, hopfs):
+        self.assessment = RiskAssessment(RiskLevel.STALE, False, "no input yet")
+        self._modes = []
         self.op = None
+        self.top = None
         self.critical_speed = 0.0
         self.level_changes = 0
         self.emitted = 0
         self._last_squeal = None
         self._v_eval = self._f_eval = None
-        self._crit = None          # (force, threshold, critical speed)
         self._next_ns = None
-        self.configure(params, config, hopf)
+        self._thresholds = config.thresholds
+        self.configure(bank, config, hopfs)
 
-    def configure(self, params, config, hopf, model_changed=True):
-        """New parameters: re-evaluate at the next tick (thresholds/model changes drop the cache)."""
-        if config.thresholds != self.classifier.thresholds:
-            self.classifier.set_thresholds(config.thresholds)
-            self._crit = None
-        if model_changed:
-            self._crit = None
-        self.params, self.config, self.hopf = params, config, hopf
+    def configure(self, bank, config, hopfs, model_changed=True):
+        """New parameters: re-evaluate at the next tick (thresholds/model changes drop the caches)."""
+        th = config.thresholds
+        if len(self._modes) != bank.n_modes or [m.name for m in self._modes] != list(bank.names):
+            self._modes = [_Mode(n, p, th) for n, p in bank]
+            for m in self._modes:
+                m.assessment = m.classifier.stale("no input yet")
+        for m, (_n, p), h in zip(self._modes, bank, hopfs):
+            if th != m.classifier.thresholds:
+                m.classifier.set_thresholds(th)
+                m.crit = None
+            if model_changed:
+                m.crit = None
+            m.params, m.hopf = p, h
+        self._thresholds = th
+        self.bank, self.config = bank, config
+        self.params = bank.shared
         self._period_ns = int(1e9 / config.risk_rate_hz)
         self._v_eval = None
 
     @property
     def thresholds(self):
         """RiskThresholds in use."""
-        return self.classifier.thresholds
+        return self._thresholds
+
+    @property
+    def modes(self):
+        """tuple of ModeRisk: each mode's latest assessment, in bank order."""
+        return tuple(m.risk() for m in self._modes)
 
     def on_inputs(self, now, speed, force, stale_reason, out):
         """Accepted inputs at ``now`` [ns]: re-assess at once if they moved by more than the steps.
@@ -93,26 +131,53 @@ class RiskMonitor:
             if self._next_ns <= now:
                 self._next_ns = now + period
 
-    def _critical_speed(self, force, refresh):
-        th = self.classifier.thresholds.squeal_on
-        cached = self._crit
+    def _critical_speed(self, m, force, refresh):
+        th = self._thresholds.squeal_on
+        cached = m.crit
         if cached is not None and cached[1] == th and (
                 not refresh or abs(force - cached[0]) <= 0.02 * max(force, 1.0) + 0.5):
             return cached[2]
         if cached is not None and not refresh:
             return cached[2]
         try:
-            vc = stability.critical_speed_exact(self.params, force, threshold=th)
+            vc = stability.critical_speed_exact(m.params, force, threshold=th)
             if vc is None:
-                g = stability.operating_point(self.params, 20.0, force, self.hopf).max_real_part
+                g = stability.operating_point(m.params, 20.0, force, m.hopf).max_real_part
                 vc = 20.0 if g > th else 0.0
         except (BrakeSquealError, ValueError, ArithmeticError):
             vc = 0.0
-        self._crit = (force, th, float(vc))
+        m.crit = (force, th, float(vc))
         return float(vc)
 
+    def _assess_mode(self, m, speed, force, periodic):
+        try:
+            m.op = stability.operating_point(m.params, speed, force, m.hopf)
+            m.assessment = m.classifier.classify(m.op)
+        except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            m.classifier.reset()
+            m.op = None
+            m.assessment = RiskAssessment(RiskLevel.WARN, False, f"cannot assess: {exc}")
+        m.critical_speed = self._critical_speed(m, force, refresh=periodic)
+
+    def _verdict(self):
+        """(bank assessment, most unstable mode) from the modes' assessments."""
+        modes = self._modes
+        if len(modes) == 1:
+            return modes[0].assessment, modes[0]
+
+        def rank(m):
+            g = -np.inf if m.op is None else m.op.max_real_part
+            return (int(m.assessment.level), g if g == g else -np.inf)
+        top = max(modes, key=rank)
+        squealing = [m.name for m in modes if m.assessment.squeal]
+        reason = f"mode {top.name}: {top.assessment.reason}"
+        others = [n for n in squealing if n != top.name]
+        if others:
+            reason += f"; also squealing: {', '.join(others)}"
+        return RiskAssessment(top.assessment.level, bool(squealing), reason), top
+
     def assess(self, now, speed, force, stale_reason, periodic, out):
-        """Assess at the held inputs; append what is due to ``out`` (TickOutputs).
+        """Assess every mode at the held inputs; append what is due to ``out`` (TickOutputs).
 
         Parameters
         ----------
@@ -124,30 +189,34 @@ class RiskMonitor:
             ``stale_reason(now) -> str``: why the inputs are too old ("" when fresh).
         periodic : bool
             A periodic evaluation (always reported) rather than an input-triggered
-            one (reported only on a level change).
+            one (reported only on a level change of the bank or of a mode).
         out : TickOutputs
         """
         prev = self.assessment
-        op = None
+        prev_levels = [m.assessment.level for m in self._modes]
         reason = stale_reason(now)
         if reason:
-            a = prev if prev.level is RiskLevel.STALE and prev.reason == reason \
-                else self.classifier.stale(reason)
+            if prev.level is RiskLevel.STALE and prev.reason == reason:
+                a = prev
+            else:
+                for m in self._modes:
+                    m.assessment, m.op = m.classifier.stale(reason), None
+                a = RiskAssessment(RiskLevel.STALE, False, str(reason))
+            top = None
         else:
-            try:
-                op = stability.operating_point(self.params, speed, force, self.hopf)
-                a = self.classifier.classify(op)
-            except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                self.classifier.reset()
-                a = RiskAssessment(RiskLevel.WARN, False, f"cannot assess: {exc}")
+            for m in self._modes:
+                self._assess_mode(m, speed, force, periodic)
             self._v_eval, self._f_eval = speed, force
-            self.critical_speed = self._critical_speed(force, refresh=periodic)
-        self.assessment, self.op = a, op
+            a, top = self._verdict()
+            self.critical_speed = max(m.critical_speed for m in self._modes)
+        self.assessment, self.top = a, top
+        self.op = None if top is None else top.op
         changed = a.level != prev.level
         if changed:
             self.level_changes += 1
-        if periodic or changed:
-            out.risks.append(RiskReport.build(now, a, op, speed, force, self.critical_speed))
+        if periodic or changed or prev_levels != [m.assessment.level for m in self._modes]:
+            out.risks.append(RiskReport.build(now, a, None if top is None else top.risk(),
+                                              speed, force, self.modes))
             self.emitted += 1
         if a.squeal != self._last_squeal:
             self._last_squeal = a.squeal
