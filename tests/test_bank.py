@@ -236,3 +236,47 @@ def test_bank_resimulates_per_mode(tmp_path, bank3):
         vc = stability.critical_speed_exact(p, 100.0, threshold=6.0)
         assert onsets[name] == pytest.approx(vc, abs=0.05), name
     assert len(THREE_MODES) == 3
+
+
+# ------------------------------------------------------------------ the commands on a bank
+def _cli_json(capsys, argv):
+    from brake_squeal.cli import main
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_cea_sweep_stability_on_a_bank(tmp_path, capsys, bank3):
+    from brake_squeal import analysis, cea
+    path, _ = bank_file(tmp_path / "b3.yaml")
+    out = _cli_json(capsys, ["cea", "--params", str(path), "--mu", "0:0.6:0.01", "--json",
+                             "--plot", str(tmp_path / "cea.png")])
+    assert [m["name"] for m in out["modes"]] == ["low", "mid", "high"]
+    for m, (_n, p) in zip(out["modes"], bank3):
+        h = cea.hopf_point(p, 0.0, 0.6)
+        assert m["hopf_mu"] == pytest.approx(h.mu) and m["coalescence_hz"] == pytest.approx(h.freq_hz)
+    assert (tmp_path / "cea.png").stat().st_size > 0
+    out = _cli_json(capsys, ["stability", "--params", str(path), "--speed", "1:5.5:0.5",
+                             "--duration", "0.3", "--json", "--plot", str(tmp_path / "st.png")])
+    lin = [m["critical_speed_linear"] for m in out["modes"]]
+    for v, (_n, p) in zip(lin, bank3):
+        assert v == pytest.approx(stability.critical_speed_exact(p, 100.0, threshold=6.0))
+    assert out["critical_speed_linear"] == max(lin)         # the bank squeals below the highest
+    assert out["critical_speed_transient"] == max(m["critical_speed_transient"] for m in out["modes"])
+    # the summed pad velocity: larger than any mode's alone where two modes squeal
+    i = out["speed"].index(2.0)
+    amps = [m["amplitude_y_dot"][i] for m in out["modes"]]
+    assert out["amplitude_y_dot"][i] > max(amps)
+    # each mode's transient equals that mode simulated alone (same kernel maths, own step)
+    sw = analysis.bank_speed_sweep(bank3, [2.0], 0.3)
+    assert sw.modes[0].amplitude_y_dot[0] == pytest.approx(amps[0], rel=1e-9)
+    out = _cli_json(capsys, ["sweep", "--params", str(path), "--speed", "2,4", "--duration", "0.3",
+                             "--json"])
+    assert len(out["modes"]) == 3 and len(out["amplitude_y_dot"]) == 2
+
+
+def test_single_mode_commands_refuse_a_bank(tmp_path, capsys):
+    from brake_squeal.cli import main
+    path, _ = bank_file(tmp_path / "b3.yaml")
+    assert main(["fit", "--params", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "bank of 3 modes" in err and "\n" not in err

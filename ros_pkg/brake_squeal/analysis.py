@@ -19,9 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from brake_squeal import cea, signals, stability, transient
-from brake_squeal.errors import ParameterError
+from brake_squeal.errors import DivergenceError, ParameterError
 
 __all__ = ["SpeedSweep", "speed_sweep", "StabilityBoundary", "stability_boundary",
+           "BankSweep", "bank_speed_sweep", "BankBoundary", "bank_stability_boundary",
            "HopfCriticality", "hopf_criticality", "transient_growth_rate"]
 
 #: Output decimation of sweep simulations (~36 samples per period at 40 steps/period).
@@ -103,18 +104,99 @@ def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
             i = start + j
             op = stability.operating_point(p, v, force, hopf)
             lin[i] = op.max_real_part
-            div[i] = r.diverged
-            if r.diverged:          # unbounded growth: no limit cycle, amplitudes undefined
-                growth[i] = transient_growth_rate(p, r, op) if r.t.size > 10 else math.nan
-                continue
-            tail = r.t >= r.t[-1] - tail_s
-            amp_y[i] = np.abs(r.states[tail, 3]).max()
-            amp_x[i] = np.abs(r.states[tail, 2]).max()
-            freq[i] = signals.dominant_frequency_hz(r.states[tail, 3], 1.0 / r.sample_dt)
-            growth[i] = transient_growth_rate(p, r, op)
+            div[i], amp_y[i], amp_x[i], freq[i], growth[i] = _run_summary(p, r, op, tail_s)
         if progress:
             progress(min(n, start + _BATCH))
     return SpeedSweep(speeds, amp_y, amp_x, growth, lin, freq, float(duration), float(tail_s), div)
+
+
+def _run_summary(p, r, op, tail_s):
+    """(diverged, max |Y'|, max |X'|, dominant frequency of Y' over the tail, envelope growth
+    rate) of one run ``r`` (SimResult) at the operating point ``op``."""
+    if r.diverged or r.t.size < 2:     # unbounded growth: no limit cycle, amplitudes undefined
+        return (True, math.nan, math.nan, math.nan,
+                transient_growth_rate(p, r, op) if r.t.size > 10 else math.nan)
+    tail = r.t >= r.t[-1] - tail_s
+    return (False, np.abs(r.states[tail, 3]).max(), np.abs(r.states[tail, 2]).max(),
+            signals.dominant_frequency_hz(r.states[tail, 3], 1.0 / r.sample_dt),
+            transient_growth_rate(p, r, op))
+
+
+@dataclass
+class BankSweep:
+    """Transient results of a bank versus disc speed: each mode's and their superposition.
+
+    Attributes
+    ----------
+    speed : ndarray, shape (n,)
+        [m/s].
+    names : tuple of str
+    modes : tuple of SpeedSweep
+        Each mode's summary (from its own run in the bank's kernel call).
+    amplitude_y_dot : ndarray, shape (n,)
+        max |sum of the modes' Y'| over the tail: the pad's velocity [m/s].
+    dominant_freq_hz : ndarray, shape (n,)
+        Of the sum over the tail [Hz].
+    duration, tail_s : float
+    """
+
+    speed: np.ndarray
+    names: tuple
+    modes: tuple
+    amplitude_y_dot: np.ndarray
+    dominant_freq_hz: np.ndarray
+    duration: float
+    tail_s: float
+
+
+def bank_speed_sweep(bank, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
+    """:func:`speed_sweep` of every mode of a bank, simulated together, plus the superposition.
+
+    Parameters
+    ----------
+    bank : Bank
+    speeds : array_like, shape (n,)
+        Disc speeds [m/s], n >= 1.
+    duration : float
+        Simulated time per speed [s] (> tail_s).
+    force : float, optional
+        Brake force [N] (default the bank's ``F_brake``).
+    tail_s : float
+    progress : callable, optional
+        Called with the number of speeds finished.
+
+    Returns
+    -------
+    BankSweep
+    """
+    speeds = np.asarray(speeds, dtype=float).ravel()
+    if speeds.size == 0:
+        raise ParameterError("speed range is empty")
+    if not duration > tail_s:
+        raise ParameterError(f"duration must be > {tail_s:g} s, got {duration:g}")
+    force = bank.shared.F_brake if force is None else force
+    hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in bank.modes]
+    n, m = speeds.size, bank.n_modes
+    per = np.full((m, 6, n), math.nan)          # diverged, amp_y, amp_x, freq, growth, linear
+    amp, freq = np.full(n, math.nan), np.full(n, math.nan)
+    for i, v in enumerate(speeds):
+        try:
+            r = transient.simulate_bank(bank, v, force, duration)
+        except DivergenceError as exc:     # one mode blew up: the run stops there for all
+            r = exc.result
+        for k, p in enumerate(bank.modes):
+            op = stability.operating_point(p, v, force, hopfs[k])
+            per[k, :5, i] = _run_summary(p, r.mode_result(k), op, tail_s)
+            per[k, 5, i] = op.max_real_part
+        if r.diverged_mode is None:
+            tail = r.t >= r.t[-1] - tail_s
+            amp[i] = np.abs(r.y_dot[tail]).max()
+            freq[i] = signals.dominant_frequency_hz(r.y_dot[tail], 1.0 / r.sample_dt)
+        if progress:
+            progress(i + 1)
+    modes = tuple(SpeedSweep(speeds, q[1], q[2], q[4], q[5], q[3], float(duration), float(tail_s),
+                             q[0] == 1.0) for q in per)
+    return BankSweep(speeds, bank.names, modes, amp, freq, float(duration), float(tail_s))
 
 
 def transient_growth_rate(p, result, op):
@@ -188,12 +270,64 @@ def stability_boundary(p, speeds, duration=1.0, force=None,
     -------
     StabilityBoundary
     """
-    sw = speed_sweep(p, speeds, duration, force, progress=progress)
+    return _boundary(p, speed_sweep(p, speeds, duration, force, progress=progress), force,
+                     threshold)
+
+
+def _boundary(p, sw, force, threshold):
+    """StabilityBoundary of mode ``p`` from its sweep ``sw``."""
     lin = stability.critical_speed_exact(p, force, threshold, v_max=max(20.0, float(np.max(sw.speed))))
     return StabilityBoundary(
         sweep=sw, threshold=threshold, critical_speed_linear=lin,
         critical_speed_transient=stability.critical_speed(sw.speed, sw.growth_rate, threshold),
         critical_speed_coupling=stability.coupling_critical_speed(p, force))
+
+
+@dataclass
+class BankBoundary:
+    """Critical speeds of a bank: each mode's, and the bank's = the highest.
+
+    Attributes
+    ----------
+    sweep : BankSweep
+    names : tuple of str
+    modes : tuple of StabilityBoundary
+        Each mode's critical speeds (linear, transient, coupling).
+    critical_speed_linear, critical_speed_transient : float or None
+        The highest of the modes' (None when no mode has one) [m/s].
+    """
+
+    sweep: BankSweep
+    names: tuple
+    modes: tuple
+    critical_speed_linear: float
+    critical_speed_transient: float
+
+
+def _highest(values):
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    return max(vals) if vals else None
+
+
+def bank_stability_boundary(bank, speeds, duration=1.0, force=None,
+                            threshold=stability.DEFAULT_GROWTH_THRESHOLD, progress=None):
+    """:func:`stability_boundary` of every mode of a bank; the bank squeals below the highest.
+
+    Parameters
+    ----------
+    bank : Bank
+    speeds, duration, force, threshold, progress
+        As :func:`stability_boundary`.
+
+    Returns
+    -------
+    BankBoundary
+    """
+    sw = bank_speed_sweep(bank, speeds, duration, force, progress=progress)
+    modes = tuple(_boundary(p, s, force, threshold) for p, s in zip(bank.modes, sw.modes))
+    return BankBoundary(sw, bank.names, modes,
+                        _highest(m.critical_speed_linear for m in modes),
+                        _highest(m.critical_speed_transient for m in modes))
 
 
 @dataclass

@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["save_figure", "plot_cea", "plot_cea_bank", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_fe_fit", "plot_scans",
-           "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_stability"]
+           "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_bank_sweep", "plot_stability"]
 
 _DPI = 130
 
@@ -375,6 +375,48 @@ def plot_sweep(sweep, path, v_c=None):
             ax.axvline(v_c, color="0.4", ls=":", lw=1)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_bank_sweep(sweep, path, critical_speeds=None, threshold=None):
+    """A bank versus disc speed: each mode's and the summed limit-cycle amplitude, each
+    mode's linearised and transient growth rate, the critical speeds marked.
+
+    Parameters
+    ----------
+    sweep : BankSweep
+    path : str or Path
+        Output PNG.
+    critical_speeds : sequence of float or None, optional
+        Each mode's (linear) critical speed [m/s].
+    threshold : float, optional
+        Growth rate that counts as squeal [1/s].
+
+    Returns
+    -------
+    Path
+    """
+    fig, (ax_a, ax_g) = plt.subplots(1, 2, figsize=(12, 4.4))
+    for k, (name, sw) in enumerate(zip(sweep.names, sweep.modes)):
+        color = f"C{k % 10}"
+        ax_a.semilogy(sweep.speed, sw.amplitude_y_dot, "o-", ms=3, lw=1, color=color, label=name)
+        ax_g.plot(sweep.speed, sw.linear_growth_rate, "-", lw=1.2, color=color, label=name)
+        ax_g.plot(sweep.speed, sw.growth_rate, "x", ms=4, color=color)
+        vc = None if critical_speeds is None else critical_speeds[k]
+        if vc is not None and np.isfinite(vc):
+            for ax in (ax_a, ax_g):
+                ax.axvline(vc, color=color, ls=":", lw=0.8)
+    ax_a.semilogy(sweep.speed, sweep.amplitude_y_dot, "k-", lw=2, label="pad (sum of modes)")
+    if threshold is not None:
+        ax_g.axhline(threshold, color="k", ls="--", lw=0.8, label=f"threshold {threshold:g} 1/s")
+    ax_a.set(xlabel="disc speed v [m/s]", ylabel="max |Ydot| over the tail [m/s]",
+             title="limit-cycle amplitude")
+    ax_g.set(xlabel="disc speed v [m/s]", ylabel="growth rate [1/s]",
+             title="growth rate: linearised (lines), transient (x)")
+    ax_g.set_yscale("symlog", linthresh=10.0)
+    for ax in (ax_a, ax_g):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     return save_figure(fig, path)
 
 

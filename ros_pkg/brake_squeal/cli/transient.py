@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from brake_squeal.cli.common import (CommandGroup, add_param_options, bank_from_args, emit_json,
-                                     finite_or_none, fmt_num, params_from_args, parse_range, progress)
+                                     finite_or_none, fmt_num, parse_range, progress)
 from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.validation import check_finite, check_nonnegative, check_positive, check_range
 
@@ -284,9 +284,12 @@ def _sweep_arguments(p):
                   help="limit-cycle amplitude and growth versus disc speed")
 def _cmd_sweep(args):
     from brake_squeal import analysis, stability
-    p = params_from_args(args)
+    bank = bank_from_args(args)
     speeds = parse_range(args.speed, "--speed")
     check_range("--duration", args.duration, 0.1, None, low_open=True)
+    if bank.n_modes > 1:
+        return _bank_speeds(args, bank, speeds, "sweep")
+    p = bank.modes[0]
     with progress(speeds.size, "sweep") as update:
         sw = analysis.speed_sweep(p, speeds, args.duration, args.force, progress=update)
     v_lin = stability.critical_speed_exact(p, args.force)
@@ -344,11 +347,16 @@ def _stability_arguments(p):
                   help="critical speed: linearised vs transient criterion")
 def _cmd_stability(args):
     from brake_squeal import analysis, stability
-    p = params_from_args(args)
+    bank = bank_from_args(args)
     speeds = parse_range(args.speed, "--speed")
     threshold = check_positive("--threshold", args.threshold)
     if speeds.size < 2:
         raise ParameterError("--speed needs at least 2 speeds")
+    if bank.n_modes > 1:
+        if args.damping:
+            raise ParameterError("--damping applies to one mode; set modes.<name>.c1/c2 in the bank")
+        return _bank_speeds(args, bank, speeds, "stability", threshold)
+    p = bank.modes[0]
     with progress(speeds.size, "stability") as update:
         b = analysis.stability_boundary(p, speeds, args.duration, args.force, threshold,
                                         progress=update)
@@ -386,6 +394,54 @@ def _cmd_stability(args):
     for c, d in damped.items():
         print(f"with c1 = c2 = {c:g} N s/m: linear {fmt_num(d['critical_speed_linear'])} m/s, "
               f"mu(v) = mu0 at {fmt_num(d['critical_speed_coupling'])} m/s")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
+# ------------------------------------------------------- sweep / stability of a bank
+def _bank_speeds(args, bank, speeds, command, threshold=None):
+    """``sweep`` or ``stability`` of a bank: per-mode critical speeds (linear and transient,
+    the bank's = the highest) and the summed pad velocity's amplitude."""
+    from brake_squeal import analysis, stability
+    threshold = threshold or stability.DEFAULT_GROWTH_THRESHOLD
+    with progress(speeds.size, command) as update:
+        b = analysis.bank_stability_boundary(bank, speeds, args.duration, args.force, threshold,
+                                             progress=update)
+    sw = b.sweep
+    modes = []
+    for (name, p), msw, mb in zip(bank, sw.modes, b.modes):
+        modes.append({"name": name, "critical_speed_linear": mb.critical_speed_linear,
+                      "critical_speed_transient": mb.critical_speed_transient,
+                      "critical_speed_coupling": mb.critical_speed_coupling,
+                      "amplitude_y_dot": msw.amplitude_y_dot.tolist(),
+                      "growth_rate_linear": msw.linear_growth_rate.tolist(),
+                      "growth_rate_transient": msw.growth_rate.tolist(),
+                      "dominant_freq_hz": msw.dominant_freq_hz.tolist(),
+                      "diverged": msw.diverged.tolist(), "params": p.to_dict()})
+    if args.plot:
+        from brake_squeal import plots
+        plots.plot_bank_sweep(sw, args.plot, [m.critical_speed_linear for m in b.modes], threshold)
+    out = {"speed": sw.speed.tolist(), "threshold": threshold, "duration": sw.duration,
+           "tail_s": sw.tail_s, "critical_speed_linear": b.critical_speed_linear,
+           "critical_speed_transient": b.critical_speed_transient,
+           "amplitude_y_dot": sw.amplitude_y_dot.tolist(),
+           "dominant_freq_hz": sw.dominant_freq_hz.tolist(), "modes": modes, "plot": args.plot}
+    if args.json:
+        emit_json(out)
+        return 0
+    print(f"{'v [m/s]':>8} {'pad max|Ydot|':>14} {'f [Hz]':>8}  squealing modes (linear growth > "
+          f"{threshold:g} 1/s)")
+    for i, v in enumerate(sw.speed):
+        sq = [n for n, m in zip(bank.names, sw.modes) if m.linear_growth_rate[i] > threshold]
+        print(f"{v:8.3f} {sw.amplitude_y_dot[i]:14.4g} {sw.dominant_freq_hz[i]:8.1f}  "
+              f"{', '.join(sq) or '-'}")
+    print(f"\n{'mode':>12} {'v_c linear':>11} {'v_c transient':>14} {'mu(v)=mu0':>10}  [m/s]")
+    for m in modes:
+        print(f"{m['name']:>12} {fmt_num(m['critical_speed_linear']):>11} "
+              f"{fmt_num(m['critical_speed_transient']):>14} {fmt_num(m['critical_speed_coupling']):>10}")
+    print(f"bank: squeal below {fmt_num(b.critical_speed_linear)} m/s (linear), "
+          f"{fmt_num(b.critical_speed_transient)} m/s (transient): the highest mode's")
     if args.plot:
         print(f"plot: {args.plot}")
     return 0

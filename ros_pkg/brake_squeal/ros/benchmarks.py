@@ -60,7 +60,9 @@ def _bench_fit():
     t_sweep = median_time(lambda: cea.mu_sweep(p, mu), repeats=5)
     t_hopf = median_time(lambda: [cea.hopf_point(p) for _ in range(n)], repeats=5) / n
     t_hopf_num = median_time(lambda: cea.hopf_point(p, method="numerical"), repeats=5)
+    fe_csv = _fe_fit_time()
     return {
+        "fit_fe_csv_4_modes_71_mu_s": fe_csv, "fit_fe_csv_target_s": 2.0,
         "fit_direct_s": direct, "fit_direct_target_s": 1.0,
         "fit_rsm_pipeline_s": rsm, "fit_rsm_target_s": 10.0,
         "cea_evaluations_per_s": 1.0 / t_eig,
@@ -70,6 +72,24 @@ def _bench_fit():
         "method": "median wall time; direct 7 runs, rsm 5 runs, CEA evaluation = one 4x4 "
                   "eigvals (max real part) averaged over 2000 calls",
     }
+
+
+def _fe_fit_time():
+    """Median time of ``fit --fe-csv`` work (read + fit) for 4 modes x 71 mu, both branches."""
+    import tempfile
+    from pathlib import Path
+    import numpy as np
+    from brake_squeal import fe_cea
+    from brake_squeal.params import ModelParams
+    mu = np.linspace(0.0, 0.7, 71)
+    rows = []
+    for k, (scale, theta) in enumerate(((0.35, 0.0022), (0.6, 0.0019), (1.0, 0.0018), (1.6, 0.0016))):
+        p = ModelParams(k1=2.3658e9 * scale, k2=2.0858e9 * scale, theta=theta)
+        rows += [(k + 1, *r) for r in zip(*fe_cea.model_rows(p, mu))]
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "four.csv"
+        fe_cea.write_fe_csv(path, rows)
+        return median_time(lambda: fe_cea.fit_fe_modes(path), repeats=5)
 
 
 def _bench_transient():
@@ -304,8 +324,16 @@ def _bench_replay_resim():
 
 #: Benchmark sections by name; later modules add theirs.
 def _bench_node():
+    """The node with the paper's mode and with the 8-mode example bank, in the same run."""
+    from brake_squeal.params import PAPER_PARAMS_FILE
     from brake_squeal.ros.node_bench import bench_node
-    return bench_node()
+    single = bench_node()
+    # the bank squeals below 6.66 m/s (its highest mode, mode_35): step across that
+    bank = bench_node(params_file=PAPER_PARAMS_FILE.parent / "bank_example.yaml",
+                      speeds=(6.0, 7.5))
+    return {**single, "bank8": bank,
+            "bank8_cpu_ratio": bank["node_cpu_percent_one_core"] / single["node_cpu_percent_one_core"],
+            "bank8_cpu_ratio_target": 1.5}
 
 
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,

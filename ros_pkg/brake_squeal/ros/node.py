@@ -151,7 +151,11 @@ class BrakeSquealNode(Node):
             self.declare_parameter(name, spec.default, _descriptor(spec))
         values = {n: self.get_parameter(n).value for n in ALL_PARAM_SPECS}
         # the bank: mode names first, then each mode's group (defaults: the top-level fields)
-        self.declare_parameter("mode_names", [], _MODE_NAMES_DESCRIPTOR)
+        # (an empty default would type the parameter as a byte array: declare it statically
+        # typed when a file or --ros-args gives it)
+        given = "mode_names" in getattr(self, "_parameter_overrides", {})
+        self.declare_parameter("mode_names", Parameter.Type.STRING_ARRAY if given else [],
+                               _MODE_NAMES_DESCRIPTOR)
         names = list(self.get_parameter("mode_names").value)
         values["mode_names"] = names
         for mode in names:

@@ -65,7 +65,8 @@ def _cpus(which):
     return lambda: os.sched_setaffinity(0, cpus)
 
 
-def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
+def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, params_file=None,
+               speeds=(2.5, 3.5)):
     """Run the node under load and return its figures.
 
     Parameters
@@ -78,6 +79,10 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
         ROS_DOMAIN_ID (default: random in 140-160, clear of the test suite's domains).
     python : str, optional
         Interpreter (default: this one).
+    params_file : str, optional
+        The node's parameter file (e.g. a bank; default the paper's mode).
+    speeds : (float, float)
+        The step's speeds [m/s]: the node squeals at the first, not at the second.
 
     Returns
     -------
@@ -92,7 +97,8 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
     env.setdefault("HOME", tempfile.gettempdir())
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
                ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
-    node = subprocess.Popen([python, "-m", "brake_squeal.ros.node"], env=env,
+    extra = ["--params-file", str(params_file)] if params_file else []
+    node = subprocess.Popen([python, "-m", "brake_squeal.ros.node", *extra], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))
     try:
@@ -101,7 +107,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
             raise RuntimeError(f"node did not start: {line.strip()}")
         threading.Thread(target=node.stderr.read, daemon=True).start()   # keep the pipe drained
         drv = subprocess.Popen([python, "-m", DRIVER_MODULE, str(duration + 2.0), str(rate_hz),
-                                str(STEP_PERIOD_S)], env=env,
+                                str(STEP_PERIOD_S), *map(str, speeds)], env=env,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                preexec_fn=_cpus("driver"))
         # lateness of 2 ms sleeps on the node's CPU: what any process there sees from the
@@ -143,11 +149,13 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None):
         "overruns": diags[-1]["overruns"] if diags else None,
         "risk_rate_hz": res["risks"] / res["wall_s"],
         "inputs_hz_each": rate_hz,
+        "params_file": str(params_file) if params_file else "paper.yaml (one mode)",
+        "step_speeds_m_s": list(speeds),
         "duration_s": duration,
         "placement": "node on CPU 0, driver on the other CPUs" if _cpus("node") else "shared",
         "method": "node and driver in separate processes over DDS (loopback, UDPv4); CPU = "
                   "utime+stime of the node process from /proc over the load window; latency = "
-                  "publish of the first sample of a 2.5<->3.5 m/s step (every 0.2 s) to DDS reception of the "
+                  f"publish of the first sample of a {speeds[0]:g}<->{speeds[1]:g} m/s step (every 0.2 s) to DDS reception of the "
                   "first SquealRisk with the new squeal flag; lag from the node's diagnostics; "
                   "machine wakeup lateness = how late a 2 ms sleep returns in a separate idle "
                   "process on the node's CPU during the load window (the machine's scheduling "

@@ -3,7 +3,8 @@
 Owns the driver side of :func:`brake_squeal.ros.node_bench.bench_node` (which starts the
 node and this program in separate processes on one ROS_DOMAIN_ID): it publishes both
 inputs (``brake/pressure``, ``wheel/speed``, sensor QoS) at RATE each, playing speed steps
-2.5 <-> 3.5 m/s every STEP seconds at 1 MPa, and records
+LOW <-> HIGH m/s (default 2.5 <-> 3.5: squeal <-> none for the paper's mode) every STEP
+seconds at 1 MPa, and records
 
 * latency: from publishing the first input sample of a speed step (``time.time_ns()``
   just before publish) to the DDS reception timestamp of the first SquealRisk that
@@ -18,9 +19,10 @@ May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``
 
 Command line::
 
-    python -m brake_squeal.ros.drivers.node_load DURATION RATE STEP
+    python -m brake_squeal.ros.drivers.node_load DURATION RATE STEP [LOW HIGH]
 
-DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps. Prints one JSON
+DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps, LOW and HIGH the two
+speeds [m/s] (the node must squeal at LOW and not at HIGH). Prints one JSON
 line: ``{"latency_ms": [...], "diagnostics": [{"t", "lag_ms", "overruns", "cpu"}, ...],
 "risks": n, "samples": n, "wall_s": s}``.
 """
@@ -80,6 +82,7 @@ class _Recorder:
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     duration, rate, step = float(argv[0]), float(argv[1]), float(argv[2])
+    low, high = (float(argv[3]), float(argv[4])) if len(argv) >= 5 else (2.5, 3.5)
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import FluidPressure, JointState
@@ -103,10 +106,10 @@ def main(argv=None):
         d = t0 + t - time.monotonic()
         if d > 0:
             time.sleep(d)
-        new_speed = 2.5 if int(t / step) % 2 == 0 else 3.5
+        new_speed = low if int(t / step) % 2 == 0 else high
         ns = time.time_ns()
         if new_speed != speed and t > 1.0:
-            rec.pending = (ns, new_speed < 3.0)     # a step never seen is replaced by this one
+            rec.pending = (ns, new_speed == low)     # a step never seen is replaced by this one
         speed = new_speed
         sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
         pp.publish(pack_fluid_pressure(sec, nsec, 1.0e6))
