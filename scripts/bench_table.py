@@ -31,6 +31,16 @@ def rows(b):
             ("Hopf point, closed form / numerical",
              f"{_f(fit['hopf_closed_form_us'], '.1f')} us / {_f(fit['hopf_numerical_ms'], '.1f')} ms", "", ""),
         ]
+    if fit and "fit_fe_csv_4_modes_71_mu_s" in fit:
+        out.append(("fit --fe-csv, 4 modes x 71 mu, both branches (read + fit)",
+                    f"{_f(fit['fit_fe_csv_4_modes_71_mu_s'] * 1e3, '.0f')} ms", "< 2 s", "median of 5"))
+    kn = b.get("kernel", {})
+    if kn and "bank_8_modes" in kn:
+        s1, b8 = kn["single_mode"], kn["bank_8_modes"]
+        out.append(("kernel real-time factor: 1 mode / 8-mode bank, 40 steps/period",
+                    f"{_f(s1['realtime_factor'], '.0f')}x / {_f(b8['realtime_factor'], '.0f')}x "
+                    f"({_f(b8['ns_per_mode_step'], '.1f')} ns per mode-step)", ">= 20x (8 modes)",
+                    "one core, blocks as the node calls them, same run"))
     tr = b.get("transient", {})
     if tr:
         d = tr.get("dop853_equal_accuracy") or {}
@@ -68,6 +78,17 @@ def rows(b):
                     f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
         out.append(("input-to-risk latency p50 / p99", f"{_f(lat.get('p50'), '.1f')} / {_f(lat.get('p99'), '.1f')} ms",
                     "p99 < 5 ms", f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"))
+        bk = nd.get("bank8")
+        if bk:
+            blat = bk.get("latency_ms", {})
+            out.append(("node CPU with the 8-mode example bank / ratio to one mode",
+                        f"{_f(bk['node_cpu_percent_one_core'], '.1f')} % / "
+                        f"{_f(nd.get('bank8_cpu_ratio'), '.2f')}x", "<= 1.5x",
+                        f"same run; overruns {bk.get('overruns', '-')}"))
+            out.append(("8-mode bank: input-to-risk latency p50 / p99",
+                        f"{_f(blat.get('p50'), '.1f')} / {_f(blat.get('p99'), '.1f')} ms", "as one mode",
+                        f"steps {bk.get('step_speeds_m_s')} m/s, n = {blat.get('n', '-')}, "
+                        f"max {_f(blat.get('max'), '.1f')} ms"))
         jit = nd.get("machine_wakeup_lateness_ms")
         if jit:
             out.append(("machine: lateness of a 2 ms sleep on the node's CPU, p50 / p99 / max",

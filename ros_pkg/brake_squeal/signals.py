@@ -9,7 +9,8 @@ import numpy as np
 
 from brake_squeal.errors import ParameterError
 
-__all__ = ["dominant_frequency_hz", "window_summary", "energy", "envelope_growth_rate"]
+__all__ = ["dominant_frequency_hz", "window_summary", "window_summaries", "energy",
+           "envelope_growth_rate"]
 
 
 def dominant_frequency_hz(x, sample_rate_hz, hann=None):
@@ -68,6 +69,50 @@ def window_summary(y_dot, sample_rate_hz, hann=None):
         return 0.0, 0.0, 0.0
     return (float(np.max(np.abs(y))), float(np.sqrt(np.dot(y, y) / y.size)),
             dominant_frequency_hz(y, sample_rate_hz, hann))
+
+
+def window_summaries(y_dot, sample_rate_hz, hann=None):
+    """:func:`window_summary` of many windows at once (one FFT call), e.g. the modes of a bank.
+
+    Parameters
+    ----------
+    y_dot : array_like, shape (m, n)
+        ``m`` windows of ``n`` pad velocity samples [m/s].
+    sample_rate_hz : float
+        Sampling rate [Hz].
+    hann : ndarray, shape (n,), optional
+        Precomputed ``numpy.hanning(n)``.
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray), each shape (m,)
+        Peak |Y'| [m/s], RMS [m/s], dominant frequency [Hz] per window (the
+        frequency as :func:`dominant_frequency_hz`: 0 for a constant window or n < 4).
+    """
+    y = np.asarray(y_dot, dtype=float)
+    m, n = y.shape
+    if n == 0:
+        return np.zeros(m), np.zeros(m), np.zeros(m)
+    peak = np.abs(y).max(axis=1)
+    rms = np.sqrt(np.einsum("ij,ij->i", y, y) / n)
+    freq = np.zeros(m)
+    if n < 4:
+        return peak, rms, freq
+    x = y - y.mean(axis=1, keepdims=True)
+    window = hann if hann is not None and hann.size == n else np.hanning(n)
+    spec = np.abs(np.fft.rfft(x * window, axis=1))
+    rows = np.arange(m)
+    k = np.argmax(spec[:, 1:], axis=1) + 1
+    inner = k < spec.shape[1] - 1
+    kk = np.where(inner, k, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.log(spec[rows, kk - 1] + 1e-300)
+        b = np.log(spec[rows, kk] + 1e-300)
+        c = np.log(spec[rows, np.minimum(kk + 1, spec.shape[1] - 1)] + 1e-300)
+        den = a - 2 * b + c
+        delta = np.where(inner & (den != 0), 0.5 * (a - c) / np.where(den != 0, den, 1.0), 0.0)
+    freq = (k + delta) * sample_rate_hz / n
+    return peak, rms, np.where(np.any(x != 0.0, axis=1), freq, 0.0)
 
 
 def energy(p, states, x_ref=None):

@@ -37,9 +37,14 @@ LEVELS = {int(level): level.name for level in RiskLevel}
 DIAG_LEVELS = {level: level_name(level) for level in (OK, WARN, ERROR, STALE)}
 
 def _risk_dict(m):
+    modes = [dict(name=n, level=LEVELS.get(int(lv), str(lv)), squeal=bool(sq), growth=float(g),
+                  freq_hz=float(f), critical_speed=float(vc))
+             for n, lv, sq, g, f, vc in zip(m.mode_names, m.mode_level, m.mode_squeal,
+                                            m.mode_max_real_part, m.mode_freq_hz,
+                                            m.mode_critical_speed)]
     return dict(stamp=m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, squeal=bool(m.squeal),
                 level=int(m.level), level_name=LEVELS.get(int(m.level), str(m.level)),
-                **{k: getattr(m, k) for k in RISK_FLOAT_FIELDS}, reason=m.reason)
+                **{k: getattr(m, k) for k in RISK_FLOAT_FIELDS}, reason=m.reason, modes=modes)
 
 
 def _vib_dict(raw):
@@ -83,6 +88,11 @@ def render(state, elapsed):
                      f"   f {r['squeal_freq_hz']:7.1f} Hz   hopf margin {r['hopf_margin']:+.4f}"
                      f"   speed margin {r['speed_margin']:+.3f} m/s")
         lines.append(f"         v {r['sliding_speed']:.3f} m/s   F {r['brake_force']:.1f} N   {r['reason']}")
+        if len(r.get("modes", ())) > 1:     # a bank: one line per mode
+            for m in r["modes"]:
+                mark = "\x1b[1;31mSQUEAL\x1b[0m" if m["squeal"] else m["level"]
+                lines.append(f"  mode {m['name']:<12} {mark:<7} growth {m['growth']:8.2f} 1/s"
+                             f"   f {m['freq_hz']:7.1f} Hz   v_c {m['critical_speed']:.3f} m/s")
     else:
         lines.append("risk     (waiting for brake_squeal/risk)")
     if v:

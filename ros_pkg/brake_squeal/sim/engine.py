@@ -47,7 +47,7 @@ from brake_squeal.sim.inputs import PressureInput, WheelInput
 from brake_squeal.sim.messages import TickOutputs
 from brake_squeal.sim.monitor import RiskMonitor
 from brake_squeal.sim.topics import resolve
-from brake_squeal.sim.window import YdotWindow
+from brake_squeal.sim.window import BankWindow, YdotWindow
 from brake_squeal.transient import BankIntegrator
 
 __all__ = ["Engine", "EngineStats", "InputStats", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
@@ -209,7 +209,6 @@ class Engine:
         self.mode_summaries = ((0.0, 0.0, 0.0),) * bank.n_modes
         self._next_summary_ns = 0
         self.window = None
-        self.mode_windows = ()
         self._mode_vals = ((0.0,) * bank.n_modes, (0.0,) * bank.n_modes)
         self.risk = None
         self.configure(bank, config, first=True)
@@ -255,13 +254,11 @@ class Engine:
         n_modes = bank.n_modes
         if first or self._out.shape[0] < m:
             self._out, self._out_mu = np.empty((m, n_modes, 4)), np.empty((m, n_modes))
-            self._sum = np.empty(m)
+            self._rows = np.empty((n_modes + 1, m))      # the sum and each mode's Ydot
         w = max(8, int(round(c.summary_window * self.sample_rate_hz)))
         if self.window is None or w != self.window.size:
-            self.window = YdotWindow(w)
-            # one mode: its window is the sum's
-            self.mode_windows = (self.window,) if n_modes == 1 else \
-                tuple(YdotWindow(w) for _ in range(n_modes))
+            # one mode: its Ydot window (the sum's); a bank: the sum and every mode in one
+            self.window = YdotWindow(w) if n_modes == 1 else BankWindow(w, n_modes + 1)
 
     def warm_up(self):
         """Load the compiled kernel and the eigenvalue code (keeps the first tick short)."""
@@ -372,13 +369,13 @@ class Engine:
             states = self._out[:0]
         k = states.shape[0]
         if k:
-            if len(self.mode_windows) == 1:
+            if states.shape[1] == 1:
                 self.window.push(states[:, 0, 3])
             else:
-                total = np.sum(states[:, :, 3], axis=1, out=self._sum[:k])
-                self.window.push(total)
-                for i, w in enumerate(self.mode_windows):
-                    w.push(states[:, i, 3])
+                rows = self._rows[:, :k]
+                rows[1:] = states[:, :, 3].T
+                np.sum(rows[1:], axis=0, out=rows[0])
+                self.window.push(rows)
         self._steps = steps0 + n
         self.integrated_s += n * dt
         origin = self._origin_ns
@@ -403,9 +400,12 @@ class Engine:
         if ns >= self._next_summary_ns:
             # the window summaries are refreshed once per window, not per message
             sr = self.sample_rate_hz
-            self.summary = self.window.summary(sr)
-            self.mode_summaries = (self.summary,) if len(self.mode_windows) == 1 else \
-                tuple(w.summary(sr) for w in self.mode_windows)
+            if self.bank.n_modes == 1:
+                self.summary = self.window.summary(sr)
+                self.mode_summaries = (self.summary,)
+            else:
+                self.summary, *modes = self.window.summaries(sr)
+                self.mode_summaries = tuple(modes)
             self._mode_vals = (tuple(m[0] for m in self.mode_summaries),
                                tuple(m[2] for m in self.mode_summaries))
             self._next_summary_ns = ns + int(1e9 * self.config.summary_window)

@@ -151,8 +151,12 @@ class RiskMonitor:
 
     def _assess_mode(self, m, speed, force, periodic):
         try:
-            m.op = stability.operating_point(m.params, speed, force, m.hopf)
-            m.assessment = m.classifier.classify(m.op)
+            op = m.op
+            if op is None or op.speed != speed or op.force != force or m.crit is None:
+                # the same inputs give the same linearisation: only re-classified (hysteresis)
+                op = stability.operating_point(m.params, speed, force, m.hopf)
+            m.op = op
+            m.assessment = m.classifier.classify(op)
         except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             m.classifier.reset()
             m.op = None
