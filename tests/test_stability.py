@@ -1,5 +1,7 @@
 """Steady-sliding linearisation: finite differences, reference growth rates, critical speeds."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -60,3 +62,22 @@ def test_bad_operating_point(paper):
         S.operating_point(paper, float("nan"))
     with pytest.raises(ParameterError, match="force must be >= 0"):
         S.operating_point(paper, 1.0, -5.0)
+
+
+@pytest.mark.parametrize("law", ["paper", "signed"])
+def test_batched_operating_points_equal_each_mode_alone(law):
+    """One stacked solve/eigvals for a bank gives every mode's operating point bit for bit."""
+    from banktools import make_bank
+    bank = make_bank().replace_shared(friction_law=law)
+    bank = bank.replace_mode("mid", c1=2.0, c2=1.0)
+    hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in bank.modes]
+    for v in (-2.0, 0.0, 0.004, 0.5, 2.0, 2.7, 4.0, 8.0, 30.0):
+        for force in (0.0, 0.3, 100.0, 300.0):
+            ops = S.operating_points(bank.modes, v, force, hopfs)
+            for p, h, op in zip(bank.modes, hopfs, ops):
+                ref = S.operating_point(p, v, force, h)
+                assert np.array_equal(op.eigenvalues, ref.eigenvalues)
+                assert (op.max_real_part, op.freq_hz, op.min_damping_ratio, op.mu) == \
+                    (ref.max_real_part, ref.freq_hz, ref.min_damping_ratio, ref.mu)
+                assert op.hopf_margin == ref.hopf_margin or (math.isnan(op.hopf_margin)
+                                                             and math.isnan(ref.hopf_margin))

@@ -33,6 +33,7 @@ __all__ = [
     "steady_state",
     "jacobian",
     "operating_point",
+    "operating_points",
     "coupling_critical_speed",
     "critical_speed",
     "critical_speed_exact",
@@ -158,6 +159,73 @@ def operating_point(p, v, force=None, hopf=None):
         min_damping_ratio=float(model.damping_ratios(lam).min()),
         freq_hz=float(model.frequencies_hz(lam[i])),
         hopf_margin=math.nan if hopf is None else hopf.mu - abs(mu))
+
+
+def operating_points(modes, v, force=None, hopfs=None):
+    """:func:`operating_point` of several modes sharing the friction law, in one pass.
+
+    The steady states, Jacobians and eigenvalues of all modes are computed as stacked
+    arrays (one ``solve`` and one ``eigvals`` call); each entry equals
+    :func:`operating_point` of that mode alone bit for bit (the same element-wise
+    arithmetic and the same LAPACK routines, matrix by matrix).
+
+    Parameters
+    ----------
+    modes : sequence of ModelParams, length n
+        The modes of a bank (shared friction law and fades).
+    v : float
+        Disc sliding speed [m/s].
+    force : float, optional
+        Brake force [N] (default the first mode's ``F_brake``).
+    hopfs : sequence of HopfPoint or None, optional
+        Precomputed Hopf points.
+
+    Returns
+    -------
+    list of OperatingPoint
+    """
+    p0 = modes[0]
+    v, force = check_inputs(v, p0.F_brake if force is None else force)
+    hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in modes] if hopfs is None else hopfs
+    mu = float(friction_coefficient(p0, v, 0.0, force))     # X' = 0: the same for every mode
+    m1, m2, k1, k2, c1, c2 = (np.array([getattr(p, f) for p in modes])
+                              for f in ("m1", "m2", "k1", "k2", "c1", "c2"))
+    t = np.tan(np.array([p.theta for p in modes]))
+    n = len(modes)
+    kk = np.empty((n, 2, 2))
+    kk[:, 0, 0] = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
+    kk[:, 0, 1] = k1 * (mu - t)
+    kk[:, 1, 0] = -k1 * t
+    kk[:, 1, 1] = k1
+    cc = np.empty((n, 2, 2))
+    cc[:, 0, 0] = c1 * (t * t - mu * t) + c2 * (1.0 + mu * t)
+    cc[:, 0, 1] = c1 * (mu - t)
+    cc[:, 1, 0] = -c1 * t
+    cc[:, 1, 1] = c1
+    rhs = np.zeros((n, 2, 1))
+    rhs[:, 1, 0] = -force
+    xs = np.linalg.solve(kk, rhs)[:, :, 0]
+    minv = np.empty((n, 2))
+    minv[:, 0] = 1.0 / (m2 * (t * t + 1.0))
+    minv[:, 1] = 1.0 / m1
+    a = np.zeros((n, 4, 4))
+    a[:, 0, 2] = a[:, 1, 3] = 1.0
+    a[:, 2:4, 0:2] = -minv[:, :, None] * kk
+    a[:, 2:4, 2:4] = -minv[:, :, None] * cc
+    slope = np.array([friction_slope(p, v, force) for p in modes])
+    dk_x = t * (k2 - k1) * xs[:, 0] + k1 * xs[:, 1]
+    a[:, 2, 2] -= minv[:, 0] * dk_x * slope
+    a[:, 3, 2] -= minv[:, 1] * 0.0 * slope
+    lams = np.linalg.eigvals(a)
+    top = np.argmax(lams.real, axis=1)
+    lam_top = lams[np.arange(n), top]
+    growth = lam_top.real.tolist()
+    zeta = model.damping_ratios(lams).min(axis=1).tolist()
+    freq = model.frequencies_hz(lam_top).tolist()
+    return [OperatingPoint(speed=v, force=force, mu=mu, eigenvalues=lams[k], max_real_part=growth[k],
+                           min_damping_ratio=zeta[k], freq_hz=freq[k],
+                           hopf_margin=math.nan if hopfs[k] is None else hopfs[k].mu - abs(mu))
+            for k in range(n)]
 
 
 def coupling_critical_speed(p, force=None, hopf=None):

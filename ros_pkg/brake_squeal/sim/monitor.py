@@ -149,19 +149,28 @@ class RiskMonitor:
         m.crit = (force, th, float(vc))
         return float(vc)
 
-    def _assess_mode(self, m, speed, force, periodic):
+    def _assess_modes(self, speed, force, periodic):
+        """Linearise every mode at the held inputs (one batched call; a mode whose inputs and
+        parameters did not change keeps its linearisation) and classify each with its own
+        hysteresis."""
+        modes = self._modes
         try:
-            op = m.op
-            if op is None or op.speed != speed or op.force != force or m.crit is None:
-                # the same inputs give the same linearisation: only re-classified (hysteresis)
-                op = stability.operating_point(m.params, speed, force, m.hopf)
-            m.op = op
-            m.assessment = m.classifier.classify(op)
+            if any(m.op is None or m.op.speed != speed or m.op.force != force or m.crit is None
+                   for m in modes):
+                ops = stability.operating_points([m.params for m in modes], speed, force,
+                                                 [m.hopf for m in modes])
+            else:
+                ops = [m.op for m in modes]
         except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            m.classifier.reset()
-            m.op = None
-            m.assessment = RiskAssessment(RiskLevel.WARN, False, f"cannot assess: {exc}")
-        m.critical_speed = self._critical_speed(m, force, refresh=periodic)
+            ops, why = [None] * len(modes), f"cannot assess: {exc}"
+        for m, op in zip(modes, ops):
+            m.op = op
+            if op is None:
+                m.classifier.reset()
+                m.assessment = RiskAssessment(RiskLevel.WARN, False, why)
+            else:
+                m.assessment = m.classifier.classify(op)
+            m.critical_speed = self._critical_speed(m, force, refresh=periodic)
 
     def _verdict(self):
         """(bank assessment, most unstable mode) from the modes' assessments."""
@@ -208,8 +217,7 @@ class RiskMonitor:
                 a = RiskAssessment(RiskLevel.STALE, False, str(reason))
             top = None
         else:
-            for m in self._modes:
-                self._assess_mode(m, speed, force, periodic)
+            self._assess_modes(speed, force, periodic)
             self._v_eval, self._f_eval = speed, force
             a, top = self._verdict()
             self.critical_speed = max(m.critical_speed for m in self._modes)
