@@ -13,6 +13,7 @@ offline runs see exactly what the node saw. tests/test_node.py checks them
 against rclpy.serialization.
 """
 
+import functools
 import struct
 
 __all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_risk", "pack_bool", "pack_fluid_pressure",
@@ -64,10 +65,21 @@ def pack_vibration(sec, nanosec, values, mode_values=((), (), ())):
     float64[] per-mode arrays (``mode_y_dot``, ``mode_y_dot_peak``,
     ``mode_dominant_freq_hz``), one entry per mode.
     """
+    n = len(mode_values[0])
+    if n and len(mode_values[1]) == n and len(mode_values[2]) == n:
+        return _vib_struct(n).pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values,
+                                   n, *mode_values[0], n, *mode_values[1], n, *mode_values[2])
     out = bytearray(_VIB.pack(_CDR_LE, sec, nanosec, 1, b"\x00", *values))
     for arr in mode_values:
         _f64_array(out, arr)
     return bytes(out)
+
+
+@functools.lru_cache(maxsize=64)
+def _vib_struct(n):
+    """VibrationState with an empty frame_id and three float64[n] arrays (n >= 1): after the
+    11 doubles (8-aligned), each array is a uint32 count, 4 bytes of padding, n doubles."""
+    return struct.Struct("<4siII1s3x11d" + f"I4x{n}d" * 3)
 
 
 #: SquealRisk with an empty frame_id: header, squeal, level, 7 float64, reason length.
