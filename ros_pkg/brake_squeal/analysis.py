@@ -86,11 +86,7 @@ def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
     -------
     SpeedSweep
     """
-    speeds = np.asarray(speeds, dtype=float).ravel()
-    if speeds.size == 0:
-        raise ParameterError("speed range is empty")
-    if not duration > tail_s:
-        raise ParameterError(f"duration must be > {tail_s:g} s, got {duration:g}")
+    speeds = _check_sweep(speeds, duration, tail_s)
     force = p.F_brake if force is None else force
     hopf = cea.hopf_point(p, 0.0, 5.0)
     n = speeds.size
@@ -108,6 +104,16 @@ def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
         if progress:
             progress(min(n, start + _BATCH))
     return SpeedSweep(speeds, amp_y, amp_x, growth, lin, freq, float(duration), float(tail_s), div)
+
+
+def _check_sweep(speeds, duration, tail_s):
+    """The speeds as a flat array; an empty range or a duration not above the tail raise."""
+    speeds = np.asarray(speeds, dtype=float).ravel()
+    if speeds.size == 0:
+        raise ParameterError("speed range is empty")
+    if not duration > tail_s:
+        raise ParameterError(f"duration must be > {tail_s:g} s, got {duration:g}")
+    return speeds
 
 
 def _run_summary(p, r, op, tail_s):
@@ -169,11 +175,7 @@ def bank_speed_sweep(bank, speeds, duration=0.5, force=None, tail_s=0.1, progres
     -------
     BankSweep
     """
-    speeds = np.asarray(speeds, dtype=float).ravel()
-    if speeds.size == 0:
-        raise ParameterError("speed range is empty")
-    if not duration > tail_s:
-        raise ParameterError(f"duration must be > {tail_s:g} s, got {duration:g}")
+    speeds = _check_sweep(speeds, duration, tail_s)
     force = bank.shared.F_brake if force is None else force
     hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in bank.modes]
     n, m = speeds.size, bank.n_modes

@@ -228,11 +228,10 @@ def bank_values(bank):
         Shared parameters, then ``mode_names`` and ``modes`` (or the single mode's
         fields at the top level for a single-mode bank).
     """
+    values = flat_values(bank)
     if bank.single:
-        return bank.modes[0].to_dict()
-    shared = bank.shared.to_dict()
-    values = {k: shared[k] for k in SHARED_FIELDS}
-    values["mode_names"] = list(bank.names)
+        return values
+    values = {k: v for k, v in values.items() if not k.startswith("modes.")}
     values["modes"] = {n: {k: getattr(p, k) for k in MODE_FIELDS} for n, p in bank}
     return values
 

@@ -36,6 +36,15 @@ def _mark_hopf(axes, hopf):
                          textcoords="offset points", fontsize=8)
 
 
+def _cea_axes(ax_re, ax_f):
+    """Labels of a real part / frequency versus mu panel pair."""
+    ax_re.axhline(0.0, color="k", lw=0.6)
+    ax_re.set(xlabel="friction coefficient mu [-]", ylabel="real part Re(lambda) [1/s]",
+              title="real part")
+    ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency Im(lambda)/2pi [Hz]",
+             title="frequency")
+
+
 def plot_cea(sweep, hopf, path, title="Complex eigenvalue analysis"):
     """Real part and frequency of the tracked eigenvalues versus mu (Figure 4a, b / 9).
 
@@ -56,11 +65,7 @@ def plot_cea(sweep, hopf, path, title="Complex eigenvalue analysis"):
     for j in np.flatnonzero(upper):
         ax_re.plot(sweep.mu, sweep.real_part[:, j], lw=1.6)
         ax_f.plot(sweep.mu, sweep.freq_hz[:, j], lw=1.6)
-    ax_re.axhline(0.0, color="k", lw=0.6)
-    ax_re.set(xlabel="friction coefficient mu [-]", ylabel="real part Re(lambda) [1/s]",
-              title="real part")
-    ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency Im(lambda)/2pi [Hz]",
-             title="frequency")
+    _cea_axes(ax_re, ax_f)
     _mark_hopf((ax_re, ax_f), hopf)
     for ax in (ax_re, ax_f):
         ax.grid(alpha=0.3)
@@ -96,11 +101,7 @@ def plot_cea_bank(sweeps, hopfs, names, path, title="Complex eigenvalue analysis
         if hopf is not None:
             for ax in (ax_re, ax_f):
                 ax.axvline(hopf.mu, color=color, ls=":", lw=0.8)
-    ax_re.axhline(0.0, color="k", lw=0.6)
-    ax_re.set(xlabel="friction coefficient mu [-]", ylabel="real part Re(lambda) [1/s]",
-              title="real part")
-    ax_f.set(xlabel="friction coefficient mu [-]", ylabel="frequency Im(lambda)/2pi [Hz]",
-             title="frequency")
+    _cea_axes(ax_re, ax_f)
     ax_re.legend(fontsize=7, loc="upper left")
     for ax in (ax_re, ax_f):
         ax.grid(alpha=0.3)
