@@ -13,7 +13,7 @@ if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
 import rostools  # noqa: E402
 from banktools import bank_file  # noqa: E402
 
-DOMAIN = 176
+DOMAIN = 185
 STALE = 3
 #: Speeds [m/s] and the modes squealing there (critical speeds at 100 N: low 4.69,
 #: mid 2.71, high 1.53 m/s; see tests/banktools.py).
