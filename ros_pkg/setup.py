@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/params", glob("params/*.yaml") + glob("params/*.csv")),
+        (f"share/{PACKAGE}/params/schedules", glob("params/schedules/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

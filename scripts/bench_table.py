@@ -95,6 +95,18 @@ def rows(b):
                         f"{_f(jit.get('p50'), '.2f')} / {_f(jit.get('p99'), '.2f')} / {_f(jit.get('max'), '.1f')} ms",
                         "", f"idle probe process during the load; {jit.get('over_10ms', '-')} of "
                             f"{jit.get('n', '-')} wakeups > 10 ms late"))
+    mx = b.get("matrix", {})
+    if mx and "wall_s" in mx:
+        out.append(("noise matrix: shipped J2521-style schedule, transient (`brake-squeal matrix`)",
+                    f"{_f(mx['wall_s'], '.1f')} s for {mx.get('applications', '-')} applications "
+                    f"({_f(mx.get('simulated_s'), ',.0f')} s of braking, "
+                    f"{_f(mx.get('realtime_factor'), '.0f')}x real time)",
+                    f"< {_f(mx.get('wall_target_s', 120.0), '.0f')} s",
+                    f"one run, {mx.get('workers', '-')} worker processes on all CPUs"))
+        out.append(("noise matrix: applications per second per core",
+                    f"{_f(mx.get('applications_per_s_per_core'), '.1f')} /s per core "
+                    f"({_f(mx.get('applications_per_cpu_s'), '.1f')} per CPU-second)", "",
+                    f"wall: {_f(mx.get('applications_per_s'), '.1f')} /s on {mx.get('workers', '-')} cores"))
     return out
 
 

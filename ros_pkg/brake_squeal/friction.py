@@ -5,12 +5,16 @@ May import: ``validation``; no ROS, no MCAP.
 ``v_rel = v - X'/cos(theta)`` is the relative sliding velocity [m/s].
 
 ``paper``
-    ``mu = mu_s - mu_k |v_rel|`` (Eq. 23): the friction force always pushes the
-    same way, even when the disc's torsional velocity X'/cos(theta) exceeds v
-    and the contact actually slides backwards. The linear law reaches zero at
+    ``mu = sign(v) (mu_s - mu_k |v_rel|)`` (Eq. 23, direction-aware): the friction
+    force follows the direction of the disc's rotation, ``sign(v)``, and keeps it
+    even when the disc's torsional velocity X'/cos(theta) exceeds |v| and the
+    contact momentarily slides the other way. For v > 0 this is the paper's law
+    exactly (the factor is 1.0: results are bit for bit those of the one-direction
+    law); a backward application (v < 0) is its mirror image, and v = 0 is passed
+    continuously (the fade below ``v_stop``). The magnitude reaches zero at
     ``|v_rel| = mu_s / mu_k`` (18.5 m/s for the defaults); it is clipped there
-    (friction never turns negative). The paper's limit cycles stay below
-    ~12 m/s of relative velocity, where the clip has no effect.
+    (friction never changes sign within one direction). The paper's limit cycles
+    stay below ~12 m/s of relative velocity, where the clip has no effect.
 ``signed``
     ``mu = (mu_s - mu_k |v_rel|) tanh(v_rel / v_reg)``: the force follows the
     sign of v_rel, smoothed over the regularisation speed ``v_reg``.
@@ -25,7 +29,7 @@ import numpy as np
 
 from brake_squeal.validation import check_range
 
-__all__ = ["FrictionLaw", "MAX_SPEED", "MAX_FORCE", "check_inputs", "contact_factor",
+__all__ = ["FrictionLaw", "MAX_SPEED", "MAX_FORCE", "check_inputs", "contact_factor", "direction",
            "friction_coefficient", "friction_slope"]
 
 #: Largest accepted |disc sliding speed| [m/s] (a wheel at ~1000 km/h).
@@ -104,14 +108,35 @@ def friction_coefficient(p, v, x_dot, force=None):
     Returns
     -------
     float or ndarray
-        mu [-] (signed for the signed law).
+        The effective (signed) mu [-] that enters the equations of motion:
+        ``sign(v) mu(|v_rel|)`` for the paper law (v = 0 counts as forward; the
+        fade makes it 0 there), ``mu(|v_rel|) tanh(v_rel / v_reg)`` for the signed law.
     """
     force = p.F_brake if force is None else force
     v_rel = v - x_dot / np.cos(p.theta)
     mag = np.maximum(p.mu_s - p.mu_k * np.abs(v_rel), 0.0)
     if FrictionLaw(p.friction_law) is FrictionLaw.SIGNED:
         mag = mag * np.tanh(v_rel / p.v_reg)
+    else:
+        mag = mag * direction(v)          # exactly 1.0 for v >= 0: the one-direction law
     return mag * contact_factor(p, v, force)
+
+
+def direction(v):
+    """Direction factor of the paper law: -1.0 for v < 0, else +1.0.
+
+    Parameters
+    ----------
+    v : float or ndarray
+        Disc sliding speed [m/s].
+
+    Returns
+    -------
+    float or ndarray
+    """
+    if np.ndim(v) == 0:
+        return -1.0 if v < 0.0 else 1.0
+    return np.where(np.asarray(v) < 0.0, -1.0, 1.0)
 
 
 def friction_slope(p, v, force=None):
@@ -128,8 +153,13 @@ def friction_slope(p, v, force=None):
     Returns
     -------
     float
-        For the paper law and v > 0: ``+mu_k / cos(theta)``; at v = 0 the law
-        is not differentiable and the contact factor is 0, so the slope is 0.
+        Slope of the effective (signed) mu of :func:`friction_coefficient`.
+        For the paper law ``+mu_k / cos(theta)`` (times the contact factor) in
+        both directions: with ``mu_eff = s mu_s - s mu_k |v - X'/c|``, ``s = sign(v)``,
+        ``d|v_rel|/dX' = -s / c`` at X' = 0, so ``d mu_eff / dX' = s^2 mu_k / c``
+        (the friction force grows with X' in the direction it acts: negative
+        damping both ways). At v = 0 the law is not differentiable and the
+        contact factor is 0, so the slope is 0.
     """
     force = p.F_brake if force is None else force
     c = np.cos(p.theta)
@@ -139,5 +169,7 @@ def friction_slope(p, v, force=None):
         th = np.tanh(v / p.v_reg)
         dg = -p.mu_k * np.sign(v) * th + (p.mu_s - p.mu_k * abs(v)) * (1.0 - th * th) / p.v_reg
     else:
-        dg = -p.mu_k * np.sign(v)
+        dg = -p.mu_k * np.sign(v)        # d mu(|u|) / du at u = v
+        if v < 0.0:
+            dg = -dg                     # mirrored for a backward application: mu_eff = -mu(|u|)
     return float(-dg / c * contact_factor(p, v, force))

@@ -2,8 +2,12 @@
 
 Owns: :class:`ModelParams` (its fields are the parameter table, specs in the one
 format :class:`~brake_squeal.validation.ParamSpec`), reading and writing ROS
-parameter YAML.
-May import: ``errors``, ``validation``, PyYAML; no ROS, no MCAP, no subpackage.
+parameter YAML, and the package's one YAML reader :func:`yaml_load` (numbers as
+users write them: ``1e6``, ``2.30e9``, ``-1.5E-3`` are floats, which PyYAML's
+YAML 1.1 resolver reads as strings). The temperature table of ``mu_s``
+(``mu_s_temperature_c``, ``mu_s_table``; :mod:`brake_squeal.temperature`) is
+accepted and checked in a parameter file beside the model parameters.
+May import: ``errors``, ``validation``, ``temperature``, PyYAML; no ROS, no MCAP, no subpackage.
 
 The YAML layout is the one ``ros2 run ... --ros-args --params-file`` reads::
 
@@ -16,6 +20,7 @@ so the same file configures the node and the command-line tools.
 """
 
 import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +28,7 @@ from pathlib import Path
 import yaml
 
 from brake_squeal.errors import ParameterError, ParameterFileError
+from brake_squeal.temperature import TEMPERATURE_KEYS, table_from_values
 from brake_squeal.validation import Specified, read_text_file, spec_field, specs_of
 
 __all__ = [
@@ -36,10 +42,63 @@ __all__ = [
     "load_params",
     "save_params",
     "parse_assignments",
+    "yaml_load",
+    "TEMPERATURE_KEYS",
+    "load_temperature_table",
 ]
 
 #: Node name under which parameters are stored in ROS parameter YAML files.
 NODE_NAME = "brake_squeal_node"
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader whose float resolver also takes exponents without a dot or sign."""
+
+
+# copy the resolver table (SafeLoader's own stays untouched), then swap the float rule
+_Loader.yaml_implicit_resolvers = {
+    ch: [(tag, rx) for tag, rx in rules if tag != "tag:yaml.org,2002:float"]
+    for ch, rules in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def yaml_load(text, where="YAML"):
+    """Parse YAML ``text`` safely, reading numbers as users write them.
+
+    PyYAML implements YAML 1.1, whose float rule needs a dot and a signed
+    exponent: ``1e6``, ``1.0e6`` and ``2.30e9`` come back as *strings* from
+    ``yaml.safe_load``. This loader reads them as floats (as YAML 1.2 and ROS do);
+    integers stay integers, everything else is ``safe_load``'s.
+
+    Parameters
+    ----------
+    text : str
+    where : str
+        Named in the error (e.g. the file).
+
+    Returns
+    -------
+    object
+
+    Raises
+    ------
+    ParameterFileError
+        Malformed YAML (with the line).
+    """
+    try:
+        return yaml.load(text, Loader=_Loader)   # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ParameterFileError(f"malformed YAML in {where}{at}") from None
 
 
 
@@ -83,10 +142,12 @@ class ModelParams(Specified):
     F_brake : float
         Brake force on the pads [N].
     friction_law : str
-        ``"paper"``: Eq. 23, ``mu = mu_s - mu_k |v - X'/cos(theta)|`` (reproduces
-        the paper); ``"signed"``: the same magnitude times
-        ``tanh(v_rel / v_reg)``, so the friction force follows the sign of the
-        relative sliding velocity ``v_rel = v - X'/cos(theta)``.
+        ``"paper"``: Eq. 23, ``mu = sign(v) (mu_s - mu_k |v - X'/cos(theta)|)``
+        (reproduces the paper for v > 0; the friction force follows the disc's
+        direction of rotation, mirrored for a backward application v < 0);
+        ``"signed"``: the same magnitude times ``tanh(v_rel / v_reg)``, so the
+        friction force follows the sign of the relative sliding velocity
+        ``v_rel = v - X'/cos(theta)``.
     v_reg : float
         Regularisation speed of the signed law [m/s].
     v_stop : float
@@ -110,8 +171,8 @@ class ModelParams(Specified):
     mu_k: float = spec_field("mu_k", 0.025, "s/m", "negative friction-velocity slope (Eq. 23)", 0.0, None)
     F_brake: float = spec_field("F_brake", 100.0, "N", "brake force on the pads", 0.0, None)
     friction_law: str = spec_field(
-        "friction_law", "paper", "", "friction law: 'paper' (Eq. 23, |v_rel|, one direction) or "
-        "'signed' (follows the sign of v_rel, tanh-regularised)", choices=("paper", "signed"))
+        "friction_law", "paper", "", "friction law: 'paper' (Eq. 23 on |v_rel|, force along the disc's "
+        "direction sign(v)) or 'signed' (follows the sign of v_rel, tanh-regularised)", choices=("paper", "signed"))
     v_reg: float = spec_field("v_reg", 0.01, "m/s", "regularisation speed of the signed law's tanh",
                          0.0, None, low_open=True)
     v_stop: float = spec_field("v_stop", 0.01, "m/s", "below this disc speed friction fades out linearly "
@@ -169,13 +230,7 @@ def read_ros_parameters(path, node_name=NODE_NAME):
         Missing or unreadable file, malformed YAML, or no such node section.
     """
     path = Path(path)
-    text = read_text_file(path, "parameter")
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        at = f" at line {where.line + 1}" if where is not None else ""
-        raise ParameterFileError(f"malformed YAML in {path}{at}") from None
+    doc = yaml_load(read_text_file(path, "parameter"), str(path))
     if not isinstance(doc, dict):
         raise ParameterFileError(f"{path}: expected a mapping '{node_name}: ros__parameters: ...'")
     merged = {}
@@ -220,6 +275,10 @@ def load_params(path=None, overrides=None, other_keys=("use_sim_time",)):
     :data:`brake_squeal.sim.config.FILE_KEYS`), so a typo in a model parameter is
     still an error and nothing depends on what was imported before.
 
+    The temperature table (:data:`TEMPERATURE_KEYS`) may be in the file too: it
+    is checked (:func:`load_temperature_table` returns it) and otherwise ignored
+    here, since ``ModelParams.mu_s`` stays the scalar the node uses.
+
     Parameters
     ----------
     path : str or os.PathLike, optional
@@ -239,7 +298,8 @@ def load_params(path=None, overrides=None, other_keys=("use_sim_time",)):
         Unreadable file, unknown or invalid parameter (named).
     """
     values = read_ros_parameters(PAPER_PARAMS_FILE if path is None else path)
-    allowed = set(other_keys)
+    table_from_values(values, f" in {path}")
+    allowed = set(other_keys) | set(TEMPERATURE_KEYS)
     unknown = sorted(k for k in values if k not in PARAM_SPECS and k not in allowed)
     if unknown:
         raise ParameterError(f"unknown parameter(s) in {path}: {', '.join(unknown)}")
@@ -290,3 +350,25 @@ def parse_assignments(items):
             raise ParameterError(f"unknown parameter {name!r} in --set")
         out[name] = PARAM_SPECS[name].parse(value.strip())
     return out
+
+
+def load_temperature_table(path=None):
+    """The temperature table of ``mu_s`` in a parameter file (flat when it has none).
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        ROS parameter YAML; default :data:`PAPER_PARAMS_FILE`.
+
+    Returns
+    -------
+    brake_squeal.temperature.TemperatureTable
+
+    Raises
+    ------
+    ParameterFileError, ParameterError
+        Unreadable file; lengths differ, temperatures not increasing, a value
+        not finite or ``mu_s < 0`` (the key named).
+    """
+    path = PAPER_PARAMS_FILE if path is None else path
+    return table_from_values(read_ros_parameters(path), f" in {path}")

@@ -14,7 +14,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["save_figure", "plot_cea", "plot_cea_bank", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_fe_fit", "plot_scans",
-           "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_bank_sweep", "plot_stability"]
+           "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_bank_sweep", "plot_stability",
+           "plot_occurrence_matrix", "plot_band_occurrence", "plot_frequency_vs_speed",
+           "plot_section_occurrence"]
 
 _DPI = 130
 
@@ -454,4 +456,155 @@ def plot_stability(boundary, path, extra=None):
            title="stability boundary of steady sliding")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
+    return save_figure(fig, path)
+
+
+# ----------------------------------------------------------------- noise matrix (brake-squeal matrix)
+def _temperature_label(t):
+    return "no temperature given" if t is None else f"{t:g} degC"
+
+
+def plot_occurrence_matrix(summary, path, title="Squeal occurrence"):
+    """Heat maps of squeal occurrence, pressure x start speed: one panel per kind and temperature.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`brake_squeal.matrix.summarize` (its ``matrix_by_kind``, else ``matrix``).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    by_kind = summary.get("matrix_by_kind") or {"": summary["matrix"]}
+    panels = [(kind, m, k) for kind, m in by_kind.items() for k in range(len(m["temperatures"]))]
+    n = max(1, len(panels))
+    ncols = min(4, n)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.9 * ncols + 1.4, 3.1 * nrows + 0.8),
+                             squeeze=False, constrained_layout=True)
+    image = None
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    for ax, (kind, m, k) in zip(axes.flat, panels):
+        speeds, pressures = m["speeds"], m["pressures"]
+        grid = np.array([[np.nan if c is None else c for c in row] for row in m["percent"][k]],
+                        dtype=float).reshape(len(pressures), len(speeds))
+        image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap="Reds",
+                          vmin=0.0, vmax=100.0, interpolation="nearest")
+        ax.set_facecolor("0.88")
+        ax.set_xticks(range(len(speeds)), [f"{v:g}" for v in speeds], fontsize=7)
+        ax.set_yticks(range(len(pressures)), [f"{p / 1e6:g}" for p in pressures], fontsize=7)
+        if grid.size <= 120:
+            for (i, j), val in np.ndenumerate(grid):
+                if np.isfinite(val):
+                    ax.text(j, i, f"{val:.0f}", ha="center", va="center", fontsize=5.5,
+                            color="white" if val > 60 else "black")
+        ax.set_xlabel("start speed [m/s]", fontsize=8)
+        ax.set_ylabel("pressure [MPa]", fontsize=8)
+        label = _temperature_label(m["temperatures"][k])
+        ax.set_title(f"{kind}, {label}" if kind else label, fontsize=9)
+    if image is not None:
+        fig.colorbar(image, ax=axes.ravel().tolist(), shrink=0.6,
+                     label="applications that squeal [%]")
+    fig.suptitle(f"{title}: {summary['squealing']} of {summary['applications']} applications "
+                 f"({summary['occurrence_percent']:.1f} %); speed at the friction radius")
+    return save_figure(fig, path)
+
+
+def plot_band_occurrence(summary, path, title="Squeal occurrence by 1/3-octave band"):
+    """Bar chart: percent of all applications that squeal in each 1/3-octave band.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`brake_squeal.matrix.summarize` (its ``by_band``).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    bands = summary["by_band"]
+    fig, ax = plt.subplots(figsize=(8.5, 4.0))
+    x = np.arange(len(bands))
+    pct = [b["percent"] for b in bands]
+    ax.bar(x, pct, color="tab:red", width=0.75)
+    for xi, b in zip(x, bands):
+        if b["count"]:
+            ax.text(xi, b["percent"], str(b["count"]), ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(x, [f"{b['center_hz'] / 1e3:g}" for b in bands])
+    ax.set(xlabel="1/3-octave band, nominal centre [kHz]",
+           ylabel="applications squealing in the band [% of all]",
+           title=f"{title} ({summary['applications']} applications)")
+    ax.set_ylim(0.0, max(5.0, 1.15 * max(pct or [0.0])))
+    ax.grid(axis="y", alpha=0.3)
+    return save_figure(fig, path)
+
+
+def plot_frequency_vs_speed(results, path, title="Squeal frequency versus speed"):
+    """Scatter of the squealing applications: squeal frequency over start speed, colour = pressure.
+
+    Parameters
+    ----------
+    results : sequence of dict
+        Result records (:mod:`brake_squeal.matrix`).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    fig, ax = plt.subplots(figsize=(8.0, 4.6))
+    rows = [r for r in results if r.get("squeal") and r.get("freq_hz") is not None]
+    scatter = None
+    for kind, marker in (("drag", "o"), ("decel", "^")):
+        sel = [r for r in rows if r.get("kind") == kind]
+        if sel:
+            scatter = ax.scatter([r["speed"] for r in sel], [r["freq_hz"] / 1e3 for r in sel],
+                                 c=[r["pressure"] / 1e6 for r in sel], cmap="viridis",
+                                 marker=marker, s=18, alpha=0.8, label=f"{kind} ({len(sel)})",
+                                 vmin=min(r["pressure"] for r in rows) / 1e6,
+                                 vmax=max(r["pressure"] for r in rows) / 1e6)
+    if scatter is not None:
+        fig.colorbar(scatter, ax=ax, label="pressure [MPa]")
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no squealing application", transform=ax.transAxes, ha="center")
+    ax.set(xlabel="start speed at the friction radius [m/s]", ylabel="squeal frequency [kHz]",
+           title=title)
+    ax.grid(alpha=0.3)
+    return save_figure(fig, path)
+
+
+def plot_section_occurrence(summary, path, title="Squeal occurrence by section"):
+    """Horizontal bars: percent of each section's applications that squeal.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`brake_squeal.matrix.summarize` (its ``by_section``).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    secs = summary["by_section"]
+    fig, ax = plt.subplots(figsize=(8.0, 0.8 + 0.32 * max(1, len(secs))))
+    y = np.arange(len(secs))
+    ax.barh(y, [s["percent"] for s in secs], color="tab:red", height=0.7)
+    for yi, s in zip(y, secs):
+        ax.text(min(s["percent"], 100.0) + 1.0, yi, f"{s['squealing']} / {s['applications']}",
+                va="center", fontsize=7)
+    ax.set_yticks(y, [s["section"] for s in secs], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlim(0.0, 115.0)
+    ax.set(xlabel="applications that squeal [%]", title=title)
+    ax.grid(axis="x", alpha=0.3)
     return save_figure(fig, path)

@@ -16,6 +16,13 @@ every speed even without coupling. Strong mode-coupling flutter (growth of
 order 100 1/s at ~7.2 kHz) starts where mu(v) reaches the Hopf point mu0,
 ``v_c = (mu_s - mu0) / mu_k`` for the paper law. Because the slope term smooths
 the coalescence, a critical speed needs a stated growth-rate threshold.
+
+Backward applications (v < 0): mu is the effective, signed coefficient of
+:func:`~brake_squeal.friction.friction_coefficient` (``sign(v) mu(|v_rel|)`` for
+the paper law), so K(mu) is evaluated at mu < 0. Its coupling terms
+``K01 = k1 (mu - tan theta)`` and ``K10 = -k1 tan theta`` then have the same sign
+and the modes cannot coalesce (theta > 0): only the slope term remains
+(~1.06 1/s at F = 100 N). The critical-speed searches cover v > 0.
 """
 
 import math
@@ -57,7 +64,8 @@ class OperatingPoint:
     force : float
         Brake force [N].
     mu : float
-        Friction coefficient of steady sliding [-].
+        Effective friction coefficient of steady sliding [-] (negative for a
+        backward application with the paper law).
     eigenvalues : ndarray of complex, shape (4,)
         Of the Jacobian [1/s].
     max_real_part : float
@@ -67,7 +75,9 @@ class OperatingPoint:
     freq_hz : float
         Frequency of the least stable mode [Hz].
     hopf_margin : float
-        ``mu0 - mu`` [-] (positive: below the Hopf point); NaN if no Hopf point.
+        ``mu0 - |mu|`` [-] (positive: below the Hopf point); NaN if no Hopf point.
+        Measured against the forward Hopf point: for v < 0 it can be negative
+        without coalescence (there is none for mu < 0 when theta > 0).
     """
 
     speed: float

@@ -78,7 +78,7 @@ _BLOWUP = 1e6
 #: handles 8 lanes per iteration; fewer lanes would run its scalar remainder).
 _BANK_LANES = 8
 #: Number of per-lane constants of the bank kernel (``_coeffs`` without the law flag).
-_NK = 17
+_NK = 18
 #: LLVM fast-math flags for the kernel: contraction (FMA) and reassociation, no
 #: finite-math assumptions (the blow-up check must still see inf and NaN).
 _FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
@@ -106,27 +106,40 @@ def _param_vector(p):
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _coeffs(pv, v, force):
-    """Per-segment constants: M^-1 C(mu) and M^-1 K(mu) split as A0 + mu A1, friction terms."""
+    """Per-segment constants: M^-1 C(mu) and M^-1 K(mu) split as A0 + mu A1, friction terms.
+
+    Index 17 is the signed-law flag, 18 the direction factor of the paper law
+    (``sign(v)``, +1 for v >= 0 and for the signed law), already folded into A1
+    (indices 4-7): the step uses the magnitude ``mu(|v_rel|)``."""
     m1, m2, k1, k2, t, c = pv[0], pv[1], pv[2], pv[3], pv[4], pv[5]
     c1, c2, mu_s, mu_k, v_reg, v_stop, f_contact = pv[6], pv[7], pv[8], pv[9], pv[10], pv[11], pv[12]
     im = 1.0 / (m2 * (1.0 + t * t))
     fade = min(1.0, abs(v) / v_stop) * min(1.0, max(force, 0.0) / f_contact)
+    signed = pv[13] == 1.0
+    # the mu-terms M^-1 (dC/dmu, dK/dmu): for the paper law and v < 0 the friction force
+    # follows the sliding direction, mu_eff = -mu(|v_rel|): the sign is folded in here
+    # (an exact negation), so the step is the same code for both directions
+    a4, a5, a6, a7 = t * (c2 - c1) * im, c1 * im, t * (k2 - k1) * im, k1 * im
+    sgn = 1.0
+    if v < 0.0 and not signed:
+        a4, a5, a6, a7, sgn = -a4, -a5, -a6, -a7, -1.0
     return ((c1 * t * t + c2) * im, -c1 * t * im, (k1 * t * t + k2) * im, -k1 * t * im,
-            t * (c2 - c1) * im, c1 * im, t * (k2 - k1) * im, k1 * im,
+            a4, a5, a6, a7,
             c1 / m1, k1 / m1, t, -force / m1,
-            v, 1.0 / c, fade * mu_s, fade * mu_k, 1.0 / v_reg, pv[13] == 1.0)
+            v, 1.0 / c, fade * mu_s, fade * mu_k, 1.0 / v_reg, signed, sgn)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _accel(k, x, y, xd, yd):
-    """Accelerations (X'', Y'') and mu for the constants ``k`` from :func:`_coeffs`."""
+    """Accelerations (X'', Y'') and the effective mu (signed: ``sign(v) mu`` for the paper law)
+    for the constants ``k`` from :func:`_coeffs`."""
     v_rel = k[12] - xd * k[13]
     mu = max(k[14] - k[15] * abs(v_rel), 0.0)
     if k[17]:
         mu *= math.tanh(v_rel * k[16])
     xdd = -(k[0] * xd + k[1] * yd + k[2] * x + k[3] * y) - mu * (k[4] * xd + k[5] * yd + k[6] * x + k[7] * y)
     ydd = k[8] * (k[10] * xd - yd) + k[9] * (k[10] * x - y) + k[11]
-    return xdd, ydd, mu
+    return xdd, ydd, mu * k[18]
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -614,10 +627,10 @@ def _rk4_step(k, h, x, y, xd, yd):
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _lane(kk, i, signed):
-    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``kk`` (17, L)."""
+    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``kk`` (18, L)."""
     return (kk[0, i], kk[1, i], kk[2, i], kk[3, i], kk[4, i], kk[5, i], kk[6, i], kk[7, i],
             kk[8, i], kk[9, i], kk[10, i], kk[11, i], kk[12, i], kk[13, i], kk[14, i], kk[15, i],
-            kk[16, i], signed)
+            kk[16, i], signed, kk[17, i])
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -671,6 +684,7 @@ def _rk4_bank_run(s, pvs, v, force, hs, ns, max_n, n_samples, n_modes, kk, s0, o
         kk[4, i], kk[5, i], kk[6, i], kk[7, i] = k[4], k[5], k[6], k[7]
         kk[8, i], kk[9, i], kk[10, i], kk[11, i] = k[8], k[9], k[10], k[11]
         kk[12, i], kk[13, i], kk[14, i], kk[15, i], kk[16, i] = k[12], k[13], k[14], k[15], k[16]
+        kk[17, i] = k[18]                 # direction factor of the paper law (k[17]: the law flag)
     cap = out.shape[0]
     n_out = 0
     for smp in range(n_samples):

@@ -8,8 +8,9 @@ command group in :data:`GROUPS` (each a module ``brake_squeal.cli.<group>``
 exposing ``register(subparsers)``; see :class:`~brake_squeal.cli.common.CommandGroup`)
 and :func:`main` runs the chosen one. The groups:
 
-``model`` (cea, fit), ``transient`` (simulate, sweep, stability), ``bag``
-(info, analyze, resimulate), ``ros`` (record, replay, node, bench, monitor).
+``model`` (cea, fit), ``transient`` (simulate, sweep, stability), ``noise``
+(matrix), ``bag`` (info, analyze, resimulate), ``ros`` (record, replay, node,
+bench, monitor).
 
 May import: :mod:`brake_squeal.cli.common`; the group modules are imported by
 :func:`build_parser` (not at import time, so ``python -m brake_squeal.cli.ros``
@@ -23,7 +24,7 @@ from brake_squeal.cli.common import EXIT_BAD_INPUT, dispatch, make_parser, parse
 __all__ = ["main", "parse_range", "build_parser", "EXIT_BAD_INPUT", "GROUPS", "group_modules"]
 
 #: The command groups (modules of this package), in the order of ``brake-squeal --help``.
-GROUPS = ("model", "transient", "bag", "ros")
+GROUPS = ("model", "transient", "noise", "bag", "ros")
 
 
 def group_modules():

@@ -1,19 +1,24 @@
 """Recording commands of ``brake-squeal`` that need no ROS: ``info``, ``analyze``, ``resimulate``.
 
 Owns: their arguments, handlers and output (``ros2 bag info``-like text, JSON,
-``analyze --out`` summary.json); the work is done by :mod:`brake_squeal.bag`
-(reader, report, resimulate). ``record`` and ``replay`` talk DDS and live in
+``analyze --out`` summary.json, the ``analyze --matrix`` table and its schedule
+mismatch messages); the work is done by :mod:`brake_squeal.bag` (reader,
+report, applications, resimulate) and the matrix report writer. ``record`` and ``replay`` talk DDS and live in
 :mod:`brake_squeal.cli.ros`.
 
-May import: the core, :mod:`brake_squeal.bag` (inside the handlers) and
-:mod:`brake_squeal.cli.common`; no ROS module (rclpy, messages, brake_squeal.ros).
+May import: the core (errors, validation, schedule), :mod:`brake_squeal.bag` and the
+matrix module (inside the handlers) and :mod:`brake_squeal.cli.common`; no ROS module
+(rclpy, messages, brake_squeal.ros).
 """
 
 import json
 import math
+import sys
 from pathlib import Path
 
 from brake_squeal.cli.common import CommandGroup, damage_exit, emit_json, fmt_num, json_default, progress
+from brake_squeal.errors import ParameterError
+from brake_squeal.validation import check_positive
 
 __all__ = ["COMMANDS", "register"]
 
@@ -86,14 +91,30 @@ def _fmt_time(ns):
 # ----------------------------------------------------------------- analyze
 def _analyze_arguments(p):
     p.add_argument("file", metavar="FILE|BAGDIR")
-    p.add_argument("--out", metavar="DIR", help="write plots and summary.json")
+    p.add_argument("--out", metavar="DIR", help="write plots and summary.json (with --matrix: the "
+                   "matrix report, default <recording>_matrix/ beside the recording)")
+    p.add_argument("--matrix", action="store_true",
+                   help="cut the recording into brake applications (pressure on/off) and write "
+                        "the noise-matrix report of `brake-squeal matrix` from what the node flagged")
+    p.add_argument("--schedule", metavar="FILE|NAME",
+                   help="with --matrix: the schedule the rig played; labels the applications "
+                        "with it and reports missing or extra ones (exit 1)")
+    p.add_argument("--on-pressure", type=float, metavar="PA",
+                   help="with --matrix: brake-on threshold (default 5 %% of the median pressure "
+                        "above 1e4 Pa, at least 1e4 Pa)")
     p.add_argument("--json", action="store_true")
 
 
 @COMMANDS.command("analyze", _analyze_arguments,
-                  help="report on a recorded run: squeal episodes, critical speed")
+                  help="report on a recorded run: squeal episodes, critical speed; --matrix: "
+                       "the noise matrix of its brake applications")
 def _cmd_analyze(args):
     from brake_squeal.bag import report
+    if args.matrix:
+        return _analyze_matrix(args)
+    for opt, val in (("--schedule", args.schedule), ("--on-pressure", args.on_pressure)):
+        if val is not None:
+            raise ParameterError(f"{opt} needs --matrix")
     run = report.load_run(args.file)
     summary = report.summarize(run)
     if args.out:
@@ -121,6 +142,79 @@ def _cmd_analyze(args):
     for pth in summary.get("plots", []):
         print(f"plot: {pth}")
     return damage_exit(summary.get("damage"))
+
+
+def _matrix_out_dir(recording):
+    """Default ``--out`` of ``analyze --matrix``: ``<name>_matrix`` beside the recording."""
+    path = Path(recording)
+    name = path.name if path.is_dir() else path.stem
+    return path.parent / f"{name}_matrix"
+
+
+def _analyze_matrix(args):
+    """``analyze --matrix [--schedule FILE]``: the rig's noise matrix (bag.applications)."""
+    from brake_squeal import matrix as M
+    from brake_squeal.bag import applications as A
+    from brake_squeal.bag import report
+    threshold = None if args.on_pressure is None else check_positive("--on-pressure", args.on_pressure)
+    schedule = None
+    if args.schedule is not None:
+        from brake_squeal.schedule import load_schedule
+        schedule = load_schedule(args.schedule)
+    run = report.load_run(args.file)
+    results, rig = A.rig_results(run, schedule.applications if schedule else None, threshold)
+    if not rig["segments"]:
+        raise ParameterError(f"no brake application in {args.file}: the pressure is never above "
+                             f"{rig['on_threshold_pa']:g} Pa for {A.MIN_BLIP_S:g} s or longer")
+    summary = M.summarize(results)
+    meta = {"source": "rig", "recording": str(args.file),
+            "schedule": schedule.name if schedule else None,
+            "schedule_file": schedule.source if schedule else None,
+            "modes": list(run.mode_names), "min_squeal_s": M.MIN_SQUEAL_S, "rig": rig,
+            "level": "vibration level of the model's pad velocity, dB re 1e-3 m/s "
+                     "(not a sound pressure level)", "damage": run.damage}
+    out_dir = Path(args.out) if args.out else _matrix_out_dir(args.file)
+    paths = [str(pth) for pth in M.write_report(out_dir, summary, results, extra=meta)]
+    matched = schedule is None or rig["matched"]
+    if not matched:
+        print(f"brake-squeal analyze: error: the recording does not match schedule {schedule.name}: "
+              f"{rig['scheduled']} applications scheduled, {rig['segments']} found, "
+              f"{len(rig['missing'])} missing, {len(rig['extra'])} extra", file=sys.stderr)
+        for line in rig["missing"]:
+            print(f"  missing: {line}", file=sys.stderr)
+        for line in rig["extra"]:
+            print(f"  extra: {line}", file=sys.stderr)
+    for line in rig.get("deviations", []):
+        print(f"brake-squeal analyze: warning: differs from the schedule: {line}", file=sys.stderr)
+    if args.json:       # the object of `brake-squeal matrix --json`, and the rig's own keys
+        doc = {**summary, **meta, "report": paths}
+        print(json.dumps(M.json_safe(doc), default=json_default, allow_nan=False))
+    else:
+        _print_matrix(results, rig, schedule, paths)
+    code = damage_exit(run.damage)
+    return code or (0 if matched else 1)
+
+
+def _print_matrix(results, rig, schedule, paths):
+    """One row per application: label, measured times, the node's verdict."""
+    src = f"schedule {schedule.name}" if schedule else "labelled from the recording"
+    print(f"{len(results)} applications ({src}; brake on above {rig['on_threshold_pa'] / 1e6:.3f} MPa), "
+          f"{sum(r['squeal'] for r in results)} with squeal")
+    rows = [("#", "section", "kind", "speed [m/s]", "p [MPa]", "T [degC]", "time [s]", "squeal",
+             "squeal [s]", "freq [Hz]", "level [dB]")]
+    for r in results:
+        sp = f"{r['speed']:.2f}" if r["kind"] == "drag" else f"{r['speed']:.2f}->{r['speed_to']:.2f}"
+        temp = r["temperature"]
+        rows.append((str(r["index"]), str(r["section"]), r["kind"], sp, f"{r['pressure'] / 1e6:.3f}",
+                     "-" if temp is None or not math.isfinite(temp) else f"{temp:g}",
+                     f"{r['start_s']:.2f}-{r['end_s']:.2f}", "yes" if r["squeal"] else "no",
+                     f"{r['squeal_s']:.3f}", fmt_num(r["freq_hz"], 0), fmt_num(r["level_db"], 1)))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    for row in rows:
+        print("  " + "  ".join(c.ljust(w) if i in (1, 2) else c.rjust(w)
+                               for i, (c, w) in enumerate(zip(row, widths))))
+    for pth in paths:
+        print(f"wrote {pth}")
 
 
 def _print_mode_table(modes):

@@ -172,8 +172,13 @@ def _cmd_node(args):
 # ------------------------------------------------------------------- bench
 def _bench_arguments(p):
     p.add_argument("--profile", default="decel", metavar="NAME|FILE",
-                   help="decel (default), dwell, sweep, steps, or a .csv/.yaml file "
-                        "(time [s], speed [m/s] or wheel_speed [rad/s], pressure [Pa])")
+                   help="decel (default), dwell, sweep, steps, a .csv/.yaml file "
+                        "(time [s], speed [m/s] or wheel_speed [rad/s], pressure [Pa]), or a "
+                        "schedule (a YAML with sections:, or j2521), played as its applications "
+                        "back to back")
+    p.add_argument("--gap", type=float, metavar="S",
+                   help="schedule profiles: release gap after each application, pressure 0 while "
+                        "the speed moves to the next start speed (default 1.0 s, at least 0.2 s)")
     p.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
                    help="publication rate of each topic (default 1000)")
     p.add_argument("--loop", action="store_true", help="repeat the profile until Ctrl-C")
@@ -194,15 +199,18 @@ def _bench_arguments(p):
 @COMMANDS.command("bench", _bench_arguments,
                   help="publish a bench braking profile on the node's input topics")
 def _cmd_bench(args):
-    from brake_squeal.sim.profiles import get_profile
+    from brake_squeal.sim.profiles import MIN_GAP_S, get_profile
     pad = check_positive("--pad-radius", args.pad_radius)
     rate = check_range("--rate", args.rate, 1.0, 20000.0)
     duration = None if args.duration is None else check_positive("--duration", args.duration)
     wait = check_range("--wait", args.wait, 0.0, 3600.0)
     min_subs = int(check_range("--min-subscribers", args.min_subscribers, 0, 1000))
-    profile = get_profile(args.profile, pad)
+    gap = None if args.gap is None else check_range("--gap", args.gap, MIN_GAP_S, 3600.0)
+    profile = get_profile(args.profile, pad, gap)
     tty = sys.stderr.isatty() and not args.quiet
     say = (lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    for note in profile.notes:              # what the bench cannot play: once, even with --quiet
+        print(f"bench: warning: {note}", file=sys.stderr, flush=True)
 
     def show_second(t, v, pa):
         line = (f"bench: t = {t:6.2f} s  v = {v:5.2f} m/s ({v / pad:6.1f} rad/s)  "
@@ -218,6 +226,8 @@ def _cmd_bench(args):
         bench.wait_for_subscribers(min_subs, wait)
         say(f"bench: profile {profile.name} ({profile.description}), {rate:g} Hz, "
             f"pad_radius {pad:g} m, topics {', '.join(bench.topics)}")
+        if profile.applications:
+            say(f"bench: {len(profile.applications)} applications over {profile.duration:.2f} s")
         stats = bench.run(args.loop, duration, on_second=None if args.quiet else show_second)
         if tty:
             print(file=sys.stderr)

@@ -5,11 +5,19 @@ files; ``simulate`` with a bank file of several modes: per-mode and summed
 output); the work is done by :mod:`brake_squeal.transient`,
 :mod:`brake_squeal.analysis` and :mod:`brake_squeal.stability`.
 
-May import: the core (transient, analysis, stability, signals, plots, errors,
+May import: the core (transient, analysis, stability, friction, signals, plots, errors,
 validation) and :mod:`brake_squeal.cli.common`; no sim, bag or ROS module.
+
+``simulate`` of one mode without ``--out``/``--plot``/``--phase-plot`` keeps no
+history: it integrates in blocks into two reused buffers and keeps only what the
+summary needs (the last 0.1 s, the range of mu, the sample count), so its cost
+beyond the kernel does not grow with the duration. The summary is the one of a
+stored run, value for value.
 """
 
+import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +34,11 @@ COMMANDS = CommandGroup()
 
 #: ``simulate`` keeps at most about this many samples unless ``--decimation`` is given.
 _AUTO_SAMPLES = 2_000_000
+#: Least output samples per kernel call of a ``simulate`` run that keeps no history (two
+#: buffers, each at least the summary's tail).
+_BLOCK_SAMPLES = 1 << 13
+#: The summary's tail: the last ``_TAIL_S`` seconds of the run [s].
+_TAIL_S = 0.1
 
 
 #: ``register(subparsers)`` adds ``simulate``, ``sweep`` and ``stability``.
@@ -64,6 +77,10 @@ def _cmd_simulate(args):
     dt = transient.default_dt(p, args.dt_per_period)
     steps = int(round(duration / dt))
     decimation = args.decimation or max(1, -(-steps // _AUTO_SAMPLES))
+    if not (args.out or args.plot or args.phase_plot):
+        summary, status = _streamed_summary(p, speed, force, duration, dt, decimation, args.initial)
+        summary["steps_per_period"] = args.dt_per_period
+        return _report_simulate(args, summary, status)
     try:
         r = transient.simulate(p, speed, force, duration, dt=dt, decimation=decimation,
                                initial=args.initial)
@@ -85,12 +102,18 @@ def _cmd_simulate(args):
         from brake_squeal import plots
         plots.plot_limit_cycles({speed: r}, args.phase_plot)
         summary["phase_plot"] = args.phase_plot
+    return _report_simulate(args, summary, status)
+
+
+def _report_simulate(args, summary, status):
+    """Print (or emit as JSON) a single-mode ``simulate`` summary; returns ``status``."""
     if args.json:
         emit_json(summary)
         return status
-    print(f"v = {speed:g} m/s, F = {force:g} N, {duration:g} s in {r.steps} steps "
-          f"(dt = {r.dt * 1e6:.3f} us), wall {r.wall_s * 1e3:.1f} ms, "
-          f"real-time factor {r.realtime_factor:.1f}")
+    rtf = summary["realtime_factor"]
+    print(f"v = {summary['speed']:g} m/s, F = {summary['force']:g} N, {summary['duration']:g} s in "
+          f"{summary['steps']} steps (dt = {summary['dt'] * 1e6:.3f} us), wall "
+          f"{summary['wall_s'] * 1e3:.1f} ms, real-time factor {math.inf if rtf is None else rtf:.1f}")
     if summary["max_abs_Ydot_last_0_1s"] is not None:
         print(f"last 0.1 s: max |Ydot| = {summary['max_abs_Ydot_last_0_1s']:.4g} m/s, "
               f"max |Xdot| = {summary['max_abs_Xdot_last_0_1s']:.4g} m/s, "
@@ -101,20 +124,93 @@ def _cmd_simulate(args):
     return status
 
 
-def _run_summary(r, speed, force, duration, tail_s=0.1):
-    tail = r.t >= r.t[-1] - tail_s if r.t.size else np.zeros(0, dtype=bool)
+def _run_summary(r, speed, force, duration, tail_s=_TAIL_S):
+    """Summary of a stored run ``r`` (SimResult)."""
+    return _summary(speed, force, duration, r.steps, r.dt, r.wall_s, r.realtime_factor, r.t,
+                    r.states, [float(r.mu.min()), float(r.mu.max())] if r.mu.size else None,
+                    r.final_state, int(r.t.size), r.sample_dt, r.diverged, tail_s)
+
+
+def _summary(speed, force, duration, steps, dt, wall_s, realtime_factor, t, states, mu_range,
+             final_state, samples, sample_dt, diverged, tail_s=_TAIL_S):
+    """The summary dictionary; ``t``, ``states`` may be the run's last samples only
+    (at least its last ``tail_s``)."""
+    tail = t >= t[-1] - tail_s if t.size else np.zeros(0, dtype=bool)
     from brake_squeal import signals
     return {
-        "speed": speed, "force": force, "duration": duration, "steps": r.steps, "dt": r.dt,
-        "wall_s": r.wall_s, "realtime_factor": finite_or_none(r.realtime_factor),
-        "max_abs_Ydot_last_0_1s": float(np.abs(r.states[tail, 3]).max()) if tail.any() else None,
-        "max_abs_Xdot_last_0_1s": float(np.abs(r.states[tail, 2]).max()) if tail.any() else None,
-        "final_state": r.final_state.tolist(),
-        "dominant_freq_hz": signals.dominant_frequency_hz(r.states[tail, 3], 1.0 / r.sample_dt)
+        "speed": speed, "force": force, "duration": duration, "steps": steps, "dt": dt,
+        "wall_s": wall_s, "realtime_factor": finite_or_none(realtime_factor),
+        "max_abs_Ydot_last_0_1s": float(np.abs(states[tail, 3]).max()) if tail.any() else None,
+        "max_abs_Xdot_last_0_1s": float(np.abs(states[tail, 2]).max()) if tail.any() else None,
+        "final_state": final_state.tolist(),
+        "dominant_freq_hz": signals.dominant_frequency_hz(states[tail, 3], 1.0 / sample_dt)
         if tail.sum() > 4 else None,
-        "mu_range": [float(r.mu.min()), float(r.mu.max())] if r.mu.size else None,
-        "samples": int(r.t.size), "sample_dt": r.sample_dt, "diverged": r.diverged,
+        "mu_range": mu_range,
+        "samples": samples, "sample_dt": sample_dt, "diverged": diverged,
     }
+
+
+def _streamed_summary(p, speed, force, duration, dt, decimation, initial, tail_s=_TAIL_S):
+    """:func:`_run_summary` of ``transient.simulate(p, speed, force, duration, dt=dt,
+    decimation=decimation, initial=initial)`` without storing the run.
+
+    The same kernel in blocks of whole output samples (bit for bit the same states: the
+    integrator carries state and decimation phase across calls) into two reused buffers;
+    kept: the samples of the last two blocks (at least the last ``tail_s``), the range of
+    mu, the count. ``wall_s`` is the kernel calls' time. Returns ``(summary, status)``,
+    status 1 (and the reason on stderr) when the state diverged.
+    """
+    from brake_squeal import transient
+    from brake_squeal.friction import check_inputs
+    speed, force = check_inputs(speed, force)
+    n_steps = transient._steps_for(duration, dt)
+    decimation = max(1, int(decimation))
+    sample_dt = decimation * dt
+    integ = transient.Integrator(p, dt=dt, state=transient.initial_state(p, initial, speed, force))
+    block = max(_BLOCK_SAMPLES, int(tail_s / sample_dt) + 3)    # the tail spans <= 2 blocks
+    bufs = []
+    for _ in range(2):                   # touched now: no first-touch page faults in the kernel
+        out, out_mu = np.empty((block, 4)), np.empty(block)
+        out.fill(0.0)
+        out_mu.fill(0.0)
+        bufs.append((out, out_mu))
+    transient.warm_up()
+    wall, written, mu_lo, mu_hi = 0.0, 0, math.inf, -math.inf
+    kept = []                            # [(index of the first sample, states)] of the last blocks
+    remaining, err, i_block = n_steps, None, 0
+    while remaining > 0 and err is None:
+        n = min(remaining, block * decimation)   # whole samples: the phase stays 0 between blocks
+        out, out_mu = bufs[i_block % 2]
+        i_block += 1
+        t0 = time.perf_counter()
+        try:
+            states, mu = integ.advance(n, speed, force, decimation, out, out_mu)
+        except DivergenceError as exc:
+            (states, mu), err = exc.result, exc
+        wall += time.perf_counter() - t0
+        remaining -= n
+        if mu.size:
+            mu_lo, mu_hi = min(mu_lo, float(mu.min())), max(mu_hi, float(mu.max()))
+        kept = kept[-1:] + [(written, states)]
+        written += states.shape[0]
+    if kept:
+        first = kept[0][0]
+        states = np.concatenate([s for _i, s in kept]) if len(kept) > 1 else kept[0][1]
+    else:
+        first, states = 0, np.zeros((0, 4))
+    t = (np.arange(first, written) + 1) * decimation * dt        # as SimResult.t
+    status = 0
+    if err is not None:
+        status = 1
+        print(f"brake-squeal simulate: simulation diverged (non-finite state) at t = "
+              f"{integ.steps * dt:.6g} s; {written} samples up to there are kept", file=sys.stderr)
+    steps = integ.steps
+    summary = _summary(speed, force, duration, steps, dt, wall,
+                       steps * dt / wall if wall > 0 else math.inf, t, states,
+                       [mu_lo, mu_hi] if written else None, integ.state.copy(), written,
+                       (2 * decimation) * dt - decimation * dt if written > 1 else dt,  # t[1] - t[0]
+                       err is not None, tail_s)
+    return summary, status
 
 
 def _write_npz(path, r):

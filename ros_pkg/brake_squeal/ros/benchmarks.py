@@ -336,9 +336,58 @@ def _bench_node():
             "bank8_cpu_ratio_target": 1.5}
 
 
+def _bench_matrix():
+    """The shipped J2521-style matrix (`brake-squeal matrix`), on every CPU of the machine.
+
+    The one section that is not pinned to one core: the run uses a pool of one
+    process per CPU (the default of the command); the affinity is widened for it
+    and restored after. Per-core throughput from the wall time and from the CPU
+    time the workers report (``RUSAGE_CHILDREN``).
+    """
+    import resource
+    from brake_squeal.matrix import summarize
+    from brake_squeal.schedule import load_schedule
+    from brake_squeal.sim.matrix import default_workers, load_inputs, run_matrix
+    pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    if pinned is not None:
+        try:
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        except OSError:
+            pass
+    try:
+        schedule = load_schedule("j2521")
+        bank, config, table = load_inputs()
+        workers = default_workers()
+        c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        s0 = resource.getrusage(resource.RUSAGE_SELF)
+        results, wall = run_matrix(schedule, bank, config, table, workers=workers)
+        c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        s1 = resource.getrusage(resource.RUSAGE_SELF)
+    finally:
+        if pinned is not None:
+            os.sched_setaffinity(0, pinned)
+    cpu = (c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
+           + s1.ru_utime + s1.ru_stime - s0.ru_utime - s0.ru_stime)
+    summary = summarize(results, wall)
+    n = len(results)
+    return {
+        "schedule": schedule.name, "applications": n, "simulated_s": schedule.simulated_s,
+        "squealing": summary["squealing"], "occurrence_percent": summary["occurrence_percent"],
+        "workers": workers, "wall_s": wall, "wall_target_s": 120.0, "cpu_s": cpu,
+        "applications_per_s": n / wall,
+        "applications_per_s_per_core": n / wall / workers,
+        "applications_per_cpu_s": n / cpu if cpu > 0 else None,
+        "realtime_factor": schedule.simulated_s / wall,
+        "method": "one run of the shipped schedule with the paper's parameters, transient from "
+                  "rest, one pool process per CPU (spawn start-up included); cpu_s = CPU time of "
+                  "this process and its workers",
+    }
+
+
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
             "recording": _bench_recording,
-            "replay_resimulate": _bench_replay_resim, "node": _bench_node}
+            "replay_resimulate": _bench_replay_resim, "node": _bench_node,
+            "matrix": _bench_matrix}
 
 
 def _machine():

@@ -7,7 +7,7 @@ run-time changes and the README table are generated from it), the combined
 table :data:`ALL_PARAM_SPECS` (model parameters are node parameters too, same
 names), and reading one parameter file into both (:func:`load_node_file`).
 
-May import: the core (``params``, ``bank``, ``validation``, ``errors``) and
+May import: the core (``params``, ``bank``, ``temperature``, ``validation``, ``errors``) and
 :mod:`brake_squeal.sim.risk`; no ROS, no MCAP.
 """
 
@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from brake_squeal.bank import (BANK_KEYS, MODE_FIELDS, bank_from_values, flat_values, flatten,
                                is_bank_key)
 from brake_squeal.errors import ParameterError
+from brake_squeal.temperature import TEMPERATURE_KEYS
 from brake_squeal.params import PARAM_SPECS, read_ros_parameters
 from brake_squeal.sim.risk import RiskThresholds
 from brake_squeal.validation import Specified, spec_field, specs_of
@@ -116,8 +117,9 @@ NODE_PARAM_SPECS = specs_of(NodeConfig)
 #: Every parameter the node declares: model parameters, then node settings.
 ALL_PARAM_SPECS = {**PARAM_SPECS, **NODE_PARAM_SPECS}
 #: Names a parameter file may hold besides the model parameters (``modes.<name>.<field>``
-#: names of a flattened bank too, see :func:`brake_squeal.bank.is_bank_key`).
-FILE_KEYS = frozenset(NODE_PARAM_SPECS) | {"use_sim_time"} | BANK_KEYS
+#: names of a flattened bank too, see :func:`brake_squeal.bank.is_bank_key`; the ``mu_s``
+#: temperature table, read by the matrix, :mod:`brake_squeal.temperature`).
+FILE_KEYS = frozenset(NODE_PARAM_SPECS) | {"use_sim_time"} | BANK_KEYS | set(TEMPERATURE_KEYS)
 
 if set(NODE_PARAM_SPECS) & set(PARAM_SPECS):  # pragma: no cover - table consistency
     raise RuntimeError("node and model parameter names overlap")

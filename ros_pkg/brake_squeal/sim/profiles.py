@@ -1,7 +1,8 @@
 """Bench braking profiles: sliding speed and brake pressure as functions of time.
 
-Owns: :class:`Profile` and the shipped profiles (decel, dwell, sweep, steps), CSV/YAML profiles.
-May import: the core (errors, validation); no ROS, no MCAP.
+Owns: :class:`Profile` and the shipped profiles (decel, dwell, sweep, steps), CSV/YAML profiles,
+and a test schedule played as a profile (:func:`schedule_profile`).
+May import: the core (errors, validation, schedule); no ROS, no MCAP.
 
 Pure core (no ROS): ``brake-squeal bench`` samples a :class:`Profile` and
 publishes the two input topics of the node (``/wheel/speed`` as a wheel speed
@@ -28,9 +29,20 @@ increasing, from >= 0), ``speed`` [m/s sliding speed] *or* ``wheel_speed``
 [rad/s], and ``pressure`` [Pa]. YAML is either a mapping of column lists
 (``time: [...]``) or a list of row mappings (``- {time: 0, speed: 5, pressure: 1e6}``).
 Values are interpolated linearly between rows and held after the last row.
+
+Schedule files: a YAML with ``sections:`` is a test schedule
+(:mod:`brake_squeal.schedule`, the offline noise matrix's input); it plays as
+the applications back to back (:func:`schedule_profile`): each application's
+speed (drag: constant, decel: a linear ramp from ``speed_from`` to
+``speed_to``) at its pressure for its duration, then a release gap of
+``gap_s`` (default :data:`DEFAULT_GAP_S`, ``brake-squeal bench --gap``) at
+pressure 0 in which the speed ramps linearly to the next application's start
+speed (after the last application it holds). Temperatures cannot be played
+(there is no temperature input): :attr:`Profile.notes` says so.
 """
 
 import csv
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,10 +50,33 @@ import numpy as np
 import yaml
 
 from brake_squeal.errors import ParameterError, ParameterFileError
-from brake_squeal.validation import check_positive, read_text_file
+from brake_squeal.validation import check_positive, check_range, read_text_file
 
-__all__ = ["Profile", "BUILTIN_PROFILES", "builtin_profile", "load_profile_file",
-           "get_profile", "profile_names"]
+__all__ = ["Profile", "TimedApplication", "BUILTIN_PROFILES", "DEFAULT_GAP_S", "MIN_GAP_S",
+           "builtin_profile", "load_profile_file", "get_profile", "profile_names",
+           "schedule_profile", "is_schedule_document"]
+
+#: Release gap between two applications of a schedule played on the bench [s].
+DEFAULT_GAP_S = 1.0
+#: Shortest release gap [s]: ``analyze --matrix`` ignores releases shorter than 0.1 s
+#: (pressure dropouts), so a gap must be clearly longer to separate two applications.
+MIN_GAP_S = 0.2
+
+
+@dataclass(frozen=True)
+class TimedApplication:
+    """One application of a schedule profile and where the profile plays it.
+
+    Attributes
+    ----------
+    application : brake_squeal.schedule.Application
+    start_s, end_s : float
+        Brake applied on [start_s, end_s) of profile time [s]; the release gap follows.
+    """
+
+    application: object
+    start_s: float
+    end_s: float
 
 
 @dataclass(frozen=True)
@@ -58,6 +93,10 @@ class Profile:
     pressure_fn : callable
         ``pressure_fn(t)`` -> brake pressure [Pa], vectorised.
     description : str
+    applications : tuple of TimedApplication
+        A schedule profile's applications with their times (empty otherwise).
+    notes : tuple of str
+        What the bench cannot play (a schedule's temperatures); the CLI prints them once.
     """
 
     name: str
@@ -65,6 +104,8 @@ class Profile:
     speed_fn: object = field(repr=False)
     pressure_fn: object = field(repr=False)
     description: str = ""
+    applications: tuple = ()
+    notes: tuple = ()
 
     def _clip(self, t):
         return np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
@@ -132,7 +173,7 @@ def builtin_profile(name):
         return BUILTIN_PROFILES[name]
     except KeyError:
         raise ParameterError(f"unknown profile {name!r}; built-in: {', '.join(profile_names())} "
-                             f"(or a .csv/.yaml file)") from None
+                             f"(or a .csv/.yaml file, a schedule file or a shipped schedule)") from None
 
 
 def _columns_from_rows(rows, path):
@@ -179,14 +220,108 @@ def _column(cols, name, path):
     return arr
 
 
-def load_profile_file(path, pad_radius=0.1):
-    """Load a profile from CSV or YAML (see the module docstring).
+def is_schedule_document(doc):
+    """True for a parsed YAML document that is a test schedule (a mapping with ``sections``)."""
+    return isinstance(doc, dict) and "sections" in doc
+
+
+def _is_schedule_file(path):
+    if path.suffix.lower() not in (".yaml", ".yml") or not path.is_file():
+        return False
+    try:
+        return is_schedule_document(yaml.safe_load(read_text_file(path, "profile")))
+    except yaml.YAMLError:
+        return False
+
+
+def _pieces(schedule, gap_s):
+    """The profile's linear pieces ``(start, end, v0, v1, pressure)`` as arrays, and the
+    timed applications: each application, then its release gap."""
+    rows, timed = [], []
+    apps = list(schedule.applications)
+    t = 0.0
+    for i, app in enumerate(apps):
+        dur = check_positive(f"application {app.index} duration", app.duration)
+        vf = float(app.speed_from)
+        vt = vf if app.kind == "drag" else float(app.speed_to)
+        if not (math.isfinite(vf) and math.isfinite(vt)):
+            raise ParameterError(f"application {app.index}: speeds must be finite")
+        pa = float(app.pressure)
+        if not (math.isfinite(pa) and pa >= 0):
+            raise ParameterError(f"application {app.index}: pressure must be >= 0 Pa")
+        rows.append((t, t + dur, vf, vt, pa))
+        timed.append(TimedApplication(app, t, t + dur))
+        t += dur
+        nxt = float(apps[i + 1].speed_from) if i + 1 < len(apps) else vt
+        rows.append((t, t + gap_s, vt, nxt, 0.0))
+        t += gap_s
+    return tuple(np.array(col, dtype=float) for col in zip(*rows)), tuple(timed)
+
+
+def schedule_profile(schedule, gap_s=DEFAULT_GAP_S):
+    """A test schedule played as a bench profile (see the module docstring).
+
+    Parameters
+    ----------
+    schedule : brake_squeal.schedule.Schedule
+        ``name`` and ``applications`` (each with ``kind``, ``speed_from``,
+        ``speed_to`` [m/s], ``pressure`` [Pa], ``temperature`` [degC, nan if
+        not given], ``duration`` [s]).
+    gap_s : float
+        Release gap after each application [s] (>= :data:`MIN_GAP_S`).
+
+    Returns
+    -------
+    Profile
+        ``applications``: where each application plays; ``notes``: a line
+        about the temperatures if the schedule gives any (not played).
+    """
+    gap_s = check_range("gap", gap_s, MIN_GAP_S, 3600.0)
+    if not list(schedule.applications):
+        raise ParameterError(f"schedule {schedule.name!r} has no applications")
+    (st, en, v0, v1, pr), timed = _pieces(schedule, gap_s)
+
+    def piece(t):
+        t = np.asarray(t, dtype=float)
+        return np.clip(np.searchsorted(st, t, side="right") - 1, 0, st.size - 1)
+
+    def speed_fn(t):
+        k = piece(t)
+        frac = np.clip((np.asarray(t, dtype=float) - st[k]) / (en[k] - st[k]), 0.0, 1.0)
+        return v0[k] + (v1[k] - v0[k]) * frac
+
+    def pressure_fn(t):
+        return pr[piece(t)]
+
+    temps = sorted({float(a.temperature) for a in schedule.applications
+                    if a.temperature is not None and math.isfinite(a.temperature)})
+    notes = ()
+    if temps:
+        notes = (f"schedule {schedule.name} sets temperatures ({', '.join(f'{x:g}' for x in temps)} degC) "
+                 "that the bench cannot play: there is no temperature topic yet, so the node "
+                 "runs every application with its parameters as they are",)
+    n = len(timed)
+    return Profile(schedule.name, float(en[-1]), speed_fn, pressure_fn,
+                   f"schedule, {n} application{'s' if n != 1 else ''} with {gap_s:g} s release gaps",
+                   applications=timed, notes=notes)
+
+
+def _load_schedule(spec):
+    from brake_squeal.schedule import load_schedule
+    return load_schedule(spec)
+
+
+def load_profile_file(path, pad_radius=0.1, gap_s=None):
+    """Load a profile from CSV or YAML, or a schedule YAML (see the module docstring).
 
     Parameters
     ----------
     path : str or os.PathLike
     pad_radius : float
         Converts a ``wheel_speed`` column [rad/s] to sliding speed [m/s].
+    gap_s : float, optional
+        A schedule's release gap [s] (default :data:`DEFAULT_GAP_S`); an error
+        for any other profile file.
 
     Returns
     -------
@@ -198,6 +333,11 @@ def load_profile_file(path, pad_radius=0.1):
         Missing file, malformed content, missing or invalid columns.
     """
     path = Path(path)
+    if _is_schedule_file(path):
+        return schedule_profile(_load_schedule(path), DEFAULT_GAP_S if gap_s is None else gap_s)
+    if gap_s is not None:
+        raise ParameterError(f"a release gap applies to a schedule (a YAML with sections:), "
+                             f"not to the profile file {path}")
     cols = _read_columns(path)
     for need in ("time", "pressure"):
         if need not in cols:
@@ -222,15 +362,18 @@ def load_profile_file(path, pad_radius=0.1):
                    lambda tt: np.interp(tt, t0, p), f"from {path} ({t0.size} rows)")
 
 
-def get_profile(spec, pad_radius=0.1):
-    """A built-in profile name or a profile file path.
+def get_profile(spec, pad_radius=0.1, gap_s=None):
+    """A built-in profile name or a profile file path (a schedule YAML too).
 
     Parameters
     ----------
     spec : str
-        Name (``decel``, ``dwell``, ``sweep``, ``steps``) or a .csv/.yaml path.
+        Name (``decel``, ``dwell``, ``sweep``, ``steps``), a shipped schedule's
+        name (``j2521``), or a .csv/.yaml path.
     pad_radius : float
         For ``wheel_speed`` columns.
+    gap_s : float, optional
+        Release gap of a schedule [s] (default :data:`DEFAULT_GAP_S`).
 
     Returns
     -------
@@ -238,7 +381,12 @@ def get_profile(spec, pad_radius=0.1):
     """
     spec = str(spec)
     if spec in BUILTIN_PROFILES:
+        if gap_s is not None:
+            raise ParameterError(f"a release gap applies to a schedule, not to the profile {spec!r}")
         return BUILTIN_PROFILES[spec]
     if Path(spec).suffix.lower() in (".csv", ".yaml", ".yml") or Path(spec).exists():
-        return load_profile_file(spec, pad_radius)
+        return load_profile_file(spec, pad_radius, gap_s)
+    from brake_squeal.schedule import SHIPPED_SCHEDULES
+    if spec in SHIPPED_SCHEDULES:
+        return schedule_profile(_load_schedule(spec), DEFAULT_GAP_S if gap_s is None else gap_s)
     return builtin_profile(spec)

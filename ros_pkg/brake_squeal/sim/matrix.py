@@ -1,0 +1,600 @@
+"""The virtual noise dynamometer: every application of a schedule simulated from rest,
+with the node's squeal flag along it.
+
+Owns: :func:`run_chunk` (a pure function: bank, settings, applications -> result
+records; the unit of parallel work, importable so that a process pool or a Dask
+cluster can run it), :func:`run_matrix` (chunks in process or in a
+``concurrent.futures.ProcessPoolExecutor``), :func:`flag_timeline` (the squeal
+flags the node raises along an application) and :func:`load_inputs` (bank, node
+settings and temperature table of one parameter file). The records and the
+report are :mod:`brake_squeal.matrix`'s.
+May import: the core (``transient``, ``stability``, ``cea``, ``bank``, ``params``,
+``temperature``, ``schedule``, ``matrix``, ``errors``), :mod:`brake_squeal.sim.config`,
+:mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.engine` (its sample rate), numba;
+no ROS, no MCAP.
+
+What an application is, as the node would see it
+--------------------------------------------------
+The inputs are sampled at the node's ticks (``block_period``, 2 ms): sliding
+speed ``v(t_k)`` (a drag: constant; a deceleration: the linear ramp) and force
+``F = pressure * force_per_pascal``, held until the next tick (the node's
+zero-order hold, its integration segments). From rest, every mode of the bank
+is integrated with the compiled RK4 kernel at the node's step
+(:class:`~brake_squeal.transient.BankIntegrator`'s plan: every mode lands on the
+common output grid of 8 samples per period of the highest coalescence
+frequency). One mode: the applications of a chunk are the members of
+:func:`brake_squeal.transient._rk4_ensemble`, one call per block advances all of
+them in parallel over numba's threads. A bank: the modes are independent given
+v and F, and the node's own vectorised bank kernel
+(:meth:`BankIntegrator.advance <brake_squeal.transient.BankIntegrator.advance>`,
+all modes as SIMD lanes, ~5x faster per mode than one ensemble member per mode)
+runs each application, one call per run of equal inputs; parallelism then comes
+from the process pool.
+
+The squeal flag is the node's: at every tick the inputs are taken, an
+assessment runs when they moved by more than ``risk_speed_step`` /
+``risk_force_step`` since the last one (and on the first tick), and one runs
+periodically at ``risk_rate_hz`` -- the rules of
+:class:`~brake_squeal.sim.monitor.RiskMonitor` (``tests/test_matrix.py`` checks
+the flags against it tick by tick). Each assessment linearises every mode
+(:func:`brake_squeal.stability.operating_points`) and classifies it with its own
+:class:`~brake_squeal.sim.risk.RiskClassifier` (thresholds and hysteresis of
+the :class:`~brake_squeal.sim.config.NodeConfig`); the bank squeals when a mode
+does. The flag depends on the inputs only, so it is known before the
+integration; linearisations are cached per bank and operating point.
+
+An application **squeals** when the flag is raised for at least
+``min_squeal_s`` (:data:`~brake_squeal.matrix.MIN_SQUEAL_S`, 0.05 s) in total.
+Its peak |Y'| is over the whole application (the pad velocity: the sum of the
+modes'); its squeal frequency is the dominant frequency of Y' while the flag is
+raised: power spectra (Hann, 1024 samples on a fixed grid) of the flagged
+samples only, summed, peak interpolated. Per mode the same with the mode's own
+flag and Y'. Post-processing is vectorised per block of 4096 samples: no
+per-sample Python, and only spectra of flagged blocks are kept.
+
+Results are identical for any worker count and chunking: every application
+runs alone from rest, and each step of its post-processing has a shape that
+depends on that application only.
+"""
+
+import concurrent.futures
+import contextlib
+import math
+import multiprocessing
+import os
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from brake_squeal import cea, stability
+from brake_squeal import transient as _tr
+from brake_squeal.bank import Bank
+from brake_squeal.errors import BrakeSquealError, DivergenceError, ParameterError
+from brake_squeal.matrix import MIN_SQUEAL_S, dominant_frequency, level_db
+from brake_squeal.params import PAPER_PARAMS_FILE, read_ros_parameters
+from brake_squeal.schedule import Schedule
+from brake_squeal.sim.config import NodeConfig, from_values
+from brake_squeal.sim.engine import SAMPLES_PER_PERIOD
+from brake_squeal.sim.risk import RiskClassifier
+from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
+
+__all__ = ["run_chunk", "run_matrix", "flag_timeline", "load_inputs", "check_applications",
+           "NFFT", "BLOCK_SAMPLES", "default_workers"]
+
+#: Samples per spectrum segment (Hann) of the squeal-frequency estimate.
+NFFT = 1024
+#: Samples integrated per kernel call and post-processed together (a multiple of NFFT).
+BLOCK_SAMPLES = 4 * NFFT
+_HANN = np.hanning(NFFT)
+_SEGS = BLOCK_SAMPLES // NFFT
+#: Linearisations kept per bank (then the cache starts over).
+_OPS_CACHE_MAX = 200_000
+#: Flag timelines kept per bank.
+_FLAGS_CACHE_MAX = 4096
+#: Banks whose caches are kept.
+_BANKS_MAX = 64
+
+
+# --------------------------------------------------------------------------- inputs
+def load_inputs(path=None, overrides=None):
+    """Bank, node settings and temperature table of one parameter file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike, optional
+        ROS parameter YAML (a single mode or a bank, node settings, the
+        temperature table); default the paper's parameters.
+    overrides : mapping of str to object, optional
+        Model parameters applied on top (``--set``).
+
+    Returns
+    -------
+    (Bank, NodeConfig, TemperatureTable)
+
+    Raises
+    ------
+    ParameterFileError, ParameterError
+        Unreadable file, unknown name, invalid value (named).
+    """
+    path = PAPER_PARAMS_FILE if path is None else path
+    values = read_ros_parameters(path)
+    where = f" in {path}"
+    table = table_from_values(values, where)
+    rest = {k: v for k, v in values.items() if k not in TEMPERATURE_KEYS}
+    bank, config, _ = from_values(rest, where)
+    if overrides:
+        bank = bank.replace_shared(**overrides)
+    return bank, config, table
+
+
+def check_applications(applications, config):
+    """Raise if an application's speed or pressure is beyond the node's limits.
+
+    Raises
+    ------
+    ParameterError
+        Naming the section and the key (``speed``/``speed_from``/``speed_to``, ``pressure``).
+    """
+    for a in applications:
+        for key, v in ((("speed", a.speed_from),) if a.kind == "drag" else
+                       (("speed_from", a.speed_from), ("speed_to", a.speed_to))):
+            if abs(v) > config.max_sliding_speed:
+                raise ParameterError(f"section {a.section!r}: {key}: {v:g} m/s is above the node's "
+                                     f"max_sliding_speed {config.max_sliding_speed:g} m/s")
+        if a.pressure > config.max_pressure:
+            raise ParameterError(f"section {a.section!r}: pressure: {a.pressure:g} Pa is above the "
+                                 f"node's max_pressure {config.max_pressure:g} Pa")
+
+
+# --------------------------------------------------------------------------- per-bank caches
+@dataclass(frozen=True)
+class _Plan:
+    """The integration plan of a bank (as :class:`~brake_squeal.transient.BankIntegrator`)."""
+
+    sample_dt: float
+    ns: tuple          # steps per output sample, per mode
+    hs: tuple          # step, per mode [s]
+    reference: int     # the reference mode (its steps per sample: the decimation)
+
+
+class _BankCache:
+    """Hopf points, integration plan, linearisations and flag timelines of one bank."""
+
+    def __init__(self, bank):
+        self.bank = bank
+        self.hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in bank.modes]
+        self.ops = {}
+        self.flags = OrderedDict()
+        self.plans = {}
+        self.pvs = np.stack([_tr._param_vector(p) for p in bank.modes])
+
+    def plan(self, steps_per_period):
+        plan = self.plans.get(steps_per_period)
+        if plan is None:
+            integ = _tr.BankIntegrator(self.bank, steps_per_period)
+            dec = max(1, int(round(steps_per_period / SAMPLES_PER_PERIOD)))
+            plan = _Plan(float(integ.sample_dt(dec)),
+                         tuple(int(n) for n in integ.steps_per_sample(dec)),
+                         tuple(float(h) for h in integ.mode_dts(dec)), int(integ.reference))
+            self.plans[steps_per_period] = plan
+        return plan
+
+    def operating_points(self, v, force):
+        key = (v, force)
+        ops = self.ops.get(key)
+        if ops is None:
+            if len(self.ops) >= _OPS_CACHE_MAX:
+                self.ops.clear()
+            try:
+                ops = tuple(stability.operating_points(list(self.bank.modes), v, force, self.hopfs))
+            except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+                ops = ()
+            self.ops[key] = ops
+        return ops
+
+
+_CACHES = OrderedDict()
+
+
+def _cache(bank):
+    c = _CACHES.get(bank)
+    if c is None:
+        c = _CACHES[bank] = _BankCache(bank)
+        if len(_CACHES) > _BANKS_MAX:
+            _CACHES.popitem(last=False)
+    else:
+        _CACHES.move_to_end(bank)
+    return c
+
+
+# --------------------------------------------------------------------------- the node's flag
+def _ticks(app, config):
+    """(tick period [s], tick period [ns], number of ticks, speed at each tick (K,))."""
+    tick_ns = int(round(config.block_period * 1e9))
+    bp = tick_ns * 1e-9
+    k = max(1, int(math.ceil(app.duration / bp - 1e-9)))
+    t = np.arange(k) * bp
+    if app.kind == "drag":
+        v = np.full(k, app.speed_from)
+    else:
+        x = np.minimum(t / app.duration, 1.0)
+        v = app.speed_from + (app.speed_to - app.speed_from) * x
+    return bp, tick_ns, k, v
+
+
+def _timeline(cache, config, app):
+    bp, tick_ns, n_ticks, speeds = _ticks(app, config)
+    n = cache.bank.n_modes
+    force = app.pressure * config.force_per_pascal
+    classifiers = [RiskClassifier(config.thresholds) for _ in range(n)]
+    f_contact = cache.bank.shared.f_contact
+    step_v, step_f = config.risk_speed_step, config.risk_force_step
+    period = int(1e9 / config.risk_rate_hz)
+    flags = np.zeros((n, n_ticks), dtype=bool)
+    cur = [False] * n
+    v_eval = f_eval = None
+    next_ns = None
+
+    def assess(v):
+        ops = cache.operating_points(v, force)
+        if not ops:
+            for c in classifiers:
+                c.reset()
+            return [False] * n
+        return [c.classify(op).squeal for c, op in zip(classifiers, ops)]
+
+    for k, v in enumerate(speeds.tolist()):
+        now = (k + 1) * tick_ns
+        # RiskMonitor.on_inputs: samples arrive every tick (1 kHz inputs, 2 ms ticks)
+        if v_eval is None or abs(v - v_eval) > step_v \
+                or abs(force - f_eval) > step_f * max(f_eval, f_contact):
+            cur = assess(v)
+            v_eval, f_eval = v, force
+        # RiskMonitor.on_tick: the periodic assessment
+        if next_ns is None or now < next_ns - 10 * period:
+            next_ns = now
+        if now >= next_ns:
+            cur = assess(v)
+            v_eval, f_eval = v, force
+            next_ns += period
+            if next_ns <= now:
+                next_ns = now + period
+        flags[:, k] = cur
+    flags.setflags(write=False)
+    return flags
+
+
+def flag_timeline(bank, config, app):
+    """The squeal flags the node raises along an application, tick by tick.
+
+    Parameters
+    ----------
+    bank : Bank
+        At the application's temperature.
+    config : NodeConfig
+        Thresholds, ``block_period``, ``risk_rate_hz``, the risk steps,
+        ``force_per_pascal``.
+    app : Application
+
+    Returns
+    -------
+    ndarray of bool, shape (n_modes, K)
+        Each mode's squeal flag during tick ``k`` (``[k, k + 1) * block_period``,
+        K ticks cover the duration); the node's flag is ``flags.any(axis=0)``.
+        Read-only (shared by equal applications).
+    """
+    cache = _cache(Bank.of(bank))
+    key = (config, app.kind, app.speed_from, app.speed_to, app.pressure, app.duration)
+    flags = cache.flags.get(key)
+    if flags is None:
+        flags = _timeline(cache, config, app)
+        cache.flags[key] = flags
+        if len(cache.flags) > _FLAGS_CACHE_MAX:
+            cache.flags.popitem(last=False)
+    return flags
+
+
+# --------------------------------------------------------------------------- the chunk
+def _flag_seconds(flags, bp, duration):
+    """Time [s] the flags (K,) are raised, the last tick cut at ``duration``."""
+    k = flags.shape[0]
+    full = int(np.count_nonzero(flags[:-1]))
+    last = duration - (k - 1) * bp if flags[-1] else 0.0
+    return full * bp + max(0.0, last)
+
+
+def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, length, out,
+                    out_mu, status, diverged, y):
+    """One block of single-mode applications: one parallel kernel call, Y' into ``y[:, 0]``."""
+    steps = np.ascontiguousarray(counts * decim, dtype=np.int64)
+    steps[~alive] = 0
+    status.fill(0)
+    _tr._rk4_ensemble(state, pv, dt, seg_v, seg_f, steps, decim, out, out_mu, status)
+    bad = status != 0
+    if bad.any():            # stopped at a blown-up state: its samples from this block on are dropped
+        alive &= ~bad
+        diverged |= bad
+    # rows the kernel did not fill (ended, stopped) hold old samples: zero them
+    for j in np.flatnonzero((samples < length) | ~alive):
+        out[j, 0 if not alive[j] else samples[j]:length, 3] = 0.0
+    y[:, 0, :length] = out[:, :length, 3]
+
+
+def _bank_block(integs, banks, config, seg_v, seg_f, counts, decim, alive, samples, length, buf,
+                buf_mu, diverged, y):
+    """One block of bank applications, one after the other: every mode of an application in one
+    :class:`~brake_squeal.transient.BankIntegrator` call per run of equal inputs; each mode's Y'
+    into ``y[:, 1 + i]``, their sum into ``y[:, 0]``."""
+    n_modes = y.shape[1] - 1
+    for j, integ in enumerate(integs):
+        y[j, :, :length] = 0.0
+        if not alive[j] or samples[j] == 0:
+            continue
+        cnt, vs, fs = counts[j], seg_v[j], seg_f[j]
+        off, p, n_p = 0, 0, cnt.size
+        try:
+            while p < n_p:
+                q, n = p, 0
+                while q < n_p and vs[q] == vs[p] and fs[q] == fs[p]:
+                    n += int(cnt[q])
+                    q += 1
+                if n:
+                    integ.advance(n * decim, float(vs[p]), float(fs[p]), decim, buf[off:off + n],
+                                  buf_mu[off:off + n])
+                    off += n
+                p = q
+        except DivergenceError:   # a mode blew up: the application stops here
+            alive[j] = False
+            diverged[j] = True
+        yj = y[j]
+        for i in range(n_modes):
+            yj[1 + i, :off] = buf[:off, i, 3]
+        for i in range(n_modes):
+            yj[0, :off] += yj[1 + i, :off]
+
+
+def _simulate(plan, apps, banks, flags, config, min_squeal_s):
+    """Integrate ``apps`` (same plan) in blocks; records in the order of ``apps``."""
+    n_apps = len(apps)
+    n_modes = banks[0].n_modes
+    sdt = plan.sample_dt
+    fs = 1.0 / sdt
+    tick_ns = int(round(config.block_period * 1e9))
+    bp = tick_ns * 1e-9
+    n_ticks = np.array([f.shape[1] for f in flags])
+    k_max = int(n_ticks.max())
+    n_samp = np.array([int(round(a.duration / sdt)) for a in apps], dtype=np.int64)
+    s_max = int(n_samp.max())
+    edges = np.round(np.arange(k_max + 1) * bp / sdt).astype(np.int64)
+    edges[-1] = max(edges[-1], s_max)
+    speeds = np.empty((n_apps, k_max))
+    fb = np.zeros((n_apps, k_max), dtype=bool)          # the node's (bank) flag
+    fm = np.zeros((n_apps, n_modes, k_max), dtype=bool)  # each mode's
+    for j, a in enumerate(apps):
+        v = _ticks(a, config)[3]
+        speeds[j, :v.size], speeds[j, v.size:] = v, v[-1]
+        fm[j, :, :v.size] = flags[j]
+        fb[j, :v.size] = flags[j].any(axis=0)
+    force = np.array([a.pressure * config.force_per_pascal for a in apps])
+    alive = np.ones((1, n_apps), dtype=bool)
+    if n_modes == 1:     # one member per application, all in one parallel kernel call
+        pvs = [np.ascontiguousarray(np.stack([_cache(b).pvs[0] for b in banks]))]
+        dts = [np.full(n_apps, plan.hs[0])]
+        states = [np.zeros((n_apps, 4))]
+        out = np.zeros((n_apps, BLOCK_SAMPLES, 4))
+        out_mu = np.zeros((n_apps, BLOCK_SAMPLES))
+        status = np.zeros(n_apps, dtype=np.int64)
+    else:                # a bank: the node's vectorised bank kernel, every mode in one call
+        integs = [_tr.BankIntegrator(b, config.steps_per_period) for b in banks]
+        buf = np.zeros((BLOCK_SAMPLES, n_modes, 4))
+        buf_mu = np.zeros((BLOCK_SAMPLES, n_modes))
+    peak = np.zeros(n_apps)
+    mode_peak = np.zeros((n_apps, n_modes))
+    rows = 1 if n_modes == 1 else n_modes + 1           # the sum, then each mode
+    psd = np.zeros((n_apps, rows, NFFT // 2 + 1))
+    y = np.zeros((n_apps, rows, BLOCK_SAMPLES))
+    diverged = np.zeros(n_apps, dtype=bool)
+    for b0 in range(0, s_max, BLOCK_SAMPLES):
+        b1 = min(b0 + BLOCK_SAMPLES, s_max)
+        length = b1 - b0
+        k_lo = int(np.searchsorted(edges, b0, side="right")) - 1
+        k_hi = int(np.searchsorted(edges, b1, side="left"))
+        ticks = np.arange(k_lo, k_hi)
+        s0 = np.maximum(edges[ticks], b0)
+        s1 = np.minimum(edges[ticks + 1], b1)
+        counts = np.clip(np.minimum(s1[None, :], n_samp[:, None]) - s0[None, :], 0, None)
+        seg_v = np.ascontiguousarray(speeds[:, ticks])
+        seg_f = np.ascontiguousarray(np.repeat(force[:, None], ticks.size, axis=1))
+        samples = counts.sum(axis=1)            # samples each application has in this block
+        if n_modes == 1:
+            _ensemble_block(states[0], pvs[0], dts[0], seg_v, seg_f, counts, plan.ns[0], alive[0],
+                            samples, length, out, out_mu, status, diverged, y)
+        else:
+            _bank_block(integs, banks, config, seg_v, seg_f, counts, plan.ns[plan.reference],
+                        alive[0], samples, length, buf, buf_mu, diverged, y)
+        for i in range(n_modes):
+            yi = y[:, 0 if rows == 1 else 1 + i, :length]
+            np.maximum(mode_peak[:, i], np.abs(yi).max(axis=1), out=mode_peak[:, i])
+        np.maximum(peak, np.abs(y[:, 0, :length]).max(axis=1), out=peak)
+        # flags per sample of the block (samples past an application's end: not flagged)
+        idx = np.arange(b0, b1)
+        tick_of = np.searchsorted(edges, idx, side="right") - 1
+        valid = idx[None, :] < n_samp[:, None]
+        mask = np.zeros((n_apps, rows, BLOCK_SAMPLES), dtype=bool)
+        mask[:, 0, :length] = fb[:, tick_of] & valid
+        if rows > 1:
+            mask[:, 1:, :length] = fm[:, :, tick_of] & valid[:, None, :]
+        hot = np.flatnonzero(mask[:, 0, :length].any(axis=1) if rows == 1
+                             else mask[:, :, :length].any(axis=(1, 2)))
+        for j in hot:
+            seg = (y[j] * mask[j]).reshape(rows, _SEGS, NFFT) * _HANN
+            psd[j] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=1)
+    records = []
+    for j, a in enumerate(apps):
+        mode_s = [_flag_seconds(flags[j][i], bp, a.duration) for i in range(n_modes)]
+        bank_s = _flag_seconds(fb[j, :n_ticks[j]], bp, a.duration)
+        squeal = bank_s >= min_squeal_s - 1e-9
+        modes = []
+        for i, name in enumerate(banks[j].names):
+            m_sq = mode_s[i] >= min_squeal_s - 1e-9
+            spec = psd[j, 0] if rows == 1 else psd[j, 1 + i]
+            modes.append({"name": name, "squeal": bool(m_sq), "squeal_s": float(mode_s[i]),
+                          "freq_hz": dominant_frequency(spec, fs, NFFT) if m_sq else None,
+                          "peak_y_dot": float(mode_peak[j, i])})
+        lv = level_db(peak[j])
+        records.append({
+            "section": a.section, "index": int(a.index), "kind": a.kind,
+            "speed": float(a.speed_from), "speed_to": float(a.speed_to),
+            "pressure": float(a.pressure),
+            "temperature": None if math.isnan(a.temperature) else float(a.temperature),
+            "squeal": bool(squeal), "squeal_s": float(bank_s),
+            "freq_hz": dominant_frequency(psd[j, 0], fs, NFFT) if squeal else None,
+            "peak_y_dot": float(peak[j]), "level_db": lv if math.isfinite(lv) else None,
+            "modes": modes, "diverged": bool(diverged[j])})
+    return records
+
+
+def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S):
+    """Simulate applications from rest and classify them: the unit of parallel work.
+
+    A pure function of its arguments (module-level caches only hold values
+    derived from them), picklable, importable: a process pool or a Dask worker
+    can run it. Applications run together in one kernel call per mode and block
+    (numba ``prange`` over them), each alone from rest.
+
+    Parameters
+    ----------
+    bank : Bank or ModelParams
+    config : NodeConfig or None
+        Node settings (thresholds, ticks, risk steps, ``force_per_pascal``,
+        ``steps_per_period``); default the defaults.
+    applications : sequence of Application
+    table : TemperatureTable, optional
+        ``mu_s`` by temperature (default flat: the bank's ``mu_s``).
+    min_squeal_s : float
+        Flag time that makes an application squeal [s].
+
+    Returns
+    -------
+    list of dict
+        One record per application, in order (:mod:`brake_squeal.matrix`), plus
+        ``diverged`` (a mode's state blew up; it was stopped there).
+    """
+    bank = Bank.of(bank)
+    config = NodeConfig() if config is None else config
+    table = TemperatureTable() if table is None else table
+    apps = list(applications)
+    if not apps:
+        return []
+    check_applications(apps, config)
+    banks = [table.bank_at(bank, a.temperature) for a in apps]
+    plans = [_cache(b).plan(config.steps_per_period) for b in banks]
+    flags = [flag_timeline(b, config, a) for b, a in zip(banks, apps)]
+    out = [None] * len(apps)
+    for plan in dict.fromkeys(plans):
+        idx = [j for j, p in enumerate(plans) if p == plan]
+        recs = _simulate(plan, [apps[j] for j in idx], [banks[j] for j in idx],
+                         [flags[j] for j in idx], config, min_squeal_s)
+        for j, r in zip(idx, recs):
+            out[j] = r
+    return out
+
+
+# --------------------------------------------------------------------------- the runner
+def default_workers():
+    """int: CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _init_worker():
+    """Pool worker set-up: one numba thread (the pool's processes are the parallelism)."""
+    numba.set_num_threads(1)
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Spawned children start with one numba / BLAS thread each (environment while the pool runs)."""
+    names = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {k: os.environ.get(k) for k in names}
+    os.environ.update({k: "1" for k in names})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_size=None,
+               min_squeal_s=MIN_SQUEAL_S, on_progress=None):
+    """Run every application: in process (``workers=1``) or in a process pool.
+
+    Parameters
+    ----------
+    applications : Schedule or sequence of Application
+    bank : Bank or ModelParams
+    config : NodeConfig, optional
+    table : TemperatureTable, optional
+    workers : int
+        1: in this process (the kernel uses numba's threads); N > 1: a
+        ``ProcessPoolExecutor`` of N spawned processes, one numba thread each.
+    chunk_size : int, optional
+        Applications per :func:`run_chunk` call (default 64 in process; with a
+        pool about a quarter of each worker's share, 8-64).
+    min_squeal_s : float
+    on_progress : callable, optional
+        ``on_progress(done)`` after each chunk (applications done so far).
+
+    Returns
+    -------
+    (list of dict, float)
+        The records in schedule order (identical for any ``workers`` and
+        ``chunk_size``) and the wall time [s].
+    """
+    t0 = time.perf_counter()
+    apps = list(applications.applications if isinstance(applications, Schedule) else applications)
+    bank = Bank.of(bank)
+    config = NodeConfig() if config is None else config
+    workers = int(workers)
+    if workers < 1:
+        raise ParameterError(f"--workers must be >= 1, got {workers}")
+    if chunk_size is None:
+        chunk_size = 64 if workers == 1 else max(8, min(64, -(-len(apps) // (4 * workers))))
+    chunk_size = max(1, int(chunk_size))
+    check_applications(apps, config)
+    chunks = [apps[i:i + chunk_size] for i in range(0, len(apps), chunk_size)]
+    results, done = [], 0
+    if workers == 1 or len(chunks) <= 1:
+        for c in chunks:
+            results += run_chunk(bank, config, c, table, min_squeal_s)
+            done += len(c)
+            if on_progress:
+                on_progress(done)
+        return results, time.perf_counter() - t0
+    parts = [None] * len(chunks)
+    with _single_threaded_children(), concurrent.futures.ProcessPoolExecutor(
+            max_workers=min(workers, len(chunks)), mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker) as pool:
+        futures = {pool.submit(run_chunk, bank, config, c, table, min_squeal_s): i
+                   for i, c in enumerate(chunks)}
+        try:
+            for fut in concurrent.futures.as_completed(futures):
+                i = futures[fut]
+                parts[i] = fut.result()
+                done += len(chunks[i])
+                if on_progress:
+                    on_progress(done)
+        except BaseException:          # an error in a chunk, Ctrl-C: do not wait for the rest
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    for p in parts:
+        results += p
+    return results, time.perf_counter() - t0
