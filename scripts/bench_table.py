@@ -55,6 +55,14 @@ def rows(b):
              f"{_f(tr['ratio_to_dop853_equal_accuracy'], '.0f')}x (DOP853 rtol {d.get('rtol', '-')}, "
              f"error {_f(100 * d.get('error', float('nan')), '.2f')} %)", ">= 500x", "same problem, one run each"),
         ]
+    e2e = b.get("simulate_end_to_end", {})
+    if e2e:
+        out.append(("`simulate --duration 10 / 30` as a process: real-time factor / kernel's",
+                    " / ".join(f"{_f(e2e[k]['process_realtime_factor'], '.0f')} / "
+                               f"{_f(e2e[k]['kernel_realtime_factor'], '.0f')} "
+                               f"({_f(e2e[k]['ratio'], '.2f')}x)" for k in ("10s", "30s") if k in e2e),
+                    ">= 0.8x", "fresh processes, after start-up "
+                    f"({_f(e2e.get('10s', {}).get('startup_s'), '.2f')} s)"))
     rec = b.get("recording", {})
     if rec:
         out.append(("recording throughput (zstd / lz4 / none)",
