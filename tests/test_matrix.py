@@ -61,6 +61,21 @@ def test_drag_below_and_above_the_critical_speed_and_a_deceleration_through_it()
     assert sum(b["percent"] for b in s["by_band"]) == pytest.approx(s["occurrence_percent"])
 
 
+def test_backward_applications_follow_the_direction_aware_law():
+    """Backward (v < 0) the friction force reverses and this geometry has no mode coupling:
+    the linearised growth stays ~1 1/s (< squeal_on 6 1/s), so a backward drag and a
+    backward stop never squeal while the same applications forward do."""
+    for v in (-0.5, -2.0, -4.0):
+        assert stability.operating_point(ModelParams(), v, 100.0).max_real_part < 2.0
+    apps = [app("drag", -2.0, duration=0.4, index=0), app("drag", 2.0, duration=0.4, index=1),
+            app("decel", -5.0, 0.0, duration=2.0, index=2), app("decel", 5.0, 0.0, duration=2.0,
+                                                                 index=3)]
+    back, fwd, back_stop, fwd_stop = run_chunk(PAPER, NodeConfig(), apps)
+    assert not back["squeal"] and back["squeal_s"] == 0.0 and fwd["squeal"]
+    assert not back_stop["squeal"] and fwd_stop["squeal"]
+    assert back["peak_y_dot"] < 0.01 * fwd["peak_y_dot"]
+
+
 def test_min_squeal_s_decides_a_short_crossing():
     vc = stability.critical_speed_exact(ModelParams(), 100.0)
     a = app("decel", 3.3, 3.0, duration=0.3)        # 1 m/s^2: flagged below vc, (vc - 3) / 1 s
