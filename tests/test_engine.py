@@ -150,8 +150,9 @@ def test_window_summary_is_signals_summary():
     sink = Sink()
     e = sink.engine()
     drive(sink, e, 200, 2.5)
-    ref = signals.window_summary(e.window.samples(), e.sample_rate_hz)
-    assert e.window.summary(e.sample_rate_hz) == pytest.approx(ref, rel=1e-12)
+    ref = signals.window_summary(e.window.samples()[0], e.sample_rate_hz)
+    total, modes = e.window.summaries(e.sample_rate_hz)
+    assert total == pytest.approx(ref, rel=1e-12) and modes == (total,)
     assert 7100 < ref[2] < 7300
 
 

@@ -168,7 +168,6 @@ class BrakeSquealNode(Node):
                 values[name] = self.get_parameter(name).value
         model, node_vals, _ = split_values(values)
         self.bank = bank_from_values(model)
-        self.params = self.bank.shared
         self.config = NodeConfig(**node_vals)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._queue_parameters)
@@ -306,7 +305,7 @@ class BrakeSquealNode(Node):
             return
         b, c = pending
         self.engine.configure(b, c)
-        self.bank, self.params, self.config = b, b.shared, c
+        self.bank, self.config = b, c
         self.updater.hardware_id = c.hardware_id
         if self._diag_timer.timer_period_ns != int(c.diagnostic_period * 1e9):
             self._diag_timer.timer_period_ns = int(c.diagnostic_period * 1e9)

@@ -47,7 +47,7 @@ from brake_squeal.sim.inputs import PressureInput, WheelInput
 from brake_squeal.sim.messages import TickOutputs
 from brake_squeal.sim.monitor import RiskMonitor
 from brake_squeal.sim.topics import resolve
-from brake_squeal.sim.window import BankWindow, YdotWindow
+from brake_squeal.sim.window import YdotWindow
 from brake_squeal.transient import BankIntegrator
 
 __all__ = ["Engine", "EngineStats", "InputStats", "SAMPLES_PER_PERIOD", "CLOCK_JUMP_NS"]
@@ -188,7 +188,7 @@ class Engine:
         self.inputs = (self.in_pressure, self.in_wheel)
         #: The input tracks by topic key (``pressure``, ``wheel``).
         self.tracks = {"pressure": self.in_pressure, "wheel": self.in_wheel}
-        self.bank, self.params, self.config = bank, bank.shared, config
+        self.bank, self.config = bank, config
         self.speed = 0.0
         self.force = bank.shared.F_brake
         self._origin_ns = None
@@ -243,7 +243,7 @@ class Engine:
             self.risk = RiskMonitor(bank, c, self.hopfs)
         else:
             self.risk.configure(bank, c, self.hopfs, model_changed)
-        self.bank, self.params, self.config = bank, bank.shared, c
+        self.bank, self.config = bank, c
         dt = self.integrator.dt
         self._dec = max(1, int(round(c.steps_per_period / SAMPLES_PER_PERIOD)))
         self.sample_rate_hz = 1.0 / (self._dec * dt)
@@ -254,17 +254,20 @@ class Engine:
         n_modes = bank.n_modes
         if first or self._out.shape[0] < m:
             self._out, self._out_mu = np.empty((m, n_modes, 4)), np.empty((m, n_modes))
-            self._rows = np.empty((n_modes + 1, m))      # the sum and each mode's Ydot
         w = max(8, int(round(c.summary_window * self.sample_rate_hz)))
         if self.window is None or w != self.window.size:
-            # one mode: its Ydot window (the sum's); a bank: the sum and every mode in one
-            self.window = YdotWindow(w) if n_modes == 1 else BankWindow(w, n_modes + 1)
+            self.window = YdotWindow(w, n_modes)
 
     def warm_up(self):
         """Load the compiled kernel and the eigenvalue code (keeps the first tick short)."""
         self.integrator.advance(2 * self._dec, 2.5, 100.0, self._dec, self._out, self._out_mu)
         self.integrator.state[:] = 0.0
-        stability.operating_point(self.params, 2.5, 100.0, self.hopfs[0])
+        stability.operating_points(self.bank.modes, 2.5, 100.0, self.hopfs)
+
+    @property
+    def params(self):
+        """ModelParams: the bank's shared parameters (its first mode)."""
+        return self.bank.shared
 
     # ------------------------------------------------------------ the step
     def tick(self, now_ns, samples=()):
@@ -369,13 +372,7 @@ class Engine:
             states = self._out[:0]
         k = states.shape[0]
         if k:
-            if states.shape[1] == 1:
-                self.window.push(states[:, 0, 3])
-            else:
-                rows = self._rows[:, :k]
-                rows[1:] = states[:, :, 3].T
-                np.sum(rows[1:], axis=0, out=rows[0])
-                self.window.push(rows)
+            self.window.push_modes(states[:, :, 3])
         self._steps = steps0 + n
         self.integrated_s += n * dt
         origin = self._origin_ns
@@ -399,13 +396,7 @@ class Engine:
         x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
         if ns >= self._next_summary_ns:
             # the window summaries are refreshed once per window, not per message
-            sr = self.sample_rate_hz
-            if self.bank.n_modes == 1:
-                self.summary = self.window.summary(sr)
-                self.mode_summaries = (self.summary,)
-            else:
-                self.summary, *modes = self.window.summaries(sr)
-                self.mode_summaries = tuple(modes)
+            self.summary, self.mode_summaries = self.window.summaries(self.sample_rate_hz)
             self._mode_vals = (tuple(m[0] for m in self.mode_summaries),
                                tuple(m[2] for m in self.mode_summaries))
             self._next_summary_ns = ns + int(1e9 * self.config.summary_window)

@@ -68,7 +68,6 @@ class RiskMonitor:
         self.assessment = RiskAssessment(RiskLevel.STALE, False, "no input yet")
         self._modes = []
         self.op = None
-        self.top = None
         self.critical_speed = 0.0
         self.level_changes = 0
         self.emitted = 0
@@ -90,11 +89,10 @@ class RiskMonitor:
                 m.classifier.set_thresholds(th)
                 m.crit = None
             if model_changed:
-                m.crit = None
+                m.crit, m.op = None, None     # a new model: linearise again
             m.params, m.hopf = p, h
         self._thresholds = th
         self.bank, self.config = bank, config
-        self.params = bank.shared
         self._period_ns = int(1e9 / config.risk_rate_hz)
         self._v_eval = None
 
@@ -117,7 +115,7 @@ class RiskMonitor:
         if self.assessment.level is RiskLevel.STALE or self._v_eval is None \
                 or abs(speed - self._v_eval) > c.risk_speed_step \
                 or abs(force - self._f_eval) > c.risk_force_step * max(self._f_eval,
-                                                                       self.params.f_contact):
+                                                                       self.bank.shared.f_contact):
             self.assess(now, speed, force, stale_reason, False, out)
 
     def on_tick(self, now, speed, force, stale_reason, out):
@@ -155,8 +153,7 @@ class RiskMonitor:
         hysteresis."""
         modes = self._modes
         try:
-            if any(m.op is None or m.op.speed != speed or m.op.force != force or m.crit is None
-                   for m in modes):
+            if any(m.op is None or m.op.speed != speed or m.op.force != force for m in modes):
                 ops = stability.operating_points([m.params for m in modes], speed, force,
                                                  [m.hopf for m in modes])
             else:
@@ -221,7 +218,7 @@ class RiskMonitor:
             self._v_eval, self._f_eval = speed, force
             a, top = self._verdict()
             self.critical_speed = max(m.critical_speed for m in self._modes)
-        self.assessment, self.top = a, top
+        self.assessment = a
         self.op = None if top is None else top.op
         changed = a.level != prev.level
         if changed:
