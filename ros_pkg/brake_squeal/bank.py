@@ -209,6 +209,29 @@ class Bank:
         modes[i] = modes[i].replace(**changes)
         return Bank(self.names, tuple(modes), self.single)
 
+    def with_values(self, values):
+        """A copy with parameter changes in their flat ROS form applied (a node's parameter set).
+
+        Parameters
+        ----------
+        values : mapping of str to object
+            Shared model parameters (every mode; with a single-mode bank its mode
+            fields too) and ``modes.<name>.<field>`` (one mode).
+
+        Raises
+        ------
+        ParameterError
+            ``mode_names`` (fixed at start), a mode field at the top level of a bank of
+            several modes, an unknown mode or field, an invalid value.
+        """
+        if "mode_names" in values:
+            raise ParameterError("mode_names is fixed at start")
+        shared = {k: v for k, v in values.items() if not is_bank_key(k)}
+        bank = self.replace_shared(**shared) if shared else self
+        for mode, changes in _groups(values, "").items():
+            bank = bank.replace_mode(mode, **changes)
+        return bank
+
     def select(self, names):
         """The bank of the modes ``names`` (in that order)."""
         names = list(names)

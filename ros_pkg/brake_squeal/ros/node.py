@@ -68,8 +68,8 @@ from brake_squeal.ros.messages import bool_msg, raw_packers_match, risk_msg, vib
 from brake_squeal.ros.util import raw_subscription, take_all, to_qos_profile
 from brake_squeal.sim import health
 from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
-from brake_squeal.sim.config import (ALL_PARAM_SPECS, NodeConfig, load_node_file, run_parameters,
-                                     split_values)
+from brake_squeal.sim.config import (ALL_PARAM_SPECS, NodeConfig, coerce_value, load_node_file,
+                                     run_parameters, split_values)
 from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.topics import INPUT_DEPTH, INPUTS, TOPICS
 from brake_squeal.transient import default_dt
@@ -105,19 +105,6 @@ def _descriptor(spec):
     return d
 
 
-def _spec(name):
-    """ParamSpec of a declared parameter (``modes.<mode>.<field>``: the field's), or None."""
-    if name.startswith("modes.") and name.count(".") == 2:
-        return PARAM_SPECS.get(name.rsplit(".", 1)[1])
-    return ALL_PARAM_SPECS.get(name)
-
-
-def _coerce(name, value):
-    """Parameter values from YAML: ints become floats for double parameters."""
-    spec = _spec(name)
-    return value if spec is None else spec.coerce(value)
-
-
 class BrakeSquealNode(Node):
     """The simulation node (see the module docstring).
 
@@ -138,7 +125,7 @@ class BrakeSquealNode(Node):
     """
 
     def __init__(self, overrides=None, start=True, **kwargs):
-        over = [Parameter(k, value=_coerce(k, v)) for k, v in (overrides or {}).items()]
+        over = [Parameter(k, value=coerce_value(k, v)) for k, v in (overrides or {}).items()]
         super().__init__(NODE_NAME, parameter_overrides=over, **kwargs)
         self._lock = threading.Lock()
         self._pending = None
@@ -260,15 +247,7 @@ class BrakeSquealNode(Node):
             return None
         with self._lock:
             base_b, base_c = self._pending or (self.bank, self.config)
-        shared = {k: v for k, v in model_ch.items() if not k.startswith("modes.")}
-        new_b = base_b.replace_shared(**shared) if shared else base_b
-        per_mode = {}
-        for k, v in model_ch.items():
-            if k.startswith("modes."):
-                _m, mode, field = k.split(".")
-                per_mode.setdefault(mode, {})[field] = v
-        for mode, ch in per_mode.items():
-            new_b = new_b.replace_mode(mode, **ch)
+        new_b = base_b.with_values(model_ch) if model_ch else base_b
         new_c = base_c.replace(**node_ch) if node_ch else base_c
         for p in new_b.modes:
             default_dt(p, new_c.steps_per_period)   # each mode has a reference frequency

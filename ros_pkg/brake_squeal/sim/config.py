@@ -27,7 +27,8 @@ _THRESHOLD_FIELDS = {f.name: dataclasses.field(default=f.default, metadata=f.met
                      for f in fields(RiskThresholds)}
 
 __all__ = ["NODE_PARAM_SPECS", "ALL_PARAM_SPECS", "FILE_KEYS", "NodeConfig", "split_values",
-           "from_values", "load_node_file", "run_parameters", "parameters_from_record"]
+           "from_values", "load_node_file", "run_parameters", "parameters_from_record", "spec_of",
+           "coerce_value"]
 
 
 @dataclass(frozen=True)
@@ -125,12 +126,19 @@ if set(NODE_PARAM_SPECS) & set(PARAM_SPECS):  # pragma: no cover - table consist
     raise RuntimeError("node and model parameter names overlap")
 
 
-def _spec_of(name):
+def spec_of(name):
     """ParamSpec of a node parameter name (``modes.<name>.<field>``: the field's), or None."""
     if name.startswith("modes.") and name.count(".") == 2:
         field = name.rsplit(".", 1)[1]
         return PARAM_SPECS[field] if field in MODE_FIELDS else None
     return ALL_PARAM_SPECS.get(name)
+
+
+def coerce_value(name, value):
+    """A parameter value as YAML gives it, typed for its spec (an int for a double becomes a
+    float); names without a spec are returned unchanged."""
+    spec = spec_of(name)
+    return value if spec is None else spec.coerce(value)
 
 
 def split_values(values):
@@ -185,8 +193,7 @@ def from_values(values, where=""):
     other = [k for k in other if k not in FILE_KEYS]
     if other:
         raise ParameterError(f"unknown parameter(s){where}: {', '.join(sorted(other))}")
-    values = {k: _spec_of(k).coerce(v) if _spec_of(k) is not None else v
-              for k, v in values.items()}
+    values = {k: coerce_value(k, v) for k, v in values.items()}
     return (bank_from_values({k: values[k] for k in model}, where),
             NodeConfig().replace(**{k: values[k] for k in node_vals}), values)
 
@@ -249,7 +256,7 @@ def parameters_from_record(raw, skip=()):
         if k == "mode_names":
             out[k] = [n for n in str(v).split(",") if n]
             continue
-        spec = _spec_of(k)
+        spec = spec_of(k)
         if spec is None:
             continue
         out[k] = spec.parse(v) if isinstance(v, str) else spec.coerce(v)
