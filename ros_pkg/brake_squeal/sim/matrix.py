@@ -10,7 +10,8 @@ settings and temperature table of one parameter file). The records and the
 report are :mod:`brake_squeal.matrix`'s.
 May import: the core (``transient``, ``stability``, ``cea``, ``bank``, ``params``,
 ``temperature``, ``schedule``, ``matrix``, ``errors``), :mod:`brake_squeal.sim.config`,
-:mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.engine` (its sample rate), numba;
+:mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.monitor` (when the node assesses),
+:mod:`brake_squeal.sim.engine` (its sample rate), numba;
 no ROS, no MCAP.
 
 What an application is, as the node would see it
@@ -78,6 +79,7 @@ from brake_squeal.params import PAPER_PARAMS_FILE, read_ros_parameters
 from brake_squeal.schedule import Schedule
 from brake_squeal.sim.config import NodeConfig, from_values
 from brake_squeal.sim.engine import SAMPLES_PER_PERIOD
+from brake_squeal.sim.monitor import AssessmentSchedule
 from brake_squeal.sim.risk import RiskClassifier
 from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
 
@@ -230,13 +232,9 @@ def _timeline(cache, config, app):
     n = cache.bank.n_modes
     force = app.pressure * config.force_per_pascal
     classifiers = [RiskClassifier(config.thresholds) for _ in range(n)]
-    f_contact = cache.bank.shared.f_contact
-    step_v, step_f = config.risk_speed_step, config.risk_force_step
-    period = int(1e9 / config.risk_rate_hz)
+    schedule = AssessmentSchedule(config, cache.bank.shared.f_contact)
     flags = np.zeros((n, n_ticks), dtype=bool)
     cur = [False] * n
-    v_eval = f_eval = None
-    next_ns = None
 
     def assess(v):
         ops = cache.operating_points(v, force)
@@ -248,20 +246,14 @@ def _timeline(cache, config, app):
 
     for k, v in enumerate(speeds.tolist()):
         now = (k + 1) * tick_ns
-        # RiskMonitor.on_inputs: samples arrive every tick (1 kHz inputs, 2 ms ticks)
-        if v_eval is None or abs(v - v_eval) > step_v \
-                or abs(force - f_eval) > step_f * max(f_eval, f_contact):
+        # as RiskMonitor.on_inputs (samples arrive every tick: 1 kHz inputs, 2 ms ticks),
+        # then RiskMonitor.on_tick
+        if schedule.moved(v, force):
             cur = assess(v)
-            v_eval, f_eval = v, force
-        # RiskMonitor.on_tick: the periodic assessment
-        if next_ns is None or now < next_ns - 10 * period:
-            next_ns = now
-        if now >= next_ns:
+            schedule.evaluated(v, force)
+        if schedule.periodic_due(now):
             cur = assess(v)
-            v_eval, f_eval = v, force
-            next_ns += period
-            if next_ns <= now:
-                next_ns = now + period
+            schedule.evaluated(v, force)
         flags[:, k] = cur
     flags.setflags(write=False)
     return flags

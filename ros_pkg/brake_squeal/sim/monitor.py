@@ -1,6 +1,6 @@
 """The engine's squeal-risk monitor: when to assess, what to report, for every mode of the bank.
 
-Owns: :class:`RiskMonitor`: the periodic assessment at ``risk_rate_hz``, the
+Owns: :class:`AssessmentSchedule` (when to assess) and :class:`RiskMonitor`: the periodic assessment at ``risk_rate_hz``, the
 immediate one when an accepted input moved by more than ``risk_speed_step`` /
 ``risk_force_step``, level changes (reported at once), the squeal flag's changes
 and the critical-speed cache; per mode of the bank a classifier (thresholds and
@@ -21,7 +21,56 @@ from brake_squeal.errors import BrakeSquealError
 from brake_squeal.sim.messages import ModeRisk, RiskReport
 from brake_squeal.sim.risk import RiskAssessment, RiskClassifier, RiskLevel
 
-__all__ = ["RiskMonitor"]
+__all__ = ["RiskMonitor", "AssessmentSchedule"]
+
+
+class AssessmentSchedule:
+    """When the node assesses the risk: the periodic assessment at ``risk_rate_hz`` and an
+    immediate one when the inputs moved by more than ``risk_speed_step`` [m/s] /
+    ``risk_force_step`` (relative) since the last assessment.
+
+    Used by :class:`RiskMonitor` and by the noise matrix (:mod:`brake_squeal.sim.matrix`),
+    which replays the node's flag along an application.
+
+    Parameters
+    ----------
+    config : NodeConfig
+    f_contact : float
+        The force below which friction fades [N] (the floor of the relative force step).
+    """
+
+    def __init__(self, config, f_contact):
+        self._next_ns = None
+        self.configure(config, f_contact)
+
+    def configure(self, config, f_contact):
+        """New settings; the next input is assessed at once."""
+        self._period_ns = int(1e9 / config.risk_rate_hz)
+        self._step_v, self._step_f = config.risk_speed_step, config.risk_force_step
+        self._f_contact = f_contact
+        self._v_eval = self._f_eval = None
+
+    def moved(self, speed, force):
+        """bool: the inputs moved by more than the steps since the last assessment (or none yet)."""
+        return (self._v_eval is None or abs(speed - self._v_eval) > self._step_v
+                or abs(force - self._f_eval) > self._step_f * max(self._f_eval, self._f_contact))
+
+    def evaluated(self, speed, force):
+        """An assessment of these inputs was made."""
+        self._v_eval, self._f_eval = speed, force
+
+    def periodic_due(self, now):
+        """bool: the periodic assessment is due at ``now`` [ns] (call once per tick; a clock
+        that jumps back by more than 10 periods restarts the schedule)."""
+        period = self._period_ns
+        if self._next_ns is None or now < self._next_ns - 10 * period:
+            self._next_ns = now
+        if now < self._next_ns:
+            return False
+        self._next_ns += period
+        if self._next_ns <= now:
+            self._next_ns = now + period
+        return True
 
 
 class _Mode:
@@ -72,8 +121,7 @@ class RiskMonitor:
         self.level_changes = 0
         self.emitted = 0
         self._last_squeal = None
-        self._v_eval = self._f_eval = None
-        self._next_ns = None
+        self.schedule = AssessmentSchedule(config, bank.shared.f_contact)
         self._thresholds = config.thresholds
         self.configure(bank, config, hopfs)
 
@@ -93,8 +141,7 @@ class RiskMonitor:
             m.params, m.hopf = p, h
         self._thresholds = th
         self.bank, self.config = bank, config
-        self._period_ns = int(1e9 / config.risk_rate_hz)
-        self._v_eval = None
+        self.schedule.configure(config, bank.shared.f_contact)
 
     @property
     def thresholds(self):
@@ -111,23 +158,13 @@ class RiskMonitor:
 
         ``stale_reason(now) -> str`` says why the inputs are too old ("" when fresh).
         """
-        c = self.config
-        if self.assessment.level is RiskLevel.STALE or self._v_eval is None \
-                or abs(speed - self._v_eval) > c.risk_speed_step \
-                or abs(force - self._f_eval) > c.risk_force_step * max(self._f_eval,
-                                                                       self.bank.shared.f_contact):
+        if self.assessment.level is RiskLevel.STALE or self.schedule.moved(speed, force):
             self.assess(now, speed, force, stale_reason, False, out)
 
     def on_tick(self, now, speed, force, stale_reason, out):
         """The periodic assessment at ``risk_rate_hz`` (call once per tick)."""
-        period = self._period_ns
-        if self._next_ns is None or now < self._next_ns - 10 * period:
-            self._next_ns = now
-        if now >= self._next_ns:
+        if self.schedule.periodic_due(now):
             self.assess(now, speed, force, stale_reason, True, out)
-            self._next_ns += period
-            if self._next_ns <= now:
-                self._next_ns = now + period
 
     def _critical_speed(self, m, force, refresh):
         th = self._thresholds.squeal_on
@@ -215,7 +252,7 @@ class RiskMonitor:
             top = None
         else:
             self._assess_modes(speed, force, periodic)
-            self._v_eval, self._f_eval = speed, force
+            self.schedule.evaluated(speed, force)
             a, top = self._verdict()
             self.critical_speed = max(m.critical_speed for m in self._modes)
         self.assessment = a
