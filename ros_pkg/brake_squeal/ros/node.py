@@ -361,17 +361,14 @@ class BrakeSquealNode(Node):
                 next_tick = time.monotonic()
 
     # ------------------------------------------------------------ real-time tick
-    def _take(self, now):
-        """The input payloads queued since the last tick, as ``(key, raw)`` (recorded as taken)."""
+    def _take(self):
+        """The input payloads queued since the last tick, as ``(key, raw)``."""
         samples = []
-        rec = self.recorder
         for key, handle in self._inputs:
             k = 0
             for raw, _info in take_all(handle, _MSG_TYPES[key], 4 * INPUT_DEPTH):
                 k += 1
                 samples.append((key, raw))
-                if rec is not None:
-                    rec.write(self.topics[key], raw, now)
             if k >= INPUT_DEPTH:
                 self.engine.tracks[key].queue_full += 1
         return samples
@@ -379,9 +376,17 @@ class BrakeSquealNode(Node):
     def _tick(self, mono):
         t0 = time.perf_counter()
         self._apply_pending()
-        now = self._clock_handle.get_now().nanoseconds   # node clock [ns] (sim time aware), no Time object
-        if now > 0:
-            self._publish(self.engine.tick(now, self._take(now)))
+        clock = self._clock_handle.get_now        # node clock [ns] (sim time aware), no Time object
+        if clock().nanoseconds > 0:
+            samples = self._take()
+            # the tick's time is read after the queues are drained, so no sample counts as
+            # accepted (its age, the input timeout) before it arrived
+            now = clock().nanoseconds
+            rec = self.recorder
+            if rec is not None:
+                for key, raw in samples:
+                    rec.write(self.topics[key], raw, now)
+            self._publish(self.engine.tick(now, samples))
         dtw = time.perf_counter() - t0
         self.ticks += 1
         self.tick_wall_sum_s += dtw
