@@ -13,6 +13,7 @@ __all__ = [
     "ParameterFileError",
     "ConvergenceError",
     "DivergenceError",
+    "ClusterError",
 ]
 
 
@@ -26,6 +27,10 @@ class ParameterError(BrakeSquealError, ValueError):
 
 class ParameterFileError(BrakeSquealError, OSError):
     """A parameter file is missing, unreadable or malformed."""
+
+
+class ClusterError(BrakeSquealError, ConnectionError):
+    """A Dask scheduler cannot be reached, has no workers, or lost the work."""
 
 
 class ConvergenceError(BrakeSquealError, RuntimeError):

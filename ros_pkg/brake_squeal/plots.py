@@ -16,7 +16,8 @@ import numpy as np  # noqa: E402
 __all__ = ["save_figure", "plot_cea", "plot_cea_bank", "plot_cea_3d", "plot_response_surfaces", "plot_fit_comparison", "plot_fe_fit", "plot_scans",
            "plot_transient", "plot_limit_cycles", "plot_sweep", "plot_bank_sweep", "plot_stability",
            "plot_occurrence_matrix", "plot_band_occurrence", "plot_frequency_vs_speed",
-           "plot_section_occurrence"]
+           "plot_section_occurrence", "plot_study_propensity", "plot_study_sensitivity",
+           "plot_study_hopf", "plot_study_scatter"]
 
 _DPI = 130
 
@@ -607,4 +608,119 @@ def plot_section_occurrence(summary, path, title="Squeal occurrence by section")
     ax.set_xlim(0.0, 115.0)
     ax.set(xlabel="applications that squeal [%]", title=title)
     ax.grid(axis="x", alpha=0.3)
+    return save_figure(fig, path)
+
+
+def plot_study_propensity(summary, path, title="Squeal propensity under parameter scatter"):
+    """Propensity [% of samples] versus sliding speed, one line per brake pressure.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`brake_squeal.sim.study.summarize` (its ``by_operating_point``).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    ops = summary["by_operating_point"]
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for p in sorted({o["pressure"] for o in ops}):
+        pts = sorted((o["speed"], o["percent"]) for o in ops if o["pressure"] == p)
+        ax.plot([v for v, _ in pts], [np.nan if q is None else q for _, q in pts], "o-",
+                label=f"{p / 1e6:g} MPa")
+    ax.set_ylim(-2.0, 102.0)
+    ax.set(xlabel="sliding speed v [m/s]", ylabel="samples that squeal [%]",
+           title=f"{title} ({summary['samples']} samples, {summary['criterion']})")
+    ax.grid(alpha=0.3)
+    ax.legend(title="pressure", fontsize=8)
+    return save_figure(fig, path)
+
+
+def plot_study_sensitivity(summary, path, title="Sensitivity of the growth rate"):
+    """Bars: Spearman rank correlation of each scattered parameter with the worst growth rate.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`brake_squeal.sim.study.summarize` (its ``sensitivity``).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    sens = summary["sensitivity"]
+    names = sorted(sens, key=lambda k: -abs(sens[k] or 0.0))
+    vals = [sens[k] or 0.0 for k in names]
+    fig, ax = plt.subplots(figsize=(7.0, 0.9 + 0.4 * max(1, len(names))))
+    y = np.arange(len(names))
+    ax.barh(y, vals, color=["tab:red" if v > 0 else "tab:blue" for v in vals], height=0.6)
+    ax.set_yticks(y, names, fontsize=8)
+    ax.invert_yaxis()
+    ax.axvline(0.0, color="0.3", lw=0.8)
+    ax.set_xlim(-1.05, 1.05)
+    ax.set(xlabel="Spearman rank correlation with the worst growth rate [-]", title=title)
+    ax.grid(axis="x", alpha=0.3)
+    return save_figure(fig, path)
+
+
+def plot_study_hopf(summary, path, title="Hopf point over the samples"):
+    """Histogram of the Hopf point mu0 of each mode.
+
+    Parameters
+    ----------
+    summary : dict
+        From :func:`brake_squeal.sim.study.summarize` (its ``hopf``).
+    path : str or Path
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for name, h in summary["hopf"].items():
+        if h["counts"]:
+            edges = np.asarray(h["bins"])
+            ax.stairs(h["counts"], edges, label=f"{name} (median {h['p50']:.4f})", fill=False)
+    ax.set(xlabel="Hopf point mu0 [-]", ylabel="samples", title=title)
+    ax.grid(alpha=0.3)
+    if summary["hopf"]:
+        ax.legend(fontsize=7)
+    return save_figure(fig, path)
+
+
+def plot_study_scatter(x, growth, valid, name, threshold, path):
+    """Worst growth rate of each sample versus one scattered parameter, the threshold marked.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        The parameter's sampled values (SI).
+    growth : ndarray, shape (n,)
+        Worst growth rate over the operating points [1/s].
+    valid : ndarray of bool, shape (n,)
+    name : str
+    threshold : float
+        ``squeal_on`` [1/s].
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    ok = valid & np.isfinite(growth)
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    hot = ok & (growth > threshold)
+    ax.scatter(x[ok & ~hot], growth[ok & ~hot], s=4, color="tab:blue", alpha=0.5, label="quiet")
+    ax.scatter(x[hot], growth[hot], s=4, color="tab:red", alpha=0.5, label="squeals")
+    ax.axhline(threshold, color="0.3", ls="--", lw=1, label=f"squeal_on {threshold:g} 1/s")
+    ax.set(xlabel=name, ylabel="worst growth rate max Re(lambda) [1/s]",
+           title=f"Growth rate versus {name}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     return save_figure(fig, path)

@@ -64,6 +64,8 @@ __all__ = [
     "bank_default_dt",
     "warm_up_bank",
     "simulate_bank",
+    "param_vector",
+    "PARAM_VECTOR_COLUMNS",
 ]
 
 #: Default RK4 steps per period of the coalescence frequency.
@@ -97,8 +99,15 @@ class InitialState(str, enum.Enum):
     EQUILIBRIUM = "equilibrium"   #: static equilibrium at mu(v), velocities 0
 
 
-def _param_vector(p):
-    """Float64 vector of parameters in the kernel's order."""
+#: Columns of the kernels' parameter vector (:func:`param_vector`) by model parameter
+#: (``theta``: its tangent and its cosine; ``friction_law``: its code).
+PARAM_VECTOR_COLUMNS = {"m1": (0,), "m2": (1,), "k1": (2,), "k2": (3,), "theta": (4, 5),
+                        "c1": (6,), "c2": (7,), "mu_s": (8,), "mu_k": (9,), "v_reg": (10,),
+                        "v_stop": (11,), "f_contact": (12,)}
+
+
+def param_vector(p):
+    """Float64 vector of parameters in the kernels' order, shape (14,) (:data:`PARAM_VECTOR_COLUMNS`)."""
     return np.array([p.m1, p.m2, p.k1, p.k2, math.tan(p.theta), math.cos(p.theta), p.c1, p.c2,
                      p.mu_s, p.mu_k, p.v_reg, p.v_stop, p.f_contact,
                      float(FrictionLaw(p.friction_law).code)])
@@ -221,7 +230,7 @@ def rhs(p, s, v, force=None):
         (X', Y', X'', Y'') [m/s, m/s, m/s^2, m/s^2].
     """
     force = p.F_brake if force is None else force
-    k = _coeffs(_param_vector(p), float(v), float(force))
+    k = _coeffs(param_vector(p), float(v), float(force))
     xdd, ydd, _ = _accel(k, *map(float, s))
     return np.array([s[2], s[3], xdd, ydd])
 
@@ -367,7 +376,7 @@ class Integrator:
     def __init__(self, p, dt=None, steps_per_period=DEFAULT_STEPS_PER_PERIOD, state=None):
         self.params = p
         self.dt = check_positive("dt", dt) if dt is not None else default_dt(p, steps_per_period)
-        self._pv = _param_vector(p)
+        self._pv = param_vector(p)
         self.state = np.zeros(4) if state is None else np.array(state, dtype=float).reshape(4)
         self.time_s = 0.0
         self.steps = 0
@@ -384,7 +393,7 @@ class Integrator:
         p : ModelParams
         """
         self.params = p
-        self._pv = _param_vector(p)
+        self._pv = param_vector(p)
 
     def advance(self, n_steps, v, force, decimation=1, out=None, out_mu=None):
         """Integrate ``n_steps`` steps with constant inputs.
@@ -504,7 +513,7 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
         state = np.array(initial, dtype=float).reshape(4)
     m = n_steps // decimation
     out, out_mu = np.empty((m, 4)), np.empty(m)
-    pv = _param_vector(p)
+    pv = param_vector(p)
     warm_up()
     t0 = time.perf_counter()
     n, done, _, status = _rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decimation, 0,
@@ -585,7 +594,7 @@ def simulate_ensemble(params, speeds, forces=None, duration=0.5, steps_per_perio
     decimation = _decimation_for(int(steps.max()), decimation, max_samples // n)
     m = int(steps.max()) // decimation
     states = np.stack([initial_state(q, initial, v_, f_) for q, v_, f_ in zip(plist, speeds, forces)])
-    pvs = np.stack([_param_vector(q) for q in plist])
+    pvs = np.stack([param_vector(q) for q in plist])
     out, out_mu = np.zeros((n, m, 4)), np.zeros((n, m))
     status = np.zeros(n, dtype=np.int64)
     _rk4_ensemble(states[:1].copy(), pvs[:1], dts[:1], speeds[:1, None], forces[:1, None],
@@ -868,7 +877,7 @@ class BankIntegrator:
         self.frequencies_hz = np.array([reference_frequency_hz(p) for p in bank.modes])
         self.dts = np.array([default_dt(p, self.steps_per_period) for p in bank.modes])
         self.reference = int(np.argmax(self.frequencies_hz))
-        pvs = [_param_vector(p) for p in bank.modes]
+        pvs = [param_vector(p) for p in bank.modes]
         self._pvs[:] = pvs[0]                     # padding lanes: finite constants, never stepped
         self._pvs[:self.n_modes] = pvs
         self._kernel = _bank_kernel(bank.shared.friction_law)

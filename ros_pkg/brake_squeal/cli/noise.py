@@ -1,15 +1,21 @@
-"""Noise-dynamometer command of ``brake-squeal``: ``matrix``.
+"""Noise-dynamometer commands of ``brake-squeal``: ``matrix`` and ``study``.
 
 Owns: its arguments, handler and output (a table, or one JSON object with
 ``--json``); the schedule is read by :mod:`brake_squeal.schedule`, the
 applications are run by :func:`brake_squeal.sim.matrix.run_matrix` and the
 summary and report come from :mod:`brake_squeal.matrix`.
 
+``study`` reads its file with :mod:`brake_squeal.sim.study`, runs it there and
+prints its summary. Both run where ``--workers`` / ``--scheduler`` say
+(:func:`brake_squeal.sim.executor.open_executor`).
+
 May import: the core (schedule, matrix, params, errors, validation),
-:mod:`brake_squeal.sim.matrix` and :mod:`brake_squeal.cli.common`; no bag or ROS module.
+:mod:`brake_squeal.sim.matrix`, :mod:`brake_squeal.sim.study`,
+:mod:`brake_squeal.sim.executor` and :mod:`brake_squeal.cli.common`; no bag or ROS module.
 """
 
 import json
+import math
 import sys
 
 from brake_squeal.cli.common import CommandGroup, add_param_options, json_default, progress
@@ -27,19 +33,27 @@ COMMANDS = CommandGroup()
 #: ``register(subparsers)`` adds ``matrix``.
 register = COMMANDS.register
 
-_MAX_WORKERS = 256
 #: Without ``--workers``, schedules with less braking time than this [s] run in process.
 _POOL_MIN_S = 30.0
 
 
-def _workers(text):
-    try:
-        n = int(text)
-    except ValueError:
-        raise ParameterError(f"--workers must be a whole number >= 1, got {text!r}") from None
-    if not 1 <= n <= _MAX_WORKERS:
-        raise ParameterError(f"--workers must be in [1, {_MAX_WORKERS}], got {n}")
-    return n
+def _cluster_options(p, what):
+    """``--workers``, ``--scheduler``, ``--connect-timeout`` (the matrix and the study)."""
+    p.add_argument("--workers", default=None, metavar="N",
+                   help=f"1: in this process without Dask; N > 1: an embedded Dask cluster of N "
+                        f"worker processes on 127.0.0.1 (default: the CPUs this process may use{what})")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask cluster, e.g. tcp://127.0.0.1:8786 "
+                        "(started with dask scheduler / dask worker); not with --workers")
+    p.add_argument("--connect-timeout", type=float, default=None, metavar="S",
+                   help="give up reaching --scheduler (or its first worker) after S s (default 10)")
+
+
+def _connect_timeout(args):
+    from brake_squeal.sim.executor import DEFAULT_CONNECT_TIMEOUT_S
+    if args.connect_timeout is None:
+        return DEFAULT_CONNECT_TIMEOUT_S
+    return check_range("--connect-timeout", args.connect_timeout, 0.1, 3600.0)
 
 
 def _matrix_arguments(p):
@@ -50,9 +64,7 @@ def _matrix_arguments(p):
     p.add_argument("--out", metavar="DIR",
                    help="write matrix.json, applications.csv and the plots into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--workers", default=None, metavar="N",
-                   help="1: in this process; N > 1: a pool of N processes (default: the CPUs "
-                        "this process may use; in process below 30 s of braking)")
+    _cluster_options(p, "; in process below 30 s of braking")
     p.add_argument("--chunk-size", default=None, type=int, metavar="N",
                    help="applications per parallel task (results do not depend on it)")
     p.add_argument("--min-squeal-s", default=MIN_SQUEAL_S, metavar="S",
@@ -62,25 +74,30 @@ def _matrix_arguments(p):
 @COMMANDS.command("matrix", _matrix_arguments, help="virtual noise dynamometer: every application "
                   "of a (J2521-style) schedule simulated, squeal occurrence matrix and report")
 def _cmd_matrix(args):
-    from brake_squeal.sim.matrix import default_workers, load_inputs, run_matrix
+    from brake_squeal.sim.executor import check_workers, default_workers, open_executor
+    from brake_squeal.sim.matrix import load_inputs, run_matrix
     schedule = load_schedule(args.schedule)
     bank, config, table = load_inputs(args.params, parse_assignments(args.set))
     if args.workers is not None:
-        workers = _workers(args.workers)
-    else:   # a pool pays ~2 s of start-up: small schedules run in this process
+        workers = check_workers(args.workers)
+    elif args.scheduler is None:   # a cluster pays ~1-2 s of start-up: small schedules run here
         workers = default_workers() if schedule.simulated_s > _POOL_MIN_S else 1
+    else:
+        workers = None
     min_s = check_range("--min-squeal-s", args.min_squeal_s, 0.0, None)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ParameterError(f"--chunk-size must be >= 1, got {args.chunk_size}")
-    with progress(len(schedule), "matrix", unit="app", enabled=not args.json) as update:
-        results, wall = run_matrix(schedule, bank, config, table, workers=workers,
-                                   chunk_size=args.chunk_size, min_squeal_s=min_s,
-                                   on_progress=update)
+    with open_executor(workers, args.scheduler, None, _connect_timeout(args)) as ex, \
+            progress(len(schedule), "matrix", unit="app", enabled=not args.json) as update:
+        results, wall = run_matrix(schedule, bank, config, table, chunk_size=args.chunk_size,
+                                   min_squeal_s=min_s, on_progress=update, executor=ex)
+        engine = ex.describe()
+        workers = ex.workers
     summary = summarize(results, wall)
     meta = {"schedule": schedule.name, "schedule_file": schedule.source,
             "params": str(args.params) if args.params else None, "modes": list(bank.names),
             "temperature_table": None if table.flat else table.to_values(),
-            "min_squeal_s": min_s, "workers": workers,
+            "min_squeal_s": min_s, "workers": workers, "engine": engine,
             "simulated_s": schedule.simulated_s,
             "applications_per_s": len(results) / wall if wall > 0 else None,
             "level": "vibration level of the model's pad velocity, dB re 1e-3 m/s "
@@ -121,5 +138,82 @@ def _print_table(schedule, summary, meta, paths):
     rate = meta["applications_per_s"]
     print(f"wall time {summary['wall_s']:.1f} s ({rate:.1f} applications/s, "
           f"{meta['workers']} worker(s))", file=out)
+    for p in paths:
+        print(f"wrote {p}", file=out)
+
+
+# ------------------------------------------------------------------- study
+def _study_arguments(p):
+    p.add_argument("--spec", required=True, metavar="STUDY.yaml",
+                   help="the study: samples, seed, parameters (distributions), "
+                        "operating_points (speed x pressure), criterion (linear|transient)")
+    add_param_options(p)
+    p.add_argument("--out", metavar="DIR",
+                   help="write study.json, samples.csv and the plots into DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _cluster_options(p, "")
+    p.add_argument("--dashboard", metavar="HOST:PORT",
+                   help="serve the embedded cluster's Dask dashboard there (needs bokeh; "
+                        "default: none)")
+    p.add_argument("--chunk-size", default=None, type=int, metavar="N",
+                   help="samples per task (results do not depend on it)")
+
+
+@COMMANDS.command("study", _study_arguments, help="Monte-Carlo parameter study on Dask: squeal "
+                  "propensity, sensitivities and Hopf-point scatter over operating points")
+def _cmd_study(args):
+    from brake_squeal.sim import study as st
+    from brake_squeal.sim.executor import check_workers, open_executor
+    from brake_squeal.sim.matrix import load_inputs
+    bank, config, _table = load_inputs(args.params, parse_assignments(args.set))
+    spec = st.load_spec(args.spec, bank, config)
+    workers = None if args.workers is None else check_workers(args.workers)
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise ParameterError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    with open_executor(workers, args.scheduler, args.dashboard, _connect_timeout(args)) as ex:
+        with progress(spec.samples, "study", unit="sample", enabled=not args.json) as update:
+            result = st.run_study(spec, bank, config, ex, args.chunk_size, on_progress=update)
+    summary = st.summarize(result)
+    summary["params"] = str(args.params) if args.params else None
+    paths = st.write_report(args.out, summary, result) if args.out else []
+    if args.json:
+        doc = {**summary, "report": [str(p) for p in paths]}
+        print(json.dumps(json_safe(doc), default=json_default, allow_nan=False))
+        return 0
+    _print_study(summary, paths)
+    return 0
+
+
+def _print_study(s, paths):
+    out = sys.stdout
+    eng = s["engine"]
+    print(f"study {s['name']}: {s['samples']} samples (seed {s['seed']}, {s['invalid_samples']} "
+          f"invalid), {len(s['by_operating_point'])} operating points, criterion {s['criterion']}, "
+          f"modes: {', '.join(s['modes'])}", file=out)
+    prop = s["propensity_percent"]
+    print(f"squeal propensity: {'-' if prop is None else f'{prop:.1f}'} % of (sample, operating "
+          f"point) pairs; {s['samples_squealing_percent'] or 0:.1f} % of samples squeal somewhere",
+          file=out)
+    print(f"{'speed [m/s]':>11} {'pressure [MPa]':>14} {'squeal %':>9} {'growth p50':>11} "
+          f"{'p95 [1/s]':>10}", file=out)
+    for o in s["by_operating_point"]:
+        g = o["growth"]
+        pct = "-" if o["percent"] is None else f"{o['percent']:.1f}"
+        print(f"{o['speed']:>11g} {o['pressure'] / 1e6:>14g} {pct:>9} "
+              f"{g.get('p50', math.nan):>11.3g} {g.get('p95', math.nan):>10.3g}", file=out)
+    sens = sorted(s["sensitivity"].items(), key=lambda kv: -abs(kv[1] or 0.0))
+    print("sensitivity (Spearman rank correlation with the worst growth rate): " +
+          ", ".join(f"{k} {'-' if v is None else f'{v:+.2f}'}" for k, v in sens), file=out)
+    for name, h in s["hopf"].items():
+        if h["count"]:
+            none = f", none in {h['none']} samples" if h["none"] else ""
+            print(f"Hopf point {name}: median {h['p50']:.4f}, 5-95 % {h['p05']:.4f}-"
+                  f"{h['p95']:.4f}{none}", file=out)
+    rate = s["assessments_per_s"]
+    where = eng["kind"] + (f" at {eng['address']}" if eng.get("address") else "")
+    start = f", cluster start {eng['start_s']:.2f} s" if "start_s" in eng else ""
+    per_s = f", {rate:.3g}/s" if rate else ""
+    print(f"wall time {s['wall_s']:.2f} s ({s['assessments']} assessments{per_s}) on "
+          f"{eng['workers']} worker(s), {where}{start}", file=out)
     for p in paths:
         print(f"wrote {p}", file=out)

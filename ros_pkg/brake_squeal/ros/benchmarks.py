@@ -347,7 +347,8 @@ def _bench_matrix():
     import resource
     from brake_squeal.matrix import summarize
     from brake_squeal.schedule import load_schedule
-    from brake_squeal.sim.matrix import default_workers, load_inputs, run_matrix
+    from brake_squeal.sim.executor import default_workers
+    from brake_squeal.sim.matrix import load_inputs, run_matrix
     pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     if pinned is not None:
         try:
@@ -379,8 +380,9 @@ def _bench_matrix():
         "applications_per_cpu_s": n / cpu if cpu > 0 else None,
         "realtime_factor": schedule.simulated_s / wall,
         "method": "one run of the shipped schedule with the paper's parameters, transient from "
-                  "rest, one pool process per CPU (spawn start-up included); cpu_s = CPU time of "
-                  "this process and its workers",
+                  "rest, an embedded Dask cluster of one worker process per CPU (its start-up "
+                  "not included: wall_s is the run's); cpu_s = CPU time of this process and its "
+                  "workers",
     }
 
 

@@ -3,15 +3,15 @@ with the node's squeal flag along it.
 
 Owns: :func:`run_chunk` (a pure function: bank, settings, applications -> result
 records; the unit of parallel work, importable so that a process pool or a Dask
-cluster can run it), :func:`run_matrix` (chunks in process or in a
-``concurrent.futures.ProcessPoolExecutor``), :func:`flag_timeline` (the squeal
+cluster can run it), :func:`run_matrix` (chunks in process, on an embedded Dask
+cluster or on any :class:`~brake_squeal.sim.executor.Executor`), :func:`flag_timeline` (the squeal
 flags the node raises along an application) and :func:`load_inputs` (bank, node
 settings and temperature table of one parameter file). The records and the
 report are :mod:`brake_squeal.matrix`'s.
 May import: the core (``transient``, ``stability``, ``cea``, ``bank``, ``params``,
 ``temperature``, ``schedule``, ``matrix``, ``errors``), :mod:`brake_squeal.sim.config`,
 :mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.monitor` (when the node assesses),
-:mod:`brake_squeal.sim.engine` (its sample rate), numba;
+:mod:`brake_squeal.sim.engine` (its sample rate), :mod:`brake_squeal.sim.executor`;
 no ROS, no MCAP.
 
 What an application is, as the node would see it
@@ -30,7 +30,7 @@ v and F, and the node's own vectorised bank kernel
 (:meth:`BankIntegrator.advance <brake_squeal.transient.BankIntegrator.advance>`,
 all modes as SIMD lanes, ~5x faster per mode than one ensemble member per mode)
 runs each application, one call per run of equal inputs; parallelism then comes
-from the process pool.
+from the executor's worker processes.
 
 The squeal flag is the node's: at every tick the inputs are taken, an
 assessment runs when they moved by more than ``risk_speed_step`` /
@@ -58,16 +58,11 @@ runs alone from rest, and each step of its post-processing has a shape that
 depends on that application only.
 """
 
-import concurrent.futures
-import contextlib
 import math
-import multiprocessing
-import os
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from brake_squeal import cea, stability
@@ -79,12 +74,13 @@ from brake_squeal.params import PAPER_PARAMS_FILE, read_ros_parameters
 from brake_squeal.schedule import Schedule
 from brake_squeal.sim.config import NodeConfig, from_values
 from brake_squeal.sim.engine import SAMPLES_PER_PERIOD
+from brake_squeal.sim.executor import Executor, check_workers, open_executor
 from brake_squeal.sim.monitor import AssessmentSchedule
 from brake_squeal.sim.risk import RiskClassifier
 from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
 
 __all__ = ["run_chunk", "run_matrix", "flag_timeline", "load_inputs", "check_applications",
-           "NFFT", "BLOCK_SAMPLES", "default_workers"]
+           "NFFT", "BLOCK_SAMPLES"]
 
 #: Samples per spectrum segment (Hann) of the squeal-frequency estimate.
 NFFT = 1024
@@ -171,7 +167,7 @@ class _BankCache:
         self.ops = {}
         self.flags = OrderedDict()
         self.plans = {}
-        self.pvs = np.stack([_tr._param_vector(p) for p in bank.modes])
+        self.pvs = np.stack([_tr.param_vector(p) for p in bank.modes])
 
     def plan(self, steps_per_period):
         plan = self.plans.get(steps_per_period)
@@ -496,38 +492,14 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
 
 
 # --------------------------------------------------------------------------- the runner
-def default_workers():
-    """int: CPUs this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
-def _init_worker():
-    """Pool worker set-up: one numba thread (the pool's processes are the parallelism)."""
-    numba.set_num_threads(1)
-
-
-@contextlib.contextmanager
-def _single_threaded_children():
-    """Spawned children start with one numba / BLAS thread each (environment while the pool runs)."""
-    names = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {k: os.environ.get(k) for k in names}
-    os.environ.update({k: "1" for k in names})
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+def _matrix_task(bank, config, table, min_squeal_s, applications):
+    """One chunk on an executor: :func:`run_chunk` with the shared arguments first."""
+    return run_chunk(bank, config, applications, table, min_squeal_s)
 
 
 def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_size=None,
-               min_squeal_s=MIN_SQUEAL_S, on_progress=None):
-    """Run every application: in process (``workers=1``) or in a process pool.
+               min_squeal_s=MIN_SQUEAL_S, on_progress=None, executor=None):
+    """Run every application: in process, on an embedded Dask cluster or on a given executor.
 
     Parameters
     ----------
@@ -536,57 +508,51 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
     config : NodeConfig, optional
     table : TemperatureTable, optional
     workers : int
-        1: in this process (the kernel uses numba's threads); N > 1: a
-        ``ProcessPoolExecutor`` of N spawned processes, one numba thread each.
+        Without ``executor``: 1 in this process (the kernel uses numba's threads);
+        N > 1 an embedded Dask cluster of N worker processes, one numba thread each
+        (:func:`brake_squeal.sim.executor.open_executor`).
     chunk_size : int, optional
-        Applications per :func:`run_chunk` call (default 64 in process; with a
-        pool about a quarter of each worker's share, 8-64).
+        Applications per :func:`run_chunk` task (default 64 in process; on a
+        cluster about a quarter of each worker's share, 8-64).
     min_squeal_s : float
     on_progress : callable, optional
         ``on_progress(done)`` after each chunk (applications done so far).
+    executor : Executor, optional
+        Where the chunks run (e.g. a cluster reached with ``--scheduler``); ``workers``
+        is then ignored.
 
     Returns
     -------
     (list of dict, float)
-        The records in schedule order (identical for any ``workers`` and
-        ``chunk_size``) and the wall time [s].
+        The records in schedule order (identical for any executor, worker count and
+        ``chunk_size``) and the wall time [s] (without starting a cluster).
     """
-    t0 = time.perf_counter()
     apps = list(applications.applications if isinstance(applications, Schedule) else applications)
     bank = Bank.of(bank)
     config = NodeConfig() if config is None else config
-    workers = int(workers)
-    if workers < 1:
-        raise ParameterError(f"--workers must be >= 1, got {workers}")
-    if chunk_size is None:
-        chunk_size = 64 if workers == 1 else max(8, min(64, -(-len(apps) // (4 * workers))))
-    chunk_size = max(1, int(chunk_size))
     check_applications(apps, config)
+    if executor is None:
+        workers = check_workers(workers)
+        if workers > 1 and len(apps) > 1:
+            with open_executor(workers) as ex:
+                return run_matrix(apps, bank, config, table, chunk_size=chunk_size,
+                                  min_squeal_s=min_squeal_s, on_progress=on_progress, executor=ex)
+        executor = Executor("in-process", 1)
+    t0 = time.perf_counter()
+    n_workers = executor.workers
+    if chunk_size is None:
+        chunk_size = 64 if executor.kind == "in-process" else \
+            max(8, min(64, -(-len(apps) // (4 * n_workers))))
+    chunk_size = max(1, int(chunk_size))
     chunks = [apps[i:i + chunk_size] for i in range(0, len(apps), chunk_size)]
-    results, done = [], 0
-    if workers == 1 or len(chunks) <= 1:
-        for c in chunks:
-            results += run_chunk(bank, config, c, table, min_squeal_s)
-            done += len(c)
-            if on_progress:
-                on_progress(done)
-        return results, time.perf_counter() - t0
-    parts = [None] * len(chunks)
-    with _single_threaded_children(), concurrent.futures.ProcessPoolExecutor(
-            max_workers=min(workers, len(chunks)), mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker) as pool:
-        futures = {pool.submit(run_chunk, bank, config, c, table, min_squeal_s): i
-                   for i, c in enumerate(chunks)}
-        try:
-            for fut in concurrent.futures.as_completed(futures):
-                i = futures[fut]
-                parts[i] = fut.result()
-                done += len(chunks[i])
-                if on_progress:
-                    on_progress(done)
-        except BaseException:          # an error in a chunk, Ctrl-C: do not wait for the rest
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-    for p in parts:
-        results += p
+    done = [0]
+
+    def progress(i, _records):
+        done[0] += len(chunks[i])
+        if on_progress:
+            on_progress(done[0])
+
+    parts = executor.map(_matrix_task, (bank, config, table, min_squeal_s), chunks,
+                         on_progress=progress)
+    results = [r for p in parts for r in p]
     return results, time.perf_counter() - t0

@@ -1,0 +1,382 @@
+"""Batched linearised risk assessment: growth rates of many (parameter set, operating point)
+pairs in one compiled call, and the Hopf points of many parameter sets.
+
+Owns: :func:`assess_grid` (max Re(lambda) and its frequency of the steady-sliding
+linearisation, :func:`brake_squeal.stability.operating_point`, for every row of a
+parameter matrix at every operating point), :func:`hopf_points` (the Hopf point of
+:func:`brake_squeal.cea.hopf_point` ``(p, 0, 5)`` of every row), the parameter matrix
+helpers :func:`param_matrix` and :func:`set_column`, and :func:`check_values` (ranges of
+sampled parameters).
+May import: numpy, numba, the core (``transient`` for the kernel's parameter-vector
+format, ``params``, ``cea``); no ROS, no MCAP.
+
+Method
+------
+The Jacobian of steady sliding (paper Eq. 7 linearised, plus the friction-slope
+term; :func:`brake_squeal.stability.jacobian`) is ``[[0, I], [-Kh, -Ch]]`` with the
+2x2 blocks ``Kh = M^-1 K(mu)`` and ``Ch = M^-1 C(mu) + M^-1 (dK/dmu x_s) dmu/dX'``.
+Its eigenvalues are the roots of the quartic
+
+``det(lambda^2 I + lambda Ch + Kh) = lambda^4 + a3 lambda^3 + a2 lambda^2 + a1 lambda + a0``,
+
+with ``a3 = tr Ch``, ``a2 = tr Kh + det Ch``,
+``a1 = Ch00 Kh11 + Ch11 Kh00 - Ch01 Kh10 - Ch10 Kh01``, ``a0 = det Kh``. The roots
+are found by the Aberth-Ehrlich iteration (all four at once, cubic convergence)
+on the quartic scaled to unit root size (``lambda = w z``, ``w = |a0|^(1/4)``),
+started from the closed-form roots of the undamped biquadratic
+``z^4 + b2 z^2 + b0``. The growth rate is ``w max Re z``; its frequency
+``w |Im z| / 2 pi``.
+
+Accuracy: against LAPACK's ``eigvals`` of the 4x4 Jacobian (the per-point path),
+growth rates agree to ~1e-9 1/s at simple eigenvalues and to ~sqrt(eps) of the
+frequency (~1e-4 1/s at 7 kHz) at an exact coalescence, where the eigenvalues
+themselves are that ill-conditioned for either method (``tests/test_assessment.py``).
+A pair whose iteration does not converge (never seen) gets NaN, as a non-finite
+assessment does in the node (WARN, not squeal).
+
+Cost: ~0.2-0.4 us per assessment on one core (``scripts/bench --only study``),
+against ~25-35 us for :func:`~brake_squeal.stability.operating_point`.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from brake_squeal.cea import RE_TOL
+from brake_squeal.params import PARAM_SPECS
+from brake_squeal.transient import PARAM_VECTOR_COLUMNS, param_vector
+
+__all__ = ["assess_grid", "hopf_points", "param_matrix", "set_column", "check_values",
+           "HOPF_MU_MAX", "SCATTER_FIELDS"]
+
+#: Upper end of the Hopf-point search [-] (as the node's ``cea.hopf_point(p, 0.0, 5.0)``).
+HOPF_MU_MAX = 5.0
+#: Model parameters a parameter matrix carries (those :func:`set_column` can set).
+SCATTER_FIELDS = tuple(k for k in PARAM_VECTOR_COLUMNS)
+_MAX_ITER = 80
+#: Aberth steps (roots scaled to ~1) below this: one more step, then done (cubic
+#: convergence: that step lands at the rounding floor).
+_TOL = 1e-9
+_TWO_PI = 2.0 * math.pi
+
+
+def param_matrix(modes):
+    """Parameter vectors of the compiled kernels, one row per parameter set.
+
+    Parameters
+    ----------
+    modes : sequence of ModelParams, length n
+
+    Returns
+    -------
+    ndarray, shape (n, 14)
+        Rows of :func:`brake_squeal.transient.param_vector`.
+    """
+    return np.stack([param_vector(p) for p in modes])
+
+
+def set_column(pv, name, values):
+    """Set model parameter ``name`` of every row of a parameter matrix, in place.
+
+    Parameters
+    ----------
+    pv : ndarray, shape (n, 14)
+    name : str
+        One of :data:`SCATTER_FIELDS` (``theta`` sets its tangent and cosine columns).
+    values : float or ndarray, shape (n,)
+        SI units of the parameter.
+
+    Returns
+    -------
+    ndarray
+        ``pv``.
+    """
+    cols = PARAM_VECTOR_COLUMNS[name]
+    values = np.asarray(values, dtype=float)
+    if name == "theta":
+        pv[:, cols[0]] = np.tan(values)
+        pv[:, cols[1]] = np.cos(values)
+    else:
+        pv[:, cols[0]] = values
+    return pv
+
+
+def check_values(name, values):
+    """Mask of the values that satisfy model parameter ``name``'s range (its ParamSpec).
+
+    Parameters
+    ----------
+    name : str
+    values : ndarray, shape (n,)
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True where the value is finite and in range.
+    """
+    spec = PARAM_SPECS[name]
+    v = np.asarray(values, dtype=float)
+    ok = np.isfinite(v)
+    if spec.low is not None:
+        ok &= (v > spec.low) if spec.low_open else (v >= spec.low)
+    if spec.high is not None:
+        ok &= (v < spec.high) if spec.high_open else (v <= spec.high)
+    return ok
+
+
+# --------------------------------------------------------------------------- kernels
+@numba.njit(cache=True)
+def _quartic_top(a3, a2, a1, a0):
+    """(max real part, |imag part| of that root, converged) of the roots of
+    ``l^4 + a3 l^3 + a2 l^2 + a1 l + a0``."""
+    w = math.sqrt(math.sqrt(abs(a0))) if a0 != 0.0 else math.sqrt(abs(a2)) + abs(a3) + 1.0
+    if not (w > 0.0 and math.isfinite(w)):
+        return math.nan, math.nan, False
+    b3, b2, b1, b0 = a3 / w, a2 / (w * w), a1 / (w * w * w), a0 / (w * w * w * w)
+    # start: the undamped biquadratic z^4 + b2 z^2 + b0 (s = z^2), nudged apart so that
+    # equal starting points (an exact coalescence) do not stall the iteration
+    d = complex(b2 * b2 - 4.0 * b0, 0.0) ** 0.5
+    s1 = 0.5 * (-b2 + d)
+    s2 = 0.5 * (-b2 - d)
+    r1 = s1 ** 0.5
+    r2 = s2 ** 0.5
+    z = np.empty(4, dtype=np.complex128)
+    z[0] = r1 + complex(1e-3, 2e-3)
+    z[1] = -r1 + complex(-2e-3, 1e-3)
+    z[2] = r2 + complex(1.5e-3, -1e-3)
+    z[3] = -r2 + complex(-1e-3, -1.5e-3)
+    converged = False
+    last = False
+    for _ in range(_MAX_ITER):
+        big = 0.0
+        for k in range(4):
+            zk = z[k]
+            p = (((zk + b3) * zk + b2) * zk + b1) * zk + b0
+            dp = ((4.0 * zk + 3.0 * b3) * zk + 2.0 * b2) * zk + b1
+            if p == 0.0:
+                continue
+            ratio = p / dp
+            acc = 0j
+            for j in range(4):
+                if j != k:
+                    acc += 1.0 / (zk - z[j])
+            step = ratio / (1.0 - ratio * acc)
+            z[k] = zk - step
+            a = abs(step)
+            if a > big:
+                big = a
+        if last:
+            converged = True
+            break
+        if big <= _TOL:
+            last = True
+    if not converged:
+        return math.nan, math.nan, False
+    top = 0
+    for k in range(1, 4):
+        if z[k].real > z[top].real:
+            top = k
+    return w * z[top].real, w * abs(z[top].imag), True
+
+
+@numba.njit(cache=True)
+def _growth(m1, m2, k1, k2, t, c1, c2, mu, sx):
+    """Top eigenvalue (growth [1/s], frequency [Hz], converged) of the Jacobian of steady
+    sliding at friction coefficient ``mu`` with the slope term ``sx`` = (dK/dmu x_s)_0 dmu/dX'
+    added to the X' damping (0: the plain CEA state matrix)."""
+    kk00 = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
+    kk01 = k1 * (mu - t)
+    kk10 = -k1 * t
+    kk11 = k1
+    cc00 = c1 * (t * t - mu * t) + c2 * (1.0 + mu * t)
+    cc01 = c1 * (mu - t)
+    cc10 = -c1 * t
+    cc11 = c1
+    i0 = 1.0 / (m2 * (t * t + 1.0))
+    i1 = 1.0 / m1
+    kh00, kh01, kh10, kh11 = i0 * kk00, i0 * kk01, i1 * kk10, i1 * kk11
+    ch00, ch01, ch10, ch11 = i0 * cc00 + i0 * sx, i0 * cc01, i1 * cc10, i1 * cc11
+    a3 = ch00 + ch11
+    a2 = kh00 + kh11 + (ch00 * ch11 - ch01 * ch10)
+    a1 = ch00 * kh11 + ch11 * kh00 - ch01 * kh10 - ch10 * kh01
+    a0 = kh00 * kh11 - kh01 * kh10
+    g, im, ok = _quartic_top(a3, a2, a1, a0)
+    return g, im / _TWO_PI, ok
+
+
+@numba.njit(cache=True)
+def _assess_one(pv, v, force):
+    """Growth [1/s] and frequency [Hz] of one parameter vector at (v [m/s], F [N])."""
+    m1, m2, k1, k2, t, c = pv[0], pv[1], pv[2], pv[3], pv[4], pv[5]
+    c1, c2, mu_s, mu_k, v_reg, v_stop, f_contact = pv[6], pv[7], pv[8], pv[9], pv[10], pv[11], pv[12]
+    signed = pv[13] == 1.0
+    fade = min(1.0, abs(v) / v_stop) * min(1.0, max(force, 0.0) / f_contact)
+    mag = max(mu_s - mu_k * abs(v), 0.0)
+    # friction_coefficient at X' = 0 and friction_slope (stability's conventions)
+    if signed:
+        th = math.tanh(v / v_reg)
+        mu = mag * th * fade
+        if mu_s - mu_k * abs(v) <= 0.0:
+            slope = 0.0
+        else:
+            sg = 0.0 if v == 0.0 else (1.0 if v > 0.0 else -1.0)
+            dg = -mu_k * sg * th + (mu_s - mu_k * abs(v)) * (1.0 - th * th) / v_reg
+            slope = -dg / c * fade
+    else:
+        mu = mag * (-1.0 if v < 0.0 else 1.0) * fade
+        if mu_s - mu_k * abs(v) <= 0.0 or v == 0.0:
+            slope = 0.0
+        else:
+            slope = mu_k / c * fade
+    # steady state x_s = K(mu)^-1 (0, -F)
+    kk00 = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
+    kk01 = k1 * (mu - t)
+    kk10 = -k1 * t
+    kk11 = k1
+    det = kk00 * kk11 - kk01 * kk10
+    x0 = kk01 * force / det
+    x1 = -kk00 * force / det
+    dk_x = t * (k2 - k1) * x0 + k1 * x1
+    return _growth(m1, m2, k1, k2, t, c1, c2, mu, dk_x * slope)
+
+
+@numba.njit(cache=True)
+def _assess_grid(pv, speeds, forces, growth, freq):
+    for i in range(pv.shape[0]):
+        for j in range(speeds.shape[0]):
+            g, f, ok = _assess_one(pv[i], speeds[j], forces[j])
+            growth[i, j] = g
+            freq[i, j] = f
+
+
+def assess_grid(pv, speeds, forces):
+    """Growth rate and frequency of the least stable mode for every row at every operating point.
+
+    The batched form of :func:`brake_squeal.stability.operating_point`'s
+    ``max_real_part`` and ``freq_hz`` (see the module docstring for the method and
+    its accuracy); one compiled call, one core.
+
+    Parameters
+    ----------
+    pv : ndarray, shape (n, 14)
+        Parameter matrix (:func:`param_matrix`).
+    speeds : array_like, shape (m,)
+        Disc sliding speeds [m/s].
+    forces : array_like, shape (m,)
+        Brake forces [N], paired with ``speeds``.
+
+    Returns
+    -------
+    growth : ndarray, shape (n, m)
+        max Re(lambda) [1/s]; NaN where the iteration did not converge.
+    freq_hz : ndarray, shape (n, m)
+        Frequency of that eigenvalue [Hz].
+    """
+    pv = np.ascontiguousarray(pv, dtype=float)
+    speeds = np.ascontiguousarray(np.atleast_1d(speeds), dtype=float)
+    forces = np.ascontiguousarray(np.broadcast_to(np.asarray(forces, dtype=float), speeds.shape))
+    growth = np.empty((pv.shape[0], speeds.size))
+    freq = np.empty_like(growth)
+    _assess_grid(pv, speeds, forces, growth, freq)
+    return growth, freq
+
+
+# --------------------------------------------------------------------------- Hopf points
+@numba.njit(cache=True)
+def _cea_growth(pv, mu):
+    """max Re(lambda) of the CEA state matrix (no slope term) at ``mu``."""
+    return _growth(pv[0], pv[1], pv[2], pv[3], pv[4], pv[6], pv[7], mu, 0.0)[0]
+
+
+@numba.njit(cache=True)
+def _hopf_closed(pv, mu_max):
+    """:func:`brake_squeal.cea.hopf_point_closed_form` ``(p, 0, mu_max)``'s mu (NaN: none)."""
+    m1, m2, k1p, k2p, t = pv[0], pv[1], pv[2], pv[3], pv[4]
+    ma, mb = m2 * (1.0 + t * t), m1
+    k1, k2 = 1.0, k2p / k1p
+    a0, a1 = k1 * t * t + k2, t * (k2 - k1)
+    b0, b1 = ma * k1 + mb * a0, mb * a1
+    c0, c1 = a0 * k1 - k1 * k1 * t * t, a1 * k1 + k1 * k1 * t
+    d2, d1, d0 = b1 * b1, 2.0 * b0 * b1 - 4.0 * ma * mb * c1, b0 * b0 - 4.0 * ma * mb * c0
+    if d0 < 0.0:                       # disc(0) < 0: unstable already at mu = 0
+        return math.nan
+    r1, r2, nr = math.nan, math.nan, 0
+    if d2 == 0.0:
+        if d1 != 0.0:
+            r1, nr = -d0 / d1, 1
+    else:
+        q = d1 * d1 - 4.0 * d2 * d0
+        if q >= 0.0:
+            sq = math.sqrt(q)
+            qq = -0.5 * (d1 + math.copysign(sq, d1))
+            r1, nr = qq / d2, 1
+            if qq != 0.0:
+                r2, nr = d0 / qq, 2
+    if nr == 2 and r2 < r1:
+        r1, r2 = r2, r1
+    for k in range(nr):
+        r = r1 if k == 0 else r2
+        if 0.0 <= r <= mu_max:
+            slope = 2.0 * d2 * r + d1
+            m = min(r + 1e-9, mu_max)
+            if slope < 0.0 or (d2 * m + d1) * m + d0 < 0.0:
+                return r
+    return math.nan
+
+
+@numba.njit(cache=True)
+def _hopf_numerical(pv, mu_max, n_grid, xtol):
+    """:func:`brake_squeal.cea.hopf_point_numerical` ``(p, 0, mu_max)``'s mu by grid scan and
+    bisection to ``xtol`` (NaN: none)."""
+    prev_mu = 0.0
+    if _cea_growth(pv, 0.0) - RE_TOL > 0.0:
+        return math.nan
+    for i in range(1, n_grid):
+        mu = mu_max * i / (n_grid - 1)
+        if _cea_growth(pv, mu) - RE_TOL > 0.0:
+            lo, hi = prev_mu, mu
+            while hi - lo > xtol:
+                mid = 0.5 * (lo + hi)
+                if _cea_growth(pv, mid) - RE_TOL > 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+            return 0.5 * (lo + hi)
+        prev_mu = mu
+    return math.nan
+
+
+@numba.njit(cache=True)
+def _hopf_rows(pv, mu_max, out):
+    for i in range(pv.shape[0]):
+        if pv[i, 6] == 0.0 and pv[i, 7] == 0.0:
+            out[i] = _hopf_closed(pv[i], mu_max)
+        else:
+            out[i] = _hopf_numerical(pv[i], mu_max, 101, 1e-12)
+
+
+def hopf_points(pv, mu_max=HOPF_MU_MAX):
+    """Hopf point mu0 of every row (as ``cea.hopf_point(p, 0, mu_max)``).
+
+    Undamped rows use the closed form (the same arithmetic as
+    :func:`~brake_squeal.cea.hopf_point_closed_form`, equal bit for bit); damped rows
+    the first crossing of max Re(lambda) above :data:`~brake_squeal.cea.RE_TOL` on a
+    101-point grid, refined by bisection to 1e-12 (Brent's method to 1e-14 in
+    :func:`~brake_squeal.cea.hopf_point_numerical`).
+
+    Parameters
+    ----------
+    pv : ndarray, shape (n, 14)
+    mu_max : float
+        Upper end of the search [-].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        mu0 [-]; NaN where there is none in ``[0, mu_max]``.
+    """
+    pv = np.ascontiguousarray(pv, dtype=float)
+    out = np.empty(pv.shape[0])
+    _hopf_rows(pv, float(mu_max), out)
+    return out
