@@ -223,14 +223,22 @@ def _quiet_logs():
 
 
 def _local(workers, dashboard):
+    import dask
     from distributed import Client, LocalCluster
     _quiet_logs()
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=dashboard,
-                           worker_dashboard_address=None, silence_logs=logging.ERROR,
-                           env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
-                                "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
+    # the scheduler always runs an HTTP server (default port 8787): without a dashboard it
+    # gets no routes and an ephemeral loopback port
+    config = {} if dashboard is not None else {"distributed.scheduler.http.routes": []}
+    sched = None if dashboard is not None else {"dashboard": False,
+                                                "dashboard_address": "127.0.0.1:0"}
+    with dask.config.set(config):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=dashboard,
+                               worker_dashboard_address=None, silence_logs=logging.ERROR,
+                               scheduler_kwargs=sched,
+                               env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                                    "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"})
     try:
         client = Client(cluster, set_as_default=False)
     except BaseException:
