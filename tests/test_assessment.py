@@ -30,6 +30,8 @@ def _population(n, seed=0):
             theta=0.0018 * math.exp(0.4 * rng.standard_normal()) * (1 if i % 7 else -1),
             c1=0.0 if i % 2 else rng.uniform(0.0, 40.0), c2=0.0 if i % 3 else rng.uniform(0.0, 40.0),
             friction_law="signed" if i % 5 == 0 else "paper"))
+    # overdamped modes (real eigenvalues): the iteration leaves the conjugate-pair form
+    out += [BASE.replace(c1=c, c2=c) for c in (1e5, 3e5, 1e6, 3e6)]
     return out
 
 
@@ -47,6 +49,7 @@ def test_growth_rates_equal_the_per_point_path(population):
     assert np.isfinite(g).all()
     # LAPACK's eigvals and the quartic's roots agree to rounding (~1e-9 1/s of ~45,000 rad/s)
     assert np.abs(g - ref).max() < 1e-7
+    assert (np.abs(np.array([op.eigenvalues.imag for op in ops[-1]])) < 1e-9).any()   # real roots
     # frequencies: where the least stable eigenvalue is unique (a conservative system at
     # v = 0 has all real parts 0: either method may pick either mode)
     for i, row in enumerate(ops):

@@ -24,7 +24,9 @@ with ``a3 = tr Ch``, ``a2 = tr Kh + det Ch``,
 are found by the Aberth-Ehrlich iteration (all four at once, cubic convergence)
 on the quartic scaled to unit root size (``lambda = w z``, ``w = |a0|^(1/4)``),
 started from the closed-form roots of the undamped biquadratic
-``z^4 + b2 z^2 + b0``. The growth rate is ``w max Re z``; its frequency
+``z^4 + b2 z^2 + b0``. The coefficients are real, so the roots come as two
+conjugate pairs: the iteration runs on one root of each pair (half the work);
+a root that nears the real axis (an overdamped mode) switches to all four. The growth rate is ``w max Re z``; its frequency
 ``w |Im z| / 2 pi``.
 
 Accuracy: against LAPACK's ``eigvals`` of the 4x4 Jacobian (the per-point path),
@@ -58,6 +60,8 @@ _MAX_ITER = 80
 #: Aberth steps (roots scaled to ~1) below this: one more step, then done (cubic
 #: convergence: that step lands at the rounding floor).
 _TOL = 1e-9
+#: Imaginary parts (scaled) below this leave the conjugate-pair iteration for the full one.
+_MIN_IMAG = 1e-4
 _TWO_PI = 2.0 * math.pi
 
 
@@ -126,6 +130,74 @@ def check_values(name, values):
 
 
 # --------------------------------------------------------------------------- kernels
+@numba.njit(cache=True, inline="always")
+def _inv(z):
+    """1 / z as conj(z) / |z|^2 (the scaled roots are of order 1: no overflow)."""
+    r = 1.0 / (z.real * z.real + z.imag * z.imag)
+    return complex(z.real * r, -z.imag * r)
+
+
+@numba.njit(cache=True, inline="always")
+def _newton(zk, b3, b2, b1, b0):
+    """p(zk) / p'(zk) of the scaled quartic (0 at an exact root)."""
+    p = (((zk + b3) * zk + b2) * zk + b1) * zk + b0
+    if p == 0.0:
+        return 0j
+    return p * _inv(((4.0 * zk + 3.0 * b3) * zk + 2.0 * b2) * zk + b1)
+
+
+@numba.njit(cache=True, inline="always")
+def _aberth(zk, a, b, c, b3, b2, b1, b0):
+    """Aberth-Ehrlich correction of root estimate ``zk`` given the other three ``a, b, c``."""
+    ratio = _newton(zk, b3, b2, b1, b0)
+    return ratio * _inv(1.0 - ratio * (_inv(zk - a) + _inv(zk - b) + _inv(zk - c)))
+
+
+@numba.njit(cache=True, inline="always")
+def _big(s):
+    return max(abs(s.real), abs(s.imag))
+
+
+@numba.njit(cache=True)
+def _roots_pairs(u, v, b3, b2, b1, b0):
+    """Two complex-conjugate pairs (u, conj u), (v, conj v): Aberth on u and v only (the
+    quartic's coefficients are real). Returns (u, v, converged)."""
+    last = False
+    for _ in range(_MAX_ITER):
+        su = _aberth(u, u.conjugate(), v, v.conjugate(), b3, b2, b1, b0)
+        u -= su
+        sv = _aberth(v, v.conjugate(), u, u.conjugate(), b3, b2, b1, b0)
+        v -= sv
+        if last:
+            return u, v, True
+        if max(_big(su), _big(sv)) <= _TOL:
+            last = True
+        if not (u.imag > _MIN_IMAG and v.imag > _MIN_IMAG):
+            break
+    return u, v, False
+
+
+@numba.njit(cache=True)
+def _roots_four(z0, z1, z2, z3, b3, b2, b1, b0):
+    """All four roots by Aberth (any configuration, e.g. real roots of an overdamped mode).
+    Returns (z0, z1, z2, z3, converged)."""
+    last = False
+    for _ in range(_MAX_ITER):
+        s0 = _aberth(z0, z1, z2, z3, b3, b2, b1, b0)
+        z0 -= s0
+        s1 = _aberth(z1, z0, z2, z3, b3, b2, b1, b0)
+        z1 -= s1
+        s2 = _aberth(z2, z0, z1, z3, b3, b2, b1, b0)
+        z2 -= s2
+        s3 = _aberth(z3, z0, z1, z2, b3, b2, b1, b0)
+        z3 -= s3
+        if last:
+            return z0, z1, z2, z3, True
+        if max(max(_big(s0), _big(s1)), max(_big(s2), _big(s3))) <= _TOL:
+            last = True
+    return z0, z1, z2, z3, False
+
+
 @numba.njit(cache=True)
 def _quartic_top(a3, a2, a1, a0):
     """(max real part, |imag part| of that root, converged) of the roots of
@@ -137,47 +209,30 @@ def _quartic_top(a3, a2, a1, a0):
     # start: the undamped biquadratic z^4 + b2 z^2 + b0 (s = z^2), nudged apart so that
     # equal starting points (an exact coalescence) do not stall the iteration
     d = complex(b2 * b2 - 4.0 * b0, 0.0) ** 0.5
-    s1 = 0.5 * (-b2 + d)
-    s2 = 0.5 * (-b2 - d)
-    r1 = s1 ** 0.5
-    r2 = s2 ** 0.5
-    z = np.empty(4, dtype=np.complex128)
-    z[0] = r1 + complex(1e-3, 2e-3)
-    z[1] = -r1 + complex(-2e-3, 1e-3)
-    z[2] = r2 + complex(1.5e-3, -1e-3)
-    z[3] = -r2 + complex(-1e-3, -1.5e-3)
-    converged = False
-    last = False
-    for _ in range(_MAX_ITER):
-        big = 0.0
-        for k in range(4):
-            zk = z[k]
-            p = (((zk + b3) * zk + b2) * zk + b1) * zk + b0
-            dp = ((4.0 * zk + 3.0 * b3) * zk + 2.0 * b2) * zk + b1
-            if p == 0.0:
-                continue
-            ratio = p / dp
-            acc = 0j
-            for j in range(4):
-                if j != k:
-                    acc += 1.0 / (zk - z[j])
-            step = ratio / (1.0 - ratio * acc)
-            z[k] = zk - step
-            a = abs(step)
-            if a > big:
-                big = a
-        if last:
-            converged = True
-            break
-        if big <= _TOL:
-            last = True
-    if not converged:
+    r1 = (0.5 * (-b2 + d)) ** 0.5
+    r2 = (0.5 * (-b2 - d)) ** 0.5
+    # the upper half-plane representative of each pair (flutter: r1 = a + iw, r2 = a - iw)
+    u = (r1 if r1.imag >= 0.0 else -r1) + complex(1e-3, 1e-3)
+    v = (r2 if r2.imag >= 0.0 else -r2) + complex(-1e-3, -5e-4)
+    ok = False
+    if u.imag > _MIN_IMAG and v.imag > _MIN_IMAG:
+        u, v, ok = _roots_pairs(u, v, b3, b2, b1, b0)
+    if ok and u.imag > _MIN_IMAG and v.imag > _MIN_IMAG:
+        top = u if u.real >= v.real else v
+    else:
+        z0, z1, z2, z3, ok = _roots_four(r1 + complex(1e-3, 2e-3), -r1 + complex(-2e-3, 1e-3),
+                                         r2 + complex(1.5e-3, -1e-3), -r2 + complex(-1e-3, -1.5e-3),
+                                         b3, b2, b1, b0)
+        top = z0
+        if z1.real > top.real:
+            top = z1
+        if z2.real > top.real:
+            top = z2
+        if z3.real > top.real:
+            top = z3
+    if not ok or not (math.isfinite(top.real) and math.isfinite(top.imag)):
         return math.nan, math.nan, False
-    top = 0
-    for k in range(1, 4):
-        if z[k].real > z[top].real:
-            top = k
-    return w * z[top].real, w * abs(z[top].imag), True
+    return w * top.real, w * abs(top.imag), True
 
 
 @numba.njit(cache=True)

@@ -10,6 +10,7 @@ CPU where the OS allows it).
 """
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -336,6 +337,22 @@ def _bench_node():
             "bank8_cpu_ratio_target": 1.5}
 
 
+@contextlib.contextmanager
+def _all_cpus():
+    """Widen this process's CPU affinity to every CPU (the bench pins to one) while inside."""
+    pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    if pinned is not None:
+        try:
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        except OSError:
+            pass
+    try:
+        yield
+    finally:
+        if pinned is not None:
+            os.sched_setaffinity(0, pinned)
+
+
 def _bench_matrix():
     """The shipped J2521-style matrix (`brake-squeal matrix`), on every CPU of the machine.
 
@@ -349,13 +366,7 @@ def _bench_matrix():
     from brake_squeal.schedule import load_schedule
     from brake_squeal.sim.executor import default_workers
     from brake_squeal.sim.matrix import load_inputs, run_matrix
-    pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    if pinned is not None:
-        try:
-            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
-        except OSError:
-            pass
-    try:
+    with _all_cpus():
         schedule = load_schedule("j2521")
         bank, config, table = load_inputs()
         workers = default_workers()
@@ -364,9 +375,6 @@ def _bench_matrix():
         results, wall = run_matrix(schedule, bank, config, table, workers=workers)
         c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         s1 = resource.getrusage(resource.RUSAGE_SELF)
-    finally:
-        if pinned is not None:
-            os.sched_setaffinity(0, pinned)
     cpu = (c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
            + s1.ru_utime + s1.ru_stime - s0.ru_utime - s0.ru_stime)
     summary = summarize(results, wall)
@@ -432,10 +440,111 @@ def _bench_simulate_end_to_end(rounds=7):
     return res
 
 
+_STUDY_DOC = {"seed": 1,
+              "parameters": {"mu_s": {"dist": "normal", "mean": 0.4625, "std": 0.02},
+                             "k1": {"dist": "uniform", "low": 2.30e9, "high": 2.43e9},
+                             "theta": {"dist": "lognormal", "median": 0.0018, "sigma": 0.2}},
+              "operating_points": {"speed": [0.5, 1.0, 2.0, 3.0, 4.0], "pressure": [0.5e6, 1.0e6]}}
+
+
+def _bench_study():
+    """Parameter studies: the batched assessment against the per-point path (one core, the
+    same run), the issue's 5,000 x 10 linear study on the embedded cluster, and the speed-up
+    of 2 Dask workers over 1 on a transient-criterion study."""
+    import numpy as np
+    from brake_squeal import assessment, stability
+    from brake_squeal.bank import Bank
+    from brake_squeal.params import ModelParams
+    from brake_squeal.sim import study as st
+    from brake_squeal.sim.config import NodeConfig
+    from brake_squeal.sim.executor import Executor, open_executor
+    bank, config = Bank.of(ModelParams()), NodeConfig()
+    # 1. assessments per second on one core (this process is pinned), side by side
+    spec = st.parse_spec({**_STUDY_DOC, "samples": 100_000}, bank)
+    values = st.draw(spec, 0, spec.samples)
+    pv, _valid = st.param_rows(spec, bank, values)
+    speeds = np.array([v for v, _ in spec.operating_points])
+    forces = np.array([p * config.force_per_pascal for _, p in spec.operating_points])
+    assessment.assess_grid(pv[:10], speeds, forces)             # load the compiled kernel
+    batched = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        g, _f = assessment.assess_grid(pv, speeds, forces)
+        batched.append(time.perf_counter() - t0)
+    n_batched = g.size
+    n_point = 2000
+    plist = [ModelParams().replace(mu_s=float(values[i, 0]), k1=float(values[i, 1]),
+                                   theta=float(values[i, 2])) for i in range(n_point // speeds.size)]
+    t0 = time.perf_counter()
+    ref = np.array([[stability.operating_point(p, v, f).max_real_part for v, f in zip(speeds, forces)]
+                    for p in plist])
+    point_s = time.perf_counter() - t0
+    err = float(np.abs(ref - g[:len(plist)]).max())
+    per_s = n_batched / min(batched)
+    point_per_s = ref.size / point_s
+    # 2. the issue's study on the embedded cluster (every CPU), start-up stated
+    spec5 = st.parse_spec({**_STUDY_DOC, "samples": 5000}, bank)
+    with _all_cpus():
+        t0 = time.perf_counter()
+        with open_executor() as ex:
+            r = st.run_study(spec5, bank, config, ex)
+            start_s, workers = ex.start_s, ex.workers
+        total5 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        r1 = st.run_study(spec5, bank, config, Executor("in-process", 1))
+        inproc5 = time.perf_counter() - t0
+        same = all(np.array_equal(r.arrays[k], r1.arrays[k], equal_nan=True) for k in r.arrays)
+        # 3. 2 workers over 1: a transient study (compute-bound, small results)
+        spec_t = st.parse_spec({**_STUDY_DOC, "samples": 160, "criterion": "transient",
+                                "transient": {"duration_s": 0.3}}, bank)
+        walls, starts = {}, {}
+        for n in (1, 2):
+            with open_executor(n) if n > 1 else _one_worker_cluster() as ex:
+                st.run_study(st.parse_spec({**_STUDY_DOC, "samples": 2 * n, "criterion": "transient",
+                                            "transient": {"duration_s": 0.05}}, bank),
+                             bank, config, ex, 1)         # load the kernels in every worker
+                rt = st.run_study(spec_t, bank, config, ex, 4)
+                walls[n], starts[n] = rt.wall_s, ex.start_s
+    return {
+        "assessments_per_s_one_core": per_s, "assessments_target_per_s": 1_000_000,
+        "batched_assessments": n_batched, "batched_wall_s": min(batched),
+        "per_point_assessments_per_s": point_per_s, "per_point_us": 1e6 / point_per_s,
+        "batched_over_per_point": per_s / point_per_s,
+        "max_abs_growth_difference_per_s": err,
+        "study_5000x10_total_s": total5, "study_5000x10_target_s": 5.0,
+        "study_5000x10_cluster_start_s": start_s, "study_5000x10_wall_s": r.wall_s,
+        "study_5000x10_workers": workers, "study_5000x10_in_process_s": inproc5,
+        "study_5000x10_same_as_in_process": same,
+        "transient_study": f"{spec_t.samples} samples x {len(spec_t.operating_points)} points, "
+                           f"{spec_t.duration_s:g} s runs, 4 samples per task",
+        "transient_1_worker_s": walls[1], "transient_2_workers_s": walls[2],
+        "speedup_2_over_1": walls[1] / walls[2], "speedup_target": 1.6,
+        "cluster_start_1_worker_s": starts[1], "cluster_start_2_workers_s": starts[2],
+        "method": "assessments: assess_grid over 100,000 samples x 10 operating points, best of 3, "
+                  "pinned to one core; per point: stability.operating_point (LAPACK eigvals) over "
+                  "2000 of the same pairs, same run. 5000 x 10: brake-squeal study's default "
+                  "embedded cluster (one worker process per CPU), total = cluster start + study + "
+                  "close. Speed-up: embedded clusters of 1 and 2 worker processes, wall time of the "
+                  "study after a warm-up task per worker (cluster start excluded, stated apart)",
+    }
+
+
+@contextlib.contextmanager
+def _one_worker_cluster():
+    """An embedded cluster of one worker process (``open_executor(1)`` runs in process)."""
+    from brake_squeal.sim import executor
+    ex = executor._local(1, None)
+    try:
+        yield ex
+    finally:
+        ex.close()
+
+
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
             "recording": _bench_recording,
             "replay_resimulate": _bench_replay_resim, "node": _bench_node,
-            "matrix": _bench_matrix, "simulate_end_to_end": _bench_simulate_end_to_end}
+            "matrix": _bench_matrix, "study": _bench_study,
+            "simulate_end_to_end": _bench_simulate_end_to_end}
 
 
 def _machine():

@@ -84,7 +84,7 @@ from brake_squeal.sim.config import NodeConfig
 from brake_squeal.validation import parse_float, read_text_file
 
 __all__ = ["StudySpec", "Scatter", "DISTRIBUTIONS", "CRITERIA", "BLOCK_SAMPLES", "MAX_SAMPLES",
-           "load_spec", "parse_spec", "draw", "study_chunk", "run_study", "summarize",
+           "load_spec", "parse_spec", "draw", "param_rows", "study_chunk", "run_study", "summarize",
            "write_report", "StudyResult"]
 
 #: Distributions and their arguments, in the order they are documented.
@@ -392,8 +392,23 @@ def draw(spec, start, stop):
     return out
 
 
-def _rows(spec, bank, values):
-    """Parameter matrix (n * n_modes, 14) of the samples, sample-major, and the valid mask (n,)."""
+def param_rows(spec, bank, values):
+    """The samples' parameter matrix and which samples are valid.
+
+    Parameters
+    ----------
+    spec : StudySpec
+    bank : Bank
+    values : ndarray, shape (n, n_parameters)
+        From :func:`draw`.
+
+    Returns
+    -------
+    pv : ndarray, shape (n * n_modes, 14)
+        Sample-major (the rows of sample i are ``i * n_modes ... + n_modes - 1``).
+    valid : ndarray of bool, shape (n,)
+        Every value in its parameter's range.
+    """
     n, m = values.shape[0], bank.n_modes
     base = assessment.param_matrix(bank.modes)
     pv = np.tile(base, (n, 1))
@@ -437,7 +452,7 @@ def study_chunk(spec, bank, config, span):
     start, stop = (int(x) for x in span)
     bank = Bank.of(bank)
     values = draw(spec, start, stop)
-    pv, valid = _rows(spec, bank, values)
+    pv, valid = param_rows(spec, bank, values)
     n, m = values.shape[0], bank.n_modes
     ops = spec.operating_points
     speeds = np.array([v for v, _ in ops])
