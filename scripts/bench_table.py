@@ -115,6 +115,31 @@ def rows(b):
                     f"{_f(mx.get('applications_per_s_per_core'), '.1f')} /s per core "
                     f"({_f(mx.get('applications_per_cpu_s'), '.1f')} per CPU-second)", "",
                     f"wall: {_f(mx.get('applications_per_s'), '.1f')} /s on {mx.get('workers', '-')} cores"))
+    sd = b.get("study", {})
+    if sd and "assessments_per_s_one_core" in sd:
+        out.append(("batched linearised assessments, one core / per-point path (LAPACK), same run",
+                    f"{_f(sd['assessments_per_s_one_core'], ',.0f')} /s / "
+                    f"{_f(sd.get('per_point_assessments_per_s'), ',.0f')} /s "
+                    f"({_f(sd.get('batched_over_per_point'), '.0f')}x)",
+                    f">= {_f(sd.get('assessments_target_per_s', 1e6), ',.0f')} /s",
+                    f"100,000 samples x 10 points, best of 3; max growth difference "
+                    f"{_f(sd.get('max_abs_growth_difference_per_s'), '.1e')} 1/s"))
+        out.append(("study 5,000 samples x 10 points, linear, embedded Dask cluster",
+                    f"{_f(sd.get('study_5000x10_total_s'), '.1f')} s (cluster start "
+                    f"{_f(sd.get('study_5000x10_cluster_start_s'), '.2f')} s, study "
+                    f"{_f(sd.get('study_5000x10_wall_s'), '.2f')} s)",
+                    f"< {_f(sd.get('study_5000x10_target_s', 5.0), '.0f')} s",
+                    f"{sd.get('study_5000x10_workers', '-')} worker processes; in process "
+                    f"{_f(sd.get('study_5000x10_in_process_s'), '.2f')} s, same results: "
+                    f"{'yes' if sd.get('study_5000x10_same_as_in_process') else 'NO'}"))
+        out.append(("study speed-up, 2 Dask workers over 1 (transient criterion)",
+                    f"{_f(sd.get('speedup_2_over_1'), '.2f')}x "
+                    f"({_f(sd.get('transient_1_worker_s'), '.1f')} s / "
+                    f"{_f(sd.get('transient_2_workers_s'), '.1f')} s)",
+                    f">= {_f(sd.get('speedup_target', 1.6), '.1f')}x",
+                    f"{sd.get('transient_study', '')}; cluster start 1 / 2 workers "
+                    f"{_f(sd.get('cluster_start_1_worker_s'), '.2f')} / "
+                    f"{_f(sd.get('cluster_start_2_workers_s'), '.2f')} s (not included)"))
     return out
 
 

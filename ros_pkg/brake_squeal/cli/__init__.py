@@ -9,7 +9,7 @@ exposing ``register(subparsers)``; see :class:`~brake_squeal.cli.common.CommandG
 and :func:`main` runs the chosen one. The groups:
 
 ``model`` (cea, fit), ``transient`` (simulate, sweep, stability), ``noise``
-(matrix), ``bag`` (info, analyze, resimulate), ``ros`` (record, replay, node,
+(matrix, study), ``bag`` (info, analyze, resimulate), ``ros`` (record, replay, node,
 bench, monitor).
 
 May import: :mod:`brake_squeal.cli.common`; the group modules are imported by
