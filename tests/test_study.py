@@ -378,3 +378,19 @@ def test_an_unreachable_scheduler_is_a_clear_error_within_the_timeout(tmp_path):
         open_executor(scheduler=f"127.0.0.1:{free_port()}", connect_timeout_s=0.5)
     with pytest.raises(ParameterError, match="exclude each other"):
         open_executor(2, scheduler="tcp://127.0.0.1:1")
+
+
+def test_the_shipped_studies_and_the_readme_figures():
+    studies = PAPER_PARAMS_FILE.parent / "studies"
+    s = st.load_spec(studies / "scatter_example.yaml", PAPER)
+    assert s.samples == 5000 and len(s.operating_points) == 10 and s.criterion == "linear"
+    summary = st.summarize(in_process(s))
+    # the README's figures for this file (seed 1, the paper's parameters)
+    assert round(summary["propensity_percent"]) == 53
+    assert round(summary["samples_squealing_percent"]) == 59
+    sens = summary["sensitivity"]
+    assert sens["k1"] > sens["theta"] > sens["mu_s"] > 0
+    assert (round(sens["k1"], 2), round(sens["theta"], 2), round(sens["mu_s"], 2)) == (0.91, 0.38, 0.09)
+    bank = load_bank(PAPER_PARAMS_FILE.parent / "bank_example.yaml")
+    b = st.load_spec(studies / "bank_scatter_example.yaml", bank)
+    assert {p.mode for p in b.parameters} == {None, "m7nd", "mode_35"}

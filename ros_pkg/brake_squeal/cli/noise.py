@@ -205,10 +205,12 @@ def _print_study(s, paths):
     print("sensitivity (Spearman rank correlation with the worst growth rate): " +
           ", ".join(f"{k} {'-' if v is None else f'{v:+.2f}'}" for k, v in sens), file=out)
     for name, h in s["hopf"].items():
-        if h["count"]:
-            none = f", none in {h['none']} samples" if h["none"] else ""
-            print(f"Hopf point {name}: median {h['p50']:.4f}, 5-95 % {h['p05']:.4f}-"
-                  f"{h['p95']:.4f}{none}", file=out)
+        if not h["count"]:
+            print(f"Hopf point {name}: none in [0, 5] in any sample", file=out)
+            continue
+        none = f", none in {h['none']} samples" if h["none"] else ""
+        print(f"Hopf point {name}: median {h['p50']:.4f}, 5-95 % {h['p05']:.4f}-"
+              f"{h['p95']:.4f}{none}", file=out)
     rate = s["assessments_per_s"]
     where = eng["kind"] + (f" at {eng['address']}" if eng.get("address") else "")
     start = f", cluster start {eng['start_s']:.2f} s" if "start_s" in eng else ""
