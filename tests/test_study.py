@@ -394,3 +394,23 @@ def test_the_shipped_studies_and_the_readme_figures():
     bank = load_bank(PAPER_PARAMS_FILE.parent / "bank_example.yaml")
     b = st.load_spec(studies / "bank_scatter_example.yaml", bank)
     assert {p.mode for p in b.parameters} == {None, "m7nd", "mode_35"}
+
+
+def test_option_errors_are_one_line(tmp_path, cli):
+    f = tmp_path / "s.yaml"
+    f.write_text(json.dumps(SPEC))
+    for args, message in ((["--workers", "0"], "--workers must be in [1, 256], got 0"),
+                          (["--workers", "two"], "--workers must be a whole number >= 1"),
+                          (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
+                           "--workers and --scheduler exclude each other"),
+                          (["--chunk-size", "0"], "--chunk-size must be >= 1"),
+                          (["--connect-timeout", "0", "--scheduler", "tcp://127.0.0.1:1"],
+                           "--connect-timeout")):
+        code, out, err = cli("study", "--spec", str(f), *args)
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and message in err, err
+    import importlib.util
+    if importlib.util.find_spec("bokeh") is None:
+        code, out, err = cli("study", "--spec", str(f), "--workers", "2", "--dashboard", "127.0.0.1:0")
+        assert code == 2 and "--dashboard needs the bokeh package" in err
+    code, out, err = cli("study", "--spec", str(tmp_path / "missing.yaml"), "--workers", "1")
+    assert code == 2 and "missing.yaml" in err and len(err.strip().splitlines()) == 1

@@ -721,7 +721,9 @@ def write_report(out_dir, summary, result):
     if sens:
         name = max(sens, key=lambda k: abs(sens[k]))
         j = spec.names.index(name)
-        paths.append(plots.plot_study_scatter(a["values"][:, j], g, a["valid"], name,
+        unit = PARAM_SPECS[spec.parameters[j].field].unit
+        label = f"{name} [{unit}]" if unit and unit != "-" else name
+        paths.append(plots.plot_study_scatter(a["values"][:, j], g, a["valid"], label,
                                               summary["thresholds"]["squeal_on"],
                                               out / "growth_scatter.png"))
     return paths
