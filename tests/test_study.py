@@ -333,16 +333,25 @@ def test_a_worker_killed_mid_run_leaves_the_result_unchanged(tmp_path, cluster):
                                                 "pressure": [1e6]})
     ref = in_process(s, chunk=50_000)
     victim = cluster.workers[1]
-    killed = []
+    killed, held = [], []
 
-    def on_progress(done):
-        if not killed and done >= 3 * 10_000:
+    with open_executor(scheduler=cluster.address) as ex:
+        client = ex._client
+        addr = [a for a, pid in client.run(os.getpid).items() if pid == victim.pid]
+        assert len(addr) == 1, client.run(os.getpid)
+
+        def on_progress(done):
+            if killed or done < 3 * 10_000:
+                return
+            deadline = time.monotonic() + 5.0
+            while not held and time.monotonic() < deadline:   # kill it while it holds a task
+                held.extend(client.processing(workers=addr)[addr[0]])
             victim.send_signal(signal.SIGKILL)
             killed.append(done)
 
-    with open_executor(scheduler=cluster.address) as ex:
         r = st.run_study(s, PAPER, NodeConfig(), ex, 10_000, on_progress=on_progress)
         assert killed and killed[0] < s.samples, "the worker was not killed mid-run"
+        assert held, "the killed worker held no task"
         assert victim.wait(10) == -signal.SIGKILL
         deadline = time.monotonic() + 30
         while len(ex._client.scheduler_info()["workers"]) != 1 and time.monotonic() < deadline:
