@@ -452,7 +452,7 @@ def _bench_study():
     same run), the issue's 5,000 x 10 linear study on the embedded cluster, and the speed-up
     of 2 Dask workers over 1 on a transient-criterion study."""
     import numpy as np
-    from brake_squeal import assessment, stability
+    from brake_squeal import assessment, cea, stability
     from brake_squeal.bank import Bank
     from brake_squeal.params import ModelParams
     from brake_squeal.sim import study as st
@@ -475,10 +475,14 @@ def _bench_study():
     n_point = 2000
     plist = [ModelParams().replace(mu_s=float(values[i, 0]), k1=float(values[i, 1]),
                                    theta=float(values[i, 2])) for i in range(n_point // speeds.size)]
-    t0 = time.perf_counter()
-    ref = np.array([[stability.operating_point(p, v, f).max_real_part for v, f in zip(speeds, forces)]
-                    for p in plist])
-    point_s = time.perf_counter() - t0
+    hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in plist]       # cached per mode, as the node does
+    point = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        ref = np.array([[stability.operating_point(p, v, f, h).max_real_part
+                         for v, f in zip(speeds, forces)] for p, h in zip(plist, hopfs)])
+        point.append(time.perf_counter() - t0)
+    point_s = min(point)
     err = float(np.abs(ref - g[:len(plist)]).max())
     per_s = n_batched / min(batched)
     point_per_s = ref.size / point_s
@@ -521,8 +525,9 @@ def _bench_study():
         "speedup_2_over_1": walls[1] / walls[2], "speedup_target": 1.6,
         "cluster_start_1_worker_s": starts[1], "cluster_start_2_workers_s": starts[2],
         "method": "assessments: assess_grid over 100,000 samples x 10 operating points, best of 3, "
-                  "pinned to one core; per point: stability.operating_point (LAPACK eigvals) over "
-                  "2000 of the same pairs, same run. 5000 x 10: brake-squeal study's default "
+                  "pinned to one core; per point: stability.operating_point (LAPACK eigvals, the Hopf "
+                  "point precomputed as the node caches it) over 2000 of the same pairs, best of 3, "
+                  "same run. 5000 x 10: brake-squeal study's default "
                   "embedded cluster (one worker process per CPU), total = cluster start + study + "
                   "close. Speed-up: embedded clusters of 1 and 2 worker processes, wall time of the "
                   "study after a warm-up task per worker (cluster start excluded, stated apart)",
