@@ -228,8 +228,10 @@ def _local(workers, dashboard):
     _quiet_logs()
     t0 = time.perf_counter()
     # the scheduler always runs an HTTP server (default port 8787): without a dashboard it
-    # gets no routes and an ephemeral loopback port
-    config = {} if dashboard is not None else {"distributed.scheduler.http.routes": []}
+    # gets no routes and an ephemeral loopback port, and the workers' statistical profiler
+    # (a stack sample every 10 ms, shown only by the dashboard) is off
+    config = {} if dashboard is not None else {"distributed.scheduler.http.routes": [],
+                                                "distributed.worker.profile.enabled": False}
     sched = None if dashboard is not None else {"dashboard": False,
                                                 "dashboard_address": "127.0.0.1:0"}
     with dask.config.set(config):
