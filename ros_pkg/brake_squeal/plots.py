@@ -669,7 +669,7 @@ def plot_study_sensitivity(summary, path, title="Sensitivity of the growth rate"
 
 
 def plot_study_hopf(summary, path, title="Hopf point over the samples"):
-    """Histogram of the Hopf point mu0 of each mode.
+    """Histogram of the Hopf point mu0 of each mode (a line where it does not scatter).
 
     Parameters
     ----------
@@ -683,10 +683,17 @@ def plot_study_hopf(summary, path, title="Hopf point over the samples"):
     Path
     """
     fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    fixed = []
     for name, h in summary["hopf"].items():
-        if h["counts"]:
-            edges = np.asarray(h["bins"])
-            ax.stairs(h["counts"], edges, label=f"{name} (median {h['p50']:.4f})", fill=False)
+        if not h["counts"]:
+            continue
+        edges = np.asarray(h["bins"])
+        if edges[0] == edges[-1]:            # the same in every sample (its mode is not scattered)
+            fixed.append((name, edges[0]))
+            continue
+        ax.stairs(h["counts"], edges, label=f"{name} (median {h['p50']:.4f})", fill=False)
+    for i, (name, mu) in enumerate(fixed):
+        ax.axvline(mu, color=f"C{i % 10}", ls=":", lw=1.2, label=f"{name} {mu:.4f} (not scattered)")
     ax.set(xlabel="Hopf point mu0 [-]", ylabel="samples", title=title)
     ax.grid(alpha=0.3)
     if summary["hopf"]:

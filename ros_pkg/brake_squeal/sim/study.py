@@ -98,6 +98,8 @@ BLOCK_SAMPLES = 1024
 MAX_SAMPLES = 100_000_000
 #: Upper bound on the operating points.
 MAX_OPERATING_POINTS = 10_000
+#: Longest run of the transient criterion [s] (one run holds up to ~1.5 MB per simulated s).
+MAX_TRANSIENT_S = 10.0
 #: Histogram bins of the Hopf point.
 HOPF_BINS = 40
 _TOP_KEYS = ("samples", "seed", "parameters", "operating_points", "criterion", "transient",
@@ -346,8 +348,9 @@ def parse_spec(doc, bank, config=None, where="study", name=None, source=""):
     if bad:
         raise _err(where, f"transient.{bad[0]}", f"unknown key ({', '.join(_TRANSIENT_KEYS)})")
     duration = _number(where, "transient.duration_s", tr.get("duration_s", 0.5))
-    if not 0.05 <= duration <= 60.0:
-        raise _err(where, "transient.duration_s", f"must be in [0.05, 60] s, got {duration:g}")
+    if not 0.05 <= duration <= MAX_TRANSIENT_S:
+        raise _err(where, "transient.duration_s",
+                   f"must be in [0.05, {MAX_TRANSIENT_S:g}] s, got {duration:g}")
     title = doc.get("name", name or "study")
     return StudySpec(samples, seed, params, speeds, pressures, criterion, duration,
                      str(title), str(source))
@@ -658,8 +661,12 @@ def summarize(result):
     for k, name in enumerate(bank.names):
         h = a["hopf_mu"][valid][:, k]
         fin = h[np.isfinite(h)]
-        counts, edges = (np.histogram(fin, bins=HOPF_BINS) if fin.size else
-                         (np.zeros(0, dtype=int), np.zeros(0)))
+        if not fin.size:
+            counts, edges = np.zeros(0, dtype=int), np.zeros(0)
+        elif fin.min() == fin.max():           # not scattered: one degenerate bin
+            counts, edges = np.array([fin.size]), np.array([fin[0], fin[0]])
+        else:
+            counts, edges = np.histogram(fin, bins=HOPF_BINS)
         hopf[name] = {**_stats(h), "none": int(nv - fin.size), "bins": edges.tolist(),
                       "counts": counts.tolist()}
     n_assess = spec.samples * len(ops) * bank.n_modes
