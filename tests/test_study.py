@@ -78,8 +78,9 @@ def test_propensity_of_one_scattered_parameter_against_its_known_threshold():
     assert summary["by_operating_point"][0]["percent"] == summary["propensity_percent"]
     assert summary["sensitivity"]["mu_s"] > 0.95          # growth rises with mu_s: rank corr ~1
     # the Hopf point does not depend on mu_s: one value, the paper's
-    assert summary["hopf"]["mode"]["p05"] == summary["hopf"]["mode"]["p95"] == pytest.approx(
-        0.3895, abs=1e-4)
+    h = summary["hopf"]["mode"]
+    assert h["p05"] == h["p95"] == pytest.approx(0.3895, abs=1e-4)
+    assert h["bins"] == [h["p50"], h["p50"]] and h["counts"] == [4000] and h["none"] == 0
 
 
 def test_samples_follow_their_distributions_and_do_not_depend_on_the_chunking():
