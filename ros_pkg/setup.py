@@ -13,6 +13,8 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/params", glob("params/*.yaml") + glob("params/*.csv")),
         (f"share/{PACKAGE}/params/schedules", glob("params/schedules/*.yaml")),
+        (f"share/{PACKAGE}/params/studies", glob("params/studies/*.yaml")),
+        (f"share/{PACKAGE}/foxglove", glob("foxglove/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -24,6 +26,7 @@ setup(
         "console_scripts": [
             "brake-squeal = brake_squeal.cli:main",
             "brake_squeal_node = brake_squeal.ros.node:main",
+            "brake_squeal_lifecycle_node = brake_squeal.ros.node:main_managed",
         ],
     },
 )

@@ -1,7 +1,8 @@
 """Recording of a node's own run: what it takes and publishes, thread-safe, never fatal.
 
 Owns: :class:`RunRecorder` (a :class:`~brake_squeal.bag.writer.BagWriter` behind a
-lock, with the first write error kept for diagnostics instead of raised).
+lock, with the first write error kept for diagnostics instead of raised; paused while
+a managed node is inactive).
 May import: ``bag.writer``; no ROS (callers hand over serialized bytes).
 """
 
@@ -45,10 +46,17 @@ class RunRecorder:
             self.writer.add_topic(topic, type_name, qos)
         self.error = None
         self.written = 0
+        #: While True, :meth:`write` records nothing (a managed node's inactive state).
+        self.paused = False
+        #: Messages handed over while paused (not recorded).
+        self.dropped_paused = 0
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
-        """Record one message (no-op after a failure)."""
+        """Record one message (no-op after a failure or while paused)."""
         if self.error is not None:
+            return
+        if self.paused:
+            self.dropped_paused += 1
             return
         with self._lock:
             try:
@@ -56,6 +64,15 @@ class RunRecorder:
                 self.written += 1
             except OSError as exc:
                 self.error = str(exc)
+
+    def pause(self):
+        """Record nothing until :meth:`resume`; what was recorded so far is flushed to disk."""
+        self.paused = True
+        self.flush()
+
+    def resume(self):
+        """Record again after :meth:`pause`."""
+        self.paused = False
 
     def flush(self):
         """Flush the current chunk (called periodically)."""

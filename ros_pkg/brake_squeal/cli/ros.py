@@ -1,8 +1,9 @@
-"""ROS commands of ``brake-squeal``: ``record``, ``replay``, ``node``, ``bench``, ``monitor``.
+"""ROS commands of ``brake-squeal``: ``record``, ``replay``, ``node``, ``bench``, ``monitor``,
+``foxglove``.
 
 Owns: their arguments, argument checks, rclpy start-up and shutdown (Ctrl-C,
 SIGTERM) and terminal output; the work is done by :mod:`brake_squeal.ros`
-(recorder, replay, node, bench, monitor). These are the commands that talk
+(recorder, replay, node, bench, monitor, foxglove_bridge). These are the commands that talk
 DDS. ``python -m brake_squeal.cli.ros ...`` runs them standalone (:func:`main`).
 
 May import: the core, :mod:`brake_squeal.sim`, :mod:`brake_squeal.bag` and
@@ -159,6 +160,12 @@ def _node_arguments(p):
                    help="ROS parameter YAML, e.g. written by `brake-squeal fit --out`")
     p.add_argument("--record", metavar="FILE|DIR",
                    help="record inputs, outputs and parameters to MCAP (a directory: rosbag2 bag)")
+    p.add_argument("--managed", action="store_true",
+                   help="a lifecycle (managed) node: starts unconfigured; configure, activate, "
+                        "deactivate, cleanup, shutdown through ~/change_state")
+    p.add_argument("--wake-on-input", action="store_true",
+                   help="wake per input arrival and assess at once when it moves the risk: "
+                        "lower input-to-risk latency, more CPU (default: a tick per block_period)")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
                    help="ROS arguments: -r __ns:=/rig1, -p NAME:=VALUE, --params-file ...")
 
@@ -166,7 +173,8 @@ def _node_arguments(p):
 @COMMANDS.command("node", _node_arguments, help="run the ROS 2 node brake_squeal_node")
 def _cmd_node(args):
     from brake_squeal.ros.node import run
-    return run(args.params_file, args.ros_args, args.record)
+    return run(args.params_file, args.ros_args, args.record, managed=args.managed,
+               wake_on_input=args.wake_on_input)
 
 
 # ------------------------------------------------------------------- bench
@@ -280,6 +288,61 @@ def _cmd_monitor(args):
         print(monitor.summary_json(state))
     elif args.once:
         print(monitor.render(state, state["duration_s"]))
+    return 0
+
+
+# ---------------------------------------------------------------- foxglove
+def _foxglove_arguments(p):
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0: any free port)")
+    p.add_argument("--topics", nargs="+", metavar="REGEX",
+                   help="serve only topics whose whole name matches one of these regular "
+                        "expressions (default: every topic with a publisher)")
+    p.add_argument("--params", nargs="+", metavar="REGEX",
+                   help="serve only parameters /node.name matching one of these (default: all)")
+    p.add_argument("--rate-limit", nargs="+", metavar="TOPIC=HZ", default=[],
+                   help="at most HZ messages per second of TOPIC to the clients, e.g. "
+                        "/brake_squeal/vibration=60")
+    p.add_argument("--client-publish", action="store_true",
+                   help="let clients publish /brake/pressure and /wheel/speed (cdr or json)")
+    p.add_argument("--queue-size", type=int, default=1024, metavar="N",
+                   help="outbox of each client [messages]; a slow client loses its oldest "
+                        "(default 1024)")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    p.add_argument("--json", action="store_true", help="print what was relayed as JSON at the end")
+    p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args")
+
+
+@COMMANDS.command("foxglove", _foxglove_arguments,
+                  help="serve the ROS topics and parameters to Foxglove (WebSocket)")
+def _cmd_foxglove(args):
+    from brake_squeal.sim.foxglove_protocol import NameFilter, parse_rate_limits
+    port = int(check_range("--port", args.port, 0, 65535))
+    queue = int(check_range("--queue-size", args.queue_size, 1, 1_000_000))
+    duration = None if args.duration is None else check_positive("--duration", args.duration)
+    limits = parse_rate_limits(args.rate_limit)
+    NameFilter(args.topics, "--topics")
+    NameFilter(args.params, "--params")
+    if not args.host.strip():
+        raise ParameterError("--host must not be empty")
+    import importlib.util
+    if importlib.util.find_spec("foxglove") is None:
+        raise ParameterError("the foxglove command needs the foxglove-sdk package "
+                             "(pip install foxglove-sdk)")
+    from brake_squeal.ros import foxglove_bridge
+    rclpy = _rclpy_init(foxglove_bridge.BRIDGE_NODE, args.ros_args)
+    try:
+        stats = foxglove_bridge.run(args.host, port, args.topics, limits, args.client_publish,
+                                    queue, args.params, duration, should_stop=_stop_flag())
+    finally:
+        rclpy.try_shutdown()
+    if args.json:
+        emit_json(stats.to_dict())
+    else:
+        print(f"foxglove: relayed {sum(stats.relayed.values())} messages on {len(stats.relayed)} "
+              f"topics in {stats.wall_s:.1f} s" + (f"; outbox-full events {stats.outbox_full}"
+                                                   if stats.outbox_full else ""))
     return 0
 
 

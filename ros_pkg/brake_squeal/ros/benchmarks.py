@@ -325,16 +325,21 @@ def _bench_replay_resim():
 
 #: Benchmark sections by name; later modules add theirs.
 def _bench_node():
-    """The node with the paper's mode and with the 8-mode example bank, in the same run."""
+    """The node with the paper's mode and with the 8-mode example bank, and the paper's mode
+    with ``--wake-on-input`` (latency against CPU), in the same run."""
     from brake_squeal.params import PAPER_PARAMS_FILE
     from brake_squeal.ros.node_bench import bench_node
     single = bench_node()
     # the bank squeals below 6.66 m/s (its highest mode, mode_35): step across that
     bank = bench_node(params_file=PAPER_PARAMS_FILE.parent / "bank_example.yaml",
                       speeds=(6.0, 7.5))
+    wake = bench_node(node_args=["--wake-on-input"])
     return {**single, "bank8": bank,
             "bank8_cpu_ratio": bank["node_cpu_percent_one_core"] / single["node_cpu_percent_one_core"],
-            "bank8_cpu_ratio_target": 1.5}
+            "bank8_cpu_ratio_target": 1.5,
+            "wake_on_input": wake,
+            "wake_on_input_cpu_ratio": wake["node_cpu_percent_one_core"]
+            / single["node_cpu_percent_one_core"]}
 
 
 @contextlib.contextmanager

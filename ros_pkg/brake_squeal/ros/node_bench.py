@@ -66,7 +66,7 @@ def _cpus(which):
 
 
 def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, params_file=None,
-               speeds=(2.5, 3.5)):
+               speeds=(2.5, 3.5), node_args=()):
     """Run the node under load and return its figures.
 
     Parameters
@@ -83,6 +83,8 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         The node's parameter file (e.g. a bank; default the paper's mode).
     speeds : (float, float)
         The step's speeds [m/s]: the node squeals at the first, not at the second.
+    node_args : sequence of str
+        More arguments of the node (e.g. ``["--wake-on-input"]``).
 
     Returns
     -------
@@ -97,7 +99,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     env.setdefault("HOME", tempfile.gettempdir())
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
                ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
-    extra = ["--params-file", str(params_file)] if params_file else []
+    extra = (["--params-file", str(params_file)] if params_file else []) + list(node_args)
     node = subprocess.Popen([python, "-m", "brake_squeal.ros.node", *extra], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))
@@ -150,6 +152,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         "risk_rate_hz": res["risks"] / res["wall_s"],
         "inputs_hz_each": rate_hz,
         "params_file": str(params_file) if params_file else "paper.yaml (one mode)",
+        "node_args": list(node_args),
         "step_speeds_m_s": list(speeds),
         "duration_s": duration,
         "placement": "node on CPU 0, driver on the other CPUs" if _cpus("node") else "shared",

@@ -31,6 +31,11 @@ sees what the node saw. Per tick, in this order:
    (a level change is reported immediately);
 4. the periodic assessment at ``risk_rate_hz``.
 
+A driver may also call ``tick`` between its periodic calls, as soon as an input arrives
+that moves the risk (:meth:`Engine.moves` tells, without changing anything): the tick
+integrates up to that input's arrival and assesses at once, so the input-to-risk latency
+does not include the wait for the next periodic tick (the node does this).
+
 May import: the core, ``sim.*``; no ROS, no MCAP.
 """
 
@@ -43,9 +48,11 @@ import numpy as np
 from brake_squeal import cea, stability
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError
+from brake_squeal.sim.cdr import CdrError
 from brake_squeal.sim.inputs import PressureInput, WheelInput
 from brake_squeal.sim.messages import TickOutputs
 from brake_squeal.sim.monitor import RiskMonitor
+from brake_squeal.sim.risk import RiskLevel
 from brake_squeal.sim.topics import resolve
 from brake_squeal.sim.window import YdotWindow
 from brake_squeal.transient import BankIntegrator
@@ -264,6 +271,14 @@ class Engine:
         self.integrator.state[:] = 0.0
         stability.operating_points(self.bank.modes, 2.5, 100.0, self.hopfs)
 
+    def hold(self):
+        """The driver stops ticking for a while and resumes later (a managed node's inactive
+        state): the next tick re-bases the schedule on its clock as the first tick does,
+        instead of catching up or skipping ahead (no overrun, no clock jump, nothing
+        integrated for the pause). The state, the held inputs, the risk and the counters are
+        kept."""
+        self._origin_ns = None
+
     @property
     def params(self):
         """ModelParams: the bank's shared parameters (its first mode)."""
@@ -306,6 +321,52 @@ class Engine:
             risk.on_inputs(now_ns, self.speed, self.force, self.stale_reason, out)
         risk.on_tick(now_ns, self.speed, self.force, self.stale_reason, out)
         return out
+
+    def moves(self, samples):
+        """Whether taking ``samples`` now would assess the risk at once (step 3 of
+        :meth:`tick`): a sample that moves the held speed or force by more than the risk
+        steps since the last assessment, or any sample while the risk is STALE.
+
+        Read-only (nothing is counted, held or assessed): a driver woken per input arrival
+        calls :meth:`tick` at once when this is True and otherwise leaves the samples for
+        its next periodic tick. Samples are decoded with the fast path only; one it does
+        not take counts as moving (the tick decides). A sample the tick would reject may
+        count as moving too: the only cost is a tick earlier than the periodic one.
+
+        Parameters
+        ----------
+        samples : iterable of (str, bytes)
+            As for :meth:`tick`.
+
+        Returns
+        -------
+        bool
+        """
+        risk, c = self.risk, self.config
+        if risk.assessment.level is RiskLevel.STALE:
+            return any(True for _ in samples)
+        speed, force, moved = self.speed, self.force, risk.schedule.moved
+        for key, raw in samples:
+            track = self.tracks[key]
+            try:
+                decoded = track._parse(raw, c)
+            except CdrError:
+                return True
+            if track is self.in_pressure:
+                force = decoded[1] * c.force_per_pascal
+            else:
+                _stamp, names, vel = decoded
+                i = 0
+                if c.wheel_joint:
+                    if c.wheel_joint not in names:
+                        continue
+                    i = names.index(c.wheel_joint)
+                if i >= len(vel):
+                    continue
+                speed = vel[i] * c.pad_radius
+            if moved(speed, force):
+                return True
+        return False
 
     def stale_reason(self, now):
         """Why the risk is STALE at ``now`` [ns] ("" when both inputs are fresh)."""

@@ -1,0 +1,335 @@
+"""The parts of the Foxglove bridge that need neither ROS nor the Foxglove SDK.
+
+Owns: ROS parameter values <-> Foxglove parameter values (:func:`to_foxglove`,
+:func:`from_foxglove`, the ROS ``ParameterType`` codes), the bridge's parameter
+names (``/node.param``, :func:`parameter_name`, :func:`split_parameter_name`),
+the topic and parameter filter (:class:`NameFilter`), the per-topic rate limiter
+(:class:`RateLimiter`, :func:`parse_rate_limits`) and the accounting of slow
+clients from the SDK's log records (:class:`ClientAccounting`).
+The bridge itself (rclpy, ``foxglove``) is :mod:`brake_squeal.ros.foxglove_bridge`.
+
+May import: the core errors; never ROS, the Foxglove SDK, MCAP, ``bag``, ``ros`` or ``cli``.
+"""
+
+import base64
+import math
+import re
+from dataclasses import dataclass, field
+
+from brake_squeal.errors import ParameterError
+
+__all__ = ["NOT_SET", "BOOL", "INTEGER", "DOUBLE", "STRING", "BYTE_ARRAY", "BOOL_ARRAY",
+           "INTEGER_ARRAY", "DOUBLE_ARRAY", "STRING_ARRAY", "TYPE_NAMES", "to_foxglove",
+           "from_foxglove", "parameter_name", "split_parameter_name", "NameFilter",
+           "RateLimiter", "parse_rate_limits", "ClientAccounting", "ClientState"]
+
+# rcl_interfaces/msg/ParameterType codes.
+NOT_SET, BOOL, INTEGER, DOUBLE, STRING = 0, 1, 2, 3, 4
+BYTE_ARRAY, BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = 5, 6, 7, 8, 9
+#: Type code -> the name ROS uses in messages and errors.
+TYPE_NAMES = {NOT_SET: "not set", BOOL: "bool", INTEGER: "integer", DOUBLE: "double",
+              STRING: "string", BYTE_ARRAY: "byte array", BOOL_ARRAY: "bool array",
+              INTEGER_ARRAY: "integer array", DOUBLE_ARRAY: "double array",
+              STRING_ARRAY: "string array"}
+_INT64 = (-(1 << 63), (1 << 63) - 1)
+
+
+def to_foxglove(type_code, value):
+    """A ROS parameter value as Foxglove sends it.
+
+    Parameters
+    ----------
+    type_code : int
+        ROS ``ParameterType`` code.
+    value : bool, int, float, str, bytes or list
+        The value of the field that ``type_code`` selects.
+
+    Returns
+    -------
+    (object, str or None)
+        The native value (JSON-able; a byte array as bytes) and the Foxglove type hint:
+        ``"float64"`` for a double (so 1.0 stays a float on the wire), ``"float64_array"``,
+        ``"byte_array"``, else None. ``(None, None)`` for an unset parameter.
+    """
+    if type_code == DOUBLE:
+        return float(value), "float64"
+    if type_code == DOUBLE_ARRAY:
+        return [float(x) for x in value], "float64_array"
+    if type_code == BYTE_ARRAY:
+        return bytes(bytearray(int(b) & 0xFF if isinstance(b, int) else ord(b) for b in value)), "byte_array"
+    if type_code == BOOL:
+        return bool(value), None
+    if type_code == INTEGER:
+        return int(value), None
+    if type_code == STRING:
+        return str(value), None
+    if type_code == BOOL_ARRAY:
+        return [bool(x) for x in value], None
+    if type_code == INTEGER_ARRAY:
+        return [int(x) for x in value], None
+    if type_code == STRING_ARRAY:
+        return [str(x) for x in value], None
+    return None, None
+
+
+def _infer(value):
+    if isinstance(value, bool):
+        return BOOL
+    if isinstance(value, int):
+        return INTEGER
+    if isinstance(value, float):
+        return DOUBLE
+    if isinstance(value, str):
+        return STRING
+    if isinstance(value, (bytes, bytearray)):
+        return BYTE_ARRAY
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise ValueError("an empty array has no type; set a parameter that exists")
+        if all(isinstance(x, bool) for x in value):
+            return BOOL_ARRAY
+        if all(isinstance(x, int) and not isinstance(x, bool) for x in value):
+            return INTEGER_ARRAY
+        if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+            return DOUBLE_ARRAY
+        if all(isinstance(x, str) for x in value):
+            return STRING_ARRAY
+        raise ValueError("arrays must hold values of one type (bool, integer, double or string)")
+    raise ValueError(f"values of type {type(value).__name__} are not ROS parameter values")
+
+
+def _scalar(value, code, what):
+    if code == BOOL:
+        if isinstance(value, bool):
+            return value
+    elif code == INTEGER:
+        if isinstance(value, bool):
+            pass
+        elif isinstance(value, int):
+            if _INT64[0] <= value <= _INT64[1]:
+                return value
+            raise ValueError(f"{what}: {value} is outside the 64-bit integer range")
+        elif isinstance(value, float) and math.isfinite(value) and value == int(value):
+            return int(value)
+    elif code == DOUBLE:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif code == STRING:
+        if isinstance(value, str):
+            return value
+    raise ValueError(f"{what}: expected {TYPE_NAMES[code]}, got {value!r}")
+
+
+def from_foxglove(value, type_code=None):
+    """A value a Foxglove client set, as the ROS parameter of type ``type_code``.
+
+    Parameters
+    ----------
+    value : object
+        The native value of the Foxglove parameter (``Parameter.get_value()``): bool, int,
+        float, str, bytes or a list of these.
+    type_code : int, optional
+        The parameter's current ROS type. A compatible value is converted to it (a slider's
+        ``1`` for a double parameter is 1.0, a whole float for an integer one the integer);
+        None or :data:`NOT_SET`: the type is inferred from the value.
+
+    Returns
+    -------
+    (int, object)
+        The ROS type code and the value for its field.
+
+    Raises
+    ------
+    ValueError
+        The value cannot be a parameter of that type (the reason as the message).
+    """
+    if value is None:
+        raise ValueError("deleting a parameter (no value) is not supported")
+    code = _infer(value) if type_code in (None, NOT_SET) else int(type_code)
+    if code in (BOOL, INTEGER, DOUBLE, STRING):
+        return code, _scalar(value, code, "value")
+    if code == BYTE_ARRAY:
+        if isinstance(value, (bytes, bytearray)):
+            return code, bytes(value)
+        if isinstance(value, str):                      # base64 on the wire
+            try:
+                return code, base64.b64decode(value, validate=True)
+            except ValueError:
+                raise ValueError("value: expected a base64 byte array") from None
+        if isinstance(value, (list, tuple)) and all(isinstance(x, int) and not isinstance(x, bool)
+                                                     and 0 <= x <= 255 for x in value):
+            return code, bytes(value)
+        raise ValueError(f"value: expected byte array, got {value!r}")
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"value: expected {TYPE_NAMES.get(code, code)}, got {value!r}")
+    elem = {BOOL_ARRAY: BOOL, INTEGER_ARRAY: INTEGER, DOUBLE_ARRAY: DOUBLE, STRING_ARRAY: STRING}.get(code)
+    if elem is None:
+        raise ValueError(f"unknown ROS parameter type {type_code!r}")
+    return code, [_scalar(x, elem, f"element {i}") for i, x in enumerate(value)]
+
+
+def parameter_name(node, param):
+    """The bridge's name of parameter ``param`` of node ``node`` (fully qualified):
+    ``/ns/node.param``, as foxglove_bridge names them."""
+    return f"{node}.{param}"
+
+
+def split_parameter_name(name):
+    """``/ns/node.param`` -> ``("/ns/node", "param")`` (node names hold no dots; parameter
+    names may: ``/brake_squeal_node.modes.m7nd.c1``).
+
+    Raises
+    ------
+    ValueError
+        Not of that form.
+    """
+    node, dot, param = name.partition(".")
+    if not dot or not node.startswith("/") or not param or node.endswith("/"):
+        raise ValueError(f"parameter name {name!r} is not /node.parameter")
+    return node, param
+
+
+class NameFilter:
+    """Which topics (or parameters) the bridge serves: regular expressions matched against
+    the whole name (foxglove_bridge's ``topic_whitelist``, ``param_whitelist``); a plain
+    topic name matches itself.
+
+    Parameters
+    ----------
+    patterns : iterable of str, optional
+        Default: every name (``.*``).
+    option : str
+        The option named in errors.
+
+    Raises
+    ------
+    ParameterError
+        A pattern that is not a regular expression.
+    """
+
+    def __init__(self, patterns=None, option="--topics"):
+        self.patterns = list(patterns) if patterns else [".*"]
+        self._res = []
+        for p in self.patterns:
+            try:
+                self._res.append(re.compile(p))
+            except re.error as exc:
+                raise ParameterError(f"{option}: {p!r} is not a regular expression ({exc})") from None
+
+    def __call__(self, topic):
+        return any(r.fullmatch(topic) for r in self._res)
+
+
+class RateLimiter:
+    """Passes at most ``rate_hz`` messages per second on average, evenly spaced.
+
+    A message passes if it comes at least one period after the slot of the last one that
+    passed; slots advance by whole periods, so a 1 kHz stream limited to 60 Hz passes 60
+    per second (not 1000 / ceil(1000 / 60)), and after a pause the next message passes
+    at once (no burst is owed).
+
+    Parameters
+    ----------
+    rate_hz : float
+        > 0 [Hz].
+    """
+
+    def __init__(self, rate_hz):
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError("rate must be a positive number [Hz]")
+        self.rate_hz = float(rate_hz)
+        self.period_ns = int(round(1e9 / self.rate_hz))
+        self._next = None
+        self.passed = 0
+        self.dropped = 0
+
+    def allow(self, t_ns):
+        """Whether a message received at ``t_ns`` [ns] passes (counted either way)."""
+        if self._next is None or t_ns >= self._next:
+            if self._next is None or t_ns - self._next >= self.period_ns:
+                self._next = t_ns + self.period_ns           # idle: start a new grid here
+            else:
+                self._next += self.period_ns
+            self.passed += 1
+            return True
+        self.dropped += 1
+        return False
+
+
+def parse_rate_limits(items):
+    """``--rate-limit TOPIC=HZ ...`` -> {topic: Hz}.
+
+    Raises
+    ------
+    ParameterError
+        Not ``/topic=HZ`` with HZ > 0, or a topic given twice.
+    """
+    out = {}
+    for item in items or ():
+        topic, eq, hz = item.rpartition("=")
+        try:
+            rate = float(hz)
+        except ValueError:
+            rate = float("nan")
+        if not eq or not topic.startswith("/") or not (rate > 0 and math.isfinite(rate)):
+            raise ParameterError(f"--rate-limit: expected /TOPIC=HZ with HZ > 0, got {item!r}")
+        if topic in out:
+            raise ParameterError(f"--rate-limit: {topic} given twice")
+        out[topic] = rate
+    return out
+
+
+@dataclass
+class ClientState:
+    """What the bridge knows of one client (by its address ``host:port``)."""
+
+    address: str
+    connected: bool = True
+    outbox_full: int = 0
+
+
+# The records the foxglove-sdk server logs (foxglove-sdk 0.30.3, Python logger
+# "foxglove.websocket..."): the only way the SDK tells a Python program that a client's
+# outbox (``message_backlog_size`` messages) is full and its oldest messages are dropped.
+_REGISTERED = re.compile(r"^Registered client (\S+)$")
+_UNREGISTERED = re.compile(r"^Unregistered client (\S+)$")
+_OUTBOX_FULL = re.compile(r"^outbox for client (\S+) full$")
+
+
+@dataclass
+class ClientAccounting:
+    """Clients and their dropped-message events, read from the SDK's log records.
+
+    The SDK drops a slow client's oldest queued messages when its outbox is full and
+    logs ``outbox for client ADDR full`` at most once per 30 s (one throttle for all
+    clients); it exposes no per-client drop counter. So :attr:`ClientState.outbox_full`
+    counts those *events* (a lower bound of the episodes, not of the messages).
+    """
+
+    clients: dict = field(default_factory=dict)
+
+    def feed(self, message):
+        """Account one SDK log message; returns ``(event, address)`` or None.
+
+        ``event`` is ``"connected"``, ``"disconnected"`` or ``"outbox_full"``.
+        """
+        for rx, event in ((_OUTBOX_FULL, "outbox_full"), (_REGISTERED, "connected"),
+                          (_UNREGISTERED, "disconnected")):
+            m = rx.match(message.strip())
+            if m:
+                addr = m.group(1)
+                st = self.clients.setdefault(addr, ClientState(addr))
+                if event == "outbox_full":
+                    st.outbox_full += 1
+                else:
+                    st.connected = event == "connected"
+                return event, addr
+        return None
+
+    def connected(self):
+        """Addresses of the connected clients."""
+        return sorted(a for a, s in self.clients.items() if s.connected)
+
+    def outbox_full_total(self):
+        """Outbox-full events of all clients so far."""
+        return sum(s.outbox_full for s in self.clients.values())
