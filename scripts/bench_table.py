@@ -97,6 +97,17 @@ def rows(b):
                         f"{_f(blat.get('p50'), '.1f')} / {_f(blat.get('p99'), '.1f')} ms", "as one mode",
                         f"steps {bk.get('step_speeds_m_s')} m/s, n = {blat.get('n', '-')}, "
                         f"max {_f(blat.get('max'), '.1f')} ms"))
+        wk = nd.get("wake_on_input")
+        if wk:
+            wlat = wk.get("latency_ms", {})
+            out.append(("`--wake-on-input`: input-to-risk latency p50 / p99",
+                        f"{_f(wlat.get('p50'), '.2f')} / {_f(wlat.get('p99'), '.2f')} ms",
+                        "p50 <= 0.5 ms, p99 <= 1 ms (issue 13: not met)",
+                        f"same run, n = {wlat.get('n', '-')}, max {_f(wlat.get('max'), '.1f')} ms"))
+            out.append(("`--wake-on-input`: node CPU / ratio to the default",
+                        f"{_f(wk.get('node_cpu_percent_one_core'), '.1f')} % / "
+                        f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "no higher than default",
+                        f"overruns {wk.get('overruns', '-')}"))
         jit = nd.get("machine_wakeup_lateness_ms")
         if jit:
             out.append(("machine: lateness of a 2 ms sleep on the node's CPU, p50 / p99 / max",
