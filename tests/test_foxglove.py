@@ -593,6 +593,11 @@ def test_a_stalled_client_does_not_stop_another(graph, client):
         good = client(port)
         chans = good.topics()
         sid = good.subscribe(["/brake_squeal/vibration"])["/brake_squeal/vibration"]
+        # the stream's own gaps before the other client stalls: what this machine shows now
+        good.pump(2.0)
+        tb = time.monotonic()
+        before = [f[3] for f in good.payloads(sid) if f[3] >= tb - 1.5]
+        base_gap = max((b - a for a, b in zip(before, before[1:])), default=0.0)
         stalled = _stalled_client(port, [chans[t]["id"] for t in NODE_TOPICS])
         addr = "%s:%d" % stalled.getsockname()
         t0 = time.monotonic()
@@ -608,8 +613,8 @@ def test_a_stalled_client_does_not_stop_another(graph, client):
         assert len(times) > 100
         # the 1 kHz stream to the good client never stopped while the other stalled
         gap = max(b - a for a, b in zip(times, times[1:]))
-        bound = 0.1 + rostools.slack(t0, t1, hops=3)
-        assert gap <= bound, (gap, bound, rostools.machine_probe().summary(t0, t1))
+        bound = 0.1 + rostools.slack(t0, t1, hops=3) + 2.0 * base_gap
+        assert gap <= bound, (gap, bound, base_gap, rostools.machine_probe().summary(t0, t1))
     finally:
         if stalled is not None:
             stalled.close()

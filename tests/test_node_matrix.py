@@ -83,8 +83,12 @@ def test_bench_schedule_node_record_analyze_matrix_agrees_with_offline(tmp_path)
     code, out, err = _cli("analyze", rec, "--matrix", "--out", tmp_path / "measured", "--json")
     assert code == 0, err
     measured = json.loads(out)["results"]
-    assert [(r["kind"], r["speed"], r["speed_to"]) for r in measured] == [
-        ("drag", 2.0, 2.0), ("drag", 4.0, 4.0), ("decel", 5.0, 1.0), ("decel", 4.5, 3.5)], measured
+    # measured speeds: a ramp's start speed is read at the brake-on edge, so a few ms of
+    # sample jitter on a loaded machine moves it by ~0.01 m/s (4 m/s per s: 0.008 m/s per 2 ms)
+    want = [("drag", 2.0, 2.0), ("drag", 4.0, 4.0), ("decel", 5.0, 1.0), ("decel", 4.5, 3.5)]
+    assert [r["kind"] for r in measured] == [k for k, _, _ in want], measured
+    for r, (_k, v0, v1) in zip(measured, want):
+        assert r["speed"] == pytest.approx(v0, abs=0.03) and r["speed_to"] == pytest.approx(v1, abs=0.03), r
     assert [r["squeal"] for r in measured] == EXPECTED
 
     # the offline matrix of the same schedule agrees on which squeal
