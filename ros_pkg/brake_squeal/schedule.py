@@ -43,7 +43,7 @@ from pathlib import Path
 from brake_squeal.errors import ParameterError, ParameterFileError
 from brake_squeal.params import PAPER_PARAMS_FILE, yaml_load
 from brake_squeal.temperature import TEMPERATURE_RANGE_C
-from brake_squeal.validation import parse_float, read_text_file
+from brake_squeal.validation import file_number, read_text_file
 
 __all__ = ["Application", "Schedule", "load_schedule", "parse_schedule", "SCHEDULES_DIR",
            "SHIPPED_SCHEDULES", "KINDS", "MAX_APPLICATIONS", "MAX_SPEED", "MAX_PRESSURE",
@@ -149,19 +149,17 @@ class Schedule:
         return math.fsum(a.duration for a in self.applications)
 
 
-def _err(where, section, key, message):
+def _label(where, section, key):
     sec = f"section {section!r}" if isinstance(section, str) else f"section {section}"
-    return ParameterError(f"{where}: {sec}: {key}: {message}")
+    return f"{where}: {sec}: {key}"
+
+
+def _err(where, section, key, message):
+    return ParameterError(f"{_label(where, section, key)}: {message}")
 
 
 def _number(where, section, key, x):
-    try:
-        v = parse_float(key, x)
-    except ParameterError:
-        raise _err(where, section, key, f"must be a number, got {x!r}") from None
-    if not math.isfinite(v):
-        raise _err(where, section, key, f"must be finite, got {x!r}")
-    return v
+    return file_number(_label(where, section, key), x)
 
 
 def _values(where, section, key, raw, low, high, what):

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from brake_squeal.errors import ParameterError, ParameterFileError
 
-__all__ = ["check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float",
+__all__ = ["file_number", "check_finite", "check_positive", "check_nonnegative", "check_range", "parse_float",
            "ParamSpec", "spec_field", "specs_of", "validate_fields", "Specified", "read_text_file"]
 
 
@@ -41,6 +41,29 @@ def parse_float(name, value):
         return float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} must be a number, got {value!r}") from None
+
+
+def file_number(label, value):
+    """Return a value read from a file as a finite float, or raise naming where it stood.
+
+    Parameters
+    ----------
+    label : str
+        Where the value stood, e.g. ``"s.yaml: section 'drag': pressure"``.
+    value : object
+
+    Raises
+    ------
+    ParameterError
+        ``{label}: must be a number, got ...`` or ``{label}: must be finite, got ...``.
+    """
+    try:
+        x = parse_float(label, value)
+    except ParameterError:
+        raise ParameterError(f"{label}: must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{label}: must be finite, got {value!r}")
+    return x
 
 
 def check_finite(name, value):

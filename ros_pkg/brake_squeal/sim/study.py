@@ -70,6 +70,7 @@ for any chunking, worker count or cluster.
 import csv
 import json
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,7 +82,7 @@ from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.matrix import json_safe
 from brake_squeal.params import PARAM_SPECS, yaml_load
 from brake_squeal.sim.config import NodeConfig
-from brake_squeal.validation import parse_float, read_text_file
+from brake_squeal.validation import file_number, read_text_file
 
 __all__ = ["StudySpec", "Scatter", "DISTRIBUTIONS", "CRITERIA", "BLOCK_SAMPLES", "MAX_SAMPLES",
            "load_spec", "parse_spec", "draw", "param_rows", "study_chunk", "run_study", "summarize",
@@ -193,15 +194,7 @@ def _err(where, key, message):
 
 
 def _number(where, key, x):
-    if isinstance(x, (list, tuple, dict)) or x is None:
-        raise _err(where, key, f"must be a number, got {x!r}")
-    try:
-        v = parse_float(key, x)
-    except ParameterError:
-        raise _err(where, key, f"must be a number, got {x!r}") from None
-    if not math.isfinite(v):
-        raise _err(where, key, f"must be finite, got {x!r}")
-    return v
+    return file_number(f"{where}: {key}", x)
 
 
 def _whole(where, key, x, low, high):
@@ -423,9 +416,7 @@ def param_rows(spec, bank, values):
             assessment.set_column(pv, s.field, np.repeat(col, m))
         else:
             k = bank.names.index(s.mode)
-            view = pv[k::m]
-            assessment.set_column(view, s.field, col)
-            pv[k::m] = view
+            assessment.set_column(pv[k::m], s.field, col)      # a view: set in place
     return pv, valid
 
 
@@ -481,7 +472,7 @@ def study_chunk(spec, bank, config, span):
 def _transient_grid(spec, bank, config, values, valid, speeds, forces):
     """(growth, freq) (n * M, P) of the transient criterion: every valid (sample, mode) run
     from rest at every operating point, in ensemble batches."""
-    from brake_squeal import analysis, signals, stability, transient
+    from brake_squeal import analysis, cea, signals, stability, transient
     n, m, n_ops = values.shape[0], bank.n_modes, speeds.size
     g = np.full((n * m, n_ops), np.nan)
     f = np.full((n * m, n_ops), np.nan)
@@ -493,21 +484,22 @@ def _transient_grid(spec, bank, config, values, valid, speeds, forces):
                 changes[k][s.field] = float(values[i, j])
         for k in range(m):
             p = bank.modes[k].replace(**changes[k]) if changes[k] else bank.modes[k]
+            hopf = cea.hopf_point(p, 0.0, 5.0)          # once per parameter set, not per point
             for o in range(n_ops):
-                members.append((i * m + k, o, p))
+                members.append((i * m + k, o, p, hopf))
     th = config.thresholds.squeal_on
     for b in range(0, len(members), _TRANSIENT_BATCH):
         batch = members[b:b + _TRANSIENT_BATCH]
-        plist = [p for _, _, p in batch]
-        vs = np.array([speeds[o] for _, o, _ in batch])
-        fs = np.array([forces[o] for _, o, _ in batch])
+        plist = [p for _, _, p, _ in batch]
+        vs = np.array([speeds[o] for _, o, _, _ in batch])
+        fs = np.array([forces[o] for _, o, _, _ in batch])
         runs = transient.simulate_ensemble(plist, vs, fs, spec.duration_s,
                                            steps_per_period=config.steps_per_period,
                                            decimation=4)
-        for (row, o, p), r, v, F in zip(batch, runs, vs, fs):
-            op = stability.operating_point(p, float(v), float(F))
+        for (row, o, p, hopf), r, v, F in zip(batch, runs, vs, fs):
             if r.t.size < 10:
                 continue
+            op = stability.operating_point(p, float(v), float(F), hopf)
             rate = analysis.transient_growth_rate(p, r, op)
             if r.diverged:
                 rate = max(rate, th * 10.0) if math.isfinite(rate) else th * 10.0
@@ -548,7 +540,7 @@ class StudyResult:
     chunks: int = 0
 
 
-def default_chunk_samples(spec, bank, workers):
+def default_chunk_samples(spec, workers):
     """Samples per task: a few tasks per worker, but enough work in each to pay its overhead.
 
     Linear: >= 2048 samples per task (~20,000 assessments); transient: ~8 tasks
@@ -579,10 +571,9 @@ def run_study(spec, bank, config, executor, chunk_samples=None, on_progress=None
     -------
     StudyResult
     """
-    import time
     bank = Bank.of(bank)
     config = NodeConfig() if config is None else config
-    size = default_chunk_samples(spec, bank, executor.workers) if chunk_samples is None \
+    size = default_chunk_samples(spec, executor.workers) if chunk_samples is None \
         else int(chunk_samples)
     if size < 1:
         raise ParameterError(f"--chunk-size must be >= 1, got {size}")
