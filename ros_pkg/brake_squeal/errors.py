@@ -30,7 +30,7 @@ class ParameterFileError(BrakeSquealError, OSError):
 
 
 class ClusterError(BrakeSquealError, ConnectionError):
-    """A Dask scheduler cannot be reached, has no workers, or lost the work."""
+    """A Dask scheduler cannot be reached, or has no worker, in the time allowed."""
 
 
 class ConvergenceError(BrakeSquealError, RuntimeError):

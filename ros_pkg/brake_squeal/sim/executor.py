@@ -112,9 +112,8 @@ class Executor:
         Raises
         ------
         Exception
-            A task's own exception (re-raised here; the other tasks are cancelled).
-        ClusterError
-            The cluster lost its scheduler connection.
+            A task's own exception (re-raised here; the other tasks are cancelled), or
+            distributed's own error when the connection to the scheduler is lost.
         """
         tasks = list(tasks)
         shared = tuple(shared)
