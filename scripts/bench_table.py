@@ -84,8 +84,11 @@ def rows(b):
                     f"{nd.get('duration_s', '-')} s run, {nd.get('placement', '')}"))
         out.append(("real-time lag first / last / max", f"{_f(lag.get('first'), '.1f')} / {_f(lag.get('last'), '.1f')} / "
                     f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
+        flat = nd.get("flag_latency_ms", {})
         out.append(("input-to-risk latency p50 / p99", f"{_f(lat.get('p50'), '.1f')} / {_f(lat.get('p99'), '.1f')} ms",
-                    "p99 < 5 ms", f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"))
+                    "p99 < 5 ms", f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"
+                    + (f"; to the Bool flag {_f(flat.get('p50'), '.1f')} / {_f(flat.get('p99'), '.1f')} ms"
+                       if flat else "")))
         bk = nd.get("bank8")
         if bk:
             blat = bk.get("latency_ms", {})
@@ -100,14 +103,24 @@ def rows(b):
         wk = nd.get("wake_on_input")
         if wk:
             wlat = wk.get("latency_ms", {})
+            wflat = wk.get("flag_latency_ms", {})
             out.append(("`--wake-on-input`: input-to-risk latency p50 / p99",
                         f"{_f(wlat.get('p50'), '.2f')} / {_f(wlat.get('p99'), '.2f')} ms",
-                        "p50 <= 0.5 ms, p99 <= 1 ms (issue 13: not met)",
-                        f"same run, n = {wlat.get('n', '-')}, max {_f(wlat.get('max'), '.1f')} ms"))
+                        "p50 <= 0.5 ms, p99 <= 1 ms (issue 13: below this machine's floor)",
+                        f"same run, n = {wlat.get('n', '-')}, max {_f(wlat.get('max'), '.1f')} ms"
+                        + (f"; to the Bool flag {_f(wflat.get('p50'), '.2f')} / "
+                           f"{_f(wflat.get('p99'), '.2f')} ms" if wflat else "")))
             out.append(("`--wake-on-input`: node CPU / ratio to the default",
                         f"{_f(wk.get('node_cpu_percent_one_core'), '.1f')} % / "
                         f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "no higher than default",
                         f"overruns {wk.get('overruns', '-')}"))
+        fl = nd.get("latency_floor")
+        if fl:
+            flat = fl.get("latency_ms", {})
+            out.append(("latency floor: an rclpy echo in the node's place (`echo_floor`), p50 / p99",
+                        f"{_f(flat.get('p50'), '.2f')} / {_f(flat.get('p99'), '.2f')} ms", "",
+                        f"same driver and run, n = {flat.get('n', '-')}, max {_f(flat.get('max'), '.1f')} ms; "
+                        f"its CPU {_f(fl.get('node_cpu_percent_one_core'), '.1f')} %"))
         jit = nd.get("machine_wakeup_lateness_ms")
         if jit:
             out.append(("machine: lateness of a 2 ms sleep on the node's CPU, p50 / p99 / max",

@@ -69,6 +69,54 @@ def test_flags_equal_the_nodes_classifier(population):
     assert 0 < node.sum() < node.size          # both classes present
 
 
+def test_bank_linearisation_equals_the_per_point_path(population):
+    """The node's compiled operating points (all four eigenvalues, damping, Hopf margin)
+    against LAPACK's, and its growth rates bit for bit against assess_grid's."""
+    ps, ops = population
+    g, _ = A.assess_grid(A.param_matrix(ps), SPEEDS, FORCES)
+    lin = A.BankLinearisation(ps, [cea.hopf_point(p, 0.0, 5.0) for p in ps])
+    for j, (v, force) in enumerate(zip(SPEEDS, FORCES)):
+        got = lin.operating_points(v, force)
+        assert [o.max_real_part for o in got] == g[:, j].tolist()
+        for i, o in enumerate(got):
+            ref = ops[i][j]
+            assert (o.speed, o.force) == (ref.speed, ref.force)
+            assert o.mu == pytest.approx(ref.mu, abs=1e-15)
+            assert o.hopf_margin == pytest.approx(ref.hopf_margin, abs=1e-12) or (
+                math.isnan(o.hopf_margin) and math.isnan(ref.hopf_margin))
+            # the same spectrum: each root has its LAPACK twin (conjugate pairs, any order)
+            scale = np.abs(ref.eigenvalues).max()
+            for lam in o.eigenvalues:
+                assert np.abs(ref.eigenvalues - lam).min() < 1e-9 * scale
+            assert o.min_damping_ratio == pytest.approx(ref.min_damping_ratio, abs=1e-9)
+    # the buffers are reused, the operating points keep their own eigenvalues
+    a = lin.operating_points(1.0, 100.0)[0].eigenvalues.copy()
+    first = lin.operating_points(1.0, 100.0)[0]
+    lin.operating_points(5.0, 100.0)
+    assert np.array_equal(first.eigenvalues, a)
+    with pytest.raises(ValueError):
+        lin.operating_points(float("nan"), 100.0)
+
+
+def test_critical_speeds_equal_brents_root_on_the_per_point_path(population):
+    """BankLinearisation.critical_speeds (the node's critical speed, compiled) against
+    stability.critical_speed_exact (LAPACK + Brent), with the monitor's fallback (v_max
+    when above the threshold at v_max, else 0)."""
+    ps = population[0][::12] + population[0][-2:]
+    lin = A.BankLinearisation(ps, [cea.hopf_point(p, 0.0, 5.0) for p in ps])
+    kinds = set()
+    for force in (0.5, 100.0, 2000.0):
+        for th in (6.0, 40.0):
+            got = lin.critical_speeds(force, th)
+            for p, vc in zip(ps, got):
+                ref = stability.critical_speed_exact(p, force, threshold=th)
+                if ref is None:
+                    ref = 20.0 if stability.operating_point(p, 20.0, force).max_real_part > th else 0.0
+                kinds.add("root" if 0.0 < ref < 20.0 else ref)
+                assert vc == pytest.approx(ref, abs=1e-7), (p, force, th)
+    assert "root" in kinds and 0.0 in kinds
+
+
 def test_an_exact_coalescence_and_the_threshold_region():
     # at the Hopf point the undamped CEA matrix has a double eigenvalue pair: the most
     # ill-conditioned case; both methods agree to ~sqrt(eps) of the frequency

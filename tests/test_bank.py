@@ -4,12 +4,14 @@ engine bit for bit, per-mode risk against each mode's linearisation, the superpo
 import hashlib
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from brake_squeal import stability
+from brake_squeal import cea, stability
+from brake_squeal.assessment import BankLinearisation
 from brake_squeal.bank import Bank, bank_from_values, flat_values, flatten, load_bank
 from brake_squeal.bag.reader import Bag
 from brake_squeal.bag.resimulate import resimulate
@@ -103,28 +105,84 @@ def _digests(path):
     return topics
 
 
+#: The SquealRisk fields that come from the eigenvalues themselves: since the node assesses
+#: with the compiled quartic kernel (assessment.BankLinearisation) instead of LAPACK they
+#: differ from the single-mode code's by rounding (growth <= 2.3e-9 1/s, damping ratio
+#: <= 5e-14, frequency <= 6e-10 Hz on these recordings; the critical speed, a root of the
+#: growth rate, and with it the speed margin by ~1e-10 m/s), as does the growth printed in
+#: the reason at v = 0, where both are zero up to rounding (4.87e-14 vs 6.9e-42 1/s).
+_EIGEN_FIELDS = ("max_real_part", "min_damping_ratio", "squeal_freq_hz", "speed_margin",
+                 "mode_max_real_part", "mode_freq_hz", "mode_critical_speed")
+
+
+def _plain(v):
+    return v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, (list, tuple)) else v
+
+
+def _risk_digest(msgs, decode):
+    """sha256 of every SquealRisk's log time and fields, the eigenvalue fields left out and
+    the reason's growth number masked (``tests/data/single_mode_golden.json``:
+    ``masked_sha256``, recorded from the LAPACK code whose bytes give ``sha256``)."""
+    h = hashlib.sha256()
+    for m in msgs:
+        r = decode(m)
+        keep = {}
+        for k in r.__slots__:
+            if k == "header" or k.startswith("_") or k in _EIGEN_FIELDS:
+                continue
+            v = _plain(getattr(r, k))
+            keep[k] = re.sub(r"growth \S+ 1/s", "growth G 1/s", v) if k == "reason" else v
+        h.update(json.dumps([m.log_time_ns, keep], sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
 @pytest.mark.parametrize("name", ["bench_decel_inputs", "node_decel_run"])
 def test_bank_of_one_equals_the_single_mode_engine_bit_for_bit(tmp_path, name):
     """The recorded outputs of the single-mode code (before banks) are the prefix of every
-    message now (the per-mode arrays are appended), byte for byte, at the same log times."""
+    message now (the per-mode arrays are appended), byte for byte, at the same log times;
+    the risk's eigenvalue fields equal the LAPACK linearisation at each message's inputs
+    to rounding, and everything else in it is as before."""
     from mcap_ros2.decoder import DecoderFactory  # independent decoder of the new fields
     golden = json.loads((ROOT / "tests/data/single_mode_golden.json").read_text())[name]
     out = tmp_path / "resim.mcap"
     resimulate(ROOT / "recordings" / f"{name}.mcap", out=out)
     got = _digests(out)
     assert set(got) == set(golden)
+    bag = Bag(out)
+    decode = bag.decoder()
     for topic, ref in golden.items():
         msgs = got[topic]
         assert len(msgs) == ref["count"]
+        if topic == "/brake_squeal/risk":
+            assert _risk_digest(msgs, decode) == ref["masked_sha256"]
+            continue
         lengths = ref["lengths"] if isinstance(ref["lengths"], list) else [ref["lengths"]] * len(msgs)
         h = hashlib.sha256()
         for m, n in zip(msgs, lengths):
             h.update(m.log_time_ns.to_bytes(8, "little") + n.to_bytes(4, "little") + bytes(m.data[:n]))
         assert h.hexdigest() == ref["sha256"], topic
+    # the eigenvalue fields: LAPACK's (stability.operating_point) at the message's inputs
+    p = from_values(parameters_from_record(bag.info().metadata["brake_squeal_params"]))[0].shared
+    hopf = cea.hopf_point(p, 0.0, 5.0)
+    vc = {}
+    n_live = 0
+    for m in got["/brake_squeal/risk"]:
+        r = decode(m)
+        if r.level == RiskLevel.STALE:
+            continue
+        n_live += 1
+        op = stability.operating_point(p, r.sliding_speed, r.brake_force, hopf)
+        assert r.max_real_part == pytest.approx(op.max_real_part, abs=1e-8)
+        assert r.min_damping_ratio == pytest.approx(op.min_damping_ratio, abs=1e-12)
+        assert r.squeal_freq_hz == pytest.approx(op.freq_hz, rel=1e-9, abs=1e-6)
+        assert list(r.mode_max_real_part) == [r.max_real_part]
+        if r.brake_force not in vc:
+            vc[r.brake_force] = stability.critical_speed_exact(p, r.brake_force, threshold=6.0)
+        assert list(r.mode_critical_speed) == [pytest.approx(vc[r.brake_force], abs=1e-8)]
+        assert r.speed_margin == pytest.approx(abs(r.sliding_speed) - vc[r.brake_force], abs=1e-8)
+    assert n_live > 500 and len(vc) == 1
     # and the appended arrays say: one mode, equal to the scalars
-    bag = Bag(out)
     info = bag.info()
-    decode = bag.decoder()
     for m in list(bag.messages(["/brake_squeal/risk"]))[:50]:
         r = decode(m)
         assert list(r.mode_names) == ["mode"] and list(r.mode_max_real_part) == [r.max_real_part]
@@ -159,9 +217,14 @@ def test_per_mode_risk_is_each_modes_own_linearisation(bank3, speed, squealing):
     r = reports[-1]
     assert r.mode_names == ("low", "mid", "high")
     for i, (name, p) in enumerate(bank3):
+        # this mode's own linearisation (the compiled kernel, bit for bit; LAPACK to rounding)
+        alone = BankLinearisation([p], [cea.hopf_point(p, 0.0, 5.0)]).operating_points(speed, 100.0)[0]
+        assert r.mode_max_real_part[i] == alone.max_real_part
+        assert r.mode_freq_hz[i] == alone.freq_hz and r.mode_hopf_margin[i] == alone.hopf_margin
         op = stability.operating_point(p, speed, 100.0)
-        assert r.mode_max_real_part[i] == op.max_real_part
-        assert r.mode_freq_hz[i] == op.freq_hz and r.mode_hopf_margin[i] == op.hopf_margin
+        assert r.mode_max_real_part[i] == pytest.approx(op.max_real_part, abs=1e-8)
+        assert r.mode_freq_hz[i] == pytest.approx(op.freq_hz, rel=1e-9)
+        assert r.mode_hopf_margin[i] == pytest.approx(op.hopf_margin, abs=1e-12)
         vc = stability.critical_speed_exact(p, 100.0, threshold=6.0)
         assert r.mode_critical_speed[i] == pytest.approx(vc, abs=1e-9)
     assert {n for n, s in zip(r.mode_names, r.mode_squeal) if s} == squealing

@@ -191,6 +191,36 @@ def test_tick_contract():
     assert s.input("/brake/pressure").accepted == 200 and s.risks_emitted == n_risk
 
 
+def test_on_risk_gets_the_risk_before_the_integration_and_nothing_changes():
+    """``tick(now, samples, on_risk)``: the tick's risk reports and flag changes come to the
+    callback before the kernel integrates (the integrator has not moved, the held inputs
+    are still the old ones), once per tick, and are then not in the returned outputs;
+    every output is the same as without the callback, in content and order per topic."""
+    plain, early = Engine(ModelParams(), NodeConfig()), Engine(ModelParams(), NodeConfig())
+    got_plain, got_early = [], []
+    seen = []
+
+    def on_risk(out):
+        seen.append((early.integrator.steps, early.speed, len(out.states)))
+        got_early.append(("risk", out.risks, out.squeal, out.accepted))
+
+    speeds = [2.5] * 100 + [3.5] * 100 + [2.0] * 100       # flag changes both ways
+    for k, v in enumerate(speeds):
+        now = (1_000 + 2 * k) * MS
+        samples = [pressure(now, 1e6), wheel(now, v / 0.1)]
+        a = plain.tick(now, samples)
+        got_plain.append((a.states, a.risks, a.squeal, a.accepted))
+        steps_before, speed_before = early.integrator.steps, early.speed
+        b = early.tick(now, samples, on_risk)
+        assert seen[-1] == (steps_before, speed_before, 0)   # before the kernel ran
+        assert len(seen) == k + 1 and not b.risks and not b.squeal
+        _tag, risks, squeal, accepted = got_early[-1]
+        assert (b.states, risks, squeal, accepted) == got_plain[-1]
+        assert b.accepted == accepted
+    flags = [f for _s, _r, sq, _a in got_plain for _ns, f in sq]
+    assert flags == [True, False, True]
+
+
 def test_risk_report_builds_speed_margin_once():
     sink = Sink()
     e = sink.engine()

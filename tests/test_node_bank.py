@@ -42,8 +42,9 @@ def test_bank_node_per_mode_squeal_record_resimulate_analyze(tmp_path):
         assert last["modes"] == ["low", "mid", "high"]
         assert {m for m, s in zip(last["modes"], last["mode_squeal"]) if s} == squealing, (v, last)
         assert last["squeal"] == bool(squealing)
-        for name, g in zip(last["modes"], last["mode_g"]):
-            assert g == stability.operating_point(bank.mode(name), v, 100.0).max_real_part
+        for name, g in zip(last["modes"], last["mode_g"]):   # LAPACK's, to rounding
+            assert g == pytest.approx(stability.operating_point(bank.mode(name), v, 100.0).max_real_part,
+                                      abs=1e-8)
     vib = out["vib_last"]
     assert len(vib["mode_y_dot"]) == 3 == len(vib["mode_y_dot_peak"]) == len(vib["mode_freq"])
     assert vib["y_dot"] == pytest.approx(sum(vib["mode_y_dot"]), rel=1e-9, abs=1e-12)

@@ -5,10 +5,11 @@ Owns: :func:`assess_grid` (max Re(lambda) and its frequency of the steady-slidin
 linearisation, :func:`brake_squeal.stability.operating_point`, for every row of a
 parameter matrix at every operating point), :func:`hopf_points` (the Hopf point of
 :func:`brake_squeal.cea.hopf_point` ``(p, 0, 5)`` of every row), the parameter matrix
-helpers :func:`param_matrix` and :func:`set_column`, and :func:`check_values` (ranges of
-sampled parameters).
+helpers :func:`param_matrix` and :func:`set_column`, :func:`check_values` (ranges of
+sampled parameters), and :class:`BankLinearisation` (every mode's full operating point,
+all four eigenvalues, at one operating point: the node's risk monitor).
 May import: numpy, numba, the core (``transient`` for the kernel's parameter-vector
-format, ``params``, ``cea``); no ROS, no MCAP.
+format, ``params``, ``cea``, ``friction``, ``stability`` for OperatingPoint); no ROS, no MCAP.
 
 Method
 ------
@@ -46,10 +47,12 @@ import numba
 import numpy as np
 
 from brake_squeal.cea import RE_TOL
+from brake_squeal.friction import check_inputs
 from brake_squeal.params import PARAM_SPECS
+from brake_squeal.stability import OperatingPoint
 from brake_squeal.transient import PARAM_VECTOR_COLUMNS, param_vector
 
-__all__ = ["assess_grid", "hopf_points", "param_matrix", "set_column", "check_values",
+__all__ = ["assess_grid", "hopf_points", "BankLinearisation", "param_matrix", "set_column", "check_values",
            "HOPF_MU_MAX", "SCATTER_FIELDS"]
 
 #: Upper end of the Hopf-point search [-] (as the node's ``cea.hopf_point(p, 0.0, 5.0)``).
@@ -199,12 +202,13 @@ def _roots_four(z0, z1, z2, z3, b3, b2, b1, b0):
 
 
 @numba.njit(cache=True)
-def _quartic_top(a3, a2, a1, a0):
-    """(max real part, |imag part| of that root, converged) of the roots of
-    ``l^4 + a3 l^3 + a2 l^2 + a1 l + a0``."""
+def _quartic_roots(a3, a2, a1, a0):
+    """The four roots of ``l^4 + a3 l^3 + a2 l^2 + a1 l + a0`` (real coefficients), scaled:
+    ``(w, z0, z1, z2, z3, converged)`` with the roots ``w * z_k``. Two conjugate pairs come
+    as ``(u, conj u, v, conj v)``."""
     w = math.sqrt(math.sqrt(abs(a0))) if a0 != 0.0 else math.sqrt(abs(a2)) + abs(a3) + 1.0
     if not (w > 0.0 and math.isfinite(w)):
-        return math.nan, math.nan, False
+        return math.nan, 0j, 0j, 0j, 0j, False
     b3, b2, b1, b0 = a3 / w, a2 / (w * w), a1 / (w * w * w), a0 / (w * w * w * w)
     # start: the undamped biquadratic z^4 + b2 z^2 + b0 (s = z^2), nudged apart so that
     # equal starting points (an exact coalescence) do not stall the iteration
@@ -218,28 +222,35 @@ def _quartic_top(a3, a2, a1, a0):
     if u.imag > _MIN_IMAG and v.imag > _MIN_IMAG:
         u, v, ok = _roots_pairs(u, v, b3, b2, b1, b0)
     if ok and u.imag > _MIN_IMAG and v.imag > _MIN_IMAG:
-        top = u if u.real >= v.real else v
-    else:
-        z0, z1, z2, z3, ok = _roots_four(r1 + complex(1e-3, 2e-3), -r1 + complex(-2e-3, 1e-3),
-                                         r2 + complex(1.5e-3, -1e-3), -r2 + complex(-1e-3, -1.5e-3),
-                                         b3, b2, b1, b0)
-        top = z0
-        if z1.real > top.real:
-            top = z1
-        if z2.real > top.real:
-            top = z2
-        if z3.real > top.real:
-            top = z3
+        return w, u, u.conjugate(), v, v.conjugate(), True
+    z0, z1, z2, z3, ok = _roots_four(r1 + complex(1e-3, 2e-3), -r1 + complex(-2e-3, 1e-3),
+                                     r2 + complex(1.5e-3, -1e-3), -r2 + complex(-1e-3, -1.5e-3),
+                                     b3, b2, b1, b0)
+    return w, z0, z1, z2, z3, ok
+
+
+@numba.njit(cache=True)
+def _quartic_top(a3, a2, a1, a0):
+    """(max real part, |imag part| of that root, converged) of the roots of
+    ``l^4 + a3 l^3 + a2 l^2 + a1 l + a0``."""
+    w, z0, z1, z2, z3, ok = _quartic_roots(a3, a2, a1, a0)
+    top = z0
+    if z1.real > top.real:
+        top = z1
+    if z2.real > top.real:
+        top = z2
+    if z3.real > top.real:
+        top = z3
     if not ok or not (math.isfinite(top.real) and math.isfinite(top.imag)):
         return math.nan, math.nan, False
     return w * top.real, w * abs(top.imag), True
 
 
 @numba.njit(cache=True)
-def _growth(m1, m2, k1, k2, t, c1, c2, mu, sx):
-    """Top eigenvalue (growth [1/s], frequency [Hz], converged) of the Jacobian of steady
-    sliding at friction coefficient ``mu`` with the slope term ``sx`` = (dK/dmu x_s)_0 dmu/dX'
-    added to the X' damping (0: the plain CEA state matrix)."""
+def _quartic(m1, m2, k1, k2, t, c1, c2, mu, sx):
+    """Coefficients ``(a3, a2, a1, a0)`` of the characteristic quartic of the Jacobian of
+    steady sliding at friction coefficient ``mu`` with the slope term ``sx`` =
+    (dK/dmu x_s)_0 dmu/dX' added to the X' damping (0: the plain CEA state matrix)."""
     kk00 = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
     kk01 = k1 * (mu - t)
     kk10 = -k1 * t
@@ -256,13 +267,22 @@ def _growth(m1, m2, k1, k2, t, c1, c2, mu, sx):
     a2 = kh00 + kh11 + (ch00 * ch11 - ch01 * ch10)
     a1 = ch00 * kh11 + ch11 * kh00 - ch01 * kh10 - ch10 * kh01
     a0 = kh00 * kh11 - kh01 * kh10
+    return a3, a2, a1, a0
+
+
+@numba.njit(cache=True)
+def _growth(m1, m2, k1, k2, t, c1, c2, mu, sx):
+    """Top eigenvalue (growth [1/s], frequency [Hz], converged) of the Jacobian of
+    :func:`_quartic`."""
+    a3, a2, a1, a0 = _quartic(m1, m2, k1, k2, t, c1, c2, mu, sx)
     g, im, ok = _quartic_top(a3, a2, a1, a0)
     return g, im / _TWO_PI, ok
 
 
 @numba.njit(cache=True)
-def _assess_one(pv, v, force):
-    """Growth [1/s] and frequency [Hz] of one parameter vector at (v [m/s], F [N])."""
+def _steady(pv, v, force):
+    """(mu, quartic coefficients a3, a2, a1, a0) of one parameter vector at (v [m/s], F [N]):
+    friction coefficient of steady sliding (X' = 0) and its linearisation."""
     m1, m2, k1, k2, t, c = pv[0], pv[1], pv[2], pv[3], pv[4], pv[5]
     c1, c2, mu_s, mu_k, v_reg, v_stop, f_contact = pv[6], pv[7], pv[8], pv[9], pv[10], pv[11], pv[12]
     signed = pv[13] == 1.0
@@ -293,7 +313,163 @@ def _assess_one(pv, v, force):
     x0 = kk01 * force / det
     x1 = -kk00 * force / det
     dk_x = t * (k2 - k1) * x0 + k1 * x1
-    return _growth(m1, m2, k1, k2, t, c1, c2, mu, dk_x * slope)
+    a3, a2, a1, a0 = _quartic(m1, m2, k1, k2, t, c1, c2, mu, dk_x * slope)
+    return mu, a3, a2, a1, a0
+
+
+@numba.njit(cache=True)
+def _assess_one(pv, v, force):
+    """Growth [1/s] and frequency [Hz] of one parameter vector at (v [m/s], F [N])."""
+    _mu, a3, a2, a1, a0 = _steady(pv, v, force)
+    g, im, ok = _quartic_top(a3, a2, a1, a0)
+    return g, im / _TWO_PI, ok
+
+
+@numba.njit(cache=True)
+def _linearise_rows(pv, v, force, mu, lam, growth, zeta, freq):
+    """Every row at one operating point: mu (n,), the four eigenvalues (n, 4), the growth
+    rate max Re (n,) [1/s], the smallest damping ratio (Eq. 14) (n,) and the top
+    eigenvalue's frequency (n,) [Hz] (NaN where the iteration did not converge)."""
+    for i in range(pv.shape[0]):
+        m, a3, a2, a1, a0 = _steady(pv[i], v, force)
+        w, z0, z1, z2, z3, ok = _quartic_roots(a3, a2, a1, a0)
+        mu[i] = m
+        if not ok:
+            lam[i, :] = complex(math.nan, math.nan)
+            growth[i] = zeta[i] = freq[i] = math.nan
+            continue
+        lam[i, 0], lam[i, 1], lam[i, 2], lam[i, 3] = w * z0, w * z1, w * z2, w * z3
+        top, zmin = 0, math.inf
+        for k in range(4):
+            lk = lam[i, k]
+            if lk.real > lam[i, top].real:
+                top = k
+            mag = abs(lk)
+            zk = -lk.real / mag if mag > 0.0 else 0.0
+            if zk < zmin:
+                zmin = zk
+        growth[i] = lam[i, top].real
+        zeta[i] = zmin
+        freq[i] = abs(lam[i, top].imag) / _TWO_PI
+
+
+@numba.njit(cache=True)
+def _critical_one(pv, force, threshold, v_lo, v_max, n_grid, xtol):
+    """:func:`brake_squeal.stability.critical_speed_exact` of one row, with the node's
+    fallback: the highest speed on ``linspace(v_lo, v_max, n_grid)`` above which the growth
+    rate falls below ``threshold``, refined by bisection to ``xtol``; ``v_max`` when it
+    never falls below up to ``v_max`` and is above there, 0 when it never is above."""
+    step = (v_max - v_lo) / (n_grid - 1)
+    hi_v = v_max
+    hi_g = _assess_one(pv, v_max, force)[0] - threshold
+    top_g = hi_g
+    for k in range(n_grid - 2, -1, -1):
+        lo_v = v_lo + k * step
+        lo_g = _assess_one(pv, lo_v, force)[0] - threshold
+        if lo_g > 0.0 >= hi_g:
+            a, b = lo_v, hi_v
+            while b - a > xtol:
+                mid = 0.5 * (a + b)
+                if _assess_one(pv, mid, force)[0] - threshold > 0.0:
+                    a = mid
+                else:
+                    b = mid
+            return 0.5 * (a + b)
+        hi_v, hi_g = lo_v, lo_g
+    return v_max if top_g > 0.0 else 0.0
+
+
+@numba.njit(cache=True)
+def _critical_rows(pv, force, threshold, v_max, n_grid, xtol, out):
+    for i in range(pv.shape[0]):
+        out[i] = _critical_one(pv[i], force, threshold, max(pv[i, 11], 1e-3), v_max, n_grid, xtol)
+
+
+class BankLinearisation:
+    """Compiled :func:`brake_squeal.stability.operating_points` of a fixed set of modes:
+    every mode's linearisation at one operating point in one kernel call, with
+    preallocated buffers (the node's risk monitor and the noise matrix use it: ~10 us
+    for a mode instead of ~100-700 us in a node between DDS work).
+
+    The eigenvalues are the quartic's roots (module docstring), not LAPACK's: growth
+    rates agree with :func:`~brake_squeal.stability.operating_point` to ~1e-9 1/s, the
+    friction coefficient and the Hopf margin to rounding, the classification exactly
+    (``tests/test_assessment.py``); eigenvalues come in conjugate pairs in no particular
+    order.
+
+    Parameters
+    ----------
+    modes : sequence of ModelParams, length n
+        Sharing the friction law and fades (a bank's modes).
+    hopfs : sequence of HopfPoint or None, length n
+        Each mode's Hopf point (``cea.hopf_point(p, 0, 5)``): the Hopf margin.
+    """
+
+    def __init__(self, modes, hopfs):
+        self.pv = param_matrix(modes)
+        n = self.pv.shape[0]
+        self._hopf_mu = [math.nan if h is None else float(h.mu) for h in hopfs]
+        if len(self._hopf_mu) != n:
+            raise ValueError(f"hopfs: {len(self._hopf_mu)} Hopf points for {n} modes")
+        self._mu, self._growth, self._zeta, self._freq = (np.empty(n) for _ in range(4))
+        self._lam = np.empty((n, 4), dtype=complex)
+
+    def critical_speeds(self, force, threshold, v_max=20.0):
+        """Every mode's critical speed at ``force``: where its growth rate crosses
+        ``threshold`` [1/s] going down with speed (squeal below it), as
+        :func:`brake_squeal.stability.critical_speed_exact` (the same 60-point grid from
+        ``max(v_stop, 1e-3)``, then bisection to 1e-9 m/s instead of Brent's method: equal
+        to ~1e-9 m/s), with the risk monitor's fallback when there is no crossing:
+        ``v_max`` when the growth rate is above the threshold at ``v_max``, else 0.
+
+        Parameters
+        ----------
+        force : float
+            Brake force [N].
+        threshold : float
+            Growth rate [1/s] (the node's ``squeal_on``).
+        v_max : float
+            Upper end of the search [m/s].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            [m/s].
+        """
+        _v, force = check_inputs(1.0, force)
+        out = np.empty(self.pv.shape[0])
+        _critical_rows(self.pv, force, float(threshold), float(v_max), 60, 1e-9, out)
+        return out
+
+    def operating_points(self, v, force):
+        """Every mode's :class:`~brake_squeal.stability.OperatingPoint` at ``(v, force)``.
+
+        Parameters
+        ----------
+        v : float
+            Disc sliding speed [m/s].
+        force : float
+            Brake force [N].
+
+        Returns
+        -------
+        list of OperatingPoint, length n
+            NaN growth, damping and frequency where the iteration did not converge
+            (the classifier says WARN: cannot assess).
+
+        Raises
+        ------
+        ValueError
+            Non-finite or out-of-range inputs (:func:`brake_squeal.friction.check_inputs`).
+        """
+        v, force = check_inputs(v, force)
+        _linearise_rows(self.pv, v, force, self._mu, self._lam, self._growth, self._zeta, self._freq)
+        mu, g, z, f = (a.tolist() for a in (self._mu, self._growth, self._zeta, self._freq))
+        lam, hm = self._lam, self._hopf_mu
+        return [OperatingPoint(speed=v, force=force, mu=mu[k], eigenvalues=lam[k].copy(),
+                               max_real_part=g[k], min_damping_ratio=z[k], freq_hz=f[k],
+                               hopf_margin=hm[k] - abs(mu[k]))
+                for k in range(len(mu))]
 
 
 @numba.njit(cache=True)

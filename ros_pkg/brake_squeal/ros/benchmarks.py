@@ -325,8 +325,9 @@ def _bench_replay_resim():
 
 #: Benchmark sections by name; later modules add theirs.
 def _bench_node():
-    """The node with the paper's mode and with the 8-mode example bank, and the paper's mode
-    with ``--wake-on-input`` (latency against CPU), in the same run."""
+    """The node with the paper's mode and with the 8-mode example bank, the paper's mode
+    with ``--wake-on-input`` (latency against CPU), and the latency floor (an rclpy echo in
+    the node's place, :mod:`brake_squeal.ros.drivers.echo_floor`), in the same run."""
     from brake_squeal.params import PAPER_PARAMS_FILE
     from brake_squeal.ros.node_bench import bench_node
     single = bench_node()
@@ -334,15 +335,16 @@ def _bench_node():
     bank = bench_node(params_file=PAPER_PARAMS_FILE.parent / "bank_example.yaml",
                       speeds=(6.0, 7.5))
     wake = bench_node(node_args=["--wake-on-input"])
+    floor = bench_node(floor=True)
     return {**single, "bank8": bank,
             "bank8_cpu_ratio": bank["node_cpu_percent_one_core"] / single["node_cpu_percent_one_core"],
             "bank8_cpu_ratio_target": 1.5,
             "wake_on_input": wake,
             "wake_on_input_cpu_ratio": wake["node_cpu_percent_one_core"]
-            / single["node_cpu_percent_one_core"]}
+            / single["node_cpu_percent_one_core"],
+            "latency_floor": floor}
 
 
-@contextlib.contextmanager
 def _all_cpus():
     """Widen this process's CPU affinity to every CPU (the bench pins to one) while inside."""
     pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None

@@ -31,17 +31,19 @@ the held speed 0 (disc stopped); the risk is STALE until both inputs arrive.
 Real-time design. rclpy's executor costs a few hundred microseconds of Python
 per wake-up on small machines (measured: ~400 us on a 2-core VM), far too much
 for 2 x 1 kHz input callbacks plus a 1 kHz state stream within 30 % of a core.
-The hot path therefore runs in one dedicated thread that ticks every
-``block_period`` (2 ms, wall-clock paced): it takes the queued input samples
-directly from the two subscriptions as serialized CDR (no executor callbacks),
-hands them to ``Engine.tick`` with ``node.get_clock()`` (wall or /clock with
-use_sim_time) and publishes what the tick returns (raw CDR from the same
-packers ``resimulate`` uses, when they match this RMW; the risk first). With
-``--wake-on-input`` the thread waits on the two subscriptions (an rcl wait set)
-with the next tick as timeout instead, takes each input as it arrives and ticks
-at once when it moves the risk (``Engine.moves``): the engine integrates up to it
-and assesses in that tick, so the latency loses the wait for the next tick, for
-a wake-up per sample (more CPU). The regular executor
+The hot path therefore runs in one dedicated thread, one tick loop (:meth:`NodeCore._run`):
+it waits in an rcl wait set until the next tick, every ``block_period`` (2 ms,
+wall-clock paced), takes the queued input samples directly from the two
+subscriptions as serialized CDR (no executor callbacks) and hands them to
+``Engine.tick`` with ``node.get_clock()`` (wall or /clock with use_sim_time). The
+engine assesses the new inputs before it integrates, and the thread publishes the
+risk and a squeal-flag change as soon as they are known (``on_risk``), then the
+states (raw CDR from the same packers ``resimulate`` uses, when they match this
+RMW). With ``--wake-on-input`` the thread also waits on the two subscriptions: it
+takes each input as it arrives and ticks at once when it moves the risk
+(``Engine.moves``), so the latency loses the wait for the next tick, for a wake-up
+per sample (more CPU; a periodic tick due within half a period is taken at such a
+wake-up). The regular executor
 (main thread) keeps the parameter services, /clock and the diagnostics timer,
 so neither side blocks the other. Parameter changes are validated in the
 on-set-parameters callback (the same validators as the core; settings fixed at
@@ -271,6 +273,7 @@ class NodeCore:
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()
         self._raw_ok = raw_packers_match()
+        self._early = ((), ())            # a tick's risk outputs, published before its states
         self.recorder, self.record_error, self._closed_recorder = None, "", None
         if self.config.record_path:
             self._start_recorder(strict_recorder)
@@ -465,74 +468,54 @@ class NodeCore:
         return out
 
     def _run(self):
-        if self.wake_on_input:
-            self._run_wakeup()
-        else:
-            self._run_periodic()
-
-    def _run_periodic(self):
-        # One tick per block_period (wall clock pacing; the simulated time follows the
-        # node clock). Inputs are drained at each tick: waking up per input sample costs
-        # more CPU than the work itself on small machines, and a tick of 2 ms keeps the
-        # input-to-risk latency within a few ms.
-        next_tick = time.monotonic()
-        while self._running:      # cleared by stop() and on context shutdown
-            try:
-                delay = next_tick - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                mono = time.monotonic()
-                self._tick(mono)
-                next_tick += self.config.block_period
-                if next_tick < mono:
-                    next_tick = mono + self.config.block_period
-            except Exception as exc:  # the loop must survive anything
-                if not self._loop_error(exc):
-                    break
-                next_tick = time.monotonic()
-
-    def _run_wakeup(self):
-        # wake_on_input: the thread waits on the two input subscriptions with the next
-        # periodic tick as timeout. Samples that arrive are taken at once; when they move
-        # the risk (Engine.moves) the thread ticks at once (the engine integrates up to
-        # their arrival and assesses in the same tick), else they wait for the periodic
-        # tick, as they wait in the subscription queue without it. The periodic ticks
-        # (output pacing, the periodic risk, STALE inputs) stay as they are; each arrival
-        # costs a wake-up, a take and a decode (measured: ~10 % of a core more at 2 x 1 kHz
-        # on a 2-core VM, for a lower input-to-risk latency).
-        handles = [h for _key, h in self._inputs]
+        # The one tick loop. The thread waits in an rcl wait set until the next periodic
+        # tick (wall-clock pacing every block_period; the simulated time follows the node
+        # clock; stop() ends the wait through a guard condition) and ticks: the engine takes
+        # the queued inputs, assesses, publishes the risk, integrates. With wake_on_input it
+        # also waits on the two input subscriptions: samples are taken as they arrive; when
+        # they move the risk (Engine.moves) the thread ticks at once (the risk of the new
+        # inputs is published before the integration up to their arrival); otherwise they
+        # are held for the periodic tick, which is taken at that wake-up when it is due
+        # within half a block period, so that input wake-ups replace timer wake-ups
+        # instead of adding to them. A simulated clock that has not started: the inputs
+        # are not waited on (they wait for it, as ticks do; checked at each periodic tick).
+        handles = [h for _key, h in self._inputs] if self.wake_on_input else []
         gc = self._wake
         ws = _rclpy.WaitSet(len(handles), 1, 0, 0, 0, 0, self.context.handle)
         clock = self._clock_handle.get_now
         held = []                        # taken, not yet ticked: for the next tick
-        live = clock().nanoseconds > 0   # (a simulated clock not started: its inputs wait
-        next_tick = time.monotonic()     # for it, as ticks do; checked at each periodic tick)
+        live = clock().nanoseconds > 0
+        next_tick = time.monotonic()
         with contextlib.ExitStack() as keep:     # the handles stay valid while waited on
             for h in (*handles, gc, self.context.handle):
                 keep.enter_context(h)
             while self._running:      # cleared by stop() and on context shutdown
                 try:
-                    delay = next_tick - time.monotonic()
-                    if delay > 0:
+                    mono = time.monotonic()
+                    if next_tick > mono:
                         ws.clear_entities()
                         if live:
                             for h in handles:
                                 ws.add_subscription(h)
                         ws.add_guard_condition(gc)
-                        ws.wait(int(delay * 1e9))
+                        ws.wait(int((next_tick - mono) * 1e9))
                         if not self._running:
                             break
-                        if live and ws.get_ready_entities("subscription"):
-                            new = self._take()
-                            held.extend(new)
-                            if not (new and self.engine.moves(new)):
-                                continue
-                            samples, held = held, []
-                            self._tick(time.monotonic(), samples)    # an input tick
+                        if not (handles and live and ws.get_ready_entities("subscription")):
+                            continue          # the timeout: the periodic tick
+                        new = self._take()
+                        held.extend(new)
+                        mono = time.monotonic()
+                        due = mono >= next_tick - 0.5 * self.config.block_period
+                        if not (due or (new and self.engine.moves(new))):
+                            continue          # held for the periodic tick
+                        samples, held = held, []
+                        self._tick(mono, samples, take=False)        # an input tick
+                        if not due:
                             continue
-                    mono = time.monotonic()
-                    samples, held = held, []
-                    self._tick(mono, samples)                        # the periodic tick
+                    else:
+                        samples, held = held, []
+                        self._tick(mono, samples)                    # the periodic tick
                     live = clock().nanoseconds > 0
                     next_tick += self.config.block_period
                     if next_tick < mono:
@@ -572,15 +555,16 @@ class NodeCore:
                 self.engine.tracks[key].queue_full += 1
         return samples
 
-    def _tick(self, mono, held=()):
-        """One engine tick with the samples ``held`` (taken earlier) and those queued now."""
+    def _tick(self, mono, held=(), take=True):
+        """One engine tick with the samples ``held`` (taken earlier) and, with ``take``, those
+        queued now."""
         t0 = time.perf_counter()
         self._apply_pending()
         clock = self._clock_handle.get_now        # node clock [ns] (sim time aware), no Time object
         if clock().nanoseconds > 0:
-            samples = self._take()
+            samples = self._take() if take else []
             if held:
-                samples = held + samples
+                samples = list(held) + samples
             # the tick's time is read after the queues are drained, so no sample counts as
             # accepted (its age, the input timeout) before it arrived
             now = clock().nanoseconds
@@ -588,7 +572,7 @@ class NodeCore:
             if rec is not None:
                 for key, raw in samples:
                     rec.write(self.topics[key], raw, now)
-            self._publish(self.engine.tick(now, samples))
+            self._publish(self.engine.tick(now, samples, self._publish_risk))
         dtw = time.perf_counter() - t0
         self.ticks += 1
         self.tick_wall_sum_s += dtw
@@ -597,18 +581,23 @@ class NodeCore:
         self.last_tick_mono = mono
 
     # ------------------------------------------------------------ outputs
-    def _publish(self, out):
-        """Publish (and record) what one tick produced: raw CDR from the packers that
-        ``resimulate`` uses when they match this RMW, else message objects.
+    def _publish_risk(self, early):
+        """``on_risk`` of :meth:`Engine.tick <brake_squeal.sim.engine.Engine.tick>`: the
+        tick's risk reports and squeal-flag changes, published before the integration (an
+        assessment that a moved input triggered is what a consumer waits for); their CDR
+        is kept for the recording, which :meth:`_publish` writes in stamp order."""
+        self._early = ([(r.stamp_ns, self._send("risk", r.stamp_ns, r)) for r in early.risks],
+                       [(ns, self._send_flag(flag)) for ns, flag in early.squeal])
 
-        The risk reports and squeal-flag changes go out first (an assessment that a moved
-        input triggered is what a consumer waits for), then the states; the recording gets
-        them in the order of their stamps as before (states, risks, flag changes).
-        """
-        risks = [(r.stamp_ns, self._send("risk", r.stamp_ns, r)) for r in out.risks]
-        flags = [(ns, self._send_flag(flag)) for ns, flag in out.squeal]
+    def _publish(self, out):
+        """Publish the states one tick produced (raw CDR from the packers that ``resimulate``
+        uses when they match this RMW, else message objects) and record the tick: states,
+        risks, flag changes, as before the risk was published first (the order of their
+        stamps)."""
         states = [(ns, self._send("vibration", ns, (vals, mode_vals)))
                   for ns, vals, mode_vals in out.states]
+        risks, flags = self._early
+        self._early = ((), ())
         rec = self.recorder
         if rec is not None:
             topics = self.topics

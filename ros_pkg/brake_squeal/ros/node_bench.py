@@ -6,16 +6,20 @@ ROS_DOMAIN_ID). The driver publishes both inputs at 1 kHz each, playing the
 steps 2.5 <-> 3.5 m/s every ``STEP_PERIOD_S`` (0.2 s) at 1 MPa, so the squeal flag
 flips five times a second (300 latency samples per minute), and records
 
-* latency: time from publishing the first input sample of a speed step
+* latency: time from publishing the first wheel-speed sample of a speed step
   (``time.time_ns()`` just before publish) to the DDS reception timestamp of
-  the first SquealRisk that reflects it (squeal flag of the new speed);
+  the first SquealRisk that reflects it (squeal flag of the new speed), and of the
+  ``brake_squeal/squeal`` Bool flag;
 * the node's real-time lag and overruns from its /diagnostics;
 * the node's CPU from /proc/<pid>/stat (utime + stime, all threads) over the
   measurement window (start-up excluded).
 
 The driver and the machine's wake-up lateness probe are the programs
 :mod:`brake_squeal.ros.drivers.node_load` and :mod:`brake_squeal.ros.drivers.wakeup_probe`
-(``python -m``).
+(``python -m``). With ``floor=True`` the node's place is taken by
+:mod:`brake_squeal.ros.drivers.echo_floor`, an rclpy echo that flips the flag and does
+nothing else: the latency floor of DDS, the wake-ups and rclpy on this machine, measured
+the same way.
 
 Owns: the node load benchmark (processes, placement on CPUs, the figures).
 May import: the standard library; rclpy only in the subprocesses it starts.
@@ -30,7 +34,7 @@ import tempfile
 import threading
 import time
 
-__all__ = ["bench_node", "DRIVER_MODULE", "PROBE_MODULE"]
+__all__ = ["bench_node", "DRIVER_MODULE", "PROBE_MODULE", "FLOOR_MODULE"]
 
 #: Speed step period of the latency probe [s].
 STEP_PERIOD_S = 0.2
@@ -65,8 +69,17 @@ def _cpus(which):
     return lambda: os.sched_setaffinity(0, cpus)
 
 
+#: The echo that stands in for the node with ``floor=True``.
+FLOOR_MODULE = "brake_squeal.ros.drivers.echo_floor"
+
+
+def _summary(xs):
+    return {"p50": _percentile(xs, 50), "p99": _percentile(xs, 99),
+            "max": max(xs) if xs else None, "n": len(xs)}
+
+
 def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, params_file=None,
-               speeds=(2.5, 3.5), node_args=()):
+               speeds=(2.5, 3.5), node_args=(), floor=False):
     """Run the node under load and return its figures.
 
     Parameters
@@ -84,12 +97,15 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     speeds : (float, float)
         The step's speeds [m/s]: the node squeals at the first, not at the second.
     node_args : sequence of str
-        More arguments of the node (e.g. ``["--wake-on-input"]``).
+        More arguments of the node (e.g. ``["--periodic"]``).
+    floor : bool
+        Run the echo :data:`FLOOR_MODULE` instead of the node (the latency floor).
 
     Returns
     -------
     dict
-        ``node_cpu_percent_one_core``, ``latency_ms`` {p50, p99, max, n},
+        ``node_cpu_percent_one_core``, ``latency_ms`` {p50, p99, max, n} (to the
+        SquealRisk), ``flag_latency_ms`` (to the Bool flag),
         ``lag_ms`` {first, last, max}, ``overruns``, ``risk_rate_hz``,
         ``machine_wakeup_lateness_ms`` {p50, p99, max, n, over_10ms} (scheduling jitter
         of an idle process on the node's CPU), and how each was measured.
@@ -100,7 +116,9 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
                ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
     extra = (["--params-file", str(params_file)] if params_file else []) + list(node_args)
-    node = subprocess.Popen([python, "-m", "brake_squeal.ros.node", *extra], env=env,
+    cmd = ([python, "-m", FLOOR_MODULE, repr(0.5 * (speeds[0] + speeds[1]))] if floor
+           else [python, "-m", "brake_squeal.ros.node", *extra])
+    node = subprocess.Popen(cmd, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))
     try:
@@ -141,9 +159,9 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     return {
         "node_cpu_percent_one_core": 100.0 * (c1 - c0) / hz / (w1 - w0),
         "cpu_target_percent": 30.0,
-        "latency_ms": {"p50": _percentile(lat, 50), "p99": _percentile(lat, 99),
-                       "max": max(lat) if lat else None, "n": len(lat)},
-        "latency_target_p99_ms": 5.0,
+        "latency_ms": _summary(lat),
+        "flag_latency_ms": _summary(res.get("flag_latency_ms", [])),
+        "latency_target_ms": {"p50": 0.5, "p99": 1.0},
         "machine_wakeup_lateness_ms": jitter,
         "lag_ms": {"first": diags[0]["lag_ms"] if diags else None,
                    "last": diags[-1]["lag_ms"] if diags else None,
@@ -153,13 +171,14 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         "inputs_hz_each": rate_hz,
         "params_file": str(params_file) if params_file else "paper.yaml (one mode)",
         "node_args": list(node_args),
+        "process": FLOOR_MODULE if floor else "brake_squeal.ros.node",
         "step_speeds_m_s": list(speeds),
         "duration_s": duration,
         "placement": "node on CPU 0, driver on the other CPUs" if _cpus("node") else "shared",
         "method": "node and driver in separate processes over DDS (loopback, UDPv4); CPU = "
                   "utime+stime of the node process from /proc over the load window; latency = "
-                  f"publish of the first sample of a {speeds[0]:g}<->{speeds[1]:g} m/s step (every 0.2 s) to DDS reception of the "
-                  "first SquealRisk with the new squeal flag; lag from the node's diagnostics; "
+                  f"publish of the first wheel-speed sample of a {speeds[0]:g}<->{speeds[1]:g} m/s step (every 0.2 s) to DDS reception of the "
+                  "first SquealRisk with the new squeal flag (flag latency: of the Bool flag); lag from the node's diagnostics; "
                   "machine wakeup lateness = how late a 2 ms sleep returns in a separate idle "
                   "process on the node's CPU during the load window (the machine's scheduling "
                   "jitter: a latency tail that size is the machine's, not the node's)",

@@ -22,14 +22,21 @@ clock and the input payloads taken since the last call, and publishes what
 tests without either; all three through this one method, so an offline re-run
 sees what the node saw. Per tick, in this order:
 
-1. integrate the simulated time up to ``now_ns`` with the inputs held so far
+1. a clock that jumped back re-bases the schedule (and the inputs' stamp checks);
+2. take the samples (decode, check; counted by reason when rejected);
+3. if an accepted input moved by more than the risk steps: assess the new inputs at
+   once (a level change is reported immediately);
+4. the periodic assessment at ``risk_rate_hz``;
+5. integrate the simulated time up to ``now_ns`` with the inputs held until now
    (one kernel call of at most ``4 * block_period``; more than ``max_lag``
-   behind: skip ahead and count an overrun; a clock that jumps back re-bases
-   the schedule) and emit the VibrationStates that fall due at ``state_rate_hz``;
-2. take the samples (decode, check, hold; counted by reason when rejected);
-3. if an accepted input moved by more than the risk steps: assess at once
-   (a level change is reported immediately);
-4. the periodic assessment at ``risk_rate_hz``.
+   behind: skip ahead and count an overrun) and emit the VibrationStates that
+   fall due at ``state_rate_hz``; then hold the new inputs.
+
+The assessment needs the inputs only, not the state, so it comes before the
+integration: a driver that passes ``on_risk`` gets the tick's risk reports and
+squeal-flag changes before the kernel runs (the node publishes them at once). The
+outputs are the same as in the order "integrate, take, assess" of the first
+round, message for message (``tests/data/single_mode_golden.json``).
 
 A driver may also call ``tick`` between its periodic calls, as soon as an input arrives
 that moves the risk (:meth:`Engine.moves` tells, without changing anything): the tick
@@ -45,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brake_squeal import cea, stability
+from brake_squeal import cea
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError
 from brake_squeal.sim.cdr import CdrError
@@ -269,7 +276,7 @@ class Engine:
         """Load the compiled kernel and the eigenvalue code (keeps the first tick short)."""
         self.integrator.advance(2 * self._dec, 2.5, 100.0, self._dec, self._out, self._out_mu)
         self.integrator.state[:] = 0.0
-        stability.operating_points(self.bank.modes, 2.5, 100.0, self.hopfs)
+        self.risk.linearisation.operating_points(2.5, 100.0)
 
     def hold(self):
         """The driver stops ticking for a while and resumes later (a managed node's inactive
@@ -285,7 +292,7 @@ class Engine:
         return self.bank.shared
 
     # ------------------------------------------------------------ the step
-    def tick(self, now_ns, samples=()):
+    def tick(self, now_ns, samples=(), on_risk=None):
         """One step of the engine at clock time ``now_ns`` (see the module docstring).
 
         Parameters
@@ -296,6 +303,12 @@ class Engine:
         samples : iterable of (str, bytes)
             ``(input key, serialized CDR payload)`` taken since the last tick,
             in arrival order; keys ``pressure`` and ``wheel``.
+        on_risk : callable, optional
+            ``on_risk(early)`` with a :class:`~brake_squeal.sim.messages.TickOutputs`
+            holding this tick's risk reports and squeal-flag changes (``early.accepted``
+            set, no states), called once per tick before the integration; they are
+            then not in the returned outputs. Without it the returned outputs hold
+            everything.
 
         Returns
         -------
@@ -305,21 +318,27 @@ class Engine:
         out = TickOutputs()
         if now_ns <= 0:
             return out
-        self._integrate_to(now_ns, out)
+        self._rebase(now_ns)
         c, moved = self.config, 0
+        speed, force = self.speed, self.force
         for key, raw in samples:
             track = self.tracks[key]
             if track.take(raw, now_ns, c):
                 moved += 1
                 if track is self.in_pressure:
-                    self.force = track.value * c.force_per_pascal
+                    force = track.value * c.force_per_pascal
                 else:
-                    self.speed = track.value * c.pad_radius
-        out.accepted = moved
+                    speed = track.value * c.pad_radius
+        early = out if on_risk is None else TickOutputs()
+        early.accepted = out.accepted = moved
         risk = self.risk
         if moved:
-            risk.on_inputs(now_ns, self.speed, self.force, self.stale_reason, out)
-        risk.on_tick(now_ns, self.speed, self.force, self.stale_reason, out)
+            risk.on_inputs(now_ns, speed, force, self.stale_reason, early)
+        risk.on_tick(now_ns, speed, force, self.stale_reason, early)
+        if on_risk is not None:
+            on_risk(early)
+        self._integrate_to(now_ns, out)      # with the inputs held until now
+        self.speed, self.force = speed, force
         return out
 
     def moves(self, samples):
@@ -380,9 +399,9 @@ class Engine:
         return ""
 
     # ------------------------------------------------------------ integration
-    def _integrate_to(self, now, out):
-        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call)."""
-        dt = self.integrator.dt
+    def _rebase(self, now):
+        """The first tick (or the first after :meth:`hold`), or a clock that jumped back by
+        more than :data:`CLOCK_JUMP_NS`: the schedule starts again at ``now`` [ns]."""
         if self._origin_ns is None or now < self.sim_ns - CLOCK_JUMP_NS:
             if self._origin_ns is not None:
                 self.clock_jumps += 1
@@ -390,7 +409,11 @@ class Engine:
                     inp.clock_jumped_back(now)
             self._origin_ns, self._steps, self._next_state_step = now, 0, 0.0
             self.sim_ns = now
-            return
+
+    def _integrate_to(self, now, out):
+        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call; after
+        :meth:`_rebase`)."""
+        dt = self.integrator.dt
         target = int((now - self._origin_ns) * 1e-9 / dt)
         behind = target - self._steps
         if behind <= 0:

@@ -8,7 +8,7 @@ cluster or on any :class:`~brake_squeal.sim.executor.Executor`), :func:`flag_tim
 flags the node raises along an application) and :func:`load_inputs` (bank, node
 settings and temperature table of one parameter file). The records and the
 report are :mod:`brake_squeal.matrix`'s.
-May import: the core (``transient``, ``stability``, ``cea``, ``bank``, ``params``,
+May import: the core (``transient``, ``assessment``, ``cea``, ``bank``, ``params``,
 ``temperature``, ``schedule``, ``matrix``, ``errors``), :mod:`brake_squeal.sim.config`,
 :mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.monitor` (when the node assesses),
 :mod:`brake_squeal.sim.engine` (its sample rate), :mod:`brake_squeal.sim.executor`;
@@ -38,7 +38,7 @@ assessment runs when they moved by more than ``risk_speed_step`` /
 periodically at ``risk_rate_hz`` -- the rules of
 :class:`~brake_squeal.sim.monitor.RiskMonitor` (``tests/test_matrix.py`` checks
 the flags against it tick by tick). Each assessment linearises every mode
-(:func:`brake_squeal.stability.operating_points`) and classifies it with its own
+(:class:`brake_squeal.assessment.BankLinearisation`, as the node's monitor) and classifies it with its own
 :class:`~brake_squeal.sim.risk.RiskClassifier` (thresholds and hysteresis of
 the :class:`~brake_squeal.sim.config.NodeConfig`); the bank squeals when a mode
 does. The flag depends on the inputs only, so it is known before the
@@ -65,8 +65,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brake_squeal import cea, stability
+from brake_squeal import cea
 from brake_squeal import transient as _tr
+from brake_squeal.assessment import BankLinearisation
 from brake_squeal.bank import Bank
 from brake_squeal.errors import BrakeSquealError, DivergenceError, ParameterError
 from brake_squeal.matrix import MIN_SQUEAL_S, dominant_frequency, level_db
@@ -168,6 +169,7 @@ class _BankCache:
         self.flags = OrderedDict()
         self.plans = {}
         self.pvs = np.stack([_tr.param_vector(p) for p in bank.modes])
+        self.linearisation = BankLinearisation(bank.modes, self.hopfs)   # the node's monitor's
 
     def plan(self, steps_per_period):
         plan = self.plans.get(steps_per_period)
@@ -187,7 +189,7 @@ class _BankCache:
             if len(self.ops) >= _OPS_CACHE_MAX:
                 self.ops.clear()
             try:
-                ops = tuple(stability.operating_points(list(self.bank.modes), v, force, self.hopfs))
+                ops = tuple(self.linearisation.operating_points(v, force))
             except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError):
                 ops = ()
             self.ops[key] = ops

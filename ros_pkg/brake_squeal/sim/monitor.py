@@ -8,15 +8,18 @@ hysteresis apply per mode) and the bank's verdict: the level is the highest of
 the modes' levels, ``squeal`` = any mode squeals, and the margins, frequency and
 reason are those of the most unstable mode (highest level, then largest growth
 rate). A bank of one reports exactly what the single-mode monitor did. Classification itself is
-:class:`brake_squeal.sim.risk.RiskClassifier`; the eigenvalue margins come from
-:func:`brake_squeal.stability.operating_point`.
+:class:`brake_squeal.sim.risk.RiskClassifier`; the eigenvalue margins come from the compiled
+:class:`brake_squeal.assessment.BankLinearisation` (all modes in one kernel call, ~5 us a
+mode; :func:`brake_squeal.stability.operating_point` agrees to ~1e-9 1/s), the critical
+speed from its :meth:`~brake_squeal.assessment.BankLinearisation.critical_speeds` (as
+:func:`brake_squeal.stability.critical_speed_exact`, all modes in ~0.1 ms; kept per force).
 
 May import: the core, :mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.messages`.
 """
 
 import numpy as np
 
-from brake_squeal import stability
+from brake_squeal.assessment import BankLinearisation
 from brake_squeal.errors import BrakeSquealError
 from brake_squeal.sim.messages import ModeRisk, RiskReport
 from brake_squeal.sim.risk import RiskAssessment, RiskClassifier, RiskLevel
@@ -83,7 +86,6 @@ class _Mode:
         self.op = None
         self.critical_speed = 0.0
         self.hopf = None
-        self.crit = None           # (force, threshold, critical speed)
 
     def risk(self):
         return ModeRisk(self.name, self.assessment, self.op, self.critical_speed)
@@ -123,11 +125,14 @@ class RiskMonitor:
         self._last_squeal = None
         self.schedule = AssessmentSchedule(config, bank.shared.f_contact)
         self._thresholds = config.thresholds
+        self._crit = None
         self.configure(bank, config, hopfs)
 
     def configure(self, bank, config, hopfs, model_changed=True):
         """New parameters: re-evaluate at the next tick (thresholds/model changes drop the caches)."""
         th = config.thresholds
+        if th != self._thresholds:
+            self._crit = None                  # new thresholds: new critical speeds
         if len(self._modes) != bank.n_modes or [m.name for m in self._modes] != list(bank.names):
             self._modes = [_Mode(n, p, th) for n, p in bank]
             for m in self._modes:
@@ -135,10 +140,13 @@ class RiskMonitor:
         for m, (_n, p), h in zip(self._modes, bank, hopfs):
             if th != m.classifier.thresholds:
                 m.classifier.set_thresholds(th)
-                m.crit = None
             if model_changed:
-                m.crit, m.op = None, None     # a new model: linearise again
+                m.op = None                   # a new model: linearise again
             m.params, m.hopf = p, h
+        if model_changed or getattr(self, "linearisation", None) is None:
+            #: Every mode's linearisation in one compiled call (BankLinearisation).
+            self.linearisation = BankLinearisation(bank.modes, hopfs)
+            self._crit = None              # (force, threshold, critical speed of each mode)
         self._thresholds = th
         self.bank, self.config = bank, config
         self.schedule.configure(config, bank.shared.f_contact)
@@ -166,45 +174,44 @@ class RiskMonitor:
         if self.schedule.periodic_due(now):
             self.assess(now, speed, force, stale_reason, True, out)
 
-    def _critical_speed(self, m, force, refresh):
+    def _critical_speeds(self, force, refresh):
+        """Every mode's critical speed at ``force`` (one compiled call; kept while the force
+        stays within 2 % + 0.5 N, and between periodic assessments)."""
         th = self._thresholds.squeal_on
-        cached = m.crit
+        cached = self._crit
         if cached is not None and cached[1] == th and (
                 not refresh or abs(force - cached[0]) <= 0.02 * max(force, 1.0) + 0.5):
             return cached[2]
         if cached is not None and not refresh:
             return cached[2]
         try:
-            vc = stability.critical_speed_exact(m.params, force, threshold=th)
-            if vc is None:
-                g = stability.operating_point(m.params, 20.0, force, m.hopf).max_real_part
-                vc = 20.0 if g > th else 0.0
+            vcs = self.linearisation.critical_speeds(force, th).tolist()
         except (BrakeSquealError, ValueError, ArithmeticError):
-            vc = 0.0
-        m.crit = (force, th, float(vc))
-        return float(vc)
+            vcs = [0.0] * len(self._modes)
+        self._crit = (force, th, vcs)
+        return vcs
 
     def _assess_modes(self, speed, force, periodic):
-        """Linearise every mode at the held inputs (one batched call; a mode whose inputs and
+        """Linearise every mode at the held inputs (one compiled call; a mode whose inputs and
         parameters did not change keeps its linearisation) and classify each with its own
         hysteresis."""
         modes = self._modes
         try:
             if any(m.op is None or m.op.speed != speed or m.op.force != force for m in modes):
-                ops = stability.operating_points([m.params for m in modes], speed, force,
-                                                 [m.hopf for m in modes])
+                ops = self.linearisation.operating_points(speed, force)
             else:
                 ops = [m.op for m in modes]
         except (BrakeSquealError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             ops, why = [None] * len(modes), f"cannot assess: {exc}"
-        for m, op in zip(modes, ops):
+        vcs = self._critical_speeds(force, refresh=periodic)
+        for m, op, vc in zip(modes, ops, vcs):
             m.op = op
             if op is None:
                 m.classifier.reset()
                 m.assessment = RiskAssessment(RiskLevel.WARN, False, why)
             else:
                 m.assessment = m.classifier.classify(op)
-            m.critical_speed = self._critical_speed(m, force, refresh=periodic)
+            m.critical_speed = float(vc)
 
     def _verdict(self):
         """(bank assessment, most unstable mode) from the modes' assessments."""

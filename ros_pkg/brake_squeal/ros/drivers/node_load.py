@@ -6,10 +6,12 @@ inputs (``brake/pressure``, ``wheel/speed``, sensor QoS) at RATE each, playing s
 LOW <-> HIGH m/s (default 2.5 <-> 3.5: squeal <-> none for the paper's mode) every STEP
 seconds at 1 MPa, and records
 
-* latency: from publishing the first input sample of a speed step (``time.time_ns()``
-  just before publish) to the DDS reception timestamp of the first SquealRisk that
-  reflects it (squeal flag of the new speed, not STALE); steps in the first second are
-  not probed;
+* latency: from publishing the first wheel-speed sample of a speed step
+  (``time.time_ns()`` just before its publish; the wheel speed goes out first, then the
+  pressure, both stamped with that time) to the DDS reception timestamp of the first
+  SquealRisk that reflects it (squeal flag of the new speed, not STALE), and to that of
+  the ``brake_squeal/squeal`` Bool with the new flag; steps in the first second are not
+  probed;
 * the node's real-time status from /diagnostics (lag, overruns, CPU);
 * the number of SquealRisk messages received.
 
@@ -23,8 +25,8 @@ Command line::
 
 DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps, LOW and HIGH the two
 speeds [m/s] (the node must squeal at LOW and not at HIGH). Prints one JSON
-line: ``{"latency_ms": [...], "diagnostics": [{"t", "lag_ms", "overruns", "cpu"}, ...],
-"risks": n, "samples": n, "wall_s": s}``.
+line: ``{"latency_ms": [...], "flag_latency_ms": [...], "diagnostics": [{"t", "lag_ms",
+"overruns", "cpu"}, ...], "risks": n, "samples": n, "wall_s": s}``.
 """
 
 import json
@@ -42,15 +44,24 @@ class _Recorder:
     def __init__(self, node, t0):
         from rclpy.qos import QoSProfile
         from diagnostic_msgs.msg import DiagnosticArray
+        from std_msgs.msg import Bool
         from brake_squeal_msgs.msg import SquealRisk
-        from brake_squeal.ros.util import raw_subscription
+        from brake_squeal.ros.util import raw_subscription, to_qos_profile
         self.t0 = t0
         self.pending = None          # (publish time [ns], expected squeal flag)
-        self.latency_ms, self.diagnostics, self.risks = [], [], 0
-        self.subs = [(typ, raw_subscription(node, typ, topic, QoSProfile(depth=500)), fn)
-                     for typ, topic, fn in ((SquealRisk, TOPICS["risk"].name, self._risk),
-                                            (DiagnosticArray, TOPICS["diagnostics"].name,
-                                             self._diag))]
+        self.pending_flag = None     # the same, for the Bool flag
+        self.latency_ms, self.flag_latency_ms, self.diagnostics, self.risks = [], [], [], 0
+        self.subs = [(typ, raw_subscription(node, typ, topic, qos), fn)
+                     for typ, topic, qos, fn in (
+                         (SquealRisk, TOPICS["risk"].name, QoSProfile(depth=500), self._risk),
+                         (Bool, TOPICS["squeal"].name, to_qos_profile(TOPICS["squeal"].qos), self._flag),
+                         (DiagnosticArray, TOPICS["diagnostics"].name, QoSProfile(depth=500),
+                          self._diag))]
+
+    def step(self, ns, squeal):
+        """A speed step published at ``ns`` [ns] that should set the flag to ``squeal`` (one
+        not seen yet is replaced by this one)."""
+        self.pending = self.pending_flag = (ns, squeal)
 
     def poll(self):
         from brake_squeal.ros.util import take_all
@@ -67,6 +78,11 @@ class _Recorder:
         if m.squeal == self.pending[1] and m.level != 3:
             self.latency_ms.append((info["received_timestamp"] - self.pending[0]) * 1e-6)
             self.pending = None
+
+    def _flag(self, raw, info, _typ):
+        if self.pending_flag is not None and (raw[4:5] == b"\x01") == self.pending_flag[1]:
+            self.flag_latency_ms.append((info["received_timestamp"] - self.pending_flag[0]) * 1e-6)
+            self.pending_flag = None
 
     def _diag(self, raw, _info, typ):
         from rclpy.serialization import deserialize_message
@@ -109,16 +125,17 @@ def main(argv=None):
         new_speed = low if int(t / step) % 2 == 0 else high
         ns = time.time_ns()
         if new_speed != speed and t > 1.0:
-            rec.pending = (ns, new_speed == low)     # a step never seen is replaced by this one
+            rec.step(ns, new_speed == low)
         speed = new_speed
         sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
-        pp.publish(pack_fluid_pressure(sec, nsec, 1.0e6))
         pw.publish(pack_joint_state(sec, nsec, "wheel", speed / 0.1))
+        pp.publish(pack_fluid_pressure(sec, nsec, 1.0e6))
         k += 1
         rec.poll()
     time.sleep(0.2)
     rec.poll()
-    print(json.dumps(dict(latency_ms=rec.latency_ms, diagnostics=rec.diagnostics,
+    print(json.dumps(dict(latency_ms=rec.latency_ms, flag_latency_ms=rec.flag_latency_ms,
+                          diagnostics=rec.diagnostics,
                           risks=rec.risks, samples=k, wall_s=time.monotonic() - t0)))
     node.destroy_node()
     rclpy.try_shutdown()
