@@ -112,7 +112,7 @@ def rows(b):
                            f"{_f(wflat.get('p99'), '.2f')} ms" if wflat else "")))
             out.append(("`--wake-on-input`: node CPU / ratio to the default",
                         f"{_f(wk.get('node_cpu_percent_one_core'), '.1f')} % / "
-                        f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "no higher than default",
+                        f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "opt-in: it costs CPU",
                         f"overruns {wk.get('overruns', '-')}"))
         fl = nd.get("latency_floor")
         if fl:

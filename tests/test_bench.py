@@ -58,6 +58,8 @@ def test_node_section_measures_latency_cpu_and_lag_over_dds():
     # DDS thread): more only by the machine's hold-ups during the run
     lat_max = 1e3 * (TICK + rostools.slack(t0, t1, hops=3))
     assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] <= lat_max, (lat, lat_max, probe.summary(t0, t1))
+    flag = res["flag_latency_ms"]          # the Bool flag: published right after the risk
+    assert flag["n"] >= 8 and 0.0 < flag["p50"] <= flag["max"] <= lat_max, (flag, lat_max)
     assert 0.0 < res["node_cpu_percent_one_core"] < 200.0
     assert res["lag_ms"]["max"] is not None and res["overruns"] is not None
     # 50 Hz + change events (~55 Hz; the driver also counts what came while it waited for
@@ -71,3 +73,20 @@ def test_node_section_measures_latency_cpu_and_lag_over_dds():
     assert 0.0 <= jit["p50"] <= jit["p99"] <= jit["max"]
     assert 0.9 * (window - held) / (0.002 + 0.001 + 1e-3 * jit["p50"]) <= jit["n"] <= window / 0.002 + 1, \
         (jit, held)
+
+
+def test_latency_floor_is_the_echo_in_the_nodes_place():
+    """bench_node(floor=True): the rclpy echo answers the same driver with the flipped flag
+    (no tick to wait for: three wake-ups), and has no diagnostics."""
+    probe = rostools.machine_probe()
+    t0 = time.monotonic()
+    res = bench_node(duration=4.0, domain_id=162, floor=True)
+    t1 = time.monotonic()
+    assert res["process"].endswith("echo_floor")
+    lat_max = 1e3 * rostools.slack(t0, t1, hops=3)
+    for key in ("latency_ms", "flag_latency_ms"):
+        lat = res[key]
+        assert lat["n"] >= 8, res
+        assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] <= lat_max, (key, lat, lat_max,
+                                                                        probe.summary(t0, t1))
+    assert res["lag_ms"] == {"first": None, "last": None, "max": None} and res["overruns"] is None

@@ -501,13 +501,14 @@ class NodeCore:
                         ws.wait(int((next_tick - mono) * 1e9))
                         if not self._running:
                             break
-                        if not (handles and live and ws.get_ready_entities("subscription")):
+                        # (no get_ready_entities: taking costs less than asking which is ready)
+                        new = self._take() if handles and live else None
+                        if not new:
                             continue          # the timeout: the periodic tick
-                        new = self._take()
                         held.extend(new)
                         mono = time.monotonic()
                         due = mono >= next_tick - 0.5 * self.config.block_period
-                        if not (due or (new and self.engine.moves(new))):
+                        if not (due or self.engine.moves(new)):
                             continue          # held for the periodic tick
                         samples, held = held, []
                         self._tick(mono, samples, take=False)        # an input tick
