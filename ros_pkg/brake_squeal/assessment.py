@@ -388,8 +388,9 @@ def _critical_rows(pv, force, threshold, v_max, n_grid, xtol, out):
 class BankLinearisation:
     """Compiled :func:`brake_squeal.stability.operating_points` of a fixed set of modes:
     every mode's linearisation at one operating point in one kernel call, with
-    preallocated buffers (the node's risk monitor and the noise matrix use it: ~10 us
-    for a mode instead of ~100-700 us in a node between DDS work).
+    preallocated buffers (the node's risk monitor and the noise matrix use it). One mode
+    costs ~5 us in a tight loop (LAPACK's path ~90 us); in the node, cold after a wake-up,
+    ~70 us instead of 0.5-0.7 ms.
 
     The eigenvalues are the quartic's roots (module docstring), not LAPACK's: growth
     rates agree with :func:`~brake_squeal.stability.operating_point` to ~1e-9 1/s, the
