@@ -18,6 +18,11 @@ def _f(x, fmt):
     return "-" if x is None else format(x, fmt)
 
 
+def _p50_p99(d, fmt):
+    """``"p50 / p99 ms"`` of a latency summary ``{p50, p99, ...}``."""
+    return f"{_f(d.get('p50'), fmt)} / {_f(d.get('p99'), fmt)} ms"
+
+
 def rows(b):
     out = []
     fit = b.get("fit", {})
@@ -85,9 +90,9 @@ def rows(b):
         out.append(("real-time lag first / last / max", f"{_f(lag.get('first'), '.1f')} / {_f(lag.get('last'), '.1f')} / "
                     f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
         flat = nd.get("flag_latency_ms", {})
-        out.append(("input-to-risk latency p50 / p99", f"{_f(lat.get('p50'), '.1f')} / {_f(lat.get('p99'), '.1f')} ms",
+        out.append(("input-to-risk latency p50 / p99", _p50_p99(lat, '.1f'),
                     "p99 < 5 ms", f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"
-                    + (f"; to the Bool flag {_f(flat.get('p50'), '.1f')} / {_f(flat.get('p99'), '.1f')} ms"
+                    + (f"; to the Bool flag {_p50_p99(flat, '.1f')}"
                        if flat else "")))
         bk = nd.get("bank8")
         if bk:
@@ -97,7 +102,7 @@ def rows(b):
                         f"{_f(nd.get('bank8_cpu_ratio'), '.2f')}x", "<= 1.5x",
                         f"same run; overruns {bk.get('overruns', '-')}"))
             out.append(("8-mode bank: input-to-risk latency p50 / p99",
-                        f"{_f(blat.get('p50'), '.1f')} / {_f(blat.get('p99'), '.1f')} ms", "as one mode",
+                        _p50_p99(blat, '.1f'), "as one mode",
                         f"steps {bk.get('step_speeds_m_s')} m/s, n = {blat.get('n', '-')}, "
                         f"max {_f(blat.get('max'), '.1f')} ms"))
         wk = nd.get("wake_on_input")
@@ -105,11 +110,10 @@ def rows(b):
             wlat = wk.get("latency_ms", {})
             wflat = wk.get("flag_latency_ms", {})
             out.append(("`--wake-on-input`: input-to-risk latency p50 / p99",
-                        f"{_f(wlat.get('p50'), '.2f')} / {_f(wlat.get('p99'), '.2f')} ms",
+                        _p50_p99(wlat, '.2f'),
                         "p50 <= 0.5 ms, p99 <= 1 ms (issue 13: below this machine's floor)",
                         f"same run, n = {wlat.get('n', '-')}, max {_f(wlat.get('max'), '.1f')} ms"
-                        + (f"; to the Bool flag {_f(wflat.get('p50'), '.2f')} / "
-                           f"{_f(wflat.get('p99'), '.2f')} ms" if wflat else "")))
+                        + (f"; to the Bool flag {_p50_p99(wflat, '.2f')}" if wflat else "")))
             out.append(("`--wake-on-input`: node CPU / ratio to the default",
                         f"{_f(wk.get('node_cpu_percent_one_core'), '.1f')} % / "
                         f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "opt-in: it costs CPU",
@@ -118,7 +122,7 @@ def rows(b):
         if fl:
             flat = fl.get("latency_ms", {})
             out.append(("latency floor: an rclpy echo in the node's place (`echo_floor`), p50 / p99",
-                        f"{_f(flat.get('p50'), '.2f')} / {_f(flat.get('p99'), '.2f')} ms", "",
+                        _p50_p99(flat, '.2f'), "",
                         f"same driver and run, n = {flat.get('n', '-')}, max {_f(flat.get('max'), '.1f')} ms; "
                         f"its CPU {_f(fl.get('node_cpu_percent_one_core'), '.1f')} %"))
         jit = nd.get("machine_wakeup_lateness_ms")

@@ -97,7 +97,7 @@ from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.config import (ALL_PARAM_SPECS, FILE_KEYS, NodeConfig, coerce_value,
                                      load_node_file, run_parameters, spec_of, split_values)
 from brake_squeal.sim.engine import Engine
-from brake_squeal.sim.topics import INPUT_DEPTH, INPUTS, TOPICS
+from brake_squeal.sim.topics import INPUT_DEPTH, INPUTS, TOPICS, input_qos
 from brake_squeal.transient import default_dt
 
 __all__ = ["BrakeSquealNode", "BrakeSquealLifecycleNode", "NodeCore", "main", "main_managed", "run",
@@ -254,8 +254,8 @@ class NodeCore:
                       for k, t in TOPICS.items() if t.direction == "out" and k in _MSG_TYPES}
         self._inputs = []
         for key in INPUTS:
-            qos = to_qos_profile(dataclasses.replace(TOPICS[key].qos, depth=INPUT_DEPTH))
-            self._inputs.append((key, raw_subscription(self, _MSG_TYPES[key], TOPICS[key].name, qos)))
+            self._inputs.append((key, raw_subscription(self, _MSG_TYPES[key], TOPICS[key].name,
+                                                       to_qos_profile(input_qos(key)))))
 
         # --- the simulation engine (no ROS): full decoders for what the fast path skips
         self.engine = Engine(self.bank, self.config, self.topics["pressure"], self.topics["wheel"],
@@ -565,7 +565,7 @@ class NodeCore:
         if clock().nanoseconds > 0:
             samples = self._take() if take else []
             if held:
-                samples = list(held) + samples
+                samples = held + samples
             # the tick's time is read after the queues are drained, so no sample counts as
             # accepted (its age, the input timeout) before it arrived
             now = clock().nanoseconds

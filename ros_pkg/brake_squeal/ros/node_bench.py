@@ -97,7 +97,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     speeds : (float, float)
         The step's speeds [m/s]: the node squeals at the first, not at the second.
     node_args : sequence of str
-        More arguments of the node (e.g. ``["--periodic"]``).
+        More arguments of the node (e.g. ``["--wake-on-input"]``).
     floor : bool
         Run the echo :data:`FLOOR_MODULE` instead of the node (the latency floor).
 

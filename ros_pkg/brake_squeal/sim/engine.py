@@ -273,10 +273,12 @@ class Engine:
             self.window = YdotWindow(w, n_modes)
 
     def warm_up(self):
-        """Load the compiled kernel and the eigenvalue code (keeps the first tick short)."""
+        """Load the compiled kernels (integration, linearisation, critical speeds) before the
+        first tick, not in it."""
         self.integrator.advance(2 * self._dec, 2.5, 100.0, self._dec, self._out, self._out_mu)
         self.integrator.state[:] = 0.0
         self.risk.linearisation.operating_points(2.5, 100.0)
+        self.risk.linearisation.critical_speeds(100.0, self.config.thresholds.squeal_on)
 
     def hold(self):
         """The driver stops ticking for a while and resumes later (a managed node's inactive

@@ -77,15 +77,14 @@ class AssessmentSchedule:
 
 
 class _Mode:
-    """One mode's classifier, latest assessment and critical-speed cache."""
+    """One mode's classifier, latest assessment, operating point and critical speed."""
 
-    def __init__(self, name, params, thresholds):
-        self.name, self.params = name, params
+    def __init__(self, name, thresholds):
+        self.name = name
         self.classifier = RiskClassifier(thresholds)
         self.assessment = None
         self.op = None
         self.critical_speed = 0.0
-        self.hopf = None
 
     def risk(self):
         return ModeRisk(self.name, self.assessment, self.op, self.critical_speed)
@@ -125,28 +124,25 @@ class RiskMonitor:
         self._last_squeal = None
         self.schedule = AssessmentSchedule(config, bank.shared.f_contact)
         self._thresholds = config.thresholds
-        self._crit = None
         self.configure(bank, config, hopfs)
 
     def configure(self, bank, config, hopfs, model_changed=True):
         """New parameters: re-evaluate at the next tick (thresholds/model changes drop the caches)."""
         th = config.thresholds
-        if th != self._thresholds:
-            self._crit = None                  # new thresholds: new critical speeds
         if len(self._modes) != bank.n_modes or [m.name for m in self._modes] != list(bank.names):
-            self._modes = [_Mode(n, p, th) for n, p in bank]
+            self._modes = [_Mode(n, th) for n in bank.names]
             for m in self._modes:
                 m.assessment = m.classifier.stale("no input yet")
-        for m, (_n, p), h in zip(self._modes, bank, hopfs):
+        for m in self._modes:
             if th != m.classifier.thresholds:
                 m.classifier.set_thresholds(th)
             if model_changed:
                 m.op = None                   # a new model: linearise again
-            m.params, m.hopf = p, h
-        if model_changed or getattr(self, "linearisation", None) is None:
+        if model_changed:
             #: Every mode's linearisation in one compiled call (BankLinearisation).
             self.linearisation = BankLinearisation(bank.modes, hopfs)
-            self._crit = None              # (force, threshold, critical speed of each mode)
+        if model_changed or th != self._thresholds:
+            self._crit = None                 # (force, critical speed of each mode)
         self._thresholds = th
         self.bank, self.config = bank, config
         self.schedule.configure(config, bank.shared.f_contact)
@@ -177,18 +173,15 @@ class RiskMonitor:
     def _critical_speeds(self, force, refresh):
         """Every mode's critical speed at ``force`` (one compiled call; kept while the force
         stays within 2 % + 0.5 N, and between periodic assessments)."""
-        th = self._thresholds.squeal_on
-        cached = self._crit
-        if cached is not None and cached[1] == th and (
+        cached = self._crit               # dropped by configure on new thresholds or model
+        if cached is not None and (
                 not refresh or abs(force - cached[0]) <= 0.02 * max(force, 1.0) + 0.5):
-            return cached[2]
-        if cached is not None and not refresh:
-            return cached[2]
+            return cached[1]
         try:
-            vcs = self.linearisation.critical_speeds(force, th).tolist()
+            vcs = self.linearisation.critical_speeds(force, self._thresholds.squeal_on).tolist()
         except (BrakeSquealError, ValueError, ArithmeticError):
             vcs = [0.0] * len(self._modes)
-        self._crit = (force, th, vcs)
+        self._crit = (force, vcs)
         return vcs
 
     def _assess_modes(self, speed, force, periodic):

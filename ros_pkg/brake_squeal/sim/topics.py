@@ -9,10 +9,10 @@ and the test drivers all read names and types from here.
 May import: nothing of the package (pure data).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 __all__ = ["QosSpec", "QOS_SENSOR_DATA", "QOS_RELIABLE", "QOS_LATCHED", "Topic", "TOPICS",
-           "INPUT_DEPTH", "INPUTS", "OUTPUTS", "resolve", "namespace_of", "key_of"]
+           "INPUT_DEPTH", "input_qos", "INPUTS", "OUTPUTS", "resolve", "namespace_of", "key_of"]
 
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
@@ -118,6 +118,11 @@ OUTPUTS = tuple(k for k, t in TOPICS.items() if t.direction == "out")
 #: Subscription queue depth of the node's inputs: 200 ms of 1 kHz kept while the
 #: real-time thread is held up (a busy machine); 2 samples arrive per 2 ms tick.
 INPUT_DEPTH = 200
+
+
+def input_qos(key):
+    """QosSpec of the node's subscription to input ``key``: the topic's, :data:`INPUT_DEPTH` deep."""
+    return replace(TOPICS[key].qos, depth=INPUT_DEPTH)
 
 
 def resolve(key, namespace=""):

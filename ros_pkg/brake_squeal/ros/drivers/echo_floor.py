@@ -43,12 +43,10 @@ def main(argv=None):
     from brake_squeal_msgs.msg import SquealRisk
     from brake_squeal.ros.util import raw_subscription, to_qos_profile
     from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, parse_joint_state
-    from brake_squeal.sim.topics import INPUT_DEPTH, TOPICS
-    import dataclasses
+    from brake_squeal.sim.topics import TOPICS, input_qos
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("brake_squeal_echo_floor")
-    subs = [(typ, raw_subscription(node, typ, TOPICS[k].name,
-                                   to_qos_profile(dataclasses.replace(TOPICS[k].qos, depth=INPUT_DEPTH))))
+    subs = [(typ, raw_subscription(node, typ, TOPICS[k].name, to_qos_profile(input_qos(k))))
             for k, typ in (("pressure", FluidPressure), ("wheel", JointState))]
     risk = node.create_publisher(SquealRisk, TOPICS["risk"].name, to_qos_profile(TOPICS["risk"].qos))
     flag = node.create_publisher(Bool, TOPICS["squeal"].name, to_qos_profile(TOPICS["squeal"].qos))
