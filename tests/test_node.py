@@ -227,7 +227,9 @@ def test_diagnostics_report_stale_input(node):
     # ... and at the next risk assessment after it (the node's tick, then the driver)
     assert t_s <= TIMEOUT + RISK_PERIOD + _slack(out, p1, stale[0]["t"], hops=2), \
         (t_s, _timeline(out, p1))
-    in_gap = [r for r in risk if stale[0]["t"] <= r["t"] < p2]
+    # (from stale[0] on in arrival order: the driver stamps each poll's batch with one
+    # receive time, so a time window would also hold what came just before it in its batch)
+    in_gap = [r for r in risk[risk.index(stale[0]):] if r["t"] < p2]
     assert all(r["level"] == STALE and not r["squeal"] for r in in_gap), _timeline(out, p1)
     assert "/brake/pressure" in in_gap[-1]["reason"]
     # recovery: only after the first new sample was sent, at once, and for good
@@ -235,7 +237,8 @@ def test_diagnostics_report_stale_input(node):
     assert back, _timeline(out, p2)
     t_b = back[0]["t"] - p2
     assert t_b <= TICK + _slack(out, p2, back[0]["t"], hops=3), (t_b, _timeline(out, p2))
-    assert all(r["level"] == 2 for r in _in(risk, back[0]["t"], p3)), _timeline(out, p2)
+    assert all(r["level"] == 2 for r in risk[risk.index(back[0]):] if r["t"] <= p3), \
+        _timeline(out, p2)
     # the diagnostics: pressure STALE from the first diagnostics after the timeout (one
     # period at most, then the listener) until the pressure returns; the wheel stays OK
     diag = out["diag"]
