@@ -317,7 +317,9 @@ def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, 
     for st in common:
         want = rec_edges[st][1] == 25.0                 # 2.5 m/s squeals, 3.5 m/s does not
         assert [v for v, _d in rec_fl[st]] == [want], (st, rec_fl[st])
-        assert [v for v, _d in rep_fl[st]] == [want], (st, rep_fl[st])
+        assert [v for v, _d in rep_fl[st]] == [want], (st, rep_fl[st], [   # with the levels
+            (round((x[3] - rep_edges[st][2]) * 1e-9, 4), x[1], x[2]) for x in got["risk"]
+            if -0.05 < (x[3] - rep_edges[st][2]) * 1e-9 < 0.5])
         b_rec, b_rep = bound[st]
         assert -0.005 <= rec_fl[st][0][1] <= b_rec, (rec_fl[st], b_rec)   # not before the edge
         assert abs(rep_fl[st][0][1]) <= b_rep, (rep_fl[st], b_rep)
