@@ -289,19 +289,57 @@ def test_cli_out_is_a_bank_and_plot_dir(cli, tmp_path, two_modes):
 
 
 # ------------------------------------------------------------ example data
+#: Agreement of a regenerated example CSV with the shipped one, relative to each row's
+#: eigenvalue magnitude |lambda| = 2 pi f. The rows are CEA loci computed with LAPACK, and
+#: many sit at or near a coalescence: a double eigenvalue, where a perturbation of relative
+#: size EPS (another BLAS kernel, another FMA contraction) moves the eigenvalues by
+#: O(sqrt(EPS)) relative, not O(EPS). Seen: mode 9 at mu = 0.44, real part -0.437382 on one
+#: CPU and -0.437205 on another (1.8e-4 1/s at |lambda| = 2.6e4 1/s: 0.46 sqrt(EPS)). The
+#: bound is 8 sqrt(EPS) |lambda| (LAPACK's backward error is a small multiple of EPS); the
+#: CSV's 6 decimals (5e-7) are below it. Modes, mu grids, sources and row order are exact.
+CSV_SQRT_EPS_FACTOR = 8.0
+
+
+def _assert_same_csv(got_path, want_path):
+    import csv
+    got = list(csv.DictReader(got_path.open()))
+    want = list(csv.DictReader(want_path.open()))
+    assert len(got) == len(want)
+    tol_rel = CSV_SQRT_EPS_FACTOR * np.sqrt(np.finfo(float).eps)
+    for i, (g, w) in enumerate(zip(got, want)):
+        assert (g["mode"], g["mu"], g["source"]) == (w["mode"], w["mu"], w["source"]), i
+        lam = 2.0 * np.pi * abs(float(w["freq_hz"]))
+        for k in ("freq_hz", "real_part"):
+            assert abs(float(g[k]) - float(w[k])) <= tol_rel * lam + 5e-7, (i, k, g[k], w[k])
+
+
 def test_example_csv_regenerates_and_the_bank_is_its_fit(tmp_path):
     csv_path = tmp_path / "example.csv"
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "gen_fe_example.py"), "--out", str(csv_path)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert csv_path.read_bytes() == EXAMPLE_CSV.read_bytes()
+    _assert_same_csv(csv_path, EXAMPLE_CSV)
     report = fe_cea.fit_fe_modes(EXAMPLE_CSV)
     assert not report.skipped
     shipped = bank.load_bank(EXAMPLE_BANK)
     assert shipped.names == tuple(f.name for f in report.fits) and len(shipped) == 8
+    # The shipped bank is the fit of this CSV. A least-squares minimum pins its parameters
+    # only to ~sqrt(EPS) times the condition of its Jacobian (the cost is quadratic in them,
+    # so the iteration stops once a step no longer lowers it): theta and the stiffness ratio
+    # trade off along a long valley of the cost (both move the Hopf point), and refits on
+    # two CPUs differed by 9e-7 relative in theta, 5e-9 in k1. So the parameters agree to
+    # 1e-5 relative, and what the fit is for, the model's RMS residuals against the data,
+    # to 1e-6 relative of the data's scale (the valley is flat in the cost).
     for f in report.fits:
+        mode = shipped.mode(f.name)
         for k in ("k1", "k2", "theta", "m1", "m2"):
-            assert getattr(shipped.mode(f.name), k) == pytest.approx(getattr(f.params, k), rel=1e-9)
+            assert getattr(mode, k) == pytest.approx(getattr(f.params, k), rel=1e-5), (f.name, k)
+        if f.fit.method == "curve":
+            sf, sr = f.fit.scales["freq_hz"], f.fit.scales["real_part"]
+            df, dr = fitting.curve_residuals(mode, f.data.mu, f.data.freq_hz, f.data.real_part,
+                                             (sf, sr))
+            assert np.sqrt(np.mean(df ** 2)) == pytest.approx(f.fit.rms_residual["freq_hz"], abs=1e-6 * sf)
+            assert np.sqrt(np.mean(dr ** 2)) == pytest.approx(f.fit.rms_residual["real_part"], abs=1e-6 * sr)
     m7 = shipped.mode("m7nd")
     for k, v in FITTED.items():
         assert getattr(m7, k) == pytest.approx(v, rel=1e-9)

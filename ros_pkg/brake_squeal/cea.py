@@ -1,6 +1,6 @@
 """Complex eigenvalue analysis (CEA): mu sweeps and the Hopf (coalescence) point.
 
-May import: ``model``, ``errors``, ``validation``; no ROS, no MCAP.
+May import: ``convergence``, ``model``, ``errors``, ``validation``; no ROS, no MCAP.
 
 Undamped case (c1 = c2 = 0): ``det(M s + K(mu)) = 0`` with ``s = lambda^2`` is a
 quadratic in ``s`` whose discriminant ``D(mu)`` is itself a quadratic in ``mu``.
@@ -14,9 +14,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, linear_sum_assignment
+from scipy.optimize import linear_sum_assignment
 
-from brake_squeal import model
+from brake_squeal import convergence, model
 from brake_squeal.errors import ParameterError
 from brake_squeal.validation import check_finite
 
@@ -247,7 +247,8 @@ def hopf_point_numerical(p, mu_min=0.0, mu_max=1.0, n_grid=101, xtol=1e-14):
     for i in range(1, grid.size):
         values.append(g(grid[i]))
         if values[-1] > 0.0:
-            root = brentq(g, grid[i - 1], grid[i], xtol=xtol, rtol=4 * np.finfo(float).eps)
+            root = convergence.bracketed_root(g, grid[i - 1], grid[i], xtol=xtol,
+                                              f_scale=model.omega_scale(p), what="max Re(lambda)")
             lam = model.eigenvalues(p, root + xtol)
             freq = float(model.frequencies_hz(lam[np.argmax(lam.real)]))
             return HopfPoint(mu=float(root), freq_hz=freq, method=HopfMethod.NUMERICAL)

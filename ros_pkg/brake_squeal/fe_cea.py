@@ -502,7 +502,7 @@ def fit_mode(mode, base=None, rms_limit=RMS_LIMIT):
     except (ParameterError, ConvergenceError) as exc:
         return skip(str(exc))
     if not result.success:
-        return skip(f"fit did not converge: {result.message}")
+        return skip(f"fit is not a minimum: {result.message}")
     if result.achieved["hopf_mu"] is None:
         return skip("the fitted model has no Hopf point")
     rel = result.relative_rms

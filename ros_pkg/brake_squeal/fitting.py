@@ -1,6 +1,6 @@
 """Parameter determination of the minimal model (paper Sec. 2.3 and 3).
 
-May import: ``cea``, ``model``, ``params``, ``errors``, ``validation``; no ROS, no MCAP.
+May import: ``cea``, ``convergence``, ``model``, ``params``, ``errors``, ``validation``; no ROS, no MCAP.
 
 Two methods:
 
@@ -30,9 +30,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq, fsolve, least_squares, root
+from scipy.optimize import least_squares, root
 
-from brake_squeal import cea, model
+from brake_squeal import cea, convergence, model
 from brake_squeal.errors import ConvergenceError, ParameterError
 from brake_squeal.params import ModelParams
 from brake_squeal.validation import check_positive, check_range
@@ -294,7 +294,9 @@ def tune_theta(p, mu0=0.4, theta_min=1e-6, theta_max=0.5):
     for th in grid[1:]:
         val = f(th)
         if prev_f > 0.0 >= val:
-            return brentq(f, prev_t, th, xtol=1e-15, rtol=1e-13)
+            # f is a difference of Hopf points of order one: its rounding is ~EPS
+            return convergence.bracketed_root(f, prev_t, th, xtol=1e-15, rtol=1e-13,
+                                              what=f"mu0(theta) - {mu0:g}")
         prev_t, prev_f = th, val
     raise ConvergenceError(f"no theta in [{theta_min:g}, {theta_max:g}] rad gives mu0 = {mu0:g}")
 
@@ -500,9 +502,12 @@ def fit_rsm(base=None, targets=FitTargets(), k1_center=2.37e9, k2_center=2.1e9, 
         return [(surfaces["real_part"](k1, k2) - targets.re) / targets.re,
                 (surfaces["freq_hz"](k1, k2) - targets.freq_hz) / targets.freq_hz]
 
-    uw, info, ier, msg = fsolve(eqs, [0.0, 0.0], full_output=True, xtol=1e-13)
-    if ier != 1:
-        raise ConvergenceError(f"Eq. 22 has no solution near the design centre: {msg}")
+    # Accepted by the residual, not by MINPACK's progress flag (ier = 5 at a residual of
+    # 1e-16 on some CPUs). Each relative residual is a six-term quadratic surface minus its
+    # target: its rounding is a few tens of EPS; 1000 EPS (2.2e-13) leaves a margin and
+    # still pins (k1, k2) to ~1e-11 relative (a residual moves by ~0.1 per unit of u, w).
+    uw, _ = convergence.solve(eqs, [0.0, 0.0], residual_tol=1e3 * convergence.EPS, xtol=1e-13,
+                              what="Eq. 22 (around the design centre)")
     k1 = float(k1_center + uw[0] * delta)
     k2 = float(k2_center + uw[1] * delta)
     theta = float(surfaces["theta"](k1, k2))
@@ -930,7 +935,8 @@ class CurveFit:
     start : FitResult or None
         The direct fit the least squares started from (None if it did not converge).
     success : bool
-        The optimiser reported convergence.
+        The fit is a minimum: the optimiser's own test fired or its gradient is at the
+        rounding floor (:func:`brake_squeal.convergence.least_squares_accepted`).
     message : str
         Optimiser message (or why the start is not the direct fit).
     nfev : int
@@ -1027,6 +1033,7 @@ def fit_curve(mu, freq_hz, real_part, base=None, targets=None, mu_report=None,
 
     sol = least_squares(residuals, np.zeros(3), method="lm", ftol=ftol, xtol=xtol, gtol=1e-15,
                         max_nfev=max_nfev)
+    accepted, lsq_message = convergence.least_squares_accepted(sol)
     params = unpack(sol.x)
     df, dr = curve_residuals(params, mu, f, r, scales)
     return CurveFit(params=params, achieved=achieved_values(params, FitTargets(mu_re=mu_report)),
@@ -1034,5 +1041,5 @@ def fit_curve(mu, freq_hz, real_part, base=None, targets=None, mu_report=None,
                     rms_residual={"freq_hz": float(np.sqrt(np.mean(df ** 2))),
                                   "real_part": float(np.sqrt(np.mean(dr ** 2)))},
                     scales={"freq_hz": sf, "real_part": sr}, targets=targets, method="curve",
-                    start=start, success=bool(sol.status > 0), message=message + str(sol.message),
+                    start=start, success=accepted, message=message + lsq_message,
                     nfev=nfev + int(sol.nfev))

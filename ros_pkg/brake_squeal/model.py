@@ -15,6 +15,8 @@ the paper reports them: ``lambda = a + i omega`` with ``a > 0`` unstable.
 ``a`` is in 1/s; ``omega`` in rad/s; frequencies in Hz are ``omega / (2 pi)``.
 """
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "frequencies_hz",
     "damping_ratios",
     "max_real_part",
+    "omega_scale",
 ]
 
 
@@ -211,3 +214,22 @@ def max_real_part(p, mu):
         [1/s]; > 0 means unstable (squeal).
     """
     return float(np.max(np.linalg.eigvals(state_matrix(p, mu)).real))
+
+
+def omega_scale(p):
+    """Magnitude of the model's eigenvalues: the largest uncoupled natural frequency.
+
+    The rounding of an eigenvalue computed from the state matrix is ``~EPS`` times this
+    (more near a coalescence), so it scales the residual tolerance of a root of the
+    real part (:func:`brake_squeal.convergence.bracketed_root`).
+
+    Parameters
+    ----------
+    p : ModelParams
+
+    Returns
+    -------
+    float
+        ``sqrt(max(k1, k2) / min(m1, m2))`` [rad/s].
+    """
+    return math.sqrt(max(p.k1, p.k2) / min(p.m1, p.m2))

@@ -1,6 +1,6 @@
 """Stability of steady sliding with velocity-dependent friction (paper Sec. 4).
 
-May import: ``cea``, ``model``, ``friction``; no ROS, no MCAP.
+May import: ``cea``, ``convergence``, ``model``, ``friction``; no ROS, no MCAP.
 
 Steady sliding at disc speed v and brake force F is the static equilibrium
 ``x_s = K(mu_s(v))^-1 F`` with ``X' = 0``, where ``mu_s(v)`` is the friction
@@ -29,9 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
-
-from brake_squeal import cea, model
+from brake_squeal import cea, convergence, model
 from brake_squeal.friction import check_inputs, contact_factor, friction_coefficient, friction_slope
 
 __all__ = [
@@ -323,7 +321,9 @@ def critical_speed_exact(p, force=None, threshold=DEFAULT_GROWTH_THRESHOLD, v_ma
     vals = [g(v) for v in grid]
     for i in range(len(grid) - 1, 0, -1):
         if vals[i - 1] > 0.0 >= vals[i]:
-            return float(brentq(g, grid[i - 1], grid[i], xtol=1e-9))
+            return convergence.bracketed_root(g, grid[i - 1], grid[i], xtol=1e-9,
+                                              f_scale=model.omega_scale(p),
+                                              what=f"growth - {threshold:g} 1/s")
     return None
 
 
