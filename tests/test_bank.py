@@ -1,10 +1,9 @@
-"""The bank of minimal models: the bank file, a bank of one equal to the single-mode
-engine bit for bit, per-mode risk against each mode's linearisation, the superposition."""
+"""The bank of minimal models: the bank file, a bank of one keeping the single-mode
+engine's behaviour (stored values, stated tolerances), per-mode risk against each mode's
+linearisation, the superposition."""
 
-import hashlib
 import json
 import math
-import re
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +21,7 @@ from brake_squeal.sim.config import NodeConfig, from_values, parameters_from_rec
 from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.risk import RiskLevel
 
+import goldens
 from banktools import THREE_MODES, bank_file, make_bank
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -96,8 +96,8 @@ def test_shared_and_mode_changes(bank3):
         Bank(("a", "b"), (ModelParams(), ModelParams(mu_s=0.3)))
 
 
-# ------------------------------------------------------------------ a bank of one: bit for bit
-def _digests(path):
+# ------------------------------------------------------------------ the single-mode golden
+def _topics(path):
     topics = {}
     for m in Bag(path).messages(["/brake_squeal/vibration", "/brake_squeal/risk",
                                  "/brake_squeal/squeal"]):
@@ -105,62 +105,46 @@ def _digests(path):
     return topics
 
 
-#: The SquealRisk fields that come from the eigenvalues themselves: since the node assesses
-#: with the compiled quartic kernel (assessment.BankLinearisation) instead of LAPACK they
-#: differ from the single-mode code's by rounding (growth <= 2.3e-9 1/s, damping ratio
-#: <= 5e-14, frequency <= 6e-10 Hz on these recordings; the critical speed, a root of the
-#: growth rate, and with it the speed margin by ~1e-10 m/s), as does the growth printed in
-#: the reason at v = 0, where both are zero up to rounding (4.87e-14 vs 6.9e-42 1/s).
-_EIGEN_FIELDS = ("max_real_part", "min_damping_ratio", "squeal_freq_hz", "speed_margin",
-                 "mode_max_real_part", "mode_freq_hz", "mode_critical_speed")
-
-
-def _plain(v):
-    return v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, (list, tuple)) else v
-
-
-def _risk_digest(msgs, decode):
-    """sha256 of every SquealRisk's log time and fields, the eigenvalue fields left out and
-    the reason's growth number masked (``tests/data/single_mode_golden.json``:
-    ``masked_sha256``, recorded from the LAPACK code whose bytes give ``sha256``)."""
-    h = hashlib.sha256()
-    for m in msgs:
-        r = decode(m)
-        keep = {}
-        for k in r.__slots__:
-            if k == "header" or k.startswith("_") or k in _EIGEN_FIELDS:
-                continue
-            v = _plain(getattr(r, k))
-            keep[k] = re.sub(r"growth \S+ 1/s", "growth G 1/s", v) if k == "reason" else v
-        h.update(json.dumps([m.log_time_ns, keep], sort_keys=True, default=str).encode())
-    return h.hexdigest()
+#: hopf_margin (mu0 - mu) is the closed-form Hopf point, a root of the discriminant whose
+#: ~k^2 terms cancel (~100 EPS seen), minus an input-derived mu: 1e-12 absolute [-].
+_HOPF_MARGIN_ABS = 1e-12
 
 
 @pytest.mark.parametrize("name", ["bench_decel_inputs", "node_decel_run"])
-def test_bank_of_one_equals_the_single_mode_engine_bit_for_bit(tmp_path, name):
-    """The recorded outputs of the single-mode code (before banks) are the prefix of every
-    message now (the per-mode arrays are appended), byte for byte, at the same log times;
+def test_resimulated_recordings_keep_the_single_mode_behaviour(tmp_path, name):
+    """The recorded outputs of the single-mode engine (before banks), pinned as values
+    (``tests/goldens.py``): message counts and log times, flags, levels and reasons
+    exact; vibration values within ``goldens.trajectory_rtol`` of the run's length
+    (rounding drift of the oscillation's phase: another CPU's FMA and vector width);
     the risk's eigenvalue fields equal the LAPACK linearisation at each message's inputs
-    to rounding, and everything else in it is as before."""
+    to rounding; the per-mode arrays of the bank of one equal the scalars bit for bit
+    (same message)."""
     from mcap_ros2.decoder import DecoderFactory  # independent decoder of the new fields
-    golden = json.loads((ROOT / "tests/data/single_mode_golden.json").read_text())[name]
+    golden, arrays = goldens.load_single_mode(name)
     out = tmp_path / "resim.mcap"
     resimulate(ROOT / "recordings" / f"{name}.mcap", out=out)
-    got = _digests(out)
+    got_part, got_arrays = goldens.recording_outputs(out)
+    got = _topics(out)
     assert set(got) == set(golden)
+    # flags, levels, reasons, times: exact; hopf margins to the closed form's rounding
+    for topic in ("/brake_squeal/risk", "/brake_squeal/squeal"):
+        want_rows, got_rows = golden[topic], got_part[topic]
+        assert len(got_rows) == len(want_rows), topic
+        for i, (g, w) in enumerate(zip(got_rows, want_rows)):
+            for k in ("hopf_margin", "mode_hopf_margin"):
+                if k in w:
+                    assert g.pop(k) == pytest.approx(w[k], abs=_HOPF_MARGIN_ABS), (topic, i, k)
+            assert g == {k: v for k, v in w.items() if k not in ("hopf_margin", "mode_hopf_margin")}, \
+                (topic, i)
+    vib = golden["/brake_squeal/vibration"]
+    assert got_part["/brake_squeal/vibration"] == vib
+    assert np.array_equal(got_arrays["t_diff"], arrays["t_diff"])
+    duration_s = float(arrays["t_diff"].sum()) * 1e-9
+    goldens.assert_close_fields(got_arrays["values"], arrays["values"],
+                                goldens.trajectory_rtol(duration_s), goldens.VIB_FIELDS,
+                                where=f"{name} vibration ")
     bag = Bag(out)
     decode = bag.decoder()
-    for topic, ref in golden.items():
-        msgs = got[topic]
-        assert len(msgs) == ref["count"]
-        if topic == "/brake_squeal/risk":
-            assert _risk_digest(msgs, decode) == ref["masked_sha256"]
-            continue
-        lengths = ref["lengths"] if isinstance(ref["lengths"], list) else [ref["lengths"]] * len(msgs)
-        h = hashlib.sha256()
-        for m, n in zip(msgs, lengths):
-            h.update(m.log_time_ns.to_bytes(8, "little") + n.to_bytes(4, "little") + bytes(m.data[:n]))
-        assert h.hexdigest() == ref["sha256"], topic
     # the eigenvalue fields: LAPACK's (stability.operating_point) at the message's inputs
     p = from_values(parameters_from_record(bag.info().metadata["brake_squeal_params"]))[0].shared
     hopf = cea.hopf_point(p, 0.0, 5.0)

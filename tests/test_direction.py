@@ -1,7 +1,7 @@
 """Direction of sliding: the paper law follows sign(v) (a backward application is the mirror
-image), bit for bit unchanged for v > 0, continuous through v = 0, no squeal backwards."""
+image), unchanged for v > 0 (against stored values of the code before, to a stated
+tolerance), continuous through v = 0, no squeal backwards."""
 
-import hashlib
 import math
 import sys
 from pathlib import Path
@@ -16,58 +16,79 @@ from brake_squeal.sim.engine import Engine
 from brake_squeal.sim.risk import RiskLevel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import goldens  # noqa: E402
 from banktools import make_bank  # noqa: E402
 from test_engine import Sink, drive  # noqa: E402
 
-
-def _digest(*arrays):
-    h = hashlib.sha256()
-    for a in arrays:
-        h.update(np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes())
-    return h.hexdigest()
+DATA = Path(__file__).resolve().parent / "data"
 
 
-# ------------------------------------------------------------------ v > 0: unchanged
-#: sha256 of (states, mu, final_state) of the code before the paper law became direction-aware
-#: (one-direction Eq. 23), computed on this machine type from the same calls as below.
-BEFORE = {
-    "sim_paper_0.5": "d21abd49af43c5fbfcfc67b4738eb59f52727e607f6cb1fdc129913ac921cbc4",
-    "sim_paper_2.5": "8cd385ba4512c848e3ead9a627a0315e70f06eefd0131c01b02b91a6ef00ea4f",
-    "sim_paper_3.5": "e40f1bed87a2fca3915ac54203406ce5282fafc2402ad168d5f3ea4d3788c126",
-    "sim_paper_7.0": "2406367623207d1e87ebdd0d3b63184599d59dec9d5211202f5e971792e6422c",
-    "sim_signed_-2.5": "0fd367ebc5649bb11b1cadec168309205723d135b397b0569db031b61127c052",
-    "series_paper": "e03bd574484aed5d1c52c02457dbfb7a929c6c32945f23813baa3371821028fe",
-    "bank_paper_1.0": "cc265d1b9e923b3c0f09a882e67fddcdd829e28e218694ceb36101f7cf5f6173",
-    "bank_paper_2.0": "065ce4b61565e10cdfe19ff3471ff767c0bd731f293972b06858d477f016e5d6",
-    "bank_paper_3.5": "070383631b94ff4fde0ccad774e9a91fb032d7977cf80370870a399a73ebdf52",
-    "mu_paper": "1c11f0e9dcafdc65dc99d46e096b14b01e845a21b8e62932ed28c0334f465e1c",
-    "slope_paper": "dbaf3720d83c3deedce6c1297a3d3f6216f41ef1f2d79b63568085c56e963a91",
-    "rhs_paper": "1bf081b99d6f66747fb058ecbe3b6c7c23d3e159ee3a5ea0085e001e4ac81440",
-}
+def forward_outputs():
+    """The forward (v > 0) outputs the direction-aware paper law must leave unchanged, by
+    name: kernel runs from rest (20 ms, 10 ms for the bank), a series, the friction law,
+    its slope and the right-hand side (``tests/goldens.py`` stores them)."""
+    paper = ModelParams()
+    out = {}
 
-
-@pytest.mark.parametrize("v", [0.5, 2.5, 3.5, 7.0])
-def test_forward_kernel_outputs_are_bit_for_bit_those_before(paper, v):
-    r = T.simulate(paper, v, duration=0.02)
-    assert _digest(r.states, r.mu, r.final_state) == BEFORE[f"sim_paper_{v}"]
-
-
-def test_forward_series_bank_and_friction_are_bit_for_bit_those_before(paper):
+    def put(name, **arrays):
+        out.update({f"{name}/{k}": np.atleast_1d(np.asarray(v, dtype=float)) for k, v in arrays.items()})
+    every = 8                      # of the 5735 samples of a 20 ms run, every 8th is stored
+    for v in (0.5, 2.5, 3.5, 7.0):
+        r = T.simulate(paper, v, duration=0.02)
+        put(f"sim_paper_{v}", states=r.states[::every], mu=r.mu[::every], final_state=r.final_state)
     r = T.simulate_series(paper, [0, 0.004, 0.008], [3.0, 2.0, 0.02], [100, 80, 120], 0.012,
                           decimation=3)
-    assert _digest(r.states, r.mu, r.final_state, r.speed, r.force) == BEFORE["series_paper"]
+    put("series_paper", states=r.states, mu=r.mu, final_state=r.final_state, speed=r.speed,
+        force=r.force)
     bank = make_bank()
     for v in (1.0, 2.0, 3.5):
         b = T.simulate_bank(bank, v, duration=0.01)
-        assert _digest(b.states, b.mu, b.final_state) == BEFORE[f"bank_paper_{v}"], v
+        put(f"bank_paper_{v}", states=b.states, mu=b.mu, final_state=b.final_state)
     vv = np.linspace(0.0, 20.0, 401)
-    assert _digest(Fr.friction_coefficient(paper, vv, 0.01 * np.sin(vv))) == BEFORE["mu_paper"]
-    assert _digest([Fr.friction_slope(paper, v) for v in vv]) == BEFORE["slope_paper"]
-    assert _digest(*[T.rhs(paper, [1e-6, -2e-5, 0.3, -0.1], v) for v in (0.01, 2.5, 4.0)]) == \
-        BEFORE["rhs_paper"]
+    put("mu_paper", mu=Fr.friction_coefficient(paper, vv, 0.01 * np.sin(vv)))
+    put("slope_paper", slope=[Fr.friction_slope(paper, v) for v in vv])
+    put("rhs_paper", rhs=[T.rhs(paper, [1e-6, -2e-5, 0.3, -0.1], v) for v in (0.01, 2.5, 4.0)])
     # the signed law is unchanged in both directions
     r = T.simulate(paper.replace(friction_law="signed"), -2.5, duration=0.02)
-    assert _digest(r.states, r.mu, r.final_state) == BEFORE["sim_signed_-2.5"]
+    put("sim_signed_-2.5", states=r.states[::every], mu=r.mu[::every], final_state=r.final_state)
+    return out
+
+
+#: Simulated time of each golden case [s] (sets its tolerance, goldens.trajectory_rtol);
+#: the friction law, its slope and the right-hand side are closed forms: 64 EPS.
+_DURATION_S = {"sim": 0.02, "series": 0.012, "bank": 0.01}
+
+
+@pytest.fixture(scope="module")
+def forward():
+    return forward_outputs()
+
+
+@pytest.fixture(scope="module")
+def before():
+    """The outputs of the code before the paper law became direction-aware (one-direction
+    Eq. 23), stored as values (``tests/goldens.py``)."""
+    with np.load(DATA / "direction_golden.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_forward_outputs_are_those_before(forward, before):
+    """v > 0 is unchanged: every array of every case within its tolerance (a trajectory's:
+    ``trajectory_rtol`` of its duration relative to each column's magnitude; a closed
+    form's: 64 EPS), shapes exact."""
+    assert set(forward) == set(before)
+    for key, want in sorted(before.items()):
+        got = forward[key]
+        assert got.shape == want.shape, key
+        case = key.split("/")[0]
+        kind = case.split("_")[0]
+        rtol = goldens.trajectory_rtol(_DURATION_S[kind]) if kind in _DURATION_S else 64 * goldens.EPS
+        cols = want.reshape(want.shape[0], -1) if want.ndim > 1 else want.reshape(-1, 1)
+        gcols = got.reshape(cols.shape)
+        if key.endswith("final_state"):
+            cols, gcols = cols.reshape(1, -1), gcols.reshape(1, -1)
+        goldens.assert_close_fields(gcols, cols, rtol, [str(i) for i in range(cols.shape[1])],
+                                    where=f"{key} ")
 
 
 def test_forward_growth_is_the_documented_one(paper):

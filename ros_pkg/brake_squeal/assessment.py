@@ -63,6 +63,13 @@ _MAX_ITER = 80
 #: Aberth steps (roots scaled to ~1) below this: one more step, then done (cubic
 #: convergence: that step lands at the rounding floor).
 _TOL = 1e-9
+#: Backward error (|p(z)| over the sum of |coefficient| |z|^k, :func:`_backward_error`) at
+#: which a root is accepted when the step test has not fired within ``_MAX_ITER``: the
+#: polynomial's own rounding is ~5 EPS there (Horner, four multiply-adds), so 256 EPS
+#: (5.7e-14) is a root of the quartic to its coefficients' rounding. The step test alone
+#: reads the iteration's progress, and that stalls at the rounding floor differently on
+#: different CPUs (FMA contraction, another numba target) near a double root.
+_BACKWARD_TOL = 256.0 * 2.220446049250313e-16
 #: Imaginary parts (scaled) below this leave the conjugate-pair iteration for the full one.
 _MIN_IMAG = 1e-4
 _TWO_PI = 2.0 * math.pi
@@ -157,16 +164,28 @@ def _aberth(zk, a, b, c, b3, b2, b1, b0):
 
 
 @numba.njit(cache=True, inline="always")
+def _backward_ok(zk, b3, b2, b1, b0):
+    """Whether ``zk`` is a root of the scaled quartic to its rounding: ``|p(zk)|`` at most
+    ``_BACKWARD_TOL`` times ``|zk|^4 + |b3| |zk|^3 + |b2| |zk|^2 + |b1| |zk| + |b0|``."""
+    p = (((zk + b3) * zk + b2) * zk + b1) * zk + b0
+    a = abs(zk)
+    scale = (((a + abs(b3)) * a + abs(b2)) * a + abs(b1)) * a + abs(b0)
+    return abs(p) <= _BACKWARD_TOL * scale
+
+
+@numba.njit(cache=True, inline="always")
 def _big(s):
     return max(abs(s.real), abs(s.imag))
 
 
 @numba.njit(cache=True)
-def _roots_pairs(u, v, b3, b2, b1, b0):
+def _roots_pairs(u, v, b3, b2, b1, b0, max_iter=_MAX_ITER):
     """Two complex-conjugate pairs (u, conj u), (v, conj v): Aberth on u and v only (the
-    quartic's coefficients are real). Returns (u, v, converged)."""
+    quartic's coefficients are real). Returns (u, v, converged): converged when the step
+    test fired, or at the end of the budget when both are roots to rounding
+    (:func:`_backward_ok`); not when an imaginary part collapses (real roots)."""
     last = False
-    for _ in range(_MAX_ITER):
+    for _ in range(max_iter):
         su = _aberth(u, u.conjugate(), v, v.conjugate(), b3, b2, b1, b0)
         u -= su
         sv = _aberth(v, v.conjugate(), u, u.conjugate(), b3, b2, b1, b0)
@@ -176,16 +195,18 @@ def _roots_pairs(u, v, b3, b2, b1, b0):
         if max(_big(su), _big(sv)) <= _TOL:
             last = True
         if not (u.imag > _MIN_IMAG and v.imag > _MIN_IMAG):
-            break
-    return u, v, False
+            return u, v, False
+    # the step test did not fire: accepted by the residual
+    return u, v, _backward_ok(u, b3, b2, b1, b0) and _backward_ok(v, b3, b2, b1, b0)
 
 
 @numba.njit(cache=True)
-def _roots_four(z0, z1, z2, z3, b3, b2, b1, b0):
+def _roots_four(z0, z1, z2, z3, b3, b2, b1, b0, max_iter=_MAX_ITER):
     """All four roots by Aberth (any configuration, e.g. real roots of an overdamped mode).
-    Returns (z0, z1, z2, z3, converged)."""
+    Returns (z0, z1, z2, z3, converged): the step test fired, or all four are roots to
+    rounding at the end of the budget."""
     last = False
-    for _ in range(_MAX_ITER):
+    for _ in range(max_iter):
         s0 = _aberth(z0, z1, z2, z3, b3, b2, b1, b0)
         z0 -= s0
         s1 = _aberth(z1, z0, z2, z3, b3, b2, b1, b0)
@@ -198,7 +219,10 @@ def _roots_four(z0, z1, z2, z3, b3, b2, b1, b0):
             return z0, z1, z2, z3, True
         if max(max(_big(s0), _big(s1)), max(_big(s2), _big(s3))) <= _TOL:
             last = True
-    return z0, z1, z2, z3, False
+    # the step test did not fire: accepted by the residual
+    ok = (_backward_ok(z0, b3, b2, b1, b0) and _backward_ok(z1, b3, b2, b1, b0)
+          and _backward_ok(z2, b3, b2, b1, b0) and _backward_ok(z3, b3, b2, b1, b0))
+    return z0, z1, z2, z3, ok
 
 
 @numba.njit(cache=True)

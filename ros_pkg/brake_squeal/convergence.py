@@ -65,7 +65,7 @@ def solve(fun, x0, *, residual_tol, xtol=1e-13, what="the system"):
     worst = float(np.max(np.abs(res))) if res.size else 0.0
     if not worst <= residual_tol:
         raise ConvergenceError(f"{what} has no solution near the start: residual {worst:.3g} "
-                               f"> {residual_tol:.3g} ({msg.strip()})")
+                               f"> {residual_tol:.3g} ({' '.join(msg.split())})")
     return np.asarray(x, dtype=float), res
 
 

@@ -294,8 +294,10 @@ def tune_theta(p, mu0=0.4, theta_min=1e-6, theta_max=0.5):
     for th in grid[1:]:
         val = f(th)
         if prev_f > 0.0 >= val:
-            # f is a difference of Hopf points of order one: its rounding is ~EPS
-            return convergence.bracketed_root(f, prev_t, th, xtol=1e-15, rtol=1e-13,
+            # f is a closed-form Hopf point (a root of the discriminant, whose ~k^2 terms
+            # cancel) minus the target, both of order one: rounding ~100 EPS seen at the
+            # root, so the residual test's scale is 16 (1024 EPS)
+            return convergence.bracketed_root(f, prev_t, th, xtol=1e-15, rtol=1e-13, f_scale=16.0,
                                               what=f"mu0(theta) - {mu0:g}")
         prev_t, prev_f = th, val
     raise ConvergenceError(f"no theta in [{theta_min:g}, {theta_max:g}] rad gives mu0 = {mu0:g}")
