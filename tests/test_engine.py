@@ -2,6 +2,7 @@
 schedule, inputs, window summary, risk transitions, the written tick contract."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -253,3 +254,71 @@ def test_clock_jump_back_resyncs_input_stamps():
         t_new += 2 * MS
         assert e.tick(t_new, [pressure(t_new, 1e6)]).accepted == 1
     assert e.in_pressure.stamp_resyncs == 1
+
+
+# ------------------------------------------------------------------ stats: a consistent snapshot
+def test_stats_read_during_a_tick_in_another_thread_is_the_state_after_it():
+    """A reader in another thread calling stats() while a tick is halfway (the kernel has
+    run, the counters are not yet updated) gets the state after that tick, not a mix; the
+    ticking thread does not wait for it (the reader is parked the whole time)."""
+    import threading
+    sink = Sink()
+    e = sink.engine()
+    drive(sink, e, 100, 2.5)
+    real_advance = e.integrator.advance
+    got, started = [], threading.Event()
+
+    def reader():
+        started.set()
+        got.append(e.stats(0))
+
+    def advance_then_read(*a, **kw):
+        res = real_advance(*a, **kw)              # the steps are taken, integrated_s not yet
+        t = threading.Thread(target=reader)
+        t.start()
+        started.wait(5.0)
+        time.sleep(0.05)                          # the reader runs now, mid-tick
+        assert not got, "stats() returned a snapshot of a tick in progress"
+        advance_then_read.thread = t
+        return res
+    e.integrator.advance = advance_then_read
+    drive(sink, e, 104, 2.5, t0_ms=100)
+    e.integrator.advance = real_advance
+    advance_then_read.thread.join(5.0)
+    s = got[0]
+    assert s.steps == e.integrator.steps and s.integrated_s == e.integrated_s
+    assert s.sim_ns == e.sim_ns and s.states_emitted == e.emitted_states
+
+
+def test_stats_are_consistent_while_another_thread_ticks():
+    """Snapshots taken continuously while a thread ticks: within each, the simulated time
+    integrated is the integrator's steps times dt (to the float sum's rounding), the
+    accepted samples are those received, and the inputs' counts never go back."""
+    import threading
+    sink = Sink()
+    e = sink.engine()
+    drive(sink, e, 20, 2.5)
+    stop = threading.Event()
+
+    def ticker():
+        t = 20
+        while not stop.is_set() and t < 3000:
+            t = drive(sink, e, t + 2, 2.5, t0_ms=t)
+            time.sleep(0.0005)                    # a real-time driver waits between ticks
+    th = threading.Thread(target=ticker)
+    th.start()
+    snaps = []
+    try:
+        while th.is_alive() and len(snaps) < 2000:
+            snaps.append(e.stats(0))
+    finally:
+        stop.set()
+        th.join(30.0)
+    assert len(snaps) > 50
+    last = 0
+    for s in snaps:
+        assert s.integrated_s == pytest.approx(s.steps * s.dt_s, rel=1e-12)
+        assert s.sim_time_s == pytest.approx(s.steps * s.dt_s, rel=1e-12)
+        assert all(i.accepted == i.received for i in s.inputs)
+        assert s.inputs[0].received >= last
+        last = s.inputs[0].received

@@ -4,7 +4,8 @@ Owns: :class:`Engine` (held inputs, block integration of every mode of the bank
 against a clock in one kernel call, the decimated state output as the modal
 superposition plus each mode's own, the window summaries and the risk monitor,
 stepped by :meth:`Engine.tick`) and :class:`EngineStats` (a consistent snapshot
-of its counters for diagnostics and final counts).
+of its counters for diagnostics and final counts, readable from any thread while
+another ticks: :meth:`Engine.stats`).
 
 A bank of one mode (every single-mode parameter file) gives exactly the
 outputs of the single-mode engine; ``tests/data/single_mode_golden.json`` holds
@@ -46,7 +47,9 @@ does not include the wait for the next periodic tick (the node does this).
 May import: the core, ``sim.*``; no ROS, no MCAP.
 """
 
+import contextlib
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -225,7 +228,25 @@ class Engine:
         self.window = None
         self._mode_vals = ((0.0,) * bank.n_modes, (0.0,) * bank.n_modes)
         self.risk = None
+        # a sequence count, odd while a tick (or configure) changes the engine: stats() from
+        # another thread reads between two ticks without the ticking thread ever waiting
+        self._seq = 0
+        self._writer = None
         self.configure(bank, config, first=True)
+
+    @contextlib.contextmanager
+    def _changing(self):
+        """Marks a change of the engine's state (a tick, a reconfiguration) for :meth:`stats`."""
+        if self._writer == threading.get_ident():      # nested (configure inside a change)
+            yield
+            return
+        self._writer = threading.get_ident()
+        self._seq += 1
+        try:
+            yield
+        finally:
+            self._seq += 1
+            self._writer = None
 
     # ------------------------------------------------------------ set-up
     def configure(self, bank, c, first=False):
@@ -239,7 +260,10 @@ class Engine:
         first : bool
             Initial set-up.
         """
-        bank = Bank.of(bank)
+        with self._changing():
+            self._configure(Bank.of(bank), c, first)
+
+    def _configure(self, bank, c, first):
         model_changed = first or bank != self.bank
         if first:
             self.integrator = BankIntegrator(bank, c.steps_per_period)
@@ -286,7 +310,8 @@ class Engine:
         instead of catching up or skipping ahead (no overrun, no clock jump, nothing
         integrated for the pause). The state, the held inputs, the risk and the counters are
         kept."""
-        self._origin_ns = None
+        with self._changing():
+            self._origin_ns = None
 
     @property
     def params(self):
@@ -320,6 +345,10 @@ class Engine:
         out = TickOutputs()
         if now_ns <= 0:
             return out
+        with self._changing():
+            return self._tick(now_ns, samples, on_risk, out)
+
+    def _tick(self, now_ns, samples, on_risk, out):
         self._rebase(now_ns)
         c, moved = self.config, 0
         speed, force = self.speed, self.force
@@ -497,7 +526,39 @@ class Engine:
 
     # ------------------------------------------------------------ statistics
     def stats(self, now_ns):
-        """EngineStats at clock time ``now_ns`` [ns] (read between ticks or under the driver's lock)."""
+        """EngineStats at clock time ``now_ns`` [ns]: a consistent snapshot, from any thread.
+
+        Read between two ticks: a reader that finds a tick (or a reconfiguration) in
+        progress in another thread, or sees one start while it reads, reads again once it
+        is over; the ticking thread never waits for a reader. Called from inside a tick
+        (its own thread), it reads the state as it is.
+
+        Parameters
+        ----------
+        now_ns : int
+            Clock time of the snapshot [ns].
+
+        Returns
+        -------
+        EngineStats
+        """
+        if self._writer == threading.get_ident():
+            return self._snapshot(now_ns)
+        while True:
+            seq = self._seq
+            if seq & 1:
+                time.sleep(0.0001)            # a tick in progress: typically < 1 ms
+                continue
+            try:
+                snap = self._snapshot(now_ns)
+            except Exception:                  # e.g. a dict changed size under the read
+                if self._seq != seq:
+                    continue
+                raise
+            if self._seq == seq:
+                return snap
+
+    def _snapshot(self, now_ns):
         r = self.risk
         return EngineStats(
             now_ns=int(now_ns), sim_ns=self.sim_ns, integrated_s=self.integrated_s,
