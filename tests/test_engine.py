@@ -1,8 +1,10 @@
 """The node's engine without ROS, driven through its one step method ``Engine.tick``:
 schedule, inputs, window summary, risk transitions, the written tick contract."""
 
+import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -322,3 +324,68 @@ def test_stats_are_consistent_while_another_thread_ticks():
         assert all(i.accepted == i.received for i in s.inputs)
         assert s.inputs[0].received >= last
         last = s.inputs[0].received
+
+
+# ------------------------------------------------------------------ warm-up: nothing compiled in a tick
+def _dispatchers():
+    """Every numba dispatcher of the package's modules: {qualified name: dispatcher}."""
+    import importlib
+    import pkgutil
+
+    import brake_squeal
+    from numba.core.registry import CPUDispatcher
+    out = {}
+    for info in pkgutil.walk_packages(brake_squeal.__path__, "brake_squeal."):
+        if ".ros" in info.name or ".cli" in info.name or info.name.endswith(".node"):
+            continue
+        mod = importlib.import_module(info.name)
+        for name, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher):
+                out[f"{info.name}.{name}"] = obj
+    return out
+
+
+def _ticks_after(warm_up):
+    """{dispatcher: (signatures before, after)} of the kernels that gained a signature (were
+    compiled or loaded from the cache) in ticks after the engine was built (and warmed up).
+    The ticks cover inputs moving, a force step (new critical speeds), STALE, recovery
+    and a reconfiguration."""
+    from brake_squeal.bank import Bank
+    sink = Sink()
+    e = Engine(ModelParams(), NodeConfig())
+    if warm_up:
+        e.warm_up()
+    seen = {k: len(d.signatures) for k, d in _dispatchers().items()}
+    t = drive(sink, e, 300, 2.5)
+    t = drive(sink, e, t + 300, 3.5, pa=5e5, t0_ms=t)
+    t = drive(sink, e, t + 300, 0.0, pa=0.0, t0_ms=t)
+    for k in range(300):                          # no input: STALE after input_timeout
+        sink.tick(e, (1_000 + t + 2 * k) * MS)
+    t = drive(sink, e, t + 1200, 2.0, t0_ms=t + 600)
+    e.configure(Bank.of(ModelParams(k2=2.09e9)), e.config.replace(squeal_on=8.0))
+    drive(sink, e, t + 300, 2.5, t0_ms=t)
+    assert any(level is RiskLevel.STALE for _t, level, *_ in sink.risks)
+    return {k: (seen.get(k, 0), len(d.signatures)) for k, d in _dispatchers().items()
+            if len(d.signatures) != seen.get(k, 0)}
+
+
+@pytest.mark.parametrize("warm_up", [True, False])
+def test_warm_up_loads_every_kernel_a_tick_uses(warm_up):
+    """After Engine.warm_up no tick compiles or loads a kernel (a new signature of any numba
+    dispatcher): a cold cache load in the real-time thread's first ticks took ~0.33 s and
+    made the node skip ahead at start-up (the one-off test_node failure of issue 19; since
+    warm_up also loads the critical-speed kernel, tested here). In a fresh process, so no
+    earlier test has loaded them; without warm_up the ticks do load some (the check sees
+    them)."""
+    import subprocess
+    import sys
+    code = (f"import json, test_engine; "
+            f"print(json.dumps(test_engine._ticks_after({warm_up})))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parent,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    grown = json.loads(r.stdout.strip().splitlines()[-1])
+    if warm_up:
+        assert not grown, f"compiled or loaded during ticks (before, after): {grown}"
+    else:
+        assert grown

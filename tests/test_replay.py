@@ -25,6 +25,7 @@ if importlib.util.find_spec("rclpy") is None:  # pragma: no cover
     pytest.skip("rclpy not installed", allow_module_level=True)
 
 import rostools  # noqa: E402
+from brake_squeal.sim.config import NodeConfig  # noqa: E402
 from rostools import PY, Proc, ros_env  # noqa: E402
 
 DOMAIN_REC, DOMAIN_REPLAY, DOMAIN_CLOCK, DOMAIN_ERR = 181, 182, 183, 184
@@ -83,19 +84,34 @@ def _input_edges(wheel):
     return out
 
 
-def _flips_by_edge(edges, risk, window_s):
+def _flips_by_edge(edges, risk, window_s, pad_radius=None):
     """{edge stamp: [(flag value, delay [s]), ...]}: the squeal-flag changes of the node's risk
     stream (``risk`` = [(node stamp [ns], squeal)]) within ``window_s[edge stamp]`` (at least
     0.1 s and 0.4 s, at most 0.49 s: edges of the steps profile are 0.5 s apart) before and
     after each edge's wall time. Node stamps, so the delays of the recorder or watcher
-    receiving the outputs do not count."""
-    flips = _edges(risk)
+    receiving the outputs do not count.
+
+    With ``pad_radius`` [m] (``risk`` = [(node stamp, squeal, sliding speed [m/s])]), a flip
+    counts for an edge only if the risk message carrying it assessed that edge's speed
+    (wheel speed x pad radius). A replay's edge times are the watcher's receive times: a
+    watcher held up by 0.1 s at one edge would otherwise pull the next edge's flip, 0.5 s
+    after the true edge, into this edge's window at +0.4 s (the one-off failure of issue 19:
+    a flip to False at +0.395 s, 0.1 s before the next edge)."""
+    if pad_radius is None:
+        flips = [(ts, val, None) for ts, val in _edges(risk)]
+    else:
+        flips, last = [], None
+        for ts, val, speed in risk:
+            if last is not None and val != last:
+                flips.append((ts, val, speed))
+            last = val
     out = {}
-    for stamp, (_t, _v, wall) in edges.items():
+    for stamp, (_t, v, wall) in edges.items():
         w = window_s.get(stamp, 0.0)
         lo, hi = -min(0.49, max(0.1, w)), min(0.49, max(0.4, w))
-        out[stamp] = [(val, (ts - wall) * 1e-9) for ts, val in flips
-                      if lo <= (ts - wall) * 1e-9 < hi]
+        out[stamp] = [(val, (ts - wall) * 1e-9) for ts, val, speed in flips
+                      if lo <= (ts - wall) * 1e-9 < hi
+                      and (speed is None or abs(speed - v * pad_radius) <= 1e-9)]
     return out
 
 
@@ -310,8 +326,8 @@ def test_replay_redrives_a_fresh_node_with_the_same_flag_transitions(recording, 
              for st in common}
     rec_fl = _flips_by_edge(rec_edges, [(stamp, sq) for _t, sq, _l, stamp in rec["risk"]],
                             {st: b[0] for st, b in bound.items()})
-    rep_fl = _flips_by_edge(rep_edges, [(stamp, sq) for _t, sq, _l, stamp, _v in got["risk"]],
-                            {st: b[1] for st, b in bound.items()})
+    rep_fl = _flips_by_edge(rep_edges, [(stamp, sq, v) for _t, sq, _l, stamp, v in got["risk"]],
+                            {st: b[1] for st, b in bound.items()}, NodeConfig().pad_radius)
     assert [rep_fl[st] and rep_fl[st][0][0] for st in common] == \
         [rec_fl[st] and rec_fl[st][0][0] for st in common]
     for st in common:
