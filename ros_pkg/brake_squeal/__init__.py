@@ -3,7 +3,8 @@ eigenvalue analysis, parameter determination, transient simulation and a ROS 2 n
 
 Layers (README "Layout"): this namespace is the flat numerical core, one module per
 concept (``params``, ``model``, ``friction``, ``cea``, ``fitting``, ``transient``,
-``stability``, ``signals``, ``analysis``, ``plots``, ``errors``, ``validation``);
+``stability``, ``signals``, ``analysis``, ``plots``, ``errors``, ``validation``,
+``convergence``);
 ``sim/`` is the real-time engine without ROS, ``bag/`` MCAP recordings, ``ros/``
 everything that imports rclpy, ``cli/`` the command line.
 May import: the core modules it re-exports; never a subpackage, ROS or MCAP.

@@ -394,6 +394,8 @@ def _critical_one(pv, force, threshold, v_lo, v_max, n_grid, xtol):
             a, b = lo_v, hi_v
             while b - a > xtol:
                 mid = 0.5 * (a + b)
+                if not a < mid < b:          # the bracket is one ulp wide: done
+                    break
                 if _assess_one(pv, mid, force)[0] - threshold > 0.0:
                     a = mid
                 else:
@@ -594,6 +596,8 @@ def _hopf_numerical(pv, mu_max, n_grid, xtol):
             lo, hi = prev_mu, mu
             while hi - lo > xtol:
                 mid = 0.5 * (lo + hi)
+                if not lo < mid < hi:        # the bracket is one ulp wide: done
+                    break
                 if _cea_growth(pv, mid) - RE_TOL > 0.0:
                     hi = mid
                 else:
