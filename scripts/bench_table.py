@@ -5,6 +5,8 @@ usage: scripts/bench --json > out/bench.json
        .venv/bin/python scripts/bench_table.py out/bench.json [--write README.md]
 
 With --write, replaces the text between <!-- bench:begin --> and <!-- bench:end -->.
+The output of `scripts/bench --quick` (small sizes, "quick": true) renders with a header
+that says so (its method column is the full run's) and is never written into a file.
 """
 
 import json
@@ -173,8 +175,11 @@ def rows(b):
 
 def render(b):
     m = b.get("machine", {})
+    quick = b.get("quick")
     lines = [BEGIN, "",
-             f"Measured by `scripts/bench --json` on {m.get('processor', '?')}, {m.get('cpu_count', '?')} cores, "
+             ("A quick run (small sizes: these figures are not benchmarks, the method column is "
+              "the full run's). " if quick else "")
+             + f"Measured by `scripts/bench --json{' --quick' if quick else ''}` on {m.get('processor', '?')}, {m.get('cpu_count', '?')} cores, "
              f"Python {m.get('python', '?')}, {b.get('date', '?')} (one core pinned for the core figures); "
              "table rendered by `scripts/bench_table.py`.", "",
              "| figure | value | target | method |", "|---|---|---|---|"]
@@ -193,6 +198,10 @@ def main(argv):
         print(f"bench_table: error: {exc}", file=sys.stderr)
         return 2
     table = render(b)
+    if "--write" in argv and b.get("quick"):
+        print(f"bench_table: error: {argv[0]} is a --quick run (small sizes): not written",
+              file=sys.stderr)
+        return 2
     if "--write" in argv:
         readme = Path(argv[argv.index("--write") + 1])
         text = readme.read_text()

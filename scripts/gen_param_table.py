@@ -45,7 +45,7 @@ def _num(x):
 
 
 def _type(spec):
-    return spec.type + (", read-only" if spec.read_only else "")
+    return spec.type.replace("_", " ") + (", read-only" if spec.read_only else "")
 
 
 def _range(spec):
@@ -53,6 +53,10 @@ def _range(spec):
         return " / ".join(f"`{c}`" for c in spec.choices)
     if spec.type == "string":
         return "any"
+    if spec.type == "bool":
+        return "`true` / `false`"
+    if spec.type == "string_array":
+        return "parameter names"
     lo, hi = spec.low, spec.high
     if lo is None and hi is None:
         return "finite"
@@ -63,6 +67,10 @@ def _range(spec):
 
 def _default(spec):
     d = spec.default
+    if isinstance(d, bool):
+        return f"`{'true' if d else 'false'}`"
+    if isinstance(d, tuple):
+        return f"`[{', '.join(d)}]`"
     if isinstance(d, str):
         return f"`'{d}'`" if d == "" else f"`{d}`"
     return _num(float(d))

@@ -1,11 +1,20 @@
-"""scripts/bench machinery: the JSON it prints and the node load section (figures are not
-asserted against their targets here: speed belongs to scripts/bench, not to timed tests)."""
+"""scripts/bench machinery: the JSON it prints, every section in its quick mode, and the node
+load section (figures are not asserted against their targets here: speed belongs to
+scripts/bench, not to timed tests; nor compared with stored numbers: they depend on the CPU).
 
+ROS_DOMAIN_IDs: 161 and 162 (the node load tests), 163 (the all-sections quick run).
+"""
+
+import importlib.util
 import json
 import math
+import re
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+import pytest
 
 import rostools
 from brake_squeal.ros import benchmarks as bench
@@ -13,6 +22,82 @@ from brake_squeal.ros.node_bench import _percentile, bench_node
 
 PY = sys.executable
 TICK = 0.002                     # the node's block_period [s]
+ROOT = Path(__file__).resolve().parents[1]
+DOMAIN_QUICK = 163
+
+#: The keys of each section's object (the README's table reads them: scripts/bench_table.py).
+#: A quick run has the same keys as a full one: the sizes change, not the code.
+NODE_RUN_KEYS = {"node_cpu_percent_one_core", "cpu_target_percent", "latency_ms", "flag_latency_ms",
+                 "latency_target_ms", "machine_wakeup_lateness_ms", "lag_ms", "overruns",
+                 "risk_rate_hz", "inputs_hz_each", "params_file", "node_args", "process",
+                 "step_speeds_m_s", "duration_s", "placement", "method"}
+SECTION_KEYS = {
+    "fit": {"fit_fe_csv_4_modes_71_mu_s", "fit_fe_csv_target_s", "fit_direct_s", "fit_direct_target_s",
+            "fit_rsm_pipeline_s", "fit_rsm_target_s", "cea_evaluations_per_s",
+            "cea_mu_sweep_201_points_s", "hopf_closed_form_us", "hopf_numerical_ms", "method"},
+    "transient": {"realtime_factor_rk4_40", "realtime_factor_target", "ns_per_step",
+                  "realtime_factor_rk4_80", "rel_error_0_05s_rk4_40", "rel_error_0_05s_rk4_80",
+                  "dop853_equal_accuracy", "ratio_to_dop853_equal_accuracy", "ratio_target",
+                  "ensemble_8_speeds_0_1s_wall_s", "method"},
+    "kernel": {"single_mode", "bank_8_modes", "realtime_factor_target_8_modes", "speedup_per_mode_step",
+               "bank_8_modes_decimation_1", "bank_8_modes_signed_law", "single_mode_signed_law",
+               "simulate_bank_8_modes_realtime_factor", "method"},
+    "recording": {"zstd", "lz4", "none", "read_messages_per_s", "method"},
+    "replay_resimulate": {"resimulate_x_realtime", "resimulate_recording_s", "replay_max_x_realtime",
+                          "replay_messages_per_s", "method"},
+    "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "wake_on_input",
+                             "wake_on_input_cpu_ratio", "latency_floor"},
+    "matrix": {"schedule", "applications", "simulated_s", "squealing", "occurrence_percent", "workers",
+               "wall_s", "wall_target_s", "cpu_s", "applications_per_s", "applications_per_s_per_core",
+               "applications_per_cpu_s", "realtime_factor", "method"},
+    "study": {"assessments_per_s_one_core", "assessments_target_per_s", "batched_assessments",
+              "batched_wall_s", "per_point_assessments_per_s", "per_point_us", "batched_over_per_point",
+              "max_abs_growth_difference_per_s", "study_5000x10_total_s", "study_5000x10_target_s",
+              "study_5000x10_cluster_start_s", "study_5000x10_wall_s", "study_5000x10_workers",
+              "study_5000x10_in_process_s", "study_5000x10_same_as_in_process", "transient_study",
+              "transient_1_worker_s", "transient_2_workers_s", "speedup_2_over_1", "speedup_target",
+              "cluster_start_1_worker_s", "cluster_start_2_workers_s", "method"},
+    "simulate_end_to_end": {"10s", "30s", "ratio_target", "method"},
+}
+#: Keys of the objects inside the sections.
+NESTED_KEYS = {
+    ("kernel", "single_mode"): {"realtime_factor", "decimation", "simulated_s", "wall_s", "ns_per_step",
+                                "coalescence_hz"},
+    ("kernel", "single_mode_signed_law"): {"realtime_factor", "decimation", "simulated_s", "wall_s",
+                                           "ns_per_step"},
+    ("transient", "dop853_equal_accuracy"): {"rtol", "error", "wall_s", "nfev", "wall_s_0_2s"},
+    ("simulate_end_to_end", "10s"): {"kernel_realtime_factor", "process_realtime_factor", "ratio",
+                                     "startup_s"},
+}
+_BANK_RUN = {"realtime_factor", "decimation", "simulated_s", "wall_s", "ns_per_mode_step",
+             "ns_per_reference_step", "mode_steps_per_simulated_s", "steps_per_sample", "lane_utilisation"}
+NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | {"frequencies_hz"},
+                    ("kernel", "bank_8_modes_decimation_1"): _BANK_RUN,
+                    ("kernel", "bank_8_modes_signed_law"): _BANK_RUN,
+                    ("simulate_end_to_end", "30s"): NESTED_KEYS[("simulate_end_to_end", "10s")]})
+NESTED_KEYS.update({("recording", c): {"messages_per_s", "MB_per_s", "file_MB"} for c in ("zstd", "lz4", "none")})
+NESTED_KEYS.update({("node", k): NODE_RUN_KEYS for k in ("bank8", "wake_on_input", "latency_floor")})
+#: The only values that may be null: the echo in the node's place has no diagnostics.
+MAY_BE_NULL = {"node.latency_floor.lag_ms.first", "node.latency_floor.lag_ms.last",
+               "node.latency_floor.lag_ms.max", "node.latency_floor.overruns"}
+
+
+def _leaves(x, path):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _leaves(v, f"{path}.{k}")
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            yield from _leaves(v, f"{path}[{i}]")
+    else:
+        yield path, x
+
+
+def _bench_table():
+    spec = importlib.util.spec_from_file_location("bench_table", ROOT / "scripts" / "bench_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_median_time_counts_runs_and_takes_the_median():
@@ -27,24 +112,109 @@ def test_percentile_is_an_order_statistic():
     assert _percentile(list(range(101)), 99) == 99 and _percentile([], 99) is None
 
 
-def test_fit_section_prints_one_json_object():
-    r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--json", "--only", "fit"],
+def test_only_prints_one_json_object_of_those_sections():
+    """``--only fit`` (quick): the object holds that section alone. No DDS: this runs in the
+    numerical lanes too (the fit section is the one a solver flag broke on another CPU)."""
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--json", "--quick", "--only", "fit"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert set(out) == {"machine", "date", "fit"}
+    assert set(out) == {"machine", "date", "quick", "fit"} and out["quick"] is True
     fit = out["fit"]
+    assert set(fit) == SECTION_KEYS["fit"]
     for key in ("fit_direct_s", "fit_rsm_pipeline_s", "cea_mu_sweep_201_points_s", "hopf_numerical_ms"):
         assert math.isfinite(fit[key]) and fit[key] > 0, key
     assert fit["cea_evaluations_per_s"] > 0 and "median" in fit["method"]
 
 
-def test_unknown_section_is_refused():
+def test_unknown_section_and_bad_domain_id_are_refused():
     r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--only", "nope"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "invalid choice: 'nope'" in r.stderr
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--domain-id", "233", "--only", "fit"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "expected an integer in 0-232, got '233'" in r.stderr, r.stderr
 
 
+@pytest.mark.ros
+def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
+    """``scripts/bench --json --quick``: one process runs every section (the node's over DDS
+    on this test's domain) at small sizes and prints one object with each section's keys,
+    every number finite, and the README's table renders from it with no figure missing.
+    Speed is not asserted (scripts/bench's targets are for a full run on a quiet machine);
+    counts, flags and the agreement of two methods within the same run are."""
+    t0 = time.monotonic()
+    r = subprocess.run([PY, "-m", "brake_squeal.ros.benchmarks", "--json", "--quick",
+                        "--domain-id", str(DOMAIN_QUICK)], env=rostools.ros_env(DOMAIN_QUICK),
+                       capture_output=True, text=True, timeout=900)
+    wall = time.monotonic() - t0
+    assert r.returncode == 0, r.stderr[-4000:]
+    out = json.loads(r.stdout)
+    assert list(out) == ["machine", "date", "quick", *bench.SECTIONS], list(out)
+    assert out["quick"] is True and set(SECTION_KEYS) == set(bench.SECTIONS)
+    for name, keys in SECTION_KEYS.items():
+        assert set(out[name]) == keys, (name, sorted(set(out[name]) ^ keys))
+    for (name, key), keys in NESTED_KEYS.items():
+        assert set(out[name][key]) == keys, (name, key, sorted(set(out[name][key]) ^ keys))
+    for path, x in _leaves({k: out[k] for k in bench.SECTIONS}, ""):
+        path = path[1:]
+        if x is None:
+            assert path in MAY_BE_NULL, f"{path} is null"
+        elif isinstance(x, (int, float)) and not isinstance(x, bool):
+            assert math.isfinite(x), f"{path} = {x}"
+        else:
+            assert isinstance(x, (str, bool)), (path, x)
+    for name in bench.SECTIONS:          # each names its statistic and sizes
+        assert isinstance(out[name]["method"], str) and out[name]["method"], name
+
+    # the sizes of the quick mode, and what does not depend on the machine
+    from brake_squeal.schedule import load_schedule
+    schedule = load_schedule("j2521")
+    mx = out["matrix"]
+    assert mx["applications"] == len(schedule.sections) and mx["schedule"] == schedule.name
+    assert 0 <= mx["squealing"] <= mx["applications"] and mx["workers"] >= 1
+    sd = out["study"]
+    assert sd["batched_assessments"] == bench.STUDY_SIZES_QUICK["batched"] * 10
+    assert sd["study_5000x10_same_as_in_process"] is True        # cluster == in process, bit for bit
+    # batched assessment against LAPACK eigvals on the same matrices in the same run: growth
+    # rates of 1-1000 1/s agree to ~1e-9 1/s (full run 4.8e-9); 1e-6 leaves room for other CPUs
+    assert sd["max_abs_growth_difference_per_s"] < 1e-6
+    assert sd["transient_study"].startswith(f"{bench.STUDY_SIZES_QUICK['transient']} samples x 10 points")
+    assert out["transient"]["dop853_equal_accuracy"]["rtol"] in (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6,
+                                                                 1e-7, 1e-8, 1e-9)
+    assert out["kernel"]["bank_8_modes"]["frequencies_hz"] and len(out["kernel"]["bank_8_modes"]
+                                                                   ["steps_per_sample"]) == 8
+    assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
+    nd = out["node"]
+    runs = {"node": nd, "bank8": nd["bank8"], "wake_on_input": nd["wake_on_input"],
+            "latency_floor": nd["latency_floor"]}
+    for key, run in runs.items():
+        assert run["duration_s"] == bench.NODE_RUN_QUICK_S, key
+        assert run["latency_ms"]["n"] >= 1 and run["flag_latency_ms"]["n"] >= 1, (key, run["latency_ms"])
+        assert 0.0 < run["node_cpu_percent_one_core"] < 200.0 and run["risk_rate_hz"] > 0, key
+    assert nd["wake_on_input"]["node_args"] == ["--wake-on-input"]
+    assert nd["bank8"]["params_file"].endswith("bank_example.yaml")
+    assert nd["latency_floor"]["process"].endswith("echo_floor") and nd["overruns"] is not None
+
+    # the README's table: every row, no figure missing; a quick run is said so and not written
+    table = _bench_table()
+    rows = table.rows(out)
+    missing = re.compile(r"(?<![\w.`-])-(?![\w.-])|\bnan\b|\bNone\b")
+    for row in rows:
+        assert not any(missing.search(cell) for cell in row[1:]), row
+    n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
+              "replay_resimulate": 2, "node": 9, "matrix": 2, "study": 3}
+    assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
+    assert "A quick run" in table.render(out)
+    (tmp_path / "bench.json").write_text(r.stdout)
+    readme = tmp_path / "README.md"
+    readme.write_text(f"x\n{table.BEGIN}\nold\n{table.END}\n")
+    assert table.main([str(tmp_path / "bench.json"), "--write", str(readme)]) == 2
+    assert "old" in readme.read_text()
+    print(f"quick run of every section: {wall:.1f} s (stderr tail: {r.stderr.strip().splitlines()[-1]})")
+
+
+@pytest.mark.ros
 def test_node_section_measures_latency_cpu_and_lag_over_dds():
     probe = rostools.machine_probe()
     t0 = time.monotonic()
@@ -75,6 +245,7 @@ def test_node_section_measures_latency_cpu_and_lag_over_dds():
         (jit, held)
 
 
+@pytest.mark.ros
 def test_latency_floor_is_the_echo_in_the_nodes_place():
     """bench_node(floor=True): the rclpy echo answers the same driver with the flipped flag
     (no tick to wait for: three wake-ups), and has no diagnostics."""

@@ -244,10 +244,12 @@ class Fox:
     ``statuses``, ``params`` (parameterValues messages) and ``frames`` ([sid, log_time_ns,
     payload, t_mono])."""
 
-    def __init__(self, port):
+    def __init__(self, port, ssl_context=None):
+        """``ssl_context``: connect with ``wss://`` (TLS) trusting it, else ``ws://``."""
         from websockets.sync.client import connect
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_size=None,
-                          open_timeout=20, close_timeout=2, legacy=True)
+        scheme = "ws" if ssl_context is None else "wss"
+        self.ws = connect(f"{scheme}://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_size=None,
+                          open_timeout=20, close_timeout=2, legacy=True, ssl=ssl_context)
         self.info, self.channels, self.unadvertised = None, {}, []
         self.statuses, self.params, self.frames, self.removed = [], [], [], []
         self.closed = False
@@ -334,18 +336,20 @@ def bridge(*args, domain=DOMAIN):
     """``brake-squeal foxglove --port 0 ARGS`` as a process; returns (Proc, port)."""
     p = rostools.Proc([rostools.PY, "-m", "brake_squeal.cli", "foxglove", "--port", "0", *args],
                       rostools.ros_env(domain), ready="listening on", timeout=60)
-    port = int(re.search(r"listening on ws://[\d.]+:(\d+)", p.text()).group(1))
+    port = int(re.search(r"listening on wss?://[\d.]+:(\d+)", p.text()).group(1))
     return p, port
 
 
 @pytest.fixture(scope="module")
 def graph():
-    """The node and a bridge (vibration limited to 60 Hz) on DOMAIN."""
+    """The node and a bridge (vibration limited to 60 Hz, clients may set parameters) on
+    DOMAIN. (Without --allow-parameter-set parameters are read-only for clients:
+    tests/test_lock.py.)"""
     rostools.machine_probe()
     node = br = None
     try:
         node = rostools.node(DOMAIN)
-        br, port = bridge("--rate-limit", "/brake_squeal/vibration=60")
+        br, port = bridge("--rate-limit", "/brake_squeal/vibration=60", "--allow-parameter-set")
         yield {"node": node, "bridge": br, "port": port}
     finally:
         rostools.stop_proc(br)

@@ -3,8 +3,9 @@
 Owns: the ``check_*`` validators (each names the offending argument in its
 :class:`ParameterError` message and returns the value, so command-line tools and
 ROS parameter callbacks can show the message as it is) and :class:`ParamSpec`,
-the single description of a parameter (default, unit, range, choices,
-``read_only``) used by the model parameters (:mod:`brake_squeal.params`), the
+the single description of a parameter (type ``double``, ``string``, ``bool`` or
+``string_array``; default, unit, range, choices, ``read_only``) used by the model
+parameters (:mod:`brake_squeal.params`), the
 risk thresholds and the node settings (:mod:`brake_squeal.sim.config`): ROS
 descriptors, validation and the README tables are all generated from it.
 
@@ -118,6 +119,10 @@ def check_range(name, value, low, high, *, low_open=False, high_open=False):
     return x
 
 
+#: Texts :meth:`ParamSpec.parse` reads as a ``bool``.
+_BOOL_WORDS = {"true": True, "false": False, "1": True, "0": False}
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One parameter: what it is, its unit and what values it takes.
@@ -125,7 +130,7 @@ class ParamSpec:
     Attributes
     ----------
     name : str
-    default : float or str
+    default : float, str, bool or tuple of str
     unit : str
         SI unit (``""`` for dimensionless or text).
     description : str
@@ -135,7 +140,8 @@ class ParamSpec:
         Exclude the bound itself.
     choices : tuple of str or None
         Allowed values of a ``string``.
-    type : {"double", "string"}
+    type : {"double", "string", "bool", "string_array"}
+        A ``string_array`` value is a tuple of str (ROS ``PARAMETER_STRING_ARRAY``).
     read_only : bool
         Fixed at start (a ROS ``read_only`` descriptor; run-time changes are refused).
     """
@@ -167,18 +173,52 @@ class ParamSpec:
                 raise ParameterError(f"{self.name} must be one of {', '.join(self.choices)}, "
                                      f"got {value!r}")
             return value
+        if self.type == "bool":
+            if not isinstance(value, bool):
+                raise ParameterError(f"{self.name} must be true or false, got {value!r}")
+            return value
+        if self.type == "string_array":
+            if isinstance(value, str) or not isinstance(value, (list, tuple)) \
+                    or not all(isinstance(x, str) for x in value):
+                raise ParameterError(f"{self.name} must be a list of strings, got {value!r}")
+            return tuple(value)
         return check_range(self.name, value, self.low, self.high,
                            low_open=self.low_open, high_open=self.high_open)
 
     def coerce(self, value):
-        """Values as YAML gives them: an int for a ``double`` becomes a float."""
+        """Values as YAML gives them: an int for a ``double`` becomes a float, a tuple for a
+        ``string_array`` a list (what a ROS parameter holds)."""
         if self.type == "double" and isinstance(value, int) and not isinstance(value, bool):
             return float(value)
+        if self.type == "string_array" and isinstance(value, tuple):
+            return list(value)
         return value
 
     def parse(self, text):
-        """Value from a text (``--set``, a recorded metadata string); raises ParameterError."""
-        return self.validate(text if self.type == "string" else parse_float(self.name, text))
+        """Value from a text (``--set``, a recorded metadata string); raises ParameterError.
+
+        A ``bool`` reads ``true``/``false`` (any case, also ``1``/``0``); a ``string_array``
+        comma-separated names (``""``: empty), as :meth:`format` writes them.
+        """
+        if self.type == "string":
+            return self.validate(text)
+        if self.type == "bool":
+            word = str(text).strip().lower()
+            if word not in _BOOL_WORDS:
+                raise ParameterError(f"{self.name} must be true or false, got {text!r}")
+            return _BOOL_WORDS[word]
+        if self.type == "string_array":
+            return tuple(x.strip() for x in str(text).split(",") if x.strip())
+        return self.validate(parse_float(self.name, text))
+
+    def format(self, value):
+        """A value as a text that :meth:`parse` reads back (a recording's metadata): a
+        ``bool`` as ``true``/``false``, a ``string_array`` comma-separated; others as is."""
+        if self.type == "bool":
+            return "true" if value else "false"
+        if self.type == "string_array":
+            return ",".join(value)
+        return value
 
     def constraint_text(self):
         """str: the allowed values, e.g. ``>= 0 and <= 10`` or ``one of: zstd, lz4``."""
@@ -194,11 +234,21 @@ class ParamSpec:
 
 def spec_field(name, default, unit="", description="", low=None, high=None, *, low_open=False,
                high_open=False, choices=None, read_only=False):
-    """A dataclass field whose metadata holds its :class:`ParamSpec` (``metadata["spec"]``)."""
-    kind = "string" if isinstance(default, str) else "double"
-    spec = ParamSpec(name, default if kind == "string" else float(default), unit, description,
-                     low, high, low_open, high_open, tuple(choices) if choices else None, kind,
-                     read_only)
+    """A dataclass field whose metadata holds its :class:`ParamSpec` (``metadata["spec"]``).
+
+    The type follows the default: a str is a ``string``, a bool a ``bool``, a tuple (of str)
+    a ``string_array``, anything else a ``double``.
+    """
+    if isinstance(default, str):
+        kind = "string"
+    elif isinstance(default, bool):
+        kind = "bool"
+    elif isinstance(default, (tuple, list)):
+        kind, default = "string_array", tuple(default)
+    else:
+        kind, default = "double", float(default)
+    spec = ParamSpec(name, default, unit, description, low, high, low_open, high_open,
+                     tuple(choices) if choices else None, kind, read_only)
     return dataclasses.field(default=spec.default, metadata={"spec": spec})
 
 

@@ -166,6 +166,10 @@ def _node_arguments(p):
     p.add_argument("--wake-on-input", action="store_true",
                    help="wake per input arrival and assess at once when it moves the risk: "
                         "lower input-to-risk latency, more CPU (default: a tick per block_period)")
+    p.add_argument("--lock-parameters", action="store_true",
+                   help="once the node is configured (the managed node: at configure) refuse "
+                        "every parameter set with 'parameters are locked', except the names in "
+                        "the parameter unlocked_parameters")
     p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
                    help="ROS arguments: -r __ns:=/rig1, -p NAME:=VALUE, --params-file ...")
 
@@ -174,7 +178,7 @@ def _node_arguments(p):
 def _cmd_node(args):
     from brake_squeal.ros.node import run
     return run(args.params_file, args.ros_args, args.record, managed=args.managed,
-               wake_on_input=args.wake_on_input)
+               wake_on_input=args.wake_on_input, lock_parameters=args.lock_parameters)
 
 
 # ------------------------------------------------------------------- bench
@@ -306,6 +310,12 @@ def _foxglove_arguments(p):
                         "/brake_squeal/vibration=60")
     p.add_argument("--client-publish", action="store_true",
                    help="let clients publish /brake/pressure and /wheel/speed (cdr or json)")
+    p.add_argument("--allow-parameter-set", action="store_true",
+                   help="forward the clients' parameter sets to the nodes (default: parameters "
+                        "are read-only for clients; a locked node refuses sets anyway)")
+    p.add_argument("--tls-cert", metavar="FILE",
+                   help="PEM certificate: with --tls-key serve wss:// only (TLS)")
+    p.add_argument("--tls-key", metavar="FILE", help="unencrypted PEM private key of --tls-cert")
     p.add_argument("--queue-size", type=int, default=1024, metavar="N",
                    help="outbox of each client [messages]; a slow client loses its oldest "
                         "(default 1024)")
@@ -317,7 +327,7 @@ def _foxglove_arguments(p):
 @COMMANDS.command("foxglove", _foxglove_arguments,
                   help="serve the ROS topics and parameters to Foxglove (WebSocket)")
 def _cmd_foxglove(args):
-    from brake_squeal.sim.foxglove_protocol import NameFilter, parse_rate_limits
+    from brake_squeal.sim.foxglove_protocol import NameFilter, parse_rate_limits, read_tls_files
     port = int(check_range("--port", args.port, 0, 65535))
     queue = int(check_range("--queue-size", args.queue_size, 1, 1_000_000))
     duration = None if args.duration is None else check_positive("--duration", args.duration)
@@ -326,6 +336,7 @@ def _cmd_foxglove(args):
     NameFilter(args.params, "--params")
     if not args.host.strip():
         raise ParameterError("--host must not be empty")
+    tls = read_tls_files(args.tls_cert, args.tls_key)
     import importlib.util
     if importlib.util.find_spec("foxglove") is None:
         raise ParameterError("the foxglove command needs the foxglove-sdk package "
@@ -334,7 +345,8 @@ def _cmd_foxglove(args):
     rclpy = _rclpy_init(foxglove_bridge.BRIDGE_NODE, args.ros_args)
     try:
         stats = foxglove_bridge.run(args.host, port, args.topics, limits, args.client_publish,
-                                    queue, args.params, duration, should_stop=_stop_flag())
+                                    queue, args.params, duration, should_stop=_stop_flag(),
+                                    allow_parameter_set=args.allow_parameter_set, tls=tls)
     finally:
         rclpy.try_shutdown()
     if args.json:

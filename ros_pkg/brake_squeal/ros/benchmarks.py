@@ -7,6 +7,12 @@ May import: the core, ``sim.*``, ``bag.*``, ``ros.*``; rclpy inside the DDS sect
 Each figure records how it was measured (repeats, statistic) and the machine.
 Timings are medians of several runs on one core (the process is pinned to one
 CPU where the OS allows it).
+
+``--quick`` runs every section with small sizes (few repeats, short runs, a few
+applications of the schedule, few study samples, node runs of a few seconds): the same
+code paths and the same JSON keys, so that the test suite exercises every section
+(``tests/test_bench.py``). Its figures are not benchmarks: the object says
+``"quick": true`` and ``scripts/bench_table.py`` will not write them into the README.
 """
 
 import argparse
@@ -48,20 +54,21 @@ def median_time(fn, repeats=5, warmup=1):
     return statistics.median(samples)
 
 
-def _bench_fit():
+def _bench_fit(quick=False):
     from brake_squeal import cea, fitting, model
     from brake_squeal.params import ModelParams
     import numpy as np
     p = ModelParams()
-    direct = median_time(lambda: fitting.fit_direct(p), repeats=7)
-    rsm = median_time(lambda: fitting.fit_rsm(p), repeats=5)
-    n = 2000
-    t_eig = median_time(lambda: [model.max_real_part(p, 0.9) for _ in range(n)], repeats=5) / n
+    r_direct, r = (2, 1) if quick else (7, 5)
+    direct = median_time(lambda: fitting.fit_direct(p), repeats=r_direct)
+    rsm = median_time(lambda: fitting.fit_rsm(p), repeats=r)
+    n = 100 if quick else 2000
+    t_eig = median_time(lambda: [model.max_real_part(p, 0.9) for _ in range(n)], repeats=r) / n
     mu = np.linspace(0.0, 1.0, 201)
-    t_sweep = median_time(lambda: cea.mu_sweep(p, mu), repeats=5)
-    t_hopf = median_time(lambda: [cea.hopf_point(p) for _ in range(n)], repeats=5) / n
-    t_hopf_num = median_time(lambda: cea.hopf_point(p, method="numerical"), repeats=5)
-    fe_csv = _fe_fit_time()
+    t_sweep = median_time(lambda: cea.mu_sweep(p, mu), repeats=r)
+    t_hopf = median_time(lambda: [cea.hopf_point(p) for _ in range(n)], repeats=r) / n
+    t_hopf_num = median_time(lambda: cea.hopf_point(p, method="numerical"), repeats=r)
+    fe_csv = _fe_fit_time(repeats=r)
     return {
         "fit_fe_csv_4_modes_71_mu_s": fe_csv, "fit_fe_csv_target_s": 2.0,
         "fit_direct_s": direct, "fit_direct_target_s": 1.0,
@@ -70,12 +77,12 @@ def _bench_fit():
         "cea_mu_sweep_201_points_s": t_sweep,
         "hopf_closed_form_us": t_hopf * 1e6,
         "hopf_numerical_ms": t_hopf_num * 1e3,
-        "method": "median wall time; direct 7 runs, rsm 5 runs, CEA evaluation = one 4x4 "
-                  "eigvals (max real part) averaged over 2000 calls",
+        "method": f"median wall time; direct {r_direct} runs, rsm {r} runs, CEA evaluation = one 4x4 "
+                  f"eigvals (max real part) averaged over {n} calls",
     }
 
 
-def _fe_fit_time():
+def _fe_fit_time(repeats=5):
     """Median time of ``fit --fe-csv`` work (read + fit) for 4 modes x 71 mu, both branches."""
     import tempfile
     from pathlib import Path
@@ -90,25 +97,27 @@ def _fe_fit_time():
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "four.csv"
         fe_cea.write_fe_csv(path, rows)
-        return median_time(lambda: fe_cea.fit_fe_modes(path), repeats=5)
+        return median_time(lambda: fe_cea.fit_fe_modes(path), repeats=repeats)
 
 
-def _bench_transient():
+def _bench_transient(quick=False):
     import numpy as np
     from scipy.integrate import solve_ivp
     from brake_squeal import transient as T
     from brake_squeal.params import ModelParams
     p = ModelParams()
-    v, duration = 2.5, 1.0
+    v = 2.5
+    duration, r7, r5, r3 = (0.1, 2, 2, 1) if quick else (1.0, 7, 5, 3)
     T.warm_up()
-    runs = [T.simulate(p, v, duration=duration, decimation=10) for _ in range(7)]
+    runs = [T.simulate(p, v, duration=duration, decimation=10) for _ in range(r7)]
     rtf = statistics.median(r.realtime_factor for r in runs)
     ns_per_step = statistics.median(r.wall_s / r.steps for r in runs) * 1e9
-    runs80 = [T.simulate(p, v, duration=duration, steps_per_period=80, decimation=10) for _ in range(5)]
+    runs80 = [T.simulate(p, v, duration=duration, steps_per_period=80, decimation=10) for _ in range(r5)]
     rtf80 = statistics.median(r.realtime_factor for r in runs80)
 
     # accuracy over 0.05 s against DOP853 at rtol 1e-10, and DOP853 at equal accuracy
-    t_acc = 0.05
+    # (quick: over 0.01 s, and the timing on 0.05 s: DOP853 with a Python RHS is slow)
+    t_acc, t_cmp = (0.01, 0.05) if quick else (0.05, 0.2)
     r40 = T.simulate(p, v, duration=t_acc)
     t_eval = r40.t[::25]
     f = lambda t, s: T.rhs(p, s, v)  # noqa: E731
@@ -128,16 +137,15 @@ def _bench_transient():
         if err <= err40:
             chosen = {"rtol": rtol, "error": err, "wall_s": wall, "nfev": int(sol.nfev)}
             break
-    # time both on the same, longer problem (0.2 s) at the tolerance that matched the accuracy
-    t_cmp = 0.2
+    # time both on the same, longer problem (t_cmp) at the tolerance that matched the accuracy
     if chosen:
         t0 = time.perf_counter()
         solve_ivp(f, (0, t_cmp), np.zeros(4), method="DOP853", rtol=chosen["rtol"],
                   atol=chosen["rtol"] * 1e-4)
         chosen["wall_s_0_2s"] = time.perf_counter() - t0
-    rk4_wall = median_time(lambda: T.simulate(p, v, duration=t_cmp, decimation=10), repeats=7)
+    rk4_wall = median_time(lambda: T.simulate(p, v, duration=t_cmp, decimation=10), repeats=r7)
     ens = median_time(lambda: T.simulate_ensemble(p, np.linspace(0.5, 5.0, 8), duration=0.1,
-                                                   decimation=10), repeats=3)
+                                                   decimation=10), repeats=r3)
     return {
         "realtime_factor_rk4_40": rtf, "realtime_factor_target": 50.0,
         "ns_per_step": ns_per_step, "realtime_factor_rk4_80": rtf80,
@@ -146,10 +154,10 @@ def _bench_transient():
         "ratio_to_dop853_equal_accuracy": (chosen["wall_s_0_2s"] / rk4_wall) if chosen else None,
         "ratio_target": 500.0,
         "ensemble_8_speeds_0_1s_wall_s": ens,
-        "method": "median of 7 runs of 1 s simulated at v = 2.5 m/s (decimation 10); error = max "
-                  "|Ydot - ref| / max |ref| over 0.05 s vs DOP853 rtol 1e-10; DOP853 at the loosest "
+        "method": f"median of {r7} runs of {duration:g} s simulated at v = 2.5 m/s (decimation 10); error = max "
+                  f"|Ydot - ref| / max |ref| over {t_acc:g} s vs DOP853 rtol 1e-10; DOP853 at the loosest "
                   "rtol in 1e-3..1e-9 matching RK4's error; ratio = DOP853 wall time (one run, python RHS) over "
-                  "RK4 median, both integrating 0.2 s of the same problem",
+                  f"RK4 median, both integrating {t_cmp:g} s of the same problem",
     }
 
 
@@ -175,12 +183,12 @@ def _blocked_wall(integ, n_blocks, block_steps, decimation, out, out_mu, v=2.5, 
     return time.perf_counter() - t0
 
 
-def _bench_kernel():
+def _bench_kernel(quick=False):
     """Single-mode kernel and the 8-mode bank kernel, side by side in one run."""
     import numpy as np
     from brake_squeal import transient as T
     from brake_squeal.params import ModelParams
-    duration, repeats, block_samples = 1.0, 7, 1000
+    duration, repeats, block_samples = (0.1, 2, 1000) if quick else (1.0, 7, 1000)
     T.warm_up_bank()
 
     def measure(integ, decimation):
@@ -217,7 +225,8 @@ def _bench_kernel():
     b8_d1 = measure(T.BankIntegrator(bank), 1)
     b8_signed = measure(T.BankIntegrator(synthetic_bank(friction_law="signed")), dec)
     single_signed = measure(T.Integrator(p.replace(friction_law="signed")), dec)
-    one_call = [T.simulate_bank(bank, 2.5, duration=duration, decimation=dec) for _ in range(3)]
+    one_call = [T.simulate_bank(bank, 2.5, duration=duration, decimation=dec)
+                for _ in range(1 if quick else 3)]
     return {
         "single_mode": single,
         "bank_8_modes": b8,
@@ -232,11 +241,12 @@ def _bench_kernel():
                    f"{block_samples} output samples into reused buffers (as the node does), one "
                    f"pinned core; bank: the paper's mode with k1, k2 scaled by (f/7168 Hz)^2 to the "
                    f"listed frequencies, one BankIntegrator (SIMD across modes); ns_per_mode_step = "
-                   f"wall / steps summed over the modes; simulate_bank: one call, median of 3"),
+                   f"wall / steps summed over the modes; simulate_bank: one call, median of "
+                   f"{len(one_call)}"),
     }
 
 
-def _bench_recording():
+def _bench_recording(quick=False):
     import tempfile
     from pathlib import Path
 
@@ -250,7 +260,7 @@ def _bench_recording():
                 "x_dot": 3.0, "y_dot": 0.3, "friction_coefficient": 0.4, "sliding_speed": 2.5,
                 "brake_force": 100.0, "window_s": 0.01, "y_dot_peak": 0.4, "y_dot_rms": 0.3,
                 "dominant_freq_hz": 7180.0})
-    n = 100_000
+    n, repeats = (5_000, 1) if quick else (100_000, 3)
     out = {}
     with tempfile.TemporaryDirectory() as d:
         for comp in ("zstd", "lz4", "none"):
@@ -262,13 +272,14 @@ def _bench_recording():
                 for i in range(n):
                     w.write(topic, data, i * 1_000_000)
                 w.close()
-            wall = median_time(write, repeats=3)
+            wall = median_time(write, repeats=repeats)
             out[comp] = {"messages_per_s": n / wall, "MB_per_s": n * len(data) / wall / 1e6,
                          "file_MB": path.stat().st_size / 1e6}
-        read = median_time(lambda: sum(1 for _ in Bag(Path(d) / "b_zstd.mcap").messages()), repeats=3)
+        read = median_time(lambda: sum(1 for _ in Bag(Path(d) / "b_zstd.mcap").messages()),
+                           repeats=repeats)
         out["read_messages_per_s"] = n / read
     out["method"] = (f"{n} VibrationState messages ({len(data)} B CDR each) through BagWriter "
-                     "(1 MiB chunks, flush every 1 s), median of 3; read = bagfile linear scan")
+                     f"(1 MiB chunks, flush every 1 s), median of {repeats}; read = bagfile linear scan")
     return out
 
 
@@ -291,16 +302,17 @@ def _synthetic_inputs(path, seconds=10.0, rate_hz=1000.0):
     w.close()
 
 
-def _bench_replay_resim():
+def _bench_replay_resim(quick=False, domain_id=None):
     import tempfile
     from pathlib import Path
 
     from brake_squeal.bag.resimulate import resimulate
+    seconds, repeats = (2.0, 1) if quick else (10.0, 3)
     out = {}
     with tempfile.TemporaryDirectory() as d:
         src = Path(d) / "inputs.mcap"
-        _synthetic_inputs(src)
-        runs = [resimulate(src, out=Path(d) / f"r{i}.mcap") for i in range(3)]
+        _synthetic_inputs(src, seconds=seconds)
+        runs = [resimulate(src, out=Path(d) / f"r{i}.mcap") for i in range(repeats)]
         out["resimulate_x_realtime"] = statistics.median(r.speedup for r in runs)
         out["resimulate_recording_s"] = runs[0].recording_s
         try:
@@ -308,7 +320,7 @@ def _bench_replay_resim():
             from brake_squeal.ros.util import ensure_ros_home
             ensure_ros_home()
             import rclpy
-            rclpy.init()
+            rclpy.init(domain_id=domain_id)
             try:
                 st = replay(src, rate=1000.0)
             finally:
@@ -317,25 +329,31 @@ def _bench_replay_resim():
             out["replay_messages_per_s"] = sum(st.published.values()) / st.wall_s
         except Exception as exc:  # noqa: BLE001 - report, do not fail the other figures
             out["replay_error"] = f"{type(exc).__name__}: {exc}"
-    out["method"] = ("10 s of 2 x 1 kHz recorded inputs (5 -> 0.5 m/s at 1 MPa); resimulate: median of 3 "
+    out["method"] = (f"{seconds:g} s of 2 x 1 kHz recorded inputs (5 -> 0.5 m/s at 1 MPa); resimulate: "
+                     f"median of {repeats} "
                      "(node schedule, 2 ms ticks, outputs written to MCAP); replay: --rate 1000 "
                      "(as fast as the publisher goes, no subscriber)")
     return out
 
 
-#: Benchmark sections by name; later modules add theirs.
-def _bench_node():
+#: Measured load of each node run of the ``node`` section [s] (full / ``--quick``).
+NODE_RUN_S, NODE_RUN_QUICK_S = 60.0, 3.0
+
+
+def _bench_node(quick=False, domain_id=None):
     """The node with the paper's mode and with the 8-mode example bank, the paper's mode
     with ``--wake-on-input`` (latency against CPU), and the latency floor (an rclpy echo in
-    the node's place, :mod:`brake_squeal.ros.drivers.echo_floor`), in the same run."""
+    the node's place, :mod:`brake_squeal.ros.drivers.echo_floor`), in the same run (one
+    after the other, on ``domain_id`` if given)."""
     from brake_squeal.params import PAPER_PARAMS_FILE
     from brake_squeal.ros.node_bench import bench_node
-    single = bench_node()
+    kw = {"duration": NODE_RUN_QUICK_S if quick else NODE_RUN_S, "domain_id": domain_id}
+    single = bench_node(**kw)
     # the bank squeals below 6.66 m/s (its highest mode, mode_35): step across that
     bank = bench_node(params_file=PAPER_PARAMS_FILE.parent / "bank_example.yaml",
-                      speeds=(6.0, 7.5))
-    wake = bench_node(node_args=["--wake-on-input"])
-    floor = bench_node(floor=True)
+                      speeds=(6.0, 7.5), **kw)
+    wake = bench_node(node_args=["--wake-on-input"], **kw)
+    floor = bench_node(floor=True, **kw)
     return {**single, "bank8": bank,
             "bank8_cpu_ratio": bank["node_cpu_percent_one_core"] / single["node_cpu_percent_one_core"],
             "bank8_cpu_ratio_target": 1.5,
@@ -345,6 +363,7 @@ def _bench_node():
             "latency_floor": floor}
 
 
+@contextlib.contextmanager
 def _all_cpus():
     """Widen this process's CPU affinity to every CPU (the bench pins to one) while inside."""
     pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
@@ -360,13 +379,23 @@ def _all_cpus():
             os.sched_setaffinity(0, pinned)
 
 
-def _bench_matrix():
+def _first_of_each_section(schedule):
+    """The schedule cut to the first application of each of its sections (``--quick``)."""
+    import dataclasses
+    firsts = {}
+    for app in schedule:
+        firsts.setdefault(app.section, app)
+    return dataclasses.replace(schedule, applications=tuple(firsts.values()))
+
+
+def _bench_matrix(quick=False):
     """The shipped J2521-style matrix (`brake-squeal matrix`), on every CPU of the machine.
 
     The one section that is not pinned to one core: the run uses a pool of one
     process per CPU (the default of the command); the affinity is widened for it
     and restored after. Per-core throughput from the wall time and from the CPU
-    time the workers report (``RUSAGE_CHILDREN``).
+    time the workers report (``RUSAGE_CHILDREN``). ``quick``: the first application
+    of each section of the schedule (every kind of application, the same cluster).
     """
     import resource
     from brake_squeal.matrix import summarize
@@ -375,6 +404,8 @@ def _bench_matrix():
     from brake_squeal.sim.matrix import load_inputs, run_matrix
     with _all_cpus():
         schedule = load_schedule("j2521")
+        if quick:
+            schedule = _first_of_each_section(schedule)
         bank, config, table = load_inputs()
         workers = default_workers()
         c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -394,10 +425,12 @@ def _bench_matrix():
         "applications_per_s_per_core": n / wall / workers,
         "applications_per_cpu_s": n / cpu if cpu > 0 else None,
         "realtime_factor": schedule.simulated_s / wall,
-        "method": "one run of the shipped schedule with the paper's parameters, transient from "
+        "method": ("one run of the shipped schedule" + (" cut to the first application of each "
+                                                          "section" if quick else "")
+                   + " with the paper's parameters, transient from "
                   "rest, an embedded Dask cluster of one worker process per CPU (its start-up "
                   "not included: wall_s is the run's); cpu_s = CPU time of this process and its "
-                  "workers",
+                  "workers"),
     }
 
 
@@ -421,13 +454,14 @@ print(json.dumps({"startup_s": t1 - t0, "command_s": t2 - t1,
 """
 
 
-def _bench_simulate_end_to_end(rounds=7):
+def _bench_simulate_end_to_end(quick=False):
     """``brake-squeal simulate --duration D --json`` in a fresh process: its real-time factor
     beyond start-up (D over the command's wall time once the interpreter, the package and the
     compiled kernel are loaded) against the kernel's own; start-up reported beside it."""
     import json as _json
     import subprocess
     import sys
+    rounds = 1 if quick else 7
     res = {}
     for duration in (10.0, 30.0):
         runs = [_json.loads(subprocess.run([sys.executable, "-c", _E2E_CHILD, repr(duration)],
@@ -454,10 +488,19 @@ _STUDY_DOC = {"seed": 1,
               "operating_points": {"speed": [0.5, 1.0, 2.0, 3.0, 4.0], "pressure": [0.5e6, 1.0e6]}}
 
 
-def _bench_study():
+#: Sizes of the ``study`` section: batched samples, per-point pairs, the linear study's
+#: samples, the transient study's samples and run length [s], repeats (best of).
+STUDY_SIZES = {"batched": 100_000, "per_point": 2000, "linear": 5000, "transient": 160,
+               "transient_s": 0.3, "repeats": 3}
+STUDY_SIZES_QUICK = {"batched": 2000, "per_point": 100, "linear": 200, "transient": 8,
+                     "transient_s": 0.05, "repeats": 1}
+
+
+def _bench_study(quick=False):
     """Parameter studies: the batched assessment against the per-point path (one core, the
     same run), the issue's 5,000 x 10 linear study on the embedded cluster, and the speed-up
-    of 2 Dask workers over 1 on a transient-criterion study."""
+    of 2 Dask workers over 1 on a transient-criterion study (``quick``: the same steps with
+    :data:`STUDY_SIZES_QUICK`; the keys keep the full sizes' names)."""
     import numpy as np
     from brake_squeal import assessment, cea, stability
     from brake_squeal.bank import Bank
@@ -466,25 +509,26 @@ def _bench_study():
     from brake_squeal.sim.config import NodeConfig
     from brake_squeal.sim.executor import Executor, open_executor
     bank, config = Bank.of(ModelParams()), NodeConfig()
+    size = STUDY_SIZES_QUICK if quick else STUDY_SIZES
     # 1. assessments per second on one core (this process is pinned), side by side
-    spec = st.parse_spec({**_STUDY_DOC, "samples": 100_000}, bank)
+    spec = st.parse_spec({**_STUDY_DOC, "samples": size["batched"]}, bank)
     values = st.draw(spec, 0, spec.samples)
     pv, _valid = st.param_rows(spec, bank, values)
     speeds = np.array([v for v, _ in spec.operating_points])
     forces = np.array([p * config.force_per_pascal for _, p in spec.operating_points])
     assessment.assess_grid(pv[:10], speeds, forces)             # load the compiled kernel
     batched = []
-    for _ in range(3):
+    for _ in range(size["repeats"]):
         t0 = time.perf_counter()
         g, _f = assessment.assess_grid(pv, speeds, forces)
         batched.append(time.perf_counter() - t0)
     n_batched = g.size
-    n_point = 2000
+    n_point = size["per_point"]
     plist = [ModelParams().replace(mu_s=float(values[i, 0]), k1=float(values[i, 1]),
                                    theta=float(values[i, 2])) for i in range(n_point // speeds.size)]
     hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in plist]       # cached per mode, as the node does
     point = []
-    for _ in range(3):
+    for _ in range(size["repeats"]):
         t0 = time.perf_counter()
         ref = np.array([[stability.operating_point(p, v, f, h).max_real_part
                          for v, f in zip(speeds, forces)] for p, h in zip(plist, hopfs)])
@@ -494,7 +538,7 @@ def _bench_study():
     per_s = n_batched / min(batched)
     point_per_s = ref.size / point_s
     # 2. the issue's study on the embedded cluster (every CPU), start-up stated
-    spec5 = st.parse_spec({**_STUDY_DOC, "samples": 5000}, bank)
+    spec5 = st.parse_spec({**_STUDY_DOC, "samples": size["linear"]}, bank)
     with _all_cpus():
         t0 = time.perf_counter()
         with open_executor() as ex:
@@ -506,8 +550,8 @@ def _bench_study():
         inproc5 = time.perf_counter() - t0
         same = all(np.array_equal(r.arrays[k], r1.arrays[k], equal_nan=True) for k in r.arrays)
         # 3. 2 workers over 1: a transient study (compute-bound, small results)
-        spec_t = st.parse_spec({**_STUDY_DOC, "samples": 160, "criterion": "transient",
-                                "transient": {"duration_s": 0.3}}, bank)
+        spec_t = st.parse_spec({**_STUDY_DOC, "samples": size["transient"], "criterion": "transient",
+                                "transient": {"duration_s": size["transient_s"]}}, bank)
         walls, starts = {}, {}
         for n in (1, 2):
             with open_executor(n) if n > 1 else _one_worker_cluster() as ex:
@@ -531,10 +575,12 @@ def _bench_study():
         "transient_1_worker_s": walls[1], "transient_2_workers_s": walls[2],
         "speedup_2_over_1": walls[1] / walls[2], "speedup_target": 1.6,
         "cluster_start_1_worker_s": starts[1], "cluster_start_2_workers_s": starts[2],
-        "method": "assessments: assess_grid over 100,000 samples x 10 operating points, best of 3, "
+        "method": f"assessments: assess_grid over {spec.samples:,} samples x {speeds.size} operating "
+                  f"points, best of {size['repeats']}, "
                   "pinned to one core; per point: stability.operating_point (LAPACK eigvals, the Hopf "
-                  "point precomputed as the node caches it) over 2000 of the same pairs, best of 3, "
-                  "same run. 5000 x 10: brake-squeal study's default "
+                  f"point precomputed as the node caches it) over {ref.size} of the same pairs, best of "
+                  f"{size['repeats']}, same run. {spec5.samples} x {len(spec5.operating_points)} (the "
+                  "study_5000x10 keys): brake-squeal study's default "
                   "embedded cluster (one worker process per CPU), total = cluster start + study + "
                   "close. Speed-up: embedded clusters of 1 and 2 worker processes, wall time of the "
                   "study after a warm-up task per worker (cluster start excluded, stated apart)",
@@ -552,11 +598,26 @@ def _one_worker_cluster():
         ex.close()
 
 
+#: Benchmark sections by name, in run order: ``fn(quick=False)``; those in
+#: :data:`DDS_SECTIONS` also take ``domain_id`` (the ROS_DOMAIN_ID of their DDS traffic).
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
             "recording": _bench_recording,
             "replay_resimulate": _bench_replay_resim, "node": _bench_node,
             "matrix": _bench_matrix, "study": _bench_study,
             "simulate_end_to_end": _bench_simulate_end_to_end}
+#: The sections that talk over DDS (the replay, the node runs).
+DDS_SECTIONS = ("replay_resimulate", "node")
+
+
+def _domain_id(text):
+    """argparse type of ``--domain-id``: an int in 0-232."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"expected an integer in 0-232, got {text!r}")
+    return value
 
 
 def _machine():
@@ -571,7 +632,7 @@ def main(argv=None):
     Parameters
     ----------
     argv : list of str, optional
-        ``[--json] [--only SECTION ...]``.
+        ``[--json] [--quick] [--only SECTION ...] [--domain-id N]``.
 
     Returns
     -------
@@ -581,16 +642,28 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="JSON on stdout (the default output)")
     ap.add_argument("--only", nargs="+", choices=sorted(SECTIONS), help="run these sections only")
+    ap.add_argument("--quick", action="store_true",
+                    help="small sizes (few repeats, short runs, one application per schedule section, "
+                         f"few study samples, {NODE_RUN_QUICK_S:g} s node runs): the same code and JSON "
+                         "keys, figures that are not benchmarks (for the test suite)")
+    ap.add_argument("--domain-id", type=_domain_id, default=None, metavar="N",
+                    help="ROS_DOMAIN_ID of the DDS sections (default: the node runs on a random id "
+                         "in 140-160, the replay on $ROS_DOMAIN_ID)")
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         try:
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         except OSError:
             pass
-    out = {"machine": _machine(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    out = {"machine": _machine(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "quick": args.quick}
+    t_all = time.perf_counter()
     for name in args.only or SECTIONS:
         print(f"bench: {name} ...", file=sys.stderr)
-        out[name] = SECTIONS[name]()
+        t0 = time.perf_counter()
+        kw = {"domain_id": args.domain_id} if name in DDS_SECTIONS else {}
+        out[name] = SECTIONS[name](quick=args.quick, **kw)
+        print(f"bench: {name} done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    print(f"bench: all done in {time.perf_counter() - t_all:.1f} s", file=sys.stderr)
     print(json.dumps(out, indent=1))
     return 0
 

@@ -4,8 +4,9 @@ WebSocket protocol (``foxglove.sdk.v1``), as foxglove_bridge does for a full ROS
 Owns: :class:`FoxgloveBridge` (graph discovery -> one Foxglove channel per topic,
 raw relay of the CDR bytes stamped with their receive time, per-topic rate limits,
 subscriptions on demand, the Parameters capability through the nodes' parameter
-services, client publish of the node's inputs, statuses for slow clients and
-rejected requests) and :func:`run` (the ``brake-squeal foxglove`` loop).
+services (read-only for clients unless ``allow_parameter_set``), client publish of the
+node's inputs, ``wss://`` only with a TLS certificate and key, statuses for slow clients
+and rejected requests) and :func:`run` (the ``brake-squeal foxglove`` loop).
 The pure parts (parameter conversion, rate limiter, filters, client accounting)
 are :mod:`brake_squeal.sim.foxglove_protocol`.
 
@@ -22,7 +23,9 @@ connection (no status: the SDK's WebSocket limit). Each client has an outbox of
 stalled client never blocks ``Channel.log``. The SDK gives Python no per-client
 status call and no drop counter: the bridge's own statuses go to every client, and a
 full outbox is known from the SDK's log record (see
-:class:`~brake_squeal.sim.foxglove_protocol.ClientAccounting`).
+:class:`~brake_squeal.sim.foxglove_protocol.ClientAccounting`). With ``tls_cert`` and
+``tls_key`` the SDK's server accepts only ``wss://`` (a plain ``ws://`` handshake fails);
+it has no client authentication: TLS protects the link, not who may connect.
 """
 
 import collections
@@ -83,6 +86,9 @@ class BridgeStats:
     client_publish_errors: int = 0
     parameter_sets: int = 0
     parameter_sets_rejected: int = 0
+    parameter_sets_read_only: int = 0
+    parameters_settable: bool = False
+    tls: bool = False
     outbox_full: dict = field(default_factory=dict)
     wall_s: float = 0.0
 
@@ -188,6 +194,14 @@ class FoxgloveBridge:
         Outbox of each client [messages]; a client that falls behind loses its oldest.
     params : iterable of str, optional
         Regular expressions of the parameters served (``/node.param``; default all).
+    allow_parameter_set : bool
+        Forward the clients' parameter sets to the nodes. Without it parameters are
+        read-only for clients: the Parameters capability serves gets, and a set is refused
+        (:data:`~brake_squeal.sim.foxglove_protocol.READ_ONLY_REASON` as an error status,
+        the current values sent back unchanged).
+    tls : (bytes, bytes), optional
+        PEM certificate and private key
+        (:func:`~brake_squeal.sim.foxglove_protocol.read_tls_files`): serve ``wss://`` only.
     discovery_period : float
         Graph polling period [s].
     poll_period : float
@@ -196,7 +210,7 @@ class FoxgloveBridge:
 
     def __init__(self, node, host="127.0.0.1", port=8765, topics=None, rate_limits=None,
                  client_publish=False, queue_size=DEFAULT_QUEUE, params=None,
-                 discovery_period=0.5, poll_period=0.002):
+                 allow_parameter_set=False, tls=None, discovery_period=0.5, poll_period=0.002):
         import foxglove
         from foxglove.websocket import Capability
         self.node = node
@@ -204,9 +218,11 @@ class FoxgloveBridge:
         self.param_filter = fp.NameFilter(params, "--params")
         self.rate_limits = dict(rate_limits or {})
         self.client_publish = bool(client_publish)
+        self.allow_parameter_set = bool(allow_parameter_set)
+        self.tls = tls is not None
         self.discovery_period = float(discovery_period)
         self.poll_period = float(poll_period)
-        self.stats = BridgeStats()
+        self.stats = BridgeStats(parameters_settable=self.allow_parameter_set, tls=self.tls)
         self.accounting = fp.ClientAccounting()
         self._served = {}                 # topic -> _Served
         self._by_channel = {}             # channel id -> topic
@@ -237,14 +253,16 @@ class FoxgloveBridge:
         caps = [Capability.Parameters]
         if self.client_publish:
             caps.append(Capability.ClientPublish)
+        cert, key = tls if tls is not None else (None, None)
         try:
             self.server = foxglove.start_server(
                 name="brake_squeal", host=host, port=int(port), capabilities=caps,
                 server_listener=_Listener(self),
                 supported_encodings=list(CLIENT_ENCODINGS) if self.client_publish else None,
-                message_backlog_size=int(queue_size))
-        except RuntimeError as exc:          # FoxgloveError: address in use, unknown host
-            raise ParameterError(f"cannot serve on {host}:{port}: {exc}") from None
+                message_backlog_size=int(queue_size), tls_cert=cert, tls_key=key)
+        except RuntimeError as exc:          # FoxgloveError: address in use, unknown host, TLS
+            raise ParameterError(f"cannot serve on {host}:{port}"
+                                 f"{' with TLS' if self.tls else ''}: {exc}") from None
         self.port = self.server.port
         self.stats.port = self.port
         from rcl_interfaces.msg import ParameterEvent
@@ -414,13 +432,16 @@ class FoxgloveBridge:
         cli = self._client(fqn, kind)
         if not cli.wait_for_service(timeout_sec=_SERVICE_TIMEOUT_S):
             raise TimeoutError(f"{fqn}: no {kind}_parameters service")
-        done = threading.Event()
-        fut = cli.call_async(request)
-        fut.add_done_callback(lambda f: done.set())
-        if not done.wait(_SERVICE_TIMEOUT_S):
+        # Fast DDS may lose the response to the first call right after a service appears
+        # (server side: "failed to send response"): a call without a response is sent once more
+        for _attempt in range(2):
+            done = threading.Event()
+            fut = cli.call_async(request)
+            fut.add_done_callback(lambda f: done.set())
+            if done.wait(_SERVICE_TIMEOUT_S):
+                return fut.result()
             cli.remove_pending_request(fut)
-            raise TimeoutError(f"{fqn}: {kind}_parameters timed out after {_SERVICE_TIMEOUT_S:g} s")
-        return fut.result()
+        raise TimeoutError(f"{fqn}: {kind}_parameters timed out (twice {_SERVICE_TIMEOUT_S:g} s)")
 
     def parameter_nodes(self):
         """Fully qualified names of the nodes with parameter services (not the bridge)."""
@@ -478,7 +499,10 @@ class FoxgloveBridge:
     def set_parameters(self, params):
         """Set Foxglove parameters on their nodes; returns every one with its value after the
         attempt (unchanged where the node rejected it, which also publishes the node's reason
-        as an error status with id ``parameter/<name>``)."""
+        as an error status with id ``parameter/<name>``: a locked node's is ``parameters are
+        locked``). Without :attr:`allow_parameter_set` nothing is sent to a node: each set
+        gets :data:`~brake_squeal.sim.foxglove_protocol.READ_ONLY_REASON` and its current
+        value."""
         from foxglove import StatusLevel
         from rcl_interfaces.msg import Parameter as RosParameter
         from rcl_interfaces.srv import SetParameters
@@ -491,6 +515,9 @@ class FoxgloveBridge:
                     fqn, name = fp.split_parameter_name(full)
                     if not self.param_filter(full):
                         raise ValueError("not served by this bridge (--params)")
+                    if not self.allow_parameter_set:
+                        self.stats.parameter_sets_read_only += 1
+                        raise ValueError(fp.READ_ONLY_REASON)
                     (_, current), = self._values(fqn, [name])
                     code, value = fp.from_foxglove(p.get_value(), current.type or None)
                     res = self._call(fqn, "set", SetParameters.Request(
@@ -676,7 +703,8 @@ class _Listener:
 
 
 def run(host="127.0.0.1", port=8765, topics=None, rate_limits=None, client_publish=False,
-        queue_size=DEFAULT_QUEUE, params=None, duration=None, should_stop=None):
+        queue_size=DEFAULT_QUEUE, params=None, duration=None, should_stop=None,
+        allow_parameter_set=False, tls=None):
     """The ``brake-squeal foxglove`` loop (rclpy initialised by the caller).
 
     The relay runs in this thread; an executor thread serves the parameter service
@@ -685,7 +713,7 @@ def run(host="127.0.0.1", port=8765, topics=None, rate_limits=None, client_publi
 
     Parameters
     ----------
-    host, port, topics, rate_limits, client_publish, queue_size, params
+    host, port, topics, rate_limits, client_publish, queue_size, params, allow_parameter_set, tls
         As :class:`FoxgloveBridge`.
     duration : float, optional
         Stop after this many seconds [s] (default: until ``should_stop()``).
@@ -706,10 +734,13 @@ def run(host="127.0.0.1", port=8765, topics=None, rate_limits=None, client_publi
     t0 = time.monotonic()
     stop = should_stop or (lambda: False)
     try:
-        bridge = FoxgloveBridge(node, host, port, topics, rate_limits, client_publish, queue_size, params)
+        bridge = FoxgloveBridge(node, host, port, topics, rate_limits, client_publish, queue_size,
+                                params, allow_parameter_set, tls)
         spin.start()
-        _say(f"listening on ws://{host}:{bridge.port} (subprotocol foxglove.sdk.v1); "
-             f"client publish {'on' if client_publish else 'off'}")
+        _say(f"listening on {'wss' if tls is not None else 'ws'}://{host}:{bridge.port} "
+             f"(subprotocol foxglove.sdk.v1{', TLS only' if tls is not None else ''}); "
+             f"client publish {'on' if client_publish else 'off'}; parameters "
+             f"{'settable by clients' if allow_parameter_set else 'read-only for clients'}")
         while not stop() and rclpy.ok() and (duration is None or time.monotonic() - t0 < duration):
             t = time.monotonic()
             bridge.step(t)

@@ -50,6 +50,14 @@ on-set-parameters callback (the same validators as the core; settings fixed at
 start are ``read_only``), queued in the post-set callback and applied by the
 real-time thread between ticks.
 
+Parameter lock (``--lock-parameters``, parameter ``lock_parameters``; plain and managed
+node): once the node is configured (the plain node at the end of its start-up, the managed
+node at its first successful configure, and from then on until the process ends: a cleanup
+does not lift it) every parameter set is refused with the reason ``parameters are locked``
+(:data:`~brake_squeal.sim.health.LOCKED_REASON`) before any other check, except the names
+in ``unlocked_parameters``; refusals are counted by name in the "parameter lock" status.
+rclpy gives a set no caller identity, so the status cannot name who tried.
+
 Managed node (``brake_squeal_node --managed``, ``brake_squeal_lifecycle_node``,
 ``brake-squeal node --managed``): the standard lifecycle services
 ``~/change_state``, ``~/get_state``, ``~/get_available_states``,
@@ -117,13 +125,18 @@ _MSG_TYPES = {"pressure": FluidPressure, "wheel": JointState, "vibration": Vibra
               "risk": SquealRisk, "squeal": Bool}
 
 
+#: ROS parameter types of the spec types other than ``double``.
+_ROS_TYPES = {"string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL,
+              "string_array": ParameterType.PARAMETER_STRING_ARRAY}
+
+
 def _descriptor(spec):
     """ParameterDescriptor of a :class:`~brake_squeal.validation.ParamSpec` (type, range, read_only)."""
     unit = f" [{spec.unit}]" if spec.unit else ""
     d = ParameterDescriptor(name=spec.name, description=f"{spec.description}{unit}",
                             read_only=spec.read_only, additional_constraints=spec.constraint_text())
-    if spec.type == "string":
-        d.type = ParameterType.PARAMETER_STRING
+    if spec.type in _ROS_TYPES:
+        d.type = _ROS_TYPES[spec.type]
         return d
     d.type = ParameterType.PARAMETER_DOUBLE
     if spec.low is not None and spec.high is not None:
@@ -172,6 +185,12 @@ class NodeCore:
         self._wake = None               # guard condition that ends the thread's wait
         self._clock_handle = self.get_clock().handle
         self.last_tick_mono = time.monotonic()
+        # the parameter lock: armed once configured (see _arm_lock), never lifted
+        self._lock_active = False
+        self._unlocked = frozenset()
+        self.lock_refused = 0
+        self.lock_refused_by_name = {}
+        self.lock_last_refused = ""
 
     # ------------------------------------------------------------ parameters at start
     def _declare(self, name, default, descriptor):
@@ -189,12 +208,17 @@ class NodeCore:
     def _declare_parameters(self):
         """Declare every node parameter (descriptors from the spec table; the bank's
         ``mode_names`` and each mode's group)."""
+        # (an empty array default would type the parameter as a byte array: a string array
+        # is declared statically typed when a file or --ros-args gives it)
+        overrides = getattr(self, "_parameter_overrides", {})
         for name, spec in ALL_PARAM_SPECS.items():
-            self._declare(name, spec.default, _descriptor(spec))
+            default = spec.default
+            if spec.type == "string_array":
+                given = name in overrides and bool(overrides[name].value)
+                default = Parameter.Type.STRING_ARRAY if given else list(default)
+            self._declare(name, default, _descriptor(spec))
         # the bank: mode names first, then each mode's group (defaults: the top-level fields)
-        # (an empty default would type the parameter as a byte array: declare it statically
-        # typed when a file or --ros-args gives it)
-        given = "mode_names" in getattr(self, "_parameter_overrides", {})
+        given = "mode_names" in overrides
         self._declare("mode_names", Parameter.Type.STRING_ARRAY if given else [],
                       _MODE_NAMES_DESCRIPTOR)
         for mode in self.get_parameter("mode_names").value:
@@ -215,6 +239,7 @@ class NodeCore:
             frequency.
         """
         values = {n: self.get_parameter(n).value for n in ALL_PARAM_SPECS}
+        values["unlocked_parameters"] = list(values["unlocked_parameters"] or ())
         names = list(self.get_parameter("mode_names").value)
         values["mode_names"] = names
         for mode in names:
@@ -289,6 +314,7 @@ class NodeCore:
         self.updater.add("integrator", lambda: health.integrator_status(self._health))
         self.updater.add("recorder", lambda: health.recorder_status(self._recorder_info(),
                                                                     self.config.record_path))
+        self.updater.add("parameter lock", lambda: health.lock_status(self._health))
         self._diag_timer = self.create_timer(self.config.diagnostic_period, self._diag_tick)
 
     def _teardown(self):
@@ -357,6 +383,58 @@ class NodeCore:
         return health.RecorderInfo(rec.path, self.record_error or rec.error or "", True, rec.written,
                                    rec.writer.bytes_written, self.config.record_flush_period,
                                    str(self.config.record_compression))
+
+    # ------------------------------------------------------------ the parameter lock
+    def _arm_lock(self):
+        """Lock the parameters if ``lock_parameters`` is true (the node is configured now);
+        once armed the lock holds until the process ends."""
+        if self._lock_active or not self.config.lock_parameters:
+            return
+        self._unlocked = frozenset(self.config.unlocked_parameters)
+        self._lock_active = True
+        self.get_logger().info(
+            f"parameters locked: every set is refused ('{health.LOCKED_REASON}')"
+            + (f" except {', '.join(sorted(self._unlocked))}" if self._unlocked else ""))
+
+    def _lock_refusal(self, params):
+        """The lock's refusal of a set of ``params`` (counted per locked name), or None."""
+        if not getattr(self, "_lock_active", False):    # (False before _init_core too)
+            return None
+        names = [p.name for p in params if p.name not in self._unlocked]
+        if not names:
+            return None
+        for name in names:
+            self.lock_refused += 1
+            self.lock_refused_by_name[name] = self.lock_refused_by_name.get(name, 0) + 1
+        self.lock_last_refused = names[-1]
+        self.get_logger().warning(f"parameter set refused (locked): {', '.join(names)} "
+                                  f"({self.lock_refused} so far)", throttle_duration_sec=5.0)
+        return SetParametersResult(successful=False, reason=health.LOCKED_REASON)
+
+    def _lock_stats(self):
+        return health.LockStats(
+            enabled=bool(self.config.lock_parameters), active=self._lock_active,
+            unlocked=tuple(sorted(self._unlocked or self.config.unlocked_parameters)),
+            refused=self.lock_refused, refused_by_name=tuple(sorted(self.lock_refused_by_name.items())),
+            last_refused=self.lock_last_refused)
+
+    def set_parameters(self, parameter_list):
+        """rclpy's ``set_parameters`` (each parameter on its own), the locked ones refused
+        first (:meth:`_lock_refusal`)."""
+        if not getattr(self, "_lock_active", False):
+            return super().set_parameters(parameter_list)
+        return [self._lock_refusal([p]) or super(NodeCore, self).set_parameters([p])[0]
+                for p in parameter_list]
+
+    def set_parameters_atomically(self, parameter_list):
+        """rclpy's ``set_parameters_atomically`` (what the SetParameters and
+        SetParametersAtomically services call), refused as a whole when it holds a locked
+        name: before rclpy's own checks (read-only, type, range), so a locked node answers
+        every such set with the one reason."""
+        refusal = self._lock_refusal(parameter_list)
+        if refusal is not None:
+            return refusal
+        return super().set_parameters_atomically(parameter_list)
 
     # ------------------------------------------------------------ parameters
     def _changes(self, params):
@@ -634,7 +712,8 @@ class NodeCore:
             tick_wall_sum_s=self.tick_wall_sum_s, tick_wall_max_s=self.tick_wall_max_s,
             silent_s=time.monotonic() - self.last_tick_mono, loop_errors=self.loop_errors,
             last_loop_error=self.last_loop_error, param_accepted=self.param_accepted,
-            param_rejected=self.param_rejected, param_last_reject=self.param_last_reject)
+            param_rejected=self.param_rejected, param_last_reject=self.param_last_reject,
+            lock=self._lock_stats())
         self.tick_wall_max_s = 0.0
         self._health.advance(health.Snapshot(self.engine.stats(now), loop))
         arr = self.updater.update(now)
@@ -674,6 +753,7 @@ class BrakeSquealNode(NodeCore, Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._queue_parameters)
         self._setup()
+        self._arm_lock()
         self.context.on_shutdown(self._on_context_shutdown)
         if start:
             self.start()
@@ -698,7 +778,8 @@ class BrakeSquealLifecycleNode(NodeCore, LifecycleNode):
       declaration are kept in :attr:`param_errors` and fail configure until replaced);
     * configure: bank, settings, engine, publishers (lifecycle publishers), inputs,
       diagnostics and the recording set up; any error fails the transition with the
-      reason logged and leaves the node unconfigured;
+      reason logged and leaves the node unconfigured; with ``lock_parameters`` the first
+      successful configure locks the parameters for the rest of the process;
     * activate: the queued input samples dropped, the engine resumed from its held state,
       the recording resumed, the publishers enabled, the real-time thread started;
     * deactivate: the thread stopped (no output, nothing taken), the publishers
@@ -776,6 +857,7 @@ class BrakeSquealLifecycleNode(NodeCore, LifecycleNode):
             self._teardown()
             return TransitionCallbackReturn.FAILURE
         self.configure_error = ""
+        self._arm_lock()
         if self.recorder is not None:
             self.recorder.pause()            # inactive: nothing recorded until activate
         self.updater.inactive = INACTIVE_TEXT
@@ -868,7 +950,8 @@ def _values_from_file(path):
         return known, {str(path): str(exc)}
 
 
-def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_input=False):
+def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_input=False,
+        lock_parameters=False):
     """Run the node until shutdown (Ctrl-C, SIGTERM).
 
     Parameters
@@ -885,6 +968,9 @@ def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_inp
         transition (recording closed) before it exits.
     wake_on_input : bool
         Wake the real-time thread per input arrival (see :class:`BrakeSquealNode`).
+    lock_parameters : bool
+        Lock the parameters once configured (parameter ``lock_parameters``; true here wins
+        over a file or ``-p lock_parameters:=false``).
 
     Returns
     -------
@@ -903,6 +989,8 @@ def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_inp
         if Path(record).exists():
             raise ParameterError(f"recording {record} exists; refusing to overwrite")
         overrides["record_path"] = str(record)
+    if lock_parameters:
+        overrides["lock_parameters"] = True
     args = [NODE_NAME] + (["--ros-args"] + list(ros_args) if ros_args else [])
     if managed:
         return _run_managed(args, overrides, errors, wake_on_input)
@@ -979,18 +1067,23 @@ def _build_parser(managed=False):
                         help="a lifecycle node: starts unconfigured, driven by ~/change_state")
     ap.add_argument("--wake-on-input", action="store_true",
                     help="wake per input arrival: lower input-to-risk latency, more CPU")
+    ap.add_argument("--lock-parameters", action="store_true",
+                    help="once configured, refuse every parameter set ('parameters are locked') "
+                         "except the names in the parameter unlocked_parameters")
     ap.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
                     help="ROS arguments (remapping, -p NAME:=VALUE, --params-file, ...)")
     return ap
 
 
 def main(argv=None, managed=False):
-    """Console script ``brake_squeal_node [--managed] [--params-file YAML] [--ros-args ...]``."""
+    """Console script ``brake_squeal_node [--managed] [--lock-parameters] [--params-file YAML]
+    [--ros-args ...]``."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = _build_parser(managed).parse_args(argv)
     try:
         return run(args.params_file, args.ros_args, args.record,
-                   managed or getattr(args, "managed", False), args.wake_on_input)
+                   managed or getattr(args, "managed", False), args.wake_on_input,
+                   args.lock_parameters)
     except (BrakeSquealError, ValueError, OSError) as exc:
         print(f"{'brake_squeal_lifecycle_node' if managed else 'brake_squeal_node'}: error: {exc}",
               file=sys.stderr)

@@ -40,7 +40,8 @@ class NodeConfig(Specified):
     ParameterError
         A value outside its range (named), or an inconsistent pair
         (``input_rate_min_hz >= input_rate_max_hz``, ``max_lag < 2 * block_period``,
-        mis-ordered thresholds).
+        mis-ordered thresholds), or a name in ``unlocked_parameters`` that is no
+        parameter of the node.
     """
 
     wheel_joint: str = spec_field("wheel_joint", "", "", "JointState entry whose velocity is the "
@@ -90,6 +91,14 @@ class NodeConfig(Specified):
     record_flush_period: float = spec_field("record_flush_period", 1.0, "s", "longest time between "
                                             "chunk flushes of the recording (bounds the loss on a "
                                             "crash; set at start)", 0.05, 60.0, read_only=True)
+    lock_parameters: bool = spec_field("lock_parameters", False, "", "once the node is configured "
+                                       "(at start; the managed node: at its first configure) "
+                                       "refuse every parameter set with the reason 'parameters "
+                                       "are locked', except unlocked_parameters (set at start)",
+                                       read_only=True)
+    unlocked_parameters: tuple = spec_field("unlocked_parameters", (), "", "parameters that may "
+                                            "still be set while lock_parameters is true (set at "
+                                            "start)", read_only=True)
     squeal_on: float = _THRESHOLD_FIELDS["squeal_on"]
     squeal_off: float = _THRESHOLD_FIELDS["squeal_off"]
     warn_on: float = _THRESHOLD_FIELDS["warn_on"]
@@ -106,6 +115,9 @@ class NodeConfig(Specified):
             raise ParameterError(f"max_lag must be >= 2 * block_period, got {self.max_lag:g} s "
                                  f"< 2 * {self.block_period:g} s")
         self.thresholds  # validates the ordering
+        unknown = [n for n in self.unlocked_parameters if spec_of(n) is None and n != "use_sim_time"]
+        if unknown:
+            raise ParameterError(f"unlocked_parameters: no such parameter(s): {', '.join(unknown)}")
 
     @property
     def thresholds(self):
@@ -221,13 +233,15 @@ def run_parameters(bank, config):
     -------
     dict of str to object
         Flat names (:func:`brake_squeal.bank.flat_values`) and the node settings;
-        ``mode_names`` joined by commas (mode names hold none), so every value
-        is a scalar that :func:`parameters_from_record` reads back.
+        ``mode_names`` joined by commas (mode names hold none), a bool as ``true`` /
+        ``false`` and a string array joined by commas (:meth:`ParamSpec.format
+        <brake_squeal.validation.ParamSpec.format>`), so every value is a scalar that
+        :func:`parameters_from_record` reads back.
     """
     values = flat_values(bank)
     if "mode_names" in values:
         values["mode_names"] = ",".join(values["mode_names"])
-    return {**values, **config.to_dict()}
+    return {**values, **{k: NODE_PARAM_SPECS[k].format(v) for k, v in config.to_dict().items()}}
 
 
 def parameters_from_record(raw, skip=()):

@@ -4,24 +4,35 @@ Owns: ROS parameter values <-> Foxglove parameter values (:func:`to_foxglove`,
 :func:`from_foxglove`, the ROS ``ParameterType`` codes), the bridge's parameter
 names (``/node.param``, :func:`parameter_name`, :func:`split_parameter_name`),
 the topic and parameter filter (:class:`NameFilter`), the per-topic rate limiter
-(:class:`RateLimiter`, :func:`parse_rate_limits`) and the accounting of slow
-clients from the SDK's log records (:class:`ClientAccounting`).
+(:class:`RateLimiter`, :func:`parse_rate_limits`), the accounting of slow
+clients from the SDK's log records (:class:`ClientAccounting`), the TLS certificate
+and key of ``wss://`` (:func:`read_tls_files`, checked with the standard ``ssl``
+module before anything starts) and the bridge's refusal of client parameter sets
+(:data:`READ_ONLY_REASON`).
 The bridge itself (rclpy, ``foxglove``) is :mod:`brake_squeal.ros.foxglove_bridge`.
 
-May import: the core errors; never ROS, the Foxglove SDK, MCAP, ``bag``, ``ros`` or ``cli``.
+May import: the core errors and the standard library (``ssl``); never ROS, the Foxglove
+SDK, MCAP, ``bag``, ``ros`` or ``cli``.
 """
 
 import base64
 import math
 import re
+import ssl
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from brake_squeal.errors import ParameterError
 
 __all__ = ["NOT_SET", "BOOL", "INTEGER", "DOUBLE", "STRING", "BYTE_ARRAY", "BOOL_ARRAY",
            "INTEGER_ARRAY", "DOUBLE_ARRAY", "STRING_ARRAY", "TYPE_NAMES", "to_foxglove",
            "from_foxglove", "parameter_name", "split_parameter_name", "NameFilter",
-           "RateLimiter", "parse_rate_limits", "ClientAccounting", "ClientState"]
+           "RateLimiter", "parse_rate_limits", "ClientAccounting", "ClientState",
+           "read_tls_files", "READ_ONLY_REASON"]
+
+#: The reason a bridge started without ``--allow-parameter-set`` gives a client's set.
+READ_ONLY_REASON = ("parameters are read-only for the clients of this bridge (start it with "
+                    "--allow-parameter-set to let them set parameters)")
 
 # rcl_interfaces/msg/ParameterType codes.
 NOT_SET, BOOL, INTEGER, DOUBLE, STRING = 0, 1, 2, 3, 4
@@ -333,3 +344,67 @@ class ClientAccounting:
     def outbox_full_total(self):
         """Outbox-full events of all clients so far."""
         return sum(s.outbox_full for s in self.clients.values())
+
+
+class _EncryptedKey(Exception):
+    pass
+
+
+def _no_password():
+    raise _EncryptedKey()
+
+
+def read_tls_files(cert_path, key_path):
+    """The certificate and private key that make the bridge serve ``wss://`` only.
+
+    Parameters
+    ----------
+    cert_path, key_path : str or Path or None
+        ``--tls-cert``: PEM X.509 certificate (chain); ``--tls-key``: its unencrypted PEM
+        private key (PKCS#8, or SEC1 / PKCS#1). Both None: no TLS.
+
+    Returns
+    -------
+    (bytes, bytes) or None
+        The two files' contents, as ``foxglove.start_server(tls_cert=..., tls_key=...)``
+        takes them; None without TLS.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the option: only one of the two given, a missing or unreadable
+        file, no PEM block of the kind, an encrypted key, a key that does not match the
+        certificate (the pair is loaded by the standard ``ssl`` module as a check).
+    """
+    if cert_path is None and key_path is None:
+        return None
+    if cert_path is None or key_path is None:
+        raise ParameterError("--tls-cert and --tls-key go together (got only "
+                             f"{'--tls-cert' if key_path is None else '--tls-key'})")
+    blobs = []
+    for opt, path, marker, what in (("--tls-cert", cert_path, b"-----BEGIN CERTIFICATE-----",
+                                     "PEM certificate"),
+                                    ("--tls-key", key_path, b"PRIVATE KEY-----", "PEM private key")):
+        try:
+            blob = Path(path).read_bytes()
+        except FileNotFoundError:
+            raise ParameterError(f"{opt}: file not found: {path}") from None
+        except OSError as exc:
+            raise ParameterError(f"{opt}: cannot read {path}: {exc.strerror or exc}") from None
+        if marker not in blob:
+            raise ParameterError(f"{opt}: {path} holds no {what} ({marker.decode()})")
+        blobs.append(blob)
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    try:
+        ctx.load_cert_chain(str(cert_path), str(key_path), password=_no_password)
+    except _EncryptedKey:
+        raise ParameterError(f"--tls-key: {key_path} is encrypted; the bridge needs an "
+                             "unencrypted key") from None
+    except ssl.SSLError as exc:
+        if "KEY_VALUES_MISMATCH" in str(exc):
+            raise ParameterError(f"--tls-key: {key_path} does not match the certificate in "
+                                 f"{cert_path}") from None
+        why = re.sub(r"\s*\(_ssl\.c:\d+\)", "", str(exc))
+        raise ParameterError(f"--tls-cert {cert_path}, --tls-key {key_path}: not a usable "
+                             f"certificate and key (OpenSSL: {why})") from None
+    return blobs[0], blobs[1]

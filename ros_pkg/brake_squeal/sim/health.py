@@ -4,9 +4,10 @@ Owns: :class:`Status` (level, message, key values: what a ``DiagnosticStatus``
 holds, like diagnostic_updater's ``DiagnosticStatusWrapper``), the levels, the
 statistics of the driver's loop (:class:`LoopStats`), the diagnostics window
 (:class:`Snapshot`, :class:`HealthWindow`: rates and deltas between two
-snapshots, since-start figures) and one task per status: :func:`risk_status`,
-:func:`input_status`, :func:`realtime_status`, :func:`integrator_status`,
-:func:`recorder_status`. Each reads only the snapshots it is given, so tests
+snapshots, since-start figures), the parameter lock's counts (:class:`LockStats`) and
+one task per status: :func:`risk_status`, :func:`input_status`, :func:`realtime_status`,
+:func:`integrator_status`, :func:`recorder_status`, :func:`lock_status`. Each reads only
+the snapshots it is given, so tests
 check them without a node; ``brake_squeal.ros.diagnostics`` turns the statuses
 into ``/diagnostics``.
 
@@ -21,7 +22,14 @@ from brake_squeal.sim.risk import RiskLevel
 
 __all__ = ["OK", "WARN", "ERROR", "STALE", "level_name", "Status", "LoopStats", "Snapshot",
            "HealthWindow", "risk_status", "input_status", "realtime_status", "integrator_status",
-           "recorder_status", "RecorderInfo"]
+           "recorder_status", "RecorderInfo", "LockStats", "lock_status", "LOCKED_REASON",
+           "NO_CALLER"]
+
+#: The reason a locked node gives for every parameter set it refuses (``lock_parameters``).
+LOCKED_REASON = "parameters are locked"
+#: What the lock status says of who tried: rclpy hands a parameter set no caller identity.
+NO_CALLER = ("unknown: rclpy gives a parameter set no caller identity (and without "
+             "DDS-Security the graph has none)")
 
 #: Levels, equal to diagnostic_msgs/DiagnosticStatus OK, WARN, ERROR, STALE.
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -72,6 +80,34 @@ class Status:
 
 
 @dataclass(frozen=True)
+class LockStats:
+    """The parameter lock (``lock_parameters``) as the node has seen it so far.
+
+    Attributes
+    ----------
+    enabled : bool
+        ``lock_parameters`` is true.
+    active : bool
+        The node is configured and the lock refuses sets.
+    unlocked : tuple of str
+        ``unlocked_parameters``: names that may still be set.
+    refused : int
+        Parameter sets the lock refused since start (one per parameter of a request).
+    refused_by_name : tuple of (str, int)
+        The same by parameter name, sorted by name.
+    last_refused : str
+        The name of the last refused parameter ("" before any).
+    """
+
+    enabled: bool = False
+    active: bool = False
+    unlocked: tuple = ()
+    refused: int = 0
+    refused_by_name: tuple = ()
+    last_refused: str = ""
+
+
+@dataclass(frozen=True)
 class LoopStats:
     """The driver's real-time loop, read with the engine snapshot.
 
@@ -88,6 +124,8 @@ class LoopStats:
     last_loop_error : str
     param_accepted, param_rejected : int
     param_last_reject : str
+    lock : LockStats
+        The parameter lock (refusals are not in ``param_rejected``).
     """
 
     mono_s: float = 0.0
@@ -101,6 +139,7 @@ class LoopStats:
     param_accepted: int = 0
     param_rejected: int = 0
     param_last_reject: str = ""
+    lock: LockStats = LockStats()
 
 
 @dataclass(frozen=True)
@@ -342,4 +381,35 @@ def recorder_status(info, record_path):
         st.add("bytes", info.bytes)
         st.add("flush_period [s]", info.flush_period_s)
         st.add("compression", info.compression)
+    return st
+
+
+def lock_status(w):
+    """Status "parameter lock": whether sets are refused, how many were and of which
+    parameters (a WARN while refusals come in the window), and that the caller cannot be
+    named (:data:`NO_CALLER`)."""
+    cur = w.cur.loop.lock
+    new = cur.refused if w.first else cur.refused - w.prev.loop.lock.refused
+    st = Status()
+    names = ", ".join(f"{n} x{k}" for n, k in cur.refused_by_name)
+    if not cur.enabled:
+        st.summary(OK, "not locked: any participant on the domain may set parameters "
+                       "(lock_parameters is false)")
+    elif not cur.active:
+        st.summary(OK, "lock_parameters is true: parameters lock once the node is configured")
+    elif new:
+        st.summary(WARN, f"locked: {new} parameter set(s) refused ({names}); the caller is "
+                         "unknown (no caller identity in rclpy)")
+    else:
+        st.summary(OK, f"locked: {cur.refused} parameter set(s) refused since start"
+                   + (f" ({names})" if cur.refused else ""))
+    st.add("lock_parameters", str(cur.enabled).lower())
+    st.add("locked", str(cur.active).lower())
+    st.add("unlocked_parameters", ", ".join(cur.unlocked) or "none")
+    st.add("refused", cur.refused)
+    st.add("refused in window", new)
+    for name, k in cur.refused_by_name:
+        st.add(f"refused.{name}", k)
+    st.add("last_refused", cur.last_refused or "none")
+    st.add("caller", NO_CALLER)
     return st
