@@ -18,7 +18,7 @@ import pytest
 
 import rostools
 from brake_squeal.ros import benchmarks as bench
-from brake_squeal.ros.node_bench import _percentile, bench_node
+from brake_squeal.ros.node_latency import _percentile, bench_node
 
 PY = sys.executable
 TICK = 0.002                     # the node's block_period [s]

@@ -4,7 +4,7 @@ ROS tests (marked ``ros``) run a node and bridges as processes on a private doma
 to the bridge with a real WebSocket client (``websockets``, subprotocol ``foxglove.sdk.v1``);
 message frames are decoded with ``rosbags`` from the schema text the bridge advertised, and
 compared with what rclpy deserializes from the same topic on DDS. The pure helpers
-(``sim/foxglove_protocol.py``) and the shipped layout are tested without ROS.
+(``ros/foxglove_protocol.py``) and the shipped layout are tested without ROS.
 
 What the foxglove-sdk server does itself for bad client frames is asserted as such
 (``test_bad_frames_get_a_status_and_others_keep_streaming``): a status error per client for
@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 import rostools
-from brake_squeal.sim import foxglove_protocol as fp
+from brake_squeal.ros import foxglove_protocol as fp
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "ros_pkg" / "foxglove" / "brake_squeal.json"

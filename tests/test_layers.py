@@ -8,8 +8,10 @@ functions. Rules:
   and the ros command group ``brake_squeal/cli/ros.py`` (plus the one shim
   ``brake_squeal/node.py``, which only re-exports and says so);
 * the core (top-level modules) imports neither ``mcap`` nor any subpackage;
-* ``sim/`` and ``bag/`` import neither ``ros/`` nor ``cli/``; ``sim/`` imports
-  neither ``bag/`` nor ``mcap``; ``ros/`` does not import ``cli/``;
+* ``sim/``, ``batch/`` and ``bag/`` import neither ``ros/`` nor ``cli/``; ``sim/``
+  and ``batch/`` import neither ``bag/`` nor ``mcap``; ``sim/`` and ``bag/`` do not
+  import ``batch/`` (batch work sits on the engine, not under it); ``ros/`` does not
+  import ``cli/``;
 * every module opens with a docstring saying what it owns and what it may import.
 """
 
@@ -86,10 +88,12 @@ def test_the_shim_only_re_exports():
 
 
 _FORBIDDEN = {
-    "core": ("mcap", "mcap_ros2", "brake_squeal.sim", "brake_squeal.bag", "brake_squeal.ros",
-             "brake_squeal.cli"),
-    "sim": ("mcap", "mcap_ros2", "brake_squeal.bag", "brake_squeal.ros", "brake_squeal.cli"),
-    "bag": ("brake_squeal.ros", "brake_squeal.cli"),
+    "core": ("mcap", "mcap_ros2", "brake_squeal.sim", "brake_squeal.bag", "brake_squeal.batch",
+             "brake_squeal.ros", "brake_squeal.cli"),
+    "sim": ("mcap", "mcap_ros2", "brake_squeal.bag", "brake_squeal.batch", "brake_squeal.ros",
+            "brake_squeal.cli"),
+    "batch": ("mcap", "mcap_ros2", "brake_squeal.bag", "brake_squeal.ros", "brake_squeal.cli"),
+    "bag": ("brake_squeal.batch", "brake_squeal.ros", "brake_squeal.cli"),
     "ros": ("brake_squeal.cli",),
     "cli": (),
 }

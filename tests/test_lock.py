@@ -20,7 +20,7 @@ import pytest
 
 import rostools
 from brake_squeal.errors import ParameterError
-from brake_squeal.sim import foxglove_protocol as fp
+from brake_squeal.ros import foxglove_protocol as fp
 from brake_squeal.sim import health
 from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig, from_values, parameters_from_record, \
     run_parameters

@@ -1,4 +1,4 @@
-"""The virtual noise dynamometer (brake_squeal.sim.matrix) and its report (brake_squeal.matrix):
+"""The virtual noise dynamometer (brake_squeal.batch.dyno) and its report (brake_squeal.noise_report):
 hand-computed occurrence, the node's flag tick by tick, bands, temperature, banks, determinism."""
 
 import csv
@@ -11,14 +11,14 @@ import pytest
 from brake_squeal import stability
 from brake_squeal.bank import Bank, load_bank
 from brake_squeal.errors import ParameterError
-from brake_squeal.matrix import (BANDS, MIN_SQUEAL_S, NOMINAL_CENTERS_HZ, REPORT_FILES, band_edges,
+from brake_squeal.noise_report import (BANDS, MIN_SQUEAL_S, NOMINAL_CENTERS_HZ, REPORT_FILES, band_edges,
                                  band_index, dominant_frequency, level_db, summarize, write_report)
 from brake_squeal.params import PAPER_PARAMS_FILE, ModelParams
 from brake_squeal.schedule import Application, parse_schedule
 from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
 from brake_squeal.sim.config import NodeConfig
 from brake_squeal.sim.engine import Engine
-from brake_squeal.sim.matrix import flag_timeline, load_inputs, run_chunk, run_matrix
+from brake_squeal.batch.dyno import flag_timeline, load_inputs, run_chunk, run_matrix
 from brake_squeal.temperature import TemperatureTable
 
 MS = 1_000_000

@@ -1,5 +1,5 @@
-"""Monte-Carlo parameter studies (brake_squeal.sim.study) and where they run
-(brake_squeal.sim.executor): a hand-computed propensity, the study file's errors,
+"""Monte-Carlo parameter studies (brake_squeal.batch.study) and where they run
+(brake_squeal.batch.executor): a hand-computed propensity, the study file's errors,
 determinism in process, on an embedded Dask cluster and on a real external one
 (``dask scheduler`` and ``dask worker`` as separate processes on loopback), a worker
 killed mid-run, an unreachable scheduler, and the noise matrix on the same executor."""
@@ -23,10 +23,10 @@ from brake_squeal.bank import Bank, load_bank
 from brake_squeal.errors import ClusterError, ParameterError
 from brake_squeal.params import PAPER_PARAMS_FILE, ModelParams
 from brake_squeal.schedule import parse_schedule
-from brake_squeal.sim import study as st
+from brake_squeal.batch import study as st
 from brake_squeal.sim.config import NodeConfig
-from brake_squeal.sim.executor import Executor, open_executor
-from brake_squeal.sim.matrix import run_matrix
+from brake_squeal.batch.executor import Executor, open_executor
+from brake_squeal.batch.dyno import run_matrix
 
 PAPER = Bank.of(ModelParams())
 BIN = Path(sys.executable).parent

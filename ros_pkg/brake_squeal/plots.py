@@ -471,7 +471,7 @@ def plot_occurrence_matrix(summary, path, title="Squeal occurrence"):
     Parameters
     ----------
     summary : dict
-        From :func:`brake_squeal.matrix.summarize` (its ``matrix_by_kind``, else ``matrix``).
+        From :func:`brake_squeal.noise_report.summarize` (its ``matrix_by_kind``, else ``matrix``).
     path : str or Path
     title : str
 
@@ -521,7 +521,7 @@ def plot_band_occurrence(summary, path, title="Squeal occurrence by 1/3-octave b
     Parameters
     ----------
     summary : dict
-        From :func:`brake_squeal.matrix.summarize` (its ``by_band``).
+        From :func:`brake_squeal.noise_report.summarize` (its ``by_band``).
     path : str or Path
     title : str
 
@@ -552,7 +552,7 @@ def plot_frequency_vs_speed(results, path, title="Squeal frequency versus speed"
     Parameters
     ----------
     results : sequence of dict
-        Result records (:mod:`brake_squeal.matrix`).
+        Result records (:mod:`brake_squeal.noise_report`).
     path : str or Path
     title : str
 
@@ -588,7 +588,7 @@ def plot_section_occurrence(summary, path, title="Squeal occurrence by section")
     Parameters
     ----------
     summary : dict
-        From :func:`brake_squeal.matrix.summarize` (its ``by_section``).
+        From :func:`brake_squeal.noise_report.summarize` (its ``by_section``).
     path : str or Path
     title : str
 
@@ -617,7 +617,7 @@ def plot_study_propensity(summary, path, title="Squeal propensity under paramete
     Parameters
     ----------
     summary : dict
-        From :func:`brake_squeal.sim.study.summarize` (its ``by_operating_point``).
+        From :func:`brake_squeal.batch.study.summarize` (its ``by_operating_point``).
     path : str or Path
     title : str
 
@@ -645,7 +645,7 @@ def plot_study_sensitivity(summary, path, title="Sensitivity of the growth rate"
     Parameters
     ----------
     summary : dict
-        From :func:`brake_squeal.sim.study.summarize` (its ``sensitivity``).
+        From :func:`brake_squeal.batch.study.summarize` (its ``sensitivity``).
     path : str or Path
     title : str
 
@@ -674,7 +674,7 @@ def plot_study_hopf(summary, path, title="Hopf point over the samples"):
     Parameters
     ----------
     summary : dict
-        From :func:`brake_squeal.sim.study.summarize` (its ``hopf``).
+        From :func:`brake_squeal.batch.study.summarize` (its ``hopf``).
     path : str or Path
     title : str
 

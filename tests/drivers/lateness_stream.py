@@ -4,7 +4,7 @@ Command line::
 
     python tests/drivers/lateness_stream.py [INTERVAL]
 
-Runs :func:`brake_squeal.ros.drivers.wakeup_probe.run` (sleeps INTERVAL s, default 0.002,
+Runs :func:`brake_squeal.ros.bench_programs.wakeup_probe.run` (sleeps INTERVAL s, default 0.002,
 again and again) until stdout closes, writing one binary record per wake-up: two
 little-endian doubles, ``time.monotonic()`` at the wake-up and its lateness [s]. Records are
 flushed every 20 ms or so (the reader wants them soon, but not 500 writes a second). A
@@ -21,7 +21,7 @@ REC = struct.Struct("<dd")
 
 
 def _probe_module():
-    """brake_squeal/ros/drivers/wakeup_probe.py loaded by file: without the package, whose
+    """brake_squeal/ros/bench_programs/wakeup_probe.py loaded by file: without the package, whose
     ``__init__`` imports numpy and the model (0.8 s and tens of MB per probe process)."""
     pkg = importlib.util.find_spec("brake_squeal")          # finds it, does not import it
     path = Path(pkg.origin).parent / "ros" / "drivers" / "wakeup_probe.py"

@@ -5,7 +5,7 @@ pressure), the measured values of each (pressure, start and end speed, kind),
 the node's verdict over each (squeal flag time, frequency, peak Y', per mode),
 the matching of the segments to a schedule's applications and the matrix
 records of ``brake-squeal analyze --matrix``.
-May import: the core (``matrix``: the record format, ``MIN_SQUEAL_S``, ``level_db``);
+May import: the core (``noise_report``: the record format, ``MIN_SQUEAL_S``, ``level_db``);
 it reads a :class:`~brake_squeal.bag.report.RunData` and a schedule's applications
 (:class:`~brake_squeal.schedule.Application`) handed to it; never rclpy, ``cli`` or ``ros``.
 
@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from brake_squeal.matrix import MIN_SQUEAL_S, level_db
+from brake_squeal.noise_report import MIN_SQUEAL_S, level_db
 
 __all__ = ["PRESSURE_FLOOR_PA", "ON_FRACTION", "MIN_BLIP_S", "DRAG_TOLERANCE_M_S", "RECORDED_SECTION",
            "Segment", "Matching", "on_threshold", "time_sorted", "find_segments", "node_verdict",

@@ -153,7 +153,7 @@ def _matrix_out_dir(recording):
 
 def _analyze_matrix(args):
     """``analyze --matrix [--schedule FILE]``: the rig's noise matrix (bag.applications)."""
-    from brake_squeal import matrix as M
+    from brake_squeal import noise_report as M
     from brake_squeal.bag import applications as A
     from brake_squeal.bag import report
     threshold = None if args.on_pressure is None else check_positive("--on-pressure", args.on_pressure)

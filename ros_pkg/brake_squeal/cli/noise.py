@@ -2,16 +2,16 @@
 
 Owns: its arguments, handler and output (a table, or one JSON object with
 ``--json``); the schedule is read by :mod:`brake_squeal.schedule`, the
-applications are run by :func:`brake_squeal.sim.matrix.run_matrix` and the
-summary and report come from :mod:`brake_squeal.matrix`.
+applications are run by :func:`brake_squeal.batch.dyno.run_matrix` and the
+summary and report come from :mod:`brake_squeal.noise_report`.
 
-``study`` reads its file with :mod:`brake_squeal.sim.study`, runs it there and
+``study`` reads its file with :mod:`brake_squeal.batch.study`, runs it there and
 prints its summary. Both run where ``--workers`` / ``--scheduler`` say
-(:func:`brake_squeal.sim.executor.open_executor`).
+(:func:`brake_squeal.batch.executor.open_executor`).
 
 May import: the core (schedule, matrix, params, errors, validation),
-:mod:`brake_squeal.sim.matrix`, :mod:`brake_squeal.sim.study`,
-:mod:`brake_squeal.sim.executor` and :mod:`brake_squeal.cli.common`; no bag or ROS module.
+:mod:`brake_squeal.batch.dyno`, :mod:`brake_squeal.batch.study`,
+:mod:`brake_squeal.batch.executor` and :mod:`brake_squeal.cli.common`; no bag or ROS module.
 """
 
 import json
@@ -20,7 +20,7 @@ import sys
 
 from brake_squeal.cli.common import CommandGroup, add_param_options, json_default, progress
 from brake_squeal.errors import ParameterError
-from brake_squeal.matrix import MIN_SQUEAL_S, json_safe, summarize, write_report
+from brake_squeal.noise_report import MIN_SQUEAL_S, json_safe, summarize, write_report
 from brake_squeal.params import parse_assignments
 from brake_squeal.schedule import SHIPPED_SCHEDULES, load_schedule
 from brake_squeal.validation import check_range
@@ -50,7 +50,7 @@ def _cluster_options(p, what):
 
 
 def _connect_timeout(args):
-    from brake_squeal.sim.executor import DEFAULT_CONNECT_TIMEOUT_S
+    from brake_squeal.batch.executor import DEFAULT_CONNECT_TIMEOUT_S
     if args.connect_timeout is None:
         return DEFAULT_CONNECT_TIMEOUT_S
     return check_range("--connect-timeout", args.connect_timeout, 0.1, 3600.0)
@@ -74,8 +74,8 @@ def _matrix_arguments(p):
 @COMMANDS.command("matrix", _matrix_arguments, help="virtual noise dynamometer: every application "
                   "of a (J2521-style) schedule simulated, squeal occurrence matrix and report")
 def _cmd_matrix(args):
-    from brake_squeal.sim.executor import check_workers, default_workers, open_executor
-    from brake_squeal.sim.matrix import load_inputs, run_matrix
+    from brake_squeal.batch.executor import check_workers, default_workers, open_executor
+    from brake_squeal.batch.dyno import load_inputs, run_matrix
     schedule = load_schedule(args.schedule)
     bank, config, table = load_inputs(args.params, parse_assignments(args.set))
     if args.workers is not None:
@@ -162,9 +162,9 @@ def _study_arguments(p):
 @COMMANDS.command("study", _study_arguments, help="Monte-Carlo parameter study on Dask: squeal "
                   "propensity, sensitivities and Hopf-point scatter over operating points")
 def _cmd_study(args):
-    from brake_squeal.sim import study as st
-    from brake_squeal.sim.executor import check_workers, open_executor
-    from brake_squeal.sim.matrix import load_inputs
+    from brake_squeal.batch import study as st
+    from brake_squeal.batch.executor import check_workers, open_executor
+    from brake_squeal.batch.dyno import load_inputs
     bank, config, _table = load_inputs(args.params, parse_assignments(args.set))
     spec = st.load_spec(args.spec, bank, config)
     workers = None if args.workers is None else check_workers(args.workers)

@@ -3,7 +3,7 @@
 
 Owns: their arguments, argument checks, rclpy start-up and shutdown (Ctrl-C,
 SIGTERM) and terminal output; the work is done by :mod:`brake_squeal.ros`
-(recorder, replay, node, bench, monitor, foxglove_bridge). These are the commands that talk
+(topic_recorder, replay, node, bench_publisher, output_monitor, foxglove_bridge). These are the commands that talk
 DDS. ``python -m brake_squeal.cli.ros ...`` runs them standalone (:func:`main`).
 
 May import: the core, :mod:`brake_squeal.sim`, :mod:`brake_squeal.bag` and
@@ -85,19 +85,19 @@ def _record_arguments(p):
 @COMMANDS.command("record", _record_arguments, help="record topics to MCAP (rosbag2 layout)")
 def _cmd_record(args):
     from brake_squeal.bag.writer import Compression
-    from brake_squeal.ros import recorder
+    from brake_squeal.ros import topic_recorder
     if args.file is None and args.topics and (args.topics[-1].endswith(".mcap")
                                               or not args.topics[-1].startswith("/")):
         args.file = args.topics.pop()          # `record --topics /a /b FILE`: FILE came last
     if args.file is None:
         raise ParameterError("FILE is required (a .mcap file or a bag directory)")
-    topics = args.topics or list(recorder.DEFAULT_TOPICS)
+    topics = args.topics or list(topic_recorder.DEFAULT_TOPICS)
     duration = None if args.duration is None else check_positive("--duration", args.duration)
     if Path(args.file).exists() and not args.force:
         raise ParameterError(f"recording {args.file} exists; pass --force to overwrite")
     rclpy = _rclpy_init("brake_squeal_recorder")
     try:
-        stats = recorder.record(args.file, topics, duration, Compression(args.compression),
+        stats = topic_recorder.record(args.file, topics, duration, Compression(args.compression),
                                 overwrite=args.force, should_stop=_stop_flag())
     finally:
         rclpy.try_shutdown()
@@ -233,7 +233,7 @@ def _cmd_bench(args):
             say(line)
 
     with _ros_node("brake_squeal_bench", args.ros_args) as node:
-        from brake_squeal.ros.bench import BenchPublisher
+        from brake_squeal.ros.bench_publisher import BenchPublisher
         bench = BenchPublisher(node, profile, rate, pad, args.joint)
         bench.wait_for_subscribers(min_subs, wait)
         say(f"bench: profile {profile.name} ({profile.description}), {rate:g} Hz, "
@@ -279,8 +279,8 @@ def _cmd_monitor(args):
 
     mon = None
     with _ros_node("brake_squeal_monitor", args.ros_args) as node:
-        from brake_squeal.ros import monitor
-        mon = monitor.Monitor(node)
+        from brake_squeal.ros import output_monitor
+        mon = output_monitor.Monitor(node)
         try:
             mon.run(args.once, duration, timeout, refresh, on_frame=None if args.json else show_frame)
         finally:
@@ -289,9 +289,9 @@ def _cmd_monitor(args):
         return 0
     state = mon.summary()
     if args.json:
-        print(monitor.summary_json(state))
+        print(output_monitor.summary_json(state))
     elif args.once:
-        print(monitor.render(state, state["duration_s"]))
+        print(output_monitor.render(state, state["duration_s"]))
     return 0
 
 
@@ -327,7 +327,7 @@ def _foxglove_arguments(p):
 @COMMANDS.command("foxglove", _foxglove_arguments,
                   help="serve the ROS topics and parameters to Foxglove (WebSocket)")
 def _cmd_foxglove(args):
-    from brake_squeal.sim.foxglove_protocol import NameFilter, parse_rate_limits, read_tls_files
+    from brake_squeal.ros.foxglove_protocol import NameFilter, parse_rate_limits, read_tls_files
     port = int(check_range("--port", args.port, 0, 65535))
     queue = int(check_range("--queue-size", args.queue_size, 1, 1_000_000))
     duration = None if args.duration is None else check_positive("--duration", args.duration)

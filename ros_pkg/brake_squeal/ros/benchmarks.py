@@ -343,10 +343,10 @@ NODE_RUN_S, NODE_RUN_QUICK_S = 60.0, 3.0
 def _bench_node(quick=False, domain_id=None):
     """The node with the paper's mode and with the 8-mode example bank, the paper's mode
     with ``--wake-on-input`` (latency against CPU), and the latency floor (an rclpy echo in
-    the node's place, :mod:`brake_squeal.ros.drivers.echo_floor`), in the same run (one
+    the node's place, :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one
     after the other, on ``domain_id`` if given)."""
     from brake_squeal.params import PAPER_PARAMS_FILE
-    from brake_squeal.ros.node_bench import bench_node
+    from brake_squeal.ros.node_latency import bench_node
     kw = {"duration": NODE_RUN_QUICK_S if quick else NODE_RUN_S, "domain_id": domain_id}
     single = bench_node(**kw)
     # the bank squeals below 6.66 m/s (its highest mode, mode_35): step across that
@@ -398,10 +398,10 @@ def _bench_matrix(quick=False):
     of each section of the schedule (every kind of application, the same cluster).
     """
     import resource
-    from brake_squeal.matrix import summarize
+    from brake_squeal.noise_report import summarize
     from brake_squeal.schedule import load_schedule
-    from brake_squeal.sim.executor import default_workers
-    from brake_squeal.sim.matrix import load_inputs, run_matrix
+    from brake_squeal.batch.executor import default_workers
+    from brake_squeal.batch.dyno import load_inputs, run_matrix
     with _all_cpus():
         schedule = load_schedule("j2521")
         if quick:
@@ -505,9 +505,9 @@ def _bench_study(quick=False):
     from brake_squeal import assessment, cea, stability
     from brake_squeal.bank import Bank
     from brake_squeal.params import ModelParams
-    from brake_squeal.sim import study as st
+    from brake_squeal.batch import study as st
     from brake_squeal.sim.config import NodeConfig
-    from brake_squeal.sim.executor import Executor, open_executor
+    from brake_squeal.batch.executor import Executor, open_executor
     bank, config = Bank.of(ModelParams()), NodeConfig()
     size = STUDY_SIZES_QUICK if quick else STUDY_SIZES
     # 1. assessments per second on one core (this process is pinned), side by side
@@ -590,7 +590,7 @@ def _bench_study(quick=False):
 @contextlib.contextmanager
 def _one_worker_cluster():
     """An embedded cluster of one worker process (``open_executor(1)`` runs in process)."""
-    from brake_squeal.sim import executor
+    from brake_squeal.batch import executor
     ex = executor._local(1, None)
     try:
         yield ex

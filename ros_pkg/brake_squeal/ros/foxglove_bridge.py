@@ -8,11 +8,11 @@ services (read-only for clients unless ``allow_parameter_set``), client publish 
 node's inputs, ``wss://`` only with a TLS certificate and key, statuses for slow clients
 and rejected requests) and :func:`run` (the ``brake-squeal foxglove`` loop).
 The pure parts (parameter conversion, rate limiter, filters, client accounting)
-are :mod:`brake_squeal.sim.foxglove_protocol`.
+are :mod:`brake_squeal.ros.foxglove_protocol`.
 
 May import: rclpy, rcl_interfaces, ``foxglove`` (foxglove-sdk), ``ros.util``,
 ``bag.writer`` (the ros2msg schema text, :func:`~brake_squeal.bag.writer.message_definition`),
-``sim.topics``, ``sim.foxglove_protocol``, the core errors.
+``sim.topics``, ``ros.foxglove_protocol``, the core errors.
 
 What the foxglove-sdk server (0.30.3) does itself, per client, and the bridge relies on:
 a status error for invalid JSON, an unknown op, a subscription to an unknown channel, a
@@ -23,7 +23,7 @@ connection (no status: the SDK's WebSocket limit). Each client has an outbox of
 stalled client never blocks ``Channel.log``. The SDK gives Python no per-client
 status call and no drop counter: the bridge's own statuses go to every client, and a
 full outbox is known from the SDK's log record (see
-:class:`~brake_squeal.sim.foxglove_protocol.ClientAccounting`). With ``tls_cert`` and
+:class:`~brake_squeal.ros.foxglove_protocol.ClientAccounting`). With ``tls_cert`` and
 ``tls_key`` the SDK's server accepts only ``wss://`` (a plain ``ws://`` handshake fails);
 it has no client authentication: TLS protects the link, not who may connect.
 """
@@ -37,7 +37,7 @@ import time
 from dataclasses import dataclass, field
 
 from brake_squeal.errors import ParameterError
-from brake_squeal.sim import foxglove_protocol as fp
+from brake_squeal.ros import foxglove_protocol as fp
 from brake_squeal.sim.topics import INPUTS, QOS_SENSOR_DATA, TOPICS, key_of, resolve, namespace_of
 
 __all__ = ["BRIDGE_NODE", "DEFAULT_QUEUE", "FoxgloveBridge", "BridgeStats", "run"]
@@ -197,11 +197,11 @@ class FoxgloveBridge:
     allow_parameter_set : bool
         Forward the clients' parameter sets to the nodes. Without it parameters are
         read-only for clients: the Parameters capability serves gets, and a set is refused
-        (:data:`~brake_squeal.sim.foxglove_protocol.READ_ONLY_REASON` as an error status,
+        (:data:`~brake_squeal.ros.foxglove_protocol.READ_ONLY_REASON` as an error status,
         the current values sent back unchanged).
     tls : (bytes, bytes), optional
         PEM certificate and private key
-        (:func:`~brake_squeal.sim.foxglove_protocol.read_tls_files`): serve ``wss://`` only.
+        (:func:`~brake_squeal.ros.foxglove_protocol.read_tls_files`): serve ``wss://`` only.
     discovery_period : float
         Graph polling period [s].
     poll_period : float
@@ -501,7 +501,7 @@ class FoxgloveBridge:
         attempt (unchanged where the node rejected it, which also publishes the node's reason
         as an error status with id ``parameter/<name>``: a locked node's is ``parameters are
         locked``). Without :attr:`allow_parameter_set` nothing is sent to a node: each set
-        gets :data:`~brake_squeal.sim.foxglove_protocol.READ_ONLY_REASON` and its current
+        gets :data:`~brake_squeal.ros.foxglove_protocol.READ_ONLY_REASON` and its current
         value."""
         from foxglove import StatusLevel
         from rcl_interfaces.msg import Parameter as RosParameter

@@ -98,7 +98,7 @@ from brake_squeal.bank import MODE_FIELDS, bank_from_values, flatten, mode_param
 from brake_squeal.errors import BrakeSquealError, ParameterError, ParameterFileError
 from brake_squeal.params import NODE_NAME, PARAM_SPECS, read_ros_parameters
 from brake_squeal.ros import diagnostics
-from brake_squeal.ros.messages import bool_msg, raw_packers_match, risk_msg, vibration_msg
+from brake_squeal.ros.msg_objects import bool_msg, raw_packers_match, risk_msg, vibration_msg
 from brake_squeal.ros.util import raw_subscription, take_all, to_qos_profile
 from brake_squeal.sim import health
 from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state

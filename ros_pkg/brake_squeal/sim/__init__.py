@@ -5,7 +5,7 @@ settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), t
 inputs and their gating (``inputs``), the Ydot window (``window``), the risk
 classifier and monitor (``risk``, ``monitor``), the content of the output messages
 (``messages``), health statuses as pure functions (``health``) and the bench
-profiles (``profiles``).
+profiles (``profiles``). Batch work that uses the engine's classifier is ``batch``.
 
 May import: the core; never ROS, MCAP, ``bag``, ``ros`` or ``cli``.
 """

@@ -5,7 +5,7 @@ Owns: the VibrationState field list (:data:`VIBRATION_FIELDS`, message order),
 and nowhere else) and :class:`TickOutputs` (what one :meth:`Engine.tick
 <brake_squeal.sim.engine.Engine.tick>` produced). The CDR packers in
 :mod:`brake_squeal.sim.cdr` serialise these; the ROS layer fills message objects
-from the same field lists (``brake_squeal.ros.messages``).
+from the same field lists (``brake_squeal.ros.msg_objects``).
 
 May import: the core; nothing of ROS or MCAP.
 """

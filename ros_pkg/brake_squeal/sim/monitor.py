@@ -32,7 +32,7 @@ class AssessmentSchedule:
     immediate one when the inputs moved by more than ``risk_speed_step`` [m/s] /
     ``risk_force_step`` (relative) since the last assessment.
 
-    Used by :class:`RiskMonitor` and by the noise matrix (:mod:`brake_squeal.sim.matrix`),
+    Used by :class:`RiskMonitor` and by the noise matrix (:mod:`brake_squeal.batch.dyno`),
     which replays the node's flag along an application.
 
     Parameters

@@ -1,4 +1,4 @@
-"""Driver programs that tools start as separate processes (``python -m brake_squeal.ros.drivers.X``).
+"""Driver programs that tools start as separate processes (``python -m brake_squeal.ros.bench_programs.X``).
 
 Each module is a small program with a ``main(argv)`` and a command-line contract written
 in its docstring; it prints its result as one JSON line on stdout. They are real modules
@@ -11,7 +11,7 @@ ROS_DOMAIN_ID and discovery settings of its environment), ``sim``, ``ros.util``;
 package's ``__init__`` itself imports nothing.
 
 * :mod:`.node_load` - publishes the node's inputs at a fixed rate and measures the
-  input-to-risk latency (the load driver of :func:`brake_squeal.ros.node_bench.bench_node`);
+  input-to-risk latency (the load driver of :func:`brake_squeal.ros.node_latency.bench_node`);
 * :mod:`.wakeup_probe` - how late short sleeps return (the machine's scheduling jitter;
   no rclpy).
 """

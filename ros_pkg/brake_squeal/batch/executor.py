@@ -3,8 +3,8 @@ existing Dask cluster given by its scheduler's address.
 
 Owns: :class:`Executor` (``map(fn, shared, tasks)``: ``fn(*shared, task)`` for every
 task, results in task order) and :func:`open_executor` (chooses and starts one). The
-noise matrix (:func:`brake_squeal.sim.matrix.run_matrix`) and the parameter studies
-(:func:`brake_squeal.sim.study.run_study`) run through it.
+noise matrix (:func:`brake_squeal.batch.dyno.run_matrix`) and the parameter studies
+(:func:`brake_squeal.batch.study.run_study`) run through it.
 May import: the core (``errors``), numba, ``dask.distributed`` (imported when a
 cluster is used); no ROS, no MCAP.
 

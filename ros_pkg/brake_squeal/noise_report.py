@@ -7,7 +7,7 @@ squeal criterion's default (:data:`MIN_SQUEAL_S`), the vibration level
 (:func:`dominant_frequency`), :func:`summarize` (the ``--json`` object of
 ``brake-squeal matrix``) and :func:`write_report` (``matrix.json``,
 ``applications.csv``, the plots). Records come from the virtual dynamometer
-(:func:`brake_squeal.sim.matrix.run_matrix`) or from anything else that has
+(:func:`brake_squeal.batch.dyno.run_matrix`) or from anything else that has
 applications and squeal flags (a rig recording): this module does not care.
 May import: ``plots`` (inside :func:`write_report`), numpy, the standard library;
 no ROS, no MCAP, no subpackage.

@@ -5,13 +5,13 @@ Owns: the study file (:class:`StudySpec`, :class:`Scatter`, :func:`load_spec`,
 :func:`parse_spec`), the sampling (:func:`draw`: per-block random streams, so every
 sample is a function of the seed and its index only), the unit of parallel work
 (:func:`study_chunk`: samples ``[start, stop)`` assessed at every operating point),
-the driver (:func:`run_study`, through a :class:`~brake_squeal.sim.executor.Executor`),
+the driver (:func:`run_study`, through a :class:`~brake_squeal.batch.executor.Executor`),
 the summary (:func:`summarize`) and the report (:func:`write_report`).
 May import: the core (``assessment``, ``analysis``, ``stability``, ``transient``,
-``bank``, ``params``, ``errors``, ``validation``, ``matrix`` (its JSON
+``bank``, ``params``, ``errors``, ``validation``, ``noise_report`` (its JSON
 helper), ``plots``),
 :mod:`brake_squeal.sim.config`, :mod:`brake_squeal.sim.risk`,
-:mod:`brake_squeal.sim.executor`, numpy, scipy; no ROS, no MCAP.
+:mod:`brake_squeal.batch.executor`, numpy, scipy; no ROS, no MCAP.
 
 The study file::
 
@@ -79,7 +79,7 @@ import numpy as np
 from brake_squeal import assessment
 from brake_squeal.bank import MODE_FIELDS, Bank
 from brake_squeal.errors import DivergenceError, ParameterError
-from brake_squeal.matrix import json_safe
+from brake_squeal.noise_report import json_safe
 from brake_squeal.params import PARAM_SPECS, yaml_load
 from brake_squeal.sim.config import NodeConfig
 from brake_squeal.validation import file_number, read_text_file
@@ -527,7 +527,7 @@ class StudyResult:
     wall_s : float
         Wall time of the study (without starting the cluster) [s].
     engine : dict
-        :meth:`Executor.describe <brake_squeal.sim.executor.Executor.describe>`.
+        :meth:`Executor.describe <brake_squeal.batch.executor.Executor.describe>`.
     chunks : int
     """
 
@@ -561,7 +561,7 @@ def run_study(spec, bank, config, executor, chunk_samples=None, on_progress=None
     bank : Bank or ModelParams
     config : NodeConfig or None
     executor : Executor
-        From :func:`brake_squeal.sim.executor.open_executor`.
+        From :func:`brake_squeal.batch.executor.open_executor`.
     chunk_samples : int, optional
         Samples per task (default :func:`default_chunk_samples`); the results do not depend on it.
     on_progress : callable, optional

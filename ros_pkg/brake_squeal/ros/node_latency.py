@@ -15,9 +15,9 @@ flips five times a second (300 latency samples per minute), and records
   measurement window (start-up excluded).
 
 The driver and the machine's wake-up lateness probe are the programs
-:mod:`brake_squeal.ros.drivers.node_load` and :mod:`brake_squeal.ros.drivers.wakeup_probe`
+:mod:`brake_squeal.ros.bench_programs.node_load` and :mod:`brake_squeal.ros.bench_programs.wakeup_probe`
 (``python -m``). With ``floor=True`` the node's place is taken by
-:mod:`brake_squeal.ros.drivers.echo_floor`, an rclpy echo that flips the flag and does
+:mod:`brake_squeal.ros.bench_programs.echo_floor`, an rclpy echo that flips the flag and does
 nothing else: the latency floor of DDS, the wake-ups and rclpy on this machine, measured
 the same way.
 
@@ -41,8 +41,8 @@ STEP_PERIOD_S = 0.2
 
 #: The driver (inputs, latency, diagnostics) and the scheduling-jitter probe, run as modules:
 #: ``python -m MODULE ARGS`` (see their docstrings for the command lines).
-DRIVER_MODULE = "brake_squeal.ros.drivers.node_load"
-PROBE_MODULE = "brake_squeal.ros.drivers.wakeup_probe"
+DRIVER_MODULE = "brake_squeal.ros.bench_programs.node_load"
+PROBE_MODULE = "brake_squeal.ros.bench_programs.wakeup_probe"
 
 
 def _cpu_ticks(pid):
@@ -70,7 +70,7 @@ def _cpus(which):
 
 
 #: The echo that stands in for the node with ``floor=True``.
-FLOOR_MODULE = "brake_squeal.ros.drivers.echo_floor"
+FLOOR_MODULE = "brake_squeal.ros.bench_programs.echo_floor"
 
 
 def _summary(xs):

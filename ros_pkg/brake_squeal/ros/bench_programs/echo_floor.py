@@ -1,8 +1,8 @@
 """The latency floor of the node benchmark: an rclpy echo that flips a squeal flag and does nothing else.
 
-Owns the reference process of :func:`brake_squeal.ros.node_bench.bench_node` (``floor=True``):
+Owns the reference process of :func:`brake_squeal.ros.node_latency.bench_node` (``floor=True``):
 it takes the node's place on the same topics, QoS and CPU and answers the load driver
-(:mod:`brake_squeal.ros.drivers.node_load`) with the least a Python node on rclpy can do.
+(:mod:`brake_squeal.ros.bench_programs.node_load`) with the least a Python node on rclpy can do.
 Its real-time thread waits in an rcl wait set on the two inputs, as the node with
 ``--wake-on-input`` does; it takes each sample, and when the wheel speed crosses
 THRESHOLD [m/s] it publishes a SquealRisk (raw CDR, the flag ``speed < THRESHOLD``, zero
@@ -17,7 +17,7 @@ May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``
 
 Command line::
 
-    python -m brake_squeal.ros.drivers.echo_floor [THRESHOLD] [PAD_RADIUS]
+    python -m brake_squeal.ros.bench_programs.echo_floor [THRESHOLD] [PAD_RADIUS]
 
 THRESHOLD (default 3.0 m/s) and PAD_RADIUS (default 0.1 m, as the node's ``pad_radius``).
 Writes ``running`` to stderr once its subscriptions and publishers exist (as the node logs

@@ -1,6 +1,6 @@
 """Load driver of the node benchmark: inputs at a fixed rate, input-to-risk latency measured.
 
-Owns the driver side of :func:`brake_squeal.ros.node_bench.bench_node` (which starts the
+Owns the driver side of :func:`brake_squeal.ros.node_latency.bench_node` (which starts the
 node and this program in separate processes on one ROS_DOMAIN_ID): it publishes both
 inputs (``brake/pressure``, ``wheel/speed``, sensor QoS) at RATE each, playing speed steps
 LOW <-> HIGH m/s (default 2.5 <-> 3.5: squeal <-> none for the paper's mode) every STEP
@@ -21,7 +21,7 @@ May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``
 
 Command line::
 
-    python -m brake_squeal.ros.drivers.node_load DURATION RATE STEP [LOW HIGH]
+    python -m brake_squeal.ros.bench_programs.node_load DURATION RATE STEP [LOW HIGH]
 
 DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps, LOW and HIGH the two
 speeds [m/s] (the node must squeal at LOW and not at HIGH). Prints one JSON

@@ -3,7 +3,7 @@
 Owns the measurement of the machine's scheduling jitter, not of any ROS process: a
 process (or thread) that does nothing but sleep ``interval`` and records how late it
 wakes sees what any process there sees from the machine. Used by the node load benchmark
-(:mod:`brake_squeal.ros.node_bench`, on the node's CPU during the load window) and, through
+(:mod:`brake_squeal.ros.node_latency`, on the node's CPU during the load window) and, through
 :func:`run`, by the tests' lateness probe (``tests/rostools.py``).
 
 Owns: the wake-up lateness loop and its summary.
@@ -12,7 +12,7 @@ machine, and the tests load it by file, without the package).
 
 Command line::
 
-    python -m brake_squeal.ros.drivers.wakeup_probe DURATION [--interval S] [--start-at T]
+    python -m brake_squeal.ros.bench_programs.wakeup_probe DURATION [--interval S] [--start-at T]
 
 DURATION and INTERVAL (default 0.002) in seconds; ``--start-at``: a ``time.monotonic()``
 value to wait for before measuring (so that the start-up of this interpreter falls

@@ -4,14 +4,14 @@ with the node's squeal flag along it.
 Owns: :func:`run_chunk` (a pure function: bank, settings, applications -> result
 records; the unit of parallel work, importable so that a process pool or a Dask
 cluster can run it), :func:`run_matrix` (chunks in process, on an embedded Dask
-cluster or on any :class:`~brake_squeal.sim.executor.Executor`), :func:`flag_timeline` (the squeal
+cluster or on any :class:`~brake_squeal.batch.executor.Executor`), :func:`flag_timeline` (the squeal
 flags the node raises along an application) and :func:`load_inputs` (bank, node
 settings and temperature table of one parameter file). The records and the
-report are :mod:`brake_squeal.matrix`'s.
+report are :mod:`brake_squeal.noise_report`'s.
 May import: the core (``transient``, ``assessment``, ``cea``, ``bank``, ``params``,
-``temperature``, ``schedule``, ``matrix``, ``errors``), :mod:`brake_squeal.sim.config`,
+``temperature``, ``schedule``, ``noise_report``, ``errors``), :mod:`brake_squeal.sim.config`,
 :mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.monitor` (when the node assesses),
-:mod:`brake_squeal.sim.engine` (its sample rate), :mod:`brake_squeal.sim.executor`;
+:mod:`brake_squeal.sim.engine` (its sample rate), :mod:`brake_squeal.batch.executor`;
 no ROS, no MCAP.
 
 What an application is, as the node would see it
@@ -45,7 +45,7 @@ does. The flag depends on the inputs only, so it is known before the
 integration; linearisations are cached per bank and operating point.
 
 An application **squeals** when the flag is raised for at least
-``min_squeal_s`` (:data:`~brake_squeal.matrix.MIN_SQUEAL_S`, 0.05 s) in total.
+``min_squeal_s`` (:data:`~brake_squeal.noise_report.MIN_SQUEAL_S`, 0.05 s) in total.
 Its peak |Y'| is over the whole application (the pad velocity: the sum of the
 modes'); its squeal frequency is the dominant frequency of Y' while the flag is
 raised: power spectra (Hann, 1024 samples on a fixed grid) of the flagged
@@ -70,12 +70,12 @@ from brake_squeal import transient as _tr
 from brake_squeal.assessment import BankLinearisation
 from brake_squeal.bank import Bank
 from brake_squeal.errors import BrakeSquealError, DivergenceError, ParameterError
-from brake_squeal.matrix import MIN_SQUEAL_S, dominant_frequency, level_db
+from brake_squeal.noise_report import MIN_SQUEAL_S, dominant_frequency, level_db
 from brake_squeal.params import PAPER_PARAMS_FILE, read_ros_parameters
 from brake_squeal.schedule import Schedule
 from brake_squeal.sim.config import NodeConfig, from_values
 from brake_squeal.sim.engine import SAMPLES_PER_PERIOD
-from brake_squeal.sim.executor import Executor, check_workers, open_executor
+from brake_squeal.batch.executor import Executor, check_workers, open_executor
 from brake_squeal.sim.monitor import AssessmentSchedule
 from brake_squeal.sim.risk import RiskClassifier
 from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
@@ -470,7 +470,7 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
     Returns
     -------
     list of dict
-        One record per application, in order (:mod:`brake_squeal.matrix`), plus
+        One record per application, in order (:mod:`brake_squeal.noise_report`), plus
         ``diverged`` (a mode's state blew up; it was stopped there).
     """
     bank = Bank.of(bank)
@@ -512,7 +512,7 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
     workers : int
         Without ``executor``: 1 in this process (the kernel uses numba's threads);
         N > 1 an embedded Dask cluster of N worker processes, one numba thread each
-        (:func:`brake_squeal.sim.executor.open_executor`).
+        (:func:`brake_squeal.batch.executor.open_executor`).
     chunk_size : int, optional
         Applications per :func:`run_chunk` task (default 64 in process; on a
         cluster about a quarter of each worker's share, 8-64).
