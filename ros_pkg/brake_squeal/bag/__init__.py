@@ -1,8 +1,8 @@
 """MCAP recordings in the ROS 2 profile, without ROS.
 
 Owns: the writer (``writer``), the damage-tolerant reader (``reader``), the node run
-recording (``recorder``), offline re-simulation (``resimulate``) and the
-analysis report (``report``).
+recording (``recorder``), offline re-simulation (``resimulate``), the
+analysis report (``report``) and a run cut into brake applications (``applications``).
 
 May import: the core, ``sim``, ``mcap``; never rclpy, ``ros`` or ``cli``.
 """

@@ -12,6 +12,8 @@ and :func:`main` runs the chosen one. The groups:
 (matrix, study), ``bag`` (info, analyze, resimulate), ``ros`` (record, replay, node,
 bench, monitor).
 
+Shared arguments and the command-group type: ``common``.
+
 May import: :mod:`brake_squeal.cli.common`; the group modules are imported by
 :func:`build_parser` (not at import time, so ``python -m brake_squeal.cli.ros``
 runs that module only once). No ROS module.

@@ -6,8 +6,8 @@ mismatch messages); the work is done by :mod:`brake_squeal.bag` (reader,
 report, applications, resimulate) and the matrix report writer. ``record`` and ``replay`` talk DDS and live in
 :mod:`brake_squeal.cli.ros`.
 
-May import: the core (errors, validation, schedule), :mod:`brake_squeal.bag` and the
-matrix module (inside the handlers) and :mod:`brake_squeal.cli.common`; no ROS module
+May import: the core (errors, validation, schedule, noise_report: inside the
+handlers), :mod:`brake_squeal.bag` and :mod:`brake_squeal.cli.common`; no ROS module
 (rclpy, messages, brake_squeal.ros).
 """
 

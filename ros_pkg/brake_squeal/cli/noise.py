@@ -9,9 +9,8 @@ summary and report come from :mod:`brake_squeal.noise_report`.
 prints its summary. Both run where ``--workers`` / ``--scheduler`` say
 (:func:`brake_squeal.batch.executor.open_executor`).
 
-May import: the core (schedule, matrix, params, errors, validation),
-:mod:`brake_squeal.batch.dyno`, :mod:`brake_squeal.batch.study`,
-:mod:`brake_squeal.batch.executor` and :mod:`brake_squeal.cli.common`; no bag or ROS module.
+May import: the core (schedule, noise_report, params, errors, validation),
+``batch.dyno``, ``batch.study``, ``batch.executor`` and :mod:`brake_squeal.cli.common`; no bag or ROS module.
 """
 
 import json

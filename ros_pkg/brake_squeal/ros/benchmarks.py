@@ -2,7 +2,7 @@
 
 Owns: the benchmark sections and their runner. It measures the whole stack (core,
 bag and the node over DDS), so it lives in the top runtime layer.
-May import: the core, ``sim.*``, ``bag.*``, ``ros.*``; rclpy inside the DDS sections.
+May import: the core, ``sim.*``, ``batch.*``, ``bag.*``, ``ros.*``; rclpy inside the DDS sections.
 
 Each figure records how it was measured (repeats, statistic) and the machine.
 Timings are medians of several runs on one core (the process is pinned to one

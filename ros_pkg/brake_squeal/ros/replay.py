@@ -1,7 +1,7 @@
 """Replay of MCAP recordings onto ROS 2 topics with their recorded timing.
 
 Owns: :func:`replay` (publishers with the recorded QoS, optional /clock).
-May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``.
+May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``, the core errors.
 
 ``rate`` scales time (1 = real time); ``clock`` publishes /clock
 (rosgraph_msgs/Clock) with the recorded log times, so a node running with

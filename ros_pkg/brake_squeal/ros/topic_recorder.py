@@ -3,7 +3,7 @@
 Owns: :class:`Recorder` (uses a node: discovers the requested topics' types and
 publishers' QoS and subscribes raw) and :func:`record` (the ``brake-squeal
 record`` loop). The node's own run recording is :class:`brake_squeal.bag.recorder.RunRecorder`.
-May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``.
+May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``, the core errors.
 
 Each topic is subscribed with ``raw=True`` (the CDR bytes as received), with a
 QoS compatible with its publishers (best effort if any publisher is; transient

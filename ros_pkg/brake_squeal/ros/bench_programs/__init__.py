@@ -10,8 +10,10 @@ May import: rclpy and the messages (each program runs in its own interpreter, on
 ROS_DOMAIN_ID and discovery settings of its environment), ``sim``, ``ros.util``; this
 package's ``__init__`` itself imports nothing.
 
-* :mod:`.node_load` - publishes the node's inputs at a fixed rate and measures the
+* ``echo_floor`` - an rclpy echo in the node's place: the latency floor of the
+  node benchmark (no model, no integration);
+* ``node_load`` - publishes the node's inputs at a fixed rate and measures the
   input-to-risk latency (the load driver of :func:`brake_squeal.ros.node_latency.bench_node`);
-* :mod:`.wakeup_probe` - how late short sleeps return (the machine's scheduling jitter;
+* ``wakeup_probe`` - how late short sleeps return (the machine's scheduling jitter;
   no rclpy).
 """

@@ -16,8 +16,7 @@ seconds at 1 MPa, and records
 * the number of SquealRisk messages received.
 
 Owns: the benchmark's input load and its latency, lag and risk-count measurement.
-May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``,
-``ros.util``.
+May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``, ``sim.topics``, ``ros.util``.
 
 Command line::
 
