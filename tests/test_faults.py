@@ -169,141 +169,204 @@ def test_soak_memory_lag_and_exact_counts(tmp_path, duration):
 
 
 # ---------------------------------------------------------------- 2. input publisher dies
-def test_input_publisher_killed_goes_stale_then_recovers(tmp_path):
+class PublisherDies:
+    """The scenario "an input publisher is killed and comes back", run once, as a timeline.
+
+    Phases (monotonic times [s] of this process): the node is fed by bench 1 from
+    ``t_live`` (its first assessment of the bench's inputs) to ``t_kill`` (SIGKILL); its
+    last sample ``(t_last, st_last)``; bench 2 starts at ``t_restart`` and ends at
+    ``t_b2_done``. ``diag`` and ``risk`` are what a listener received (``t`` receive time,
+    ``stamp`` the node's header stamp [ns]). The phase events the tests check are found
+    here once: ``stale`` / ``stale_risk`` (the first STALE diagnostics and risk after the
+    last sample), ``seen`` (the first diagnostics that counted a new sample, its window
+    opened by ``prev``), ``back`` / ``risk_back`` (the recovery).
+    """
+
     timeout, period = 0.3, 0.25
-    stop = tmp_path / "stop"
-    probe = rostools.machine_probe()
-    node = ft.node(DOMAIN_PUB_DIES, ["--ros-args", "-p", f"input_timeout:={timeout}",
-                                     "-p", f"diagnostic_period:={period}"])
-    lis = b1 = b2 = None
-    try:
-        lis = ft.listener(DOMAIN_PUB_DIES, duration=40, vib=False, inputs=True, stop_file=str(stop))
-        b1 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "60", quiet=False)
-        # the node may be matched to the bench seconds after the bench to the node: wait for
-        # the node's first assessment of the bench's inputs, then 1.5 s of normal operation
-        assert lis.wait_for("live", 30.0), lis.text()
-        t_live = time.monotonic()
-        time.sleep(1.5)
-        assert b1.alive()
-        t_kill = time.monotonic()
-        assert b1.kill() == -signal.SIGKILL
-        time.sleep(1.5)
-        t_restart = time.monotonic()
-        b2 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "3", quiet=False)
-        assert b2.proc.wait(timeout=30) == 0, b2.text()
-        t_b2_done = time.monotonic()
-        time.sleep(0.2)
-        stop.write_text("")
-        out = ft.result(lis)
-        assert node.alive()
-    finally:
-        _cleanup(lis, b1, b2)
-        node.stop()
-    assert ft.clean_exit(node), node.text()[-3000:]
-    diag, risk = out["diag"], out["risk"]
-    wall = time.time() - time.monotonic()          # header stamps [ns, wall clock] -> monotonic
 
-    def mono(stamp_ns):
-        return stamp_ns * 1e-9 - wall
-    # the last sample of the killed bench and the first of the new one, as the listener got
-    # them (receive time, header stamp = the bench's clock when it published)
-    inputs = sorted((t, st) for samples in out["inputs"].values() for t, st in samples)
-    old = [x for x in inputs if x[0] < t_restart]
-    new = [x for x in inputs if x[0] >= t_restart]
-    assert old and new, (len(old), len(new))
-    (t_last, st_last), (t_first, _) = old[-1], new[0]
-    assert mono(st_last) <= t_kill + rostools.slack(t_kill - 0.1, t_kill + 0.1, hops=1)
+    def __init__(self, tmp_path):
+        stop = tmp_path / "stop"
+        self.probe = rostools.machine_probe()
+        node = ft.node(DOMAIN_PUB_DIES, ["--ros-args", "-p", f"input_timeout:={self.timeout}",
+                                         "-p", f"diagnostic_period:={self.period}"])
+        lis = b1 = b2 = None
+        try:
+            lis = ft.listener(DOMAIN_PUB_DIES, duration=40, vib=False, inputs=True,
+                              stop_file=str(stop))
+            b1 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "60", quiet=False)
+            # the node may be matched to the bench seconds after the bench to the node: wait
+            # for the node's first assessment of the bench's inputs, then 1.5 s as normal
+            assert lis.wait_for("live", 30.0), lis.text()
+            self.t_live = time.monotonic()
+            time.sleep(1.5)
+            assert b1.alive()
+            self.t_kill = time.monotonic()
+            assert b1.kill() == -signal.SIGKILL
+            time.sleep(1.5)
+            self.t_restart = time.monotonic()
+            b2 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "3", quiet=False)
+            assert b2.proc.wait(timeout=30) == 0, b2.text()
+            self.t_b2_done = time.monotonic()
+            time.sleep(0.2)
+            stop.write_text("")
+            out = ft.result(lis)
+            assert node.alive()
+        finally:
+            _cleanup(lis, b1, b2)
+            node.stop()
+        assert ft.clean_exit(node), node.text()[-3000:]
+        self.diag, self.risk = out["diag"], out["risk"]
+        self.wall = time.time() - time.monotonic()   # header stamps [ns, wall] -> monotonic
+        inputs = sorted((t, st) for samples in out["inputs"].values() for t, st in samples)
+        old = [x for x in inputs if x[0] < self.t_restart]
+        new = [x for x in inputs if x[0] >= self.t_restart]
+        assert old and new, (len(old), len(new))
+        (self.t_last, self.st_last), (self.t_first, _) = old[-1], new[0]
+        self._find_events()
 
-    def held(t0, t1):
+    def _find_events(self):
+        diag, risk = self.diag, self.risk
+        self.stale = [d for d in diag if self.t_last < d["t"] < self.t_restart and self.all_stale(d)]
+        self.stale_risk = [r for r in risk if self.t_last < r["t"] < self.t_restart
+                           and r["level"] == STALE]
+        self.n_before = self.received([d for d in diag if d["t"] <= self.t_restart][-1])
+        self.seen = next((d for d in diag if d["t"] > self.t_restart
+                          and self.received(d) > self.n_before), None)
+        self.prev = ([d for d in diag if d["stamp"] < self.seen["stamp"]][-1]
+                     if self.seen is not None else None)
+        self.back = [d for d in diag if d["t"] > self.t_restart and not any(
+            d["status"][k]["level"] in (2, 3) for k in (IN_P, IN_W, RISK))]
+        self.risk_back = [r for r in risk if r["t"] > self.t_restart and r["level"] != STALE]
+
+    # -------------------------------------------------------- reading the timeline
+    def mono(self, stamp_ns):
+        """A header stamp [ns, wall clock] as ``time.monotonic()`` [s]."""
+        return stamp_ns * 1e-9 - self.wall
+
+    def held(self, t0, t1):
         """The machine's hold-ups in [t0, t1]: the probe, and the node's 50 Hz risk stream
         and its diagnostics as the listener received them."""
-        return rostools.held_up(t0, t1, [([r["t"] for r in risk], 0.02),
-                                         ([d["t"] for d in diag], period)])
+        return rostools.held_up(t0, t1, [([r["t"] for r in self.risk], 0.02),
+                                         ([d["t"] for d in self.diag], self.period)])
 
+    @staticmethod
     def levels(d):
         return {k.rsplit(" ", 1)[-1]: d["status"][k]["level"] for k in (IN_P, IN_W, RISK)}
 
-    def timeline(t_from):
-        return [(round(d["t"] - t_from, 3), round(mono(d["stamp"]) - t_from, 3), levels(d),
-                 d["status"][IN_P]["values"].get("age [s]"),
-                 d["status"][IN_P]["values"].get("received"))
-                for d in diag if d["t"] > t_from - 0.6][:14]
-
-    # fed: inputs OK from the first full diagnostics window after the node's first assessment
-    # on, squeal at every assessment until the kill
-    before = [d for d in diag if t_live + 2 * period <= d["t"] <= t_kill]
-    assert before and all(d["status"][IN_P]["level"] == 0 and d["status"][IN_W]["level"] == 0
-                          for d in before), timeline(t_live)
-    assert all(r["level"] == 2 for r in risk if t_live <= r["t"] <= t_kill)
-
+    @staticmethod
     def all_stale(d):
         return all(d["status"][k]["level"] == STALE for k in (IN_P, IN_W, RISK))
-    stale = [d for d in diag if t_last < d["t"] < t_restart and all_stale(d)]
-    assert stale, timeline(t_last)
-    stale_risk = [r for r in risk if t_last < r["t"] < t_restart and r["level"] == STALE]
-    assert stale_risk and not any(r["squeal"] for r in stale_risk)
-    # In the node's own time (its header stamps): STALE input_timeout after the last sample
-    # was published - never before (the node accepted it after its stamp: exact for the
-    # risk, which is stamped when assessed; the diagnostics' stamp precedes the age check
-    # by the time to build them) - at the next risk assessment (50 Hz) and at the next
-    # diagnostics (one period) after it; later only by the machine's hold-ups of the node
-    # (the sample's delivery, its tick or timer: two hops).
-    d_risk = (stale_risk[0]["stamp"] - st_last) * 1e-9
-    d_diag = (stale[0]["stamp"] - st_last) * 1e-9
-    node_slack = rostools.slack(mono(st_last) - 0.1, mono(stale[0]["stamp"]), hops=2)
-    assert timeout <= d_risk <= timeout + 0.02 + TICK + node_slack, \
-        (d_risk, node_slack, timeline(t_last))
-    build = 0.005 + rostools.held_up(mono(stale[0]["stamp"]) - 0.1, mono(stale[0]["stamp"]) + 0.1)
-    assert timeout - build <= d_diag <= timeout + period + node_slack, \
-        (d_diag, build, node_slack, timeline(t_last))
-    # and the listener got them as soon as the machine let it (one hop)
-    for m in (stale_risk[0], stale[0]):
-        late = m["t"] - mono(m["stamp"])
-        assert late <= rostools.BASE_S + held(mono(m["stamp"]) - 0.1, m["t"]), (late, timeline(t_last))
-    t_stale_diag, t_stale_risk = stale[0]["t"] - t_last, stale_risk[0]["t"] - t_last
-    assert "no valid sample for" in stale[0]["status"][IN_P]["message"]
 
-    # the new publisher's samples reach the node when DDS has matched them (the node counts
-    # them; it may be matched later or earlier than the listener): ``seen``, the first
-    # diagnostics that counted one, whose window began at ``prev``
+    @staticmethod
     def received(d):
         return int(d["status"][IN_P]["values"]["received"])
-    n_before = received([d for d in diag if d["t"] <= t_restart][-1])
-    seen = next((d for d in diag if d["t"] > t_restart and received(d) > n_before), None)
-    assert seen is not None, timeline(t_restart)
-    prev = [d for d in diag if d["stamp"] < seen["stamp"]][-1]
-    # it stays STALE until then
-    assert all(all_stale(d) for d in diag if stale[0]["t"] <= d["t"] and d["stamp"] < seen["stamp"]), \
-        timeline(t_last)
-    assert all(r["level"] == STALE for r in risk
-               if stale_risk[0]["t"] <= r["t"] and r["stamp"] < prev["stamp"]), timeline(t_first)
 
-    # recovery: only once the node counted new samples, then within the rate window (up to
-    # two periods), while the new bench still publishes
-    back = [d for d in diag if d["t"] > t_restart and not any(
-        d["status"][k]["level"] in (2, 3) for k in (IN_P, IN_W, RISK))]
-    assert back, "no recovery after the publisher returned: " + repr(timeline(t_restart))
-    assert received(back[0]) > n_before, timeline(t_first)
-    t_back = (back[0]["stamp"] - seen["stamp"]) * 1e-9
-    hi_back = 2 * period + rostools.slack(mono(seen["stamp"]) - period, back[0]["t"], hops=2)
-    assert t_back <= hi_back, (t_back, hi_back, timeline(t_first))
-    assert mono(back[0]["stamp"]) <= t_b2_done + period + rostools.slack(t_b2_done - 0.5, t_b2_done, hops=2)
-    assert back[-1]["status"][RISK]["level"] in (0, 1)      # diagnostic level of SQUEAL is WARN
-    assert back[-1]["status"][RISK]["message"].startswith("SQUEAL")
-    # the risk recovers at the first new sample the node takes (a tick): not before the
-    # diagnostics window in which the node counted it began, not after a tick past its end
-    risk_back = [r for r in risk if r["t"] > t_restart and r["level"] != STALE]
-    assert risk_back and risk_back[-1]["level"] == 2 and risk_back[-1]["squeal"]
-    assert prev["stamp"] <= risk_back[0]["stamp"], (timeline(t_first), risk_back[0])
-    assert risk_back[0]["stamp"] <= seen["stamp"] + 1e9 * (TICK + rostools.slack(
-        mono(prev["stamp"]), mono(seen["stamp"]) + 0.1, hops=1)), (timeline(t_first), risk_back[0])
-    _figures("input publisher killed", stale_after_s_diag=round(t_stale_diag, 3),
-             stale_after_s_risk=round(t_stale_risk, 3), stale_node_s_risk=round(d_risk, 3),
-             stale_node_s_diag=round(d_diag, 3), node_slack_s=round(node_slack, 3),
-             recovered_after_first_count_s=round(t_back, 3), bound_s_recovery=round(hi_back, 3),
-             node_matched_new_bench_after_listener_s=round(mono(seen["stamp"]) - t_first, 3),
-             input_timeout_s=timeout, diagnostic_period_s=period,
-             machine=probe.summary(t_kill - 1.0, t_b2_done))
+    def timeline(self, t_from):
+        """The diagnostics around ``t_from`` (failure messages)."""
+        return [(round(d["t"] - t_from, 3), round(self.mono(d["stamp"]) - t_from, 3), self.levels(d),
+                 d["status"][IN_P]["values"].get("age [s]"),
+                 d["status"][IN_P]["values"].get("received"))
+                for d in self.diag if d["t"] > t_from - 0.6][:14]
+
+
+@pytest.fixture(scope="module")
+def publisher_dies(tmp_path_factory):
+    return PublisherDies(tmp_path_factory.mktemp("publisher_dies"))
+
+
+def test_publisher_dies_last_sample_is_the_killed_benchs(publisher_dies):
+    s = publisher_dies
+    assert s.mono(s.st_last) <= s.t_kill + rostools.slack(s.t_kill - 0.1, s.t_kill + 0.1, hops=1)
+
+
+def test_publisher_dies_fed_phase_inputs_ok_and_squealing(publisher_dies):
+    """Inputs OK from the first full diagnostics window after the node's first assessment
+    on, squeal at every assessment until the kill."""
+    s = publisher_dies
+    before = [d for d in s.diag if s.t_live + 2 * s.period <= d["t"] <= s.t_kill]
+    assert before and all(d["status"][IN_P]["level"] == 0 and d["status"][IN_W]["level"] == 0
+                          for d in before), s.timeline(s.t_live)
+    assert all(r["level"] == 2 for r in s.risk if s.t_live <= r["t"] <= s.t_kill)
+
+
+def test_publisher_dies_goes_stale_after_input_timeout_never_before(publisher_dies):
+    """In the node's own time (its header stamps): STALE input_timeout after the last sample
+    was published - never before (the node accepted it after its stamp: exact for the risk,
+    which is stamped when assessed; the diagnostics' stamp precedes the age check by the
+    time to build them) - at the next risk assessment (50 Hz) and at the next diagnostics
+    (one period) after it; later only by the machine's hold-ups of the node (the sample's
+    delivery, its tick or timer: two hops). A STALE risk never squeals."""
+    s = publisher_dies
+    assert s.stale, s.timeline(s.t_last)
+    assert s.stale_risk and not any(r["squeal"] for r in s.stale_risk)
+    assert "no valid sample for" in s.stale[0]["status"][IN_P]["message"]
+    d_risk = (s.stale_risk[0]["stamp"] - s.st_last) * 1e-9
+    d_diag = (s.stale[0]["stamp"] - s.st_last) * 1e-9
+    node_slack = rostools.slack(s.mono(s.st_last) - 0.1, s.mono(s.stale[0]["stamp"]), hops=2)
+    assert s.timeout <= d_risk <= s.timeout + 0.02 + TICK + node_slack, \
+        (d_risk, node_slack, s.timeline(s.t_last))
+    t_diag = s.mono(s.stale[0]["stamp"])
+    build = 0.005 + rostools.held_up(t_diag - 0.1, t_diag + 0.1)
+    assert s.timeout - build <= d_diag <= s.timeout + s.period + node_slack, \
+        (d_diag, build, node_slack, s.timeline(s.t_last))
+    _figures("input publisher killed: stale", stale_after_s_diag=round(s.stale[0]["t"] - s.t_last, 3),
+             stale_after_s_risk=round(s.stale_risk[0]["t"] - s.t_last, 3),
+             stale_node_s_risk=round(d_risk, 3), stale_node_s_diag=round(d_diag, 3),
+             node_slack_s=round(node_slack, 3), input_timeout_s=s.timeout,
+             diagnostic_period_s=s.period, machine=s.probe.summary(s.t_kill - 1.0, s.t_b2_done))
+
+
+def test_publisher_dies_listener_gets_the_stale_reports_at_once(publisher_dies):
+    """The listener got the first STALE risk and diagnostics as soon as the machine let it
+    (one hop)."""
+    s = publisher_dies
+    assert s.stale and s.stale_risk, s.timeline(s.t_last)
+    for m in (s.stale_risk[0], s.stale[0]):
+        late = m["t"] - s.mono(m["stamp"])
+        assert late <= rostools.BASE_S + s.held(s.mono(m["stamp"]) - 0.1, m["t"]), \
+            (late, s.timeline(s.t_last))
+
+
+def test_publisher_dies_stays_stale_until_new_samples_are_counted(publisher_dies):
+    """The new publisher's samples reach the node when DDS has matched them (the node counts
+    them; it may be matched later or earlier than the listener): STALE until the first
+    diagnostics that counted one (``seen``), the risk until that window opened."""
+    s = publisher_dies
+    assert s.stale and s.stale_risk and s.seen is not None, s.timeline(s.t_restart)
+    assert all(s.all_stale(d) for d in s.diag
+               if s.stale[0]["t"] <= d["t"] and d["stamp"] < s.seen["stamp"]), s.timeline(s.t_last)
+    assert all(r["level"] == STALE for r in s.risk
+               if s.stale_risk[0]["t"] <= r["t"] and r["stamp"] < s.prev["stamp"]), s.timeline(s.t_first)
+
+
+def test_publisher_dies_diagnostics_recover_within_the_rate_window(publisher_dies):
+    """Recovery only once the node counted new samples, then within the rate window (up to
+    two periods), while the new bench still publishes; the risk status is SQUEAL again."""
+    s = publisher_dies
+    assert s.back, "no recovery after the publisher returned: " + repr(s.timeline(s.t_restart))
+    assert s.seen is not None and s.received(s.back[0]) > s.n_before, s.timeline(s.t_first)
+    t_back = (s.back[0]["stamp"] - s.seen["stamp"]) * 1e-9
+    hi_back = 2 * s.period + rostools.slack(s.mono(s.seen["stamp"]) - s.period, s.back[0]["t"], hops=2)
+    assert t_back <= hi_back, (t_back, hi_back, s.timeline(s.t_first))
+    assert s.mono(s.back[0]["stamp"]) <= s.t_b2_done + s.period + rostools.slack(
+        s.t_b2_done - 0.5, s.t_b2_done, hops=2)
+    assert s.back[-1]["status"][RISK]["level"] in (0, 1)      # diagnostic level of SQUEAL is WARN
+    assert s.back[-1]["status"][RISK]["message"].startswith("SQUEAL")
+    _figures("input publisher killed: recovery", recovered_after_first_count_s=round(t_back, 3),
+             bound_s_recovery=round(hi_back, 3),
+             node_matched_new_bench_after_listener_s=round(s.mono(s.seen["stamp"]) - s.t_first, 3))
+
+
+def test_publisher_dies_risk_recovers_at_the_first_new_sample(publisher_dies):
+    """The risk recovers at the first new sample the node takes (a tick): not before the
+    diagnostics window in which the node counted it began, not after a tick past its end."""
+    s = publisher_dies
+    assert s.seen is not None, s.timeline(s.t_restart)
+    assert s.risk_back and s.risk_back[-1]["level"] == 2 and s.risk_back[-1]["squeal"]
+    first = s.risk_back[0]
+    assert s.prev["stamp"] <= first["stamp"], (s.timeline(s.t_first), first)
+    assert first["stamp"] <= s.seen["stamp"] + 1e9 * (TICK + rostools.slack(
+        s.mono(s.prev["stamp"]), s.mono(s.seen["stamp"]) + 0.1, hops=1)), (s.timeline(s.t_first), first)
 
 
 # ---------------------------------------------------------------- 3. node killed while recording
