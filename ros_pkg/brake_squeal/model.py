@@ -64,11 +64,7 @@ def damping_matrix(p, mu):
     ndarray, shape (2, 2)
         [N s/m].
     """
-    t = np.tan(p.theta)
-    return np.array([
-        [p.c1 * (t * t - mu * t) + p.c2 * (1.0 + mu * t), p.c1 * (mu - t)],
-        [-p.c1 * t, p.c1],
-    ])
+    return _contact_matrix(p.c1, p.c2, np.tan(p.theta), mu)
 
 
 def stiffness_matrix(p, mu):
@@ -85,10 +81,15 @@ def stiffness_matrix(p, mu):
     ndarray, shape (2, 2)
         [N/m].
     """
-    t = np.tan(p.theta)
+    return _contact_matrix(p.k1, p.k2, np.tan(p.theta), mu)
+
+
+def _contact_matrix(a1, a2, t, mu):
+    """The shape C(mu) and K(mu) share (Eq. 6, 7): pad element ``a1`` (c1 or k1) through the
+    contact of tangent ``t``, disc element ``a2`` (c2 or k2), shape (2, 2)."""
     return np.array([
-        [p.k1 * (t * t - mu * t) + p.k2 * (1.0 + mu * t), p.k1 * (mu - t)],
-        [-p.k1 * t, p.k1],
+        [a1 * (t * t - mu * t) + a2 * (1.0 + mu * t), a1 * (mu - t)],
+        [-a1 * t, a1],
     ])
 
 
@@ -217,19 +218,9 @@ def max_real_part(p, mu):
 
 
 def omega_scale(p):
-    """Magnitude of the model's eigenvalues: the largest uncoupled natural frequency.
-
-    The rounding of an eigenvalue computed from the state matrix is ``~EPS`` times this
-    (more near a coalescence), so it scales the residual tolerance of a root of the
-    real part (:func:`brake_squeal.convergence.bracketed_root`).
-
-    Parameters
-    ----------
-    p : ModelParams
-
-    Returns
-    -------
-    float
-        ``sqrt(max(k1, k2) / min(m1, m2))`` [rad/s].
-    """
+    """The largest uncoupled natural frequency ``sqrt(max(k1, k2) / min(m1, m2))`` [rad/s]
+    of ``p`` (a ModelParams): the magnitude of the model's eigenvalues. An eigenvalue from
+    the state matrix is rounded to ``~EPS`` times this (more near a coalescence), so it
+    scales the residual tolerance of a root of the real part
+    (:func:`brake_squeal.convergence.bracketed_root`)."""
     return math.sqrt(max(p.k1, p.k2) / min(p.m1, p.m2))
