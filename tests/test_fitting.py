@@ -77,3 +77,28 @@ def test_tune_theta_and_bad_targets(paper):
         fitting.FitTargets(mu0=float("nan"))
     with pytest.raises(ParameterError, match="method must be 'rsm' or 'direct'"):
         fitting.fit("newton")
+
+
+def test_rsm_solution_is_the_same_on_other_blas_kernels():
+    """The RSM pipeline's (k1, k2, theta) on three of OpenBLAS's kernels (AVX2+FMA Haswell,
+    AVX Sandybridge, SSE3 Prescott; each in its own process, this run) agree within 1e-9
+    relative: Eq. 22 is accepted by its residual (<= 1000 EPS), which pins (k1, k2) to
+    ~1e-11 relative; theta comes from its response surface at that point. Seen: 2.5e-15 in
+    k1, 1.3e-13 in theta."""
+    import json
+    import os
+    import subprocess
+    import sys
+    code = ("import json; from brake_squeal import fitting; p = fitting.fit_rsm().params; "
+            "print(json.dumps([p.k1, p.k2, p.theta]))")
+    got = {}
+    for core in ("Haswell", "Sandybridge", "Prescott"):
+        env = dict(os.environ, OPENBLAS_CORETYPE=core)
+        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 0, (core, r.stderr[-2000:])
+        got[core] = json.loads(r.stdout.strip().splitlines()[-1])
+    ref = got["Haswell"]
+    for core, vals in got.items():
+        assert vals == pytest.approx(ref, rel=1e-9), (core, vals, ref)
+    assert ref[0] == pytest.approx(2.3658e9, rel=1e-3) and ref[1] == pytest.approx(2.0862e9, rel=1e-3)
