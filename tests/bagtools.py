@@ -3,17 +3,8 @@ pure-Python CDR (mcap_ros2), no ROS needed."""
 
 import math
 
-from mcap_ros2._dynamic import serialize_dynamic
-
 from brake_squeal.bag import writer as R
-
-_ENCODERS = {}
-
-
-def encode(type_name, msg):
-    if type_name not in _ENCODERS:
-        _ENCODERS[type_name] = serialize_dynamic(type_name, R.message_definition(type_name))[type_name]
-    return _ENCODERS[type_name](msg)
+from cdrtools import encode
 
 
 def _header(t_ns, frame="rig"):

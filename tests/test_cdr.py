@@ -30,8 +30,7 @@ def test_vibration_with_modes_decodes_independently(n):
     """The per-mode arrays (fixed-layout fast path for n >= 1) decode with rclpy and with
     mcap_ros2's pure-Python decoder of the message definition."""
     from brake_squeal_msgs.msg import VibrationState
-    from mcap_ros2._dynamic import generate_dynamic
-    from brake_squeal.bag.writer import message_definition
+    from cdrtools import decode
     from brake_squeal.sim.cdr import pack_vibration
     vals = tuple(0.5 + i for i in range(11))
     modes = tuple(tuple(float(k * 10 + i) for i in range(n)) for k in range(3))
@@ -40,23 +39,20 @@ def test_vibration_with_modes_decodes_independently(n):
     assert [list(m.mode_y_dot), list(m.mode_y_dot_peak), list(m.mode_dominant_freq_hz)] == \
         [list(a) for a in modes]
     name = "brake_squeal_msgs/msg/VibrationState"
-    d = generate_dynamic(name, message_definition(name))[name](raw)
+    d = decode(name, raw)
     assert (d.y_dot, list(d.mode_y_dot), list(d.mode_dominant_freq_hz)) == (3.5, list(modes[0]),
                                                                              list(modes[2]))
 
 
 def test_squeal_risk_with_modes_decodes_independently():
     from brake_squeal_msgs.msg import SquealRisk
-    from mcap_ros2._dynamic import generate_dynamic
-    from brake_squeal.bag.writer import message_definition
+    from cdrtools import decode
     vals = (105.1, -0.0023, 7169.5, -0.01, -0.6, 2.5, 100.0)
     arrays = (("low", "m7nd"), (2, 1), (True, False), (4000.0, 7169.5), (250.0, 4.0),
               (-0.05, 0.02), (4.7, 2.7))
     raw = pack_squeal_risk(12, 345, True, 2, vals, "mode low: ...", arrays)
     m = deserialize_message(raw, SquealRisk)
-    d = generate_dynamic("brake_squeal_msgs/msg/SquealRisk",
-                         message_definition("brake_squeal_msgs/msg/SquealRisk"))[
-        "brake_squeal_msgs/msg/SquealRisk"](raw)
+    d = decode("brake_squeal_msgs/msg/SquealRisk", raw)
     for msg in (m, d):
         assert list(msg.mode_names) == ["low", "m7nd"] and list(msg.mode_level) == [2, 1]
         assert [bool(b) for b in msg.mode_squeal] == [True, False]

@@ -260,8 +260,8 @@ def test_simulate_summary_streamed_equals_the_stored_run(cli, tmp_path, monkeypa
     """Without --out/--plot the run is summarised block by block (no history kept): the
     JSON is the stored run's, value for value (block boundaries, decimation phase, divergence)."""
     import json
-    from brake_squeal.cli import transient as cli_transient
-    monkeypatch.setattr(cli_transient, "_BLOCK_SAMPLES", 1000)      # several blocks
+    from brake_squeal import run_summary
+    monkeypatch.setattr(run_summary, "BLOCK_SAMPLES", 1000)         # several blocks
     code_a, out_a, err_a = cli("simulate", *argv, "--json")
     code_b, out_b, err_b = cli("simulate", *argv, "--json", "--out", str(tmp_path / "r.npz"))
     a, b = json.loads(out_a), json.loads(out_b)

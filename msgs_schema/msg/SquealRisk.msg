@@ -21,7 +21,8 @@ string reason                  # human-readable explanation of the level [-]
 
 # Per mode of the bank (one entry per mode, in bank order; a single-mode model has
 # one entry equal to the fields above). The fields above are those of the most
-# unstable mode (largest max real part); squeal = any mode squeals.
+# unstable mode: the highest level, among equal levels the largest max real part;
+# level = that highest level, squeal = any mode squeals.
 string[] mode_names            # mode names of the bank [-]
 uint8[] mode_level             # each mode's LEVEL_* (hysteresis per mode) [-]
 bool[] mode_squeal             # each mode's squeal flag [-]

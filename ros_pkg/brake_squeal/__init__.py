@@ -2,12 +2,15 @@
 eigenvalue analysis, parameter determination, transient simulation and a ROS 2 node.
 
 Layers (README "Layout"): this namespace is the flat numerical core, one module per
-concept (``params``, ``model``, ``friction``, ``cea``, ``fitting``, ``transient``,
-``stability``, ``signals``, ``analysis``, ``plots``, ``errors``, ``validation``,
-``convergence``);
-``sim/`` is the real-time engine without ROS, ``bag/`` MCAP recordings, ``ros/``
-everything that imports rclpy, ``cli/`` the command line.
-May import: the core modules it re-exports; never a subpackage, ROS or MCAP.
+concept (``params``, ``bank``, ``model``, ``friction``, ``cea``, ``fit_targets``, ``rsm``,
+``fitting``, ``fe_cea``, ``transient_kernels``, ``integrators``, ``transient``, ``run_summary``,
+``stability``, ``assessment``, ``signals``, ``analysis``, ``plots``, ``schedule``,
+``noise_report``, ``temperature``, ``errors``, ``validation``, ``convergence``, ``node``);
+``sim/`` is the real-time engine without ROS, ``batch/`` the batch work, ``bag/`` MCAP
+recordings, ``ros/`` everything that imports rclpy, ``cli/`` the command line.
+Owns: the package's version and the re-exports of the core's most used names.
+May import: ``cea``, ``errors``, ``fitting``, ``model``, ``params`` (the names it re-exports);
+never a subpackage, ROS or MCAP.
 
 The numerical core (this namespace) imports no ROS module; the node lives in
 :mod:`brake_squeal.ros.node`. Units are SI throughout; frequencies named ``*_hz`` are

@@ -1,13 +1,16 @@
 """Speed sweeps and stability boundaries from transient simulations (paper Sec. 4).
 
-May import: the core (cea, signals, stability, transient, errors); no ROS, no MCAP.
+Owns: speed sweeps of one mode and of a bank (:func:`speed_sweep`, :func:`bank_speed_sweep`),
+their stability boundaries, the Hopf criticality in disc speed and the transient growth rate.
+May import: ``assessment``, ``signals``, ``stability``, ``transient``, ``errors``; no ROS, no MCAP.
 
 Two criteria for the critical braking speed, side by side:
 
 linear
     growth rate (max Re lambda) of the model linearised about steady sliding,
-    including the friction-slope term (:mod:`brake_squeal.stability`); the
-    critical speed is where it falls below a growth-rate threshold.
+    including the friction-slope term (:mod:`brake_squeal.stability`), computed by the
+    production linearisation :mod:`brake_squeal.assessment`; the critical speed is where it
+    falls below a growth-rate threshold.
 transient
     the envelope growth rate fitted from simulations from rest (the paper's
     method, made quantitative), with the same threshold.
@@ -18,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brake_squeal import cea, signals, stability, transient
+from brake_squeal import assessment, signals, stability, transient
 from brake_squeal.errors import DivergenceError, ParameterError
 
 __all__ = ["SpeedSweep", "speed_sweep", "StabilityBoundary", "stability_boundary",
@@ -88,7 +91,7 @@ def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
     """
     speeds = _check_sweep(speeds, duration, tail_s)
     force = p.F_brake if force is None else force
-    hopf = cea.hopf_point(p, 0.0, 5.0)
+    hopf = assessment.hopf_point(p)
     n = speeds.size
     amp_y, amp_x, growth, lin, freq = (np.full(n, math.nan) for _ in range(5))
     div = np.zeros(n, dtype=bool)
@@ -98,7 +101,7 @@ def speed_sweep(p, speeds, duration=0.5, force=None, tail_s=0.1, progress=None):
                                               decimation=_SWEEP_DECIMATION)
         for j, (v, r) in enumerate(zip(batch, results)):
             i = start + j
-            op = stability.operating_point(p, v, force, hopf)
+            op = assessment.operating_point(p, v, force, hopf)
             lin[i] = op.max_real_part
             div[i], amp_y[i], amp_x[i], freq[i], growth[i] = _run_summary(p, r, op, tail_s)
         if progress:
@@ -177,7 +180,7 @@ def bank_speed_sweep(bank, speeds, duration=0.5, force=None, tail_s=0.1, progres
     """
     speeds = _check_sweep(speeds, duration, tail_s)
     force = bank.shared.F_brake if force is None else force
-    hopfs = [cea.hopf_point(p, 0.0, 5.0) for p in bank.modes]
+    lin = assessment.BankLinearisation(bank.modes, [assessment.hopf_point(p) for p in bank.modes])
     n, m = speeds.size, bank.n_modes
     per = np.full((m, 6, n), math.nan)          # diverged, amp_y, amp_x, freq, growth, linear
     amp, freq = np.full(n, math.nan), np.full(n, math.nan)
@@ -186,8 +189,7 @@ def bank_speed_sweep(bank, speeds, duration=0.5, force=None, tail_s=0.1, progres
             r = transient.simulate_bank(bank, v, force, duration)
         except DivergenceError as exc:     # one mode blew up: the run stops there for all
             r = exc.result
-        for k, p in enumerate(bank.modes):
-            op = stability.operating_point(p, v, force, hopfs[k])
+        for k, (p, op) in enumerate(zip(bank.modes, lin.operating_points(v, force))):
             per[k, :5, i] = _run_summary(p, r.mode_result(k), op, tail_s)
             per[k, 5, i] = op.max_real_part
         if r.diverged_mode is None:
@@ -237,7 +239,8 @@ class StabilityBoundary:
     threshold : float
         Growth-rate threshold [1/s].
     critical_speed_linear : float or None
-        Where the linearised growth rate crosses the threshold (Brent root) [m/s].
+        Where the linearised growth rate crosses the threshold
+        (:func:`brake_squeal.assessment.critical_speed`) [m/s].
     critical_speed_transient : float or None
         Where the fitted envelope growth rate crosses it (grid interpolation) [m/s].
     critical_speed_coupling : float or None
@@ -278,7 +281,7 @@ def stability_boundary(p, speeds, duration=1.0, force=None,
 
 def _boundary(p, sw, force, threshold):
     """StabilityBoundary of mode ``p`` from its sweep ``sw``."""
-    lin = stability.critical_speed_exact(p, force, threshold, v_max=max(20.0, float(np.max(sw.speed))))
+    lin = assessment.critical_speed(p, force, threshold, v_max=max(20.0, float(np.max(sw.speed))))
     return StabilityBoundary(
         sweep=sw, threshold=threshold, critical_speed_linear=lin,
         critical_speed_transient=stability.critical_speed(sw.speed, sw.growth_rate, threshold),
@@ -386,9 +389,9 @@ def hopf_criticality(p, force=None, delta=0.1, duration=2.0, v_max=20.0):
     HopfCriticality
     """
     force = p.F_brake if force is None else force
-    v_h = stability.critical_speed_exact(p, force, threshold=0.0, v_max=v_max)
+    v_h = assessment.critical_speed(p, force, threshold=0.0, v_max=v_max)
     if v_h is None:
-        unstable = stability.operating_point(p, v_max, force).max_real_part > 0
+        unstable = assessment.operating_point(p, v_max, force).max_real_part > 0
         why = ("steady sliding is unstable at every speed up to "
                f"{v_max:g} m/s: the friction-slope negative damping exceeds the structural damping"
                if unstable else "steady sliding is stable at every speed")
@@ -406,7 +409,7 @@ def hopf_criticality(p, force=None, delta=0.1, duration=2.0, v_max=20.0):
         return HopfCriticality(v_h, "undetermined", a_below, a_above, delta,
                                f"no limit cycle within {duration:g} s at {v_h - delta:.3f} m/s "
                                "(still growing): use a longer duration or larger delta")
-    decay = math.exp(stability.operating_point(p, v_h + delta, force).max_real_part * duration)
+    decay = math.exp(assessment.operating_point(p, v_h + delta, force).max_real_part * duration)
     if decay > 0.25:
         return HopfCriticality(v_h, "undetermined", a_below, a_above, delta,
                                f"steady sliding at {v_h + delta:.3f} m/s is too weakly stable to "

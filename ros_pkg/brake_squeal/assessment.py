@@ -1,15 +1,25 @@
-"""Batched linearised risk assessment: growth rates of many (parameter set, operating point)
-pairs in one compiled call, and the Hopf points of many parameter sets.
+"""The production linearisation: compiled linearised risk assessment of one mode, of a bank
+and of many (parameter set, operating point) pairs, critical speeds and Hopf points.
 
-Owns: :func:`assess_grid` (max Re(lambda) and its frequency of the steady-sliding
+Every production caller linearises here: the node's risk monitor and the noise matrix
+(:class:`BankLinearisation`), the Monte-Carlo study (:func:`assess_grid`, :func:`hopf_points`)
+and the speed sweeps and stability boundaries of :mod:`brake_squeal.analysis` and the CLI
+(:func:`operating_point`, :func:`critical_speed`, :func:`hopf_point`). The LAPACK and Brent
+versions (:func:`brake_squeal.stability.operating_point`,
+:func:`~brake_squeal.stability.operating_points`,
+:func:`~brake_squeal.stability.critical_speed_exact`,
+:func:`brake_squeal.cea.hopf_point_numerical`) are the reference these are tested against.
+
+Owns: :func:`operating_point`, :func:`critical_speed` and :func:`hopf_point` (one mode),
+:func:`assess_grid` (max Re(lambda) and its frequency of the steady-sliding
 linearisation, :func:`brake_squeal.stability.operating_point`, for every row of a
 parameter matrix at every operating point), :func:`hopf_points` (the Hopf point of
 :func:`brake_squeal.cea.hopf_point` ``(p, 0, 5)`` of every row), the parameter matrix
 helpers :func:`param_matrix` and :func:`set_column`, :func:`check_values` (ranges of
 sampled parameters), and :class:`BankLinearisation` (every mode's full operating point,
 all four eigenvalues, at one operating point: the node's risk monitor).
-May import: numpy, numba, the core (``transient`` for the kernel's parameter-vector
-format, ``params``, ``cea``, ``friction``, ``stability`` for OperatingPoint); no ROS, no MCAP.
+May import: ``cea``, ``friction``, ``model``, ``params``, ``stability`` (OperatingPoint),
+``transient_kernels`` (the kernels' parameter-vector format), numpy, numba; no ROS, no MCAP.
 
 Method
 ------
@@ -46,13 +56,15 @@ import math
 import numba
 import numpy as np
 
-from brake_squeal.cea import RE_TOL
+from brake_squeal import model
+from brake_squeal.cea import RE_TOL, HopfMethod, HopfPoint, hopf_point_closed_form
 from brake_squeal.friction import check_inputs
 from brake_squeal.params import PARAM_SPECS
-from brake_squeal.stability import OperatingPoint
-from brake_squeal.transient import PARAM_VECTOR_COLUMNS, param_vector
+from brake_squeal.stability import DEFAULT_GROWTH_THRESHOLD, OperatingPoint
+from brake_squeal.transient_kernels import PARAM_VECTOR_COLUMNS, param_vector
 
-__all__ = ["assess_grid", "hopf_points", "BankLinearisation", "param_matrix", "set_column", "check_values",
+__all__ = ["assess_grid", "hopf_points", "hopf_point", "operating_point", "critical_speed",
+           "BankLinearisation", "param_matrix", "set_column", "check_values",
            "HOPF_MU_MAX", "SCATTER_FIELDS"]
 
 #: Upper end of the Hopf-point search [-] (as the node's ``cea.hopf_point(p, 0.0, 5.0)``).
@@ -379,10 +391,11 @@ def _linearise_rows(pv, v, force, mu, lam, growth, zeta, freq):
 
 @numba.njit(cache=True)
 def _critical_one(pv, force, threshold, v_lo, v_max, n_grid, xtol):
-    """:func:`brake_squeal.stability.critical_speed_exact` of one row, with the node's
-    fallback: the highest speed on ``linspace(v_lo, v_max, n_grid)`` above which the growth
-    rate falls below ``threshold``, refined by bisection to ``xtol``; ``v_max`` when it
-    never falls below up to ``v_max`` and is above there, 0 when it never is above."""
+    """The highest speed on ``linspace(v_lo, v_max, n_grid)`` above which the growth rate of
+    one row falls below ``threshold``, refined by bisection to ``xtol`` (as the reference
+    :func:`brake_squeal.stability.critical_speed_exact`), and whether there is one; without
+    a crossing ``v_max`` when the growth is above ``threshold`` at ``v_max`` (the node's
+    fallback), else 0."""
     step = (v_max - v_lo) / (n_grid - 1)
     hi_v = v_max
     hi_g = _assess_one(pv, v_max, force)[0] - threshold
@@ -400,15 +413,15 @@ def _critical_one(pv, force, threshold, v_lo, v_max, n_grid, xtol):
                     a = mid
                 else:
                     b = mid
-            return 0.5 * (a + b)
+            return 0.5 * (a + b), True
         hi_v, hi_g = lo_v, lo_g
-    return v_max if top_g > 0.0 else 0.0
+    return (v_max if top_g > 0.0 else 0.0), False
 
 
 @numba.njit(cache=True)
 def _critical_rows(pv, force, threshold, v_max, n_grid, xtol, out):
     for i in range(pv.shape[0]):
-        out[i] = _critical_one(pv[i], force, threshold, max(pv[i, 11], 1e-3), v_max, n_grid, xtol)
+        out[i] = _critical_one(pv[i], force, threshold, max(pv[i, 11], 1e-3), v_max, n_grid, xtol)[0]
 
 
 class BankLinearisation:
@@ -640,3 +653,77 @@ def hopf_points(pv, mu_max=HOPF_MU_MAX):
     out = np.empty(pv.shape[0])
     _hopf_rows(pv, float(mu_max), out)
     return out
+
+
+# --------------------------------------------------------------------------- one mode
+def hopf_point(p, mu_max=HOPF_MU_MAX):
+    """The production Hopf point of one mode (as ``cea.hopf_point(p, 0, mu_max)``).
+
+    Undamped: :func:`~brake_squeal.cea.hopf_point_closed_form` itself. Damped: the compiled
+    grid scan and bisection of :func:`hopf_points` (within ~1e-12 of the reference
+    :func:`~brake_squeal.cea.hopf_point_numerical`), its frequency that of the least stable
+    CEA eigenvalue just above mu0.
+
+    Parameters
+    ----------
+    p : ModelParams
+    mu_max : float
+        Upper end of the search [-].
+
+    Returns
+    -------
+    HopfPoint or None
+        None when ``[0, mu_max]`` holds no Hopf point.
+    """
+    if p.undamped:
+        return hopf_point_closed_form(p, 0.0, mu_max)
+    mu = float(hopf_points(param_matrix([p]), mu_max)[0])
+    if not math.isfinite(mu):
+        return None
+    lam = model.eigenvalues(p, mu + 1e-12)
+    return HopfPoint(mu=mu, freq_hz=float(model.frequencies_hz(lam[np.argmax(lam.real)])),
+                     method=HopfMethod.NUMERICAL)
+
+
+def operating_point(p, v, force=None, hopf=None):
+    """The production linearisation of one mode at ``(v, force)``: :class:`BankLinearisation`
+    of that mode alone (the reference is :func:`brake_squeal.stability.operating_point`).
+
+    Parameters
+    ----------
+    p, v, force
+        The mode (ModelParams), disc sliding speed [m/s] and brake force [N] (default
+        ``p.F_brake``), as the reference takes them.
+    hopf : HopfPoint, optional
+        Its Hopf point (default :func:`hopf_point`): the Hopf margin.
+
+    Returns
+    -------
+    OperatingPoint
+        Eigenvalues, shape (4,), in conjugate pairs in no particular order.
+    """
+    hopf = hopf_point(p) if hopf is None else hopf
+    return BankLinearisation([p], [hopf]).operating_points(v, p.F_brake if force is None else force)[0]
+
+
+def critical_speed(p, force=None, threshold=DEFAULT_GROWTH_THRESHOLD, v_max=20.0):
+    """The production critical speed of one mode: where its linearised growth rate crosses
+    ``threshold`` going down with speed (the 60-point grid from ``max(v_stop, 1e-3)`` and
+    bisection to 1e-9 m/s of :meth:`BankLinearisation.critical_speeds`; the reference is
+    :func:`brake_squeal.stability.critical_speed_exact`, Brent's method: equal to ~1e-9 m/s).
+
+    Parameters
+    ----------
+    p, force, threshold, v_max
+        The mode (ModelParams), brake force [N] (default ``p.F_brake``), the growth rate
+        [1/s] and the upper end of the search [m/s], as the reference takes them.
+
+    Returns
+    -------
+    float or None
+        [m/s]; None when the growth rate does not cross ``threshold`` in the range.
+    """
+    _v, force = check_inputs(1.0, p.F_brake if force is None else force)
+    pv = param_matrix([p])[0]
+    v, found = _critical_one(pv, force, float(threshold), max(p.v_stop, 1e-3), float(v_max), 60, 1e-9)
+    return float(v) if found else None

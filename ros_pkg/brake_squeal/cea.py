@@ -1,6 +1,11 @@
 """Complex eigenvalue analysis (CEA): mu sweeps and the Hopf (coalescence) point.
 
-May import: ``convergence``, ``model``, ``errors``, ``validation``; no ROS, no MCAP.
+Owns: the mu sweep with branch tracking (:class:`MuSweep`, :func:`mu_sweep`: CEA's eigenvalue
+loci), the Hopf point (:class:`HopfPoint`, :func:`hopf_point`; the closed form
+:func:`hopf_point_closed_form` from :func:`discriminant_coefficients`; the numerical
+:func:`hopf_point_numerical`, the reference of the compiled
+:func:`brake_squeal.assessment.hopf_point` production code uses for damped modes).
+May import: ``convergence``, ``errors``, ``model``, ``validation``; no ROS, no MCAP.
 
 Undamped case (c1 = c2 = 0): ``det(M s + K(mu)) = 0`` with ``s = lambda^2`` is a
 quadratic in ``s`` whose discriminant ``D(mu)`` is itself a quadratic in ``mu``.
@@ -211,7 +216,11 @@ def hopf_point_closed_form(p, mu_min=0.0, mu_max=math.inf):
 
 
 def hopf_point_numerical(p, mu_min=0.0, mu_max=1.0, n_grid=101, xtol=1e-14):
-    """Hopf point as the first crossing of ``max Re(lambda)`` above :data:`RE_TOL`.
+    """Hopf point as the first crossing of ``max Re(lambda)`` above :data:`RE_TOL`: the reference.
+
+    LAPACK eigenvalues and Brent's method: CEA's own (``brake-squeal cea``, the fits) and the
+    oracle of :func:`brake_squeal.assessment.hopf_points` / :func:`~brake_squeal.assessment.hopf_point`
+    (compiled, bisection to 1e-12), which production linearisation uses.
 
     Works with and without damping: a grid scan brackets the first crossing,
     Brent's method refines it.

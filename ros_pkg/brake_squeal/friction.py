@@ -1,5 +1,7 @@
 """Velocity-dependent friction laws (paper Sec. 4, Eq. 23) and their slope.
 
+Owns: the friction laws (:class:`FrictionLaw`), the friction coefficient and its slope at
+steady sliding, and the check of an operating point's inputs (:func:`check_inputs`).
 May import: ``validation``; no ROS, no MCAP.
 
 ``v_rel = v - X'/cos(theta)`` is the relative sliding velocity [m/s].
@@ -145,10 +147,8 @@ def friction_slope(p, v, force=None):
     Parameters
     ----------
     p : ModelParams
-    v : float
-        Disc sliding speed [m/s].
-    force : float, optional
-        Brake force [N] (default ``p.F_brake``).
+    v, force : float
+        Disc sliding speed [m/s] and brake force [N] (None: ``p.F_brake``).
 
     Returns
     -------

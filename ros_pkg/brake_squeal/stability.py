@@ -1,6 +1,14 @@
-"""Stability of steady sliding with velocity-dependent friction (paper Sec. 4).
+"""Stability of steady sliding with velocity-dependent friction (paper Sec. 4): the reference.
 
-May import: ``cea``, ``convergence``, ``model``, ``friction``; no ROS, no MCAP.
+Owns: the steady state and its Jacobian (:func:`steady_state`, :func:`jacobian`), the
+reference linearisation (:func:`operating_point`, :func:`operating_points`: LAPACK
+``eigvals`` of the 4x4 Jacobian), the reference critical speed
+(:func:`critical_speed_exact`: Brent's method), :class:`OperatingPoint`, the coupling onset
+(:func:`coupling_critical_speed`), the grid interpolation :func:`critical_speed` and
+:func:`beat_period_s`. Production code linearises with the compiled
+:mod:`brake_squeal.assessment` (the node, the noise matrix, the study, the sweeps); the
+LAPACK and Brent versions here are its reference and the tests' oracle.
+May import: ``cea``, ``convergence``, ``friction``, ``model``; no ROS, no MCAP.
 
 Steady sliding at disc speed v and brake force F is the static equilibrium
 ``x_s = K(mu_s(v))^-1 F`` with ``X' = 0``, where ``mu_s(v)`` is the friction
@@ -115,11 +123,8 @@ def jacobian(p, v, force=None):
 
     Parameters
     ----------
-    p : ModelParams
-    v : float
-        Disc sliding speed [m/s].
-    force : float, optional
-        Brake force [N] (default ``p.F_brake``).
+    p, v, force
+        As :func:`steady_state`.
 
     Returns
     -------
@@ -141,7 +146,10 @@ def _jacobian_at(p, v, force, s, mu):
 
 
 def operating_point(p, v, force=None, hopf=None):
-    """Eigenvalue margins of steady sliding at (v, F).
+    """Eigenvalue margins of steady sliding at (v, F): the reference (LAPACK ``eigvals``).
+
+    Production code uses :func:`brake_squeal.assessment.operating_point` (compiled; growth
+    rates equal to ~1e-9 1/s, ``tests/test_assessment.py``).
 
     Parameters
     ----------
@@ -170,7 +178,8 @@ def operating_point(p, v, force=None, hopf=None):
 
 
 def operating_points(modes, v, force=None, hopfs=None):
-    """:func:`operating_point` of several modes sharing the friction law, in one pass.
+    """:func:`operating_point` of several modes sharing the friction law, in one pass: the
+    reference of :class:`brake_squeal.assessment.BankLinearisation`.
 
     The steady states, Jacobians and eigenvalues of all modes are computed as stacked
     arrays (one ``solve`` and one ``eigvals`` call); each entry equals
@@ -295,7 +304,10 @@ def critical_speed(speeds, growth, threshold=DEFAULT_GROWTH_THRESHOLD):
 
 
 def critical_speed_exact(p, force=None, threshold=DEFAULT_GROWTH_THRESHOLD, v_max=20.0):
-    """Speed where the linearised growth rate equals ``threshold`` (Brent root).
+    """Speed where the linearised growth rate equals ``threshold`` (Brent root): the reference.
+
+    Production code uses :func:`brake_squeal.assessment.critical_speed` (the same grid,
+    bisection; equal to ~1e-9 m/s).
 
     Parameters
     ----------

@@ -8,11 +8,10 @@ cluster or on any :class:`~brake_squeal.batch.executor.Executor`), :func:`flag_t
 flags the node raises along an application) and :func:`load_inputs` (bank, node
 settings and temperature table of one parameter file). The records and the
 report are :mod:`brake_squeal.noise_report`'s.
-May import: the core (``transient``, ``assessment``, ``cea``, ``bank``, ``params``,
-``temperature``, ``schedule``, ``noise_report``, ``errors``), :mod:`brake_squeal.sim.config`,
-:mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.monitor` (when the node assesses),
-:mod:`brake_squeal.sim.engine` (its sample rate), :mod:`brake_squeal.batch.executor`;
-no ROS, no MCAP.
+May import: ``assessment``, ``bank``, ``cea``, ``errors``, ``noise_report``, ``params``,
+``schedule``, ``temperature``, ``transient``, ``sim.config``, ``sim.risk``, ``sim.monitor``
+(when the node assesses, how it classifies), ``sim.engine`` (its sample rate),
+``batch.executor``; no ROS, no MCAP.
 
 What an application is, as the node would see it
 --------------------------------------------------
@@ -24,7 +23,7 @@ is integrated with the compiled RK4 kernel at the node's step
 (:class:`~brake_squeal.transient.BankIntegrator`'s plan: every mode lands on the
 common output grid of 8 samples per period of the highest coalescence
 frequency). One mode: the applications of a chunk are the members of
-:func:`brake_squeal.transient._rk4_ensemble`, one call per block advances all of
+:func:`brake_squeal.transient.run_ensemble_block`, one call per block advances all of
 them in parallel over numba's threads. A bank: the modes are independent given
 v and F, and the node's own vectorised bank kernel
 (:meth:`BankIntegrator.advance <brake_squeal.transient.BankIntegrator.advance>`,
@@ -35,13 +34,14 @@ from the executor's worker processes.
 The squeal flag is the node's: at every tick the inputs are taken, an
 assessment runs when they moved by more than ``risk_speed_step`` /
 ``risk_force_step`` since the last one (and on the first tick), and one runs
-periodically at ``risk_rate_hz`` -- the rules of
-:class:`~brake_squeal.sim.monitor.RiskMonitor` (``tests/test_matrix.py`` checks
-the flags against it tick by tick). Each assessment linearises every mode
-(:class:`brake_squeal.assessment.BankLinearisation`, as the node's monitor) and classifies it with its own
-:class:`~brake_squeal.sim.risk.RiskClassifier` (thresholds and hysteresis of
-the :class:`~brake_squeal.sim.config.NodeConfig`); the bank squeals when a mode
-does. The flag depends on the inputs only, so it is known before the
+periodically at ``risk_rate_hz``: the monitor's own schedule,
+:meth:`AssessmentSchedule.due <brake_squeal.sim.monitor.AssessmentSchedule.due>`, the order of
+:class:`~brake_squeal.sim.monitor.RiskMonitor` (``tests/test_matrix.py`` checks the flags
+against it tick by tick). Each assessment linearises every mode
+(:class:`brake_squeal.assessment.BankLinearisation`, as the node's monitor) and classifies it
+with the monitor's :func:`~brake_squeal.sim.monitor.classify_mode` and its own
+:class:`~brake_squeal.sim.risk.RiskClassifier` (thresholds and hysteresis of the
+:class:`~brake_squeal.sim.config.NodeConfig`); the bank squeals when a mode does. The flag depends on the inputs only, so it is known before the
 integration; linearisations are cached per bank and operating point.
 
 An application **squeals** when the flag is raised for at least
@@ -66,7 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from brake_squeal import cea
-from brake_squeal import transient as _tr
+from brake_squeal import transient
 from brake_squeal.assessment import BankLinearisation
 from brake_squeal.bank import Bank
 from brake_squeal.errors import BrakeSquealError, DivergenceError, ParameterError
@@ -76,7 +76,7 @@ from brake_squeal.schedule import Schedule
 from brake_squeal.sim.config import NodeConfig, from_values
 from brake_squeal.sim.engine import SAMPLES_PER_PERIOD
 from brake_squeal.batch.executor import Executor, check_workers, open_executor
-from brake_squeal.sim.monitor import AssessmentSchedule
+from brake_squeal.sim.monitor import AssessmentSchedule, classify_mode
 from brake_squeal.sim.risk import RiskClassifier
 from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
 
@@ -168,13 +168,13 @@ class _BankCache:
         self.ops = {}
         self.flags = OrderedDict()
         self.plans = {}
-        self.pvs = np.stack([_tr.param_vector(p) for p in bank.modes])
+        self.pvs = np.stack([transient.param_vector(p) for p in bank.modes])
         self.linearisation = BankLinearisation(bank.modes, self.hopfs)   # the node's monitor's
 
     def plan(self, steps_per_period):
         plan = self.plans.get(steps_per_period)
         if plan is None:
-            integ = _tr.BankIntegrator(self.bank, steps_per_period)
+            integ = transient.BankIntegrator(self.bank, steps_per_period)
             dec = max(1, int(round(steps_per_period / SAMPLES_PER_PERIOD)))
             plan = _Plan(float(integ.sample_dt(dec)),
                          tuple(int(n) for n in integ.steps_per_sample(dec)),
@@ -226,31 +226,21 @@ def _ticks(app, config):
 
 
 def _timeline(cache, config, app):
-    bp, tick_ns, n_ticks, speeds = _ticks(app, config)
+    """Each mode's squeal flag (n_modes, K) at every tick of ``app``: the node's monitor's
+    schedule (:meth:`AssessmentSchedule.due <brake_squeal.sim.monitor.AssessmentSchedule.due>`;
+    samples arrive every tick: 1 kHz inputs, 2 ms ticks) and classification
+    (:func:`~brake_squeal.sim.monitor.classify_mode`)."""
+    _bp, tick_ns, n_ticks, speeds = _ticks(app, config)
     n = cache.bank.n_modes
     force = app.pressure * config.force_per_pascal
     classifiers = [RiskClassifier(config.thresholds) for _ in range(n)]
     schedule = AssessmentSchedule(config, cache.bank.shared.f_contact)
     flags = np.zeros((n, n_ticks), dtype=bool)
     cur = [False] * n
-
-    def assess(v):
-        ops = cache.operating_points(v, force)
-        if not ops:
-            for c in classifiers:
-                c.reset()
-            return [False] * n
-        return [c.classify(op).squeal for c, op in zip(classifiers, ops)]
-
     for k, v in enumerate(speeds.tolist()):
-        now = (k + 1) * tick_ns
-        # as RiskMonitor.on_inputs (samples arrive every tick: 1 kHz inputs, 2 ms ticks),
-        # then RiskMonitor.on_tick
-        if schedule.moved(v, force):
-            cur = assess(v)
-            schedule.evaluated(v, force)
-        if schedule.periodic_due(now):
-            cur = assess(v)
+        for _periodic in schedule.due((k + 1) * tick_ns, v, force):
+            ops = cache.operating_points(v, force) or (None,) * n
+            cur = [classify_mode(c, op).squeal for c, op in zip(classifiers, ops)]
             schedule.evaluated(v, force)
         flags[:, k] = cur
     flags.setflags(write=False)
@@ -302,7 +292,7 @@ def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, 
     steps = np.ascontiguousarray(counts * decim, dtype=np.int64)
     steps[~alive] = 0
     status.fill(0)
-    _tr._rk4_ensemble(state, pv, dt, seg_v, seg_f, steps, decim, out, out_mu, status)
+    transient.run_ensemble_block(state, pv, dt, seg_v, seg_f, steps, decim, out, out_mu, status)
     bad = status != 0
     if bad.any():            # stopped at a blown-up state: its samples from this block on are dropped
         alive &= ~bad
@@ -378,7 +368,7 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         out_mu = np.zeros((n_apps, BLOCK_SAMPLES))
         status = np.zeros(n_apps, dtype=np.int64)
     else:                # a bank: the node's vectorised bank kernel, every mode in one call
-        integs = [_tr.BankIntegrator(b, config.steps_per_period) for b in banks]
+        integs = [transient.BankIntegrator(b, config.steps_per_period) for b in banks]
         buf = np.zeros((BLOCK_SAMPLES, n_modes, 4))
         buf_mu = np.zeros((BLOCK_SAMPLES, n_modes))
     peak = np.zeros(n_apps)

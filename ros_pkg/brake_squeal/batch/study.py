@@ -7,11 +7,9 @@ sample is a function of the seed and its index only), the unit of parallel work
 (:func:`study_chunk`: samples ``[start, stop)`` assessed at every operating point),
 the driver (:func:`run_study`, through a :class:`~brake_squeal.batch.executor.Executor`),
 the summary (:func:`summarize`) and the report (:func:`write_report`).
-May import: the core (``assessment``, ``analysis``, ``stability``, ``transient``,
-``bank``, ``params``, ``errors``, ``validation``, ``noise_report`` (its JSON
-helper), ``plots``),
-:mod:`brake_squeal.sim.config`, :mod:`brake_squeal.sim.risk`,
-:mod:`brake_squeal.batch.executor`, numpy, scipy; no ROS, no MCAP.
+May import: ``analysis``, ``assessment``, ``bank``, ``errors``, ``noise_report`` (its JSON
+helper), ``params``, ``plots``, ``signals``, ``transient``, ``validation``, ``sim.config``,
+numpy, scipy; no ROS, no MCAP (the executor it runs on is passed in).
 
 The study file::
 
@@ -472,7 +470,7 @@ def study_chunk(spec, bank, config, span):
 def _transient_grid(spec, bank, config, values, valid, speeds, forces):
     """(growth, freq) (n * M, P) of the transient criterion: every valid (sample, mode) run
     from rest at every operating point, in ensemble batches."""
-    from brake_squeal import analysis, cea, signals, stability, transient
+    from brake_squeal import analysis, signals, transient
     n, m, n_ops = values.shape[0], bank.n_modes, speeds.size
     g = np.full((n * m, n_ops), np.nan)
     f = np.full((n * m, n_ops), np.nan)
@@ -484,7 +482,7 @@ def _transient_grid(spec, bank, config, values, valid, speeds, forces):
                 changes[k][s.field] = float(values[i, j])
         for k in range(m):
             p = bank.modes[k].replace(**changes[k]) if changes[k] else bank.modes[k]
-            hopf = cea.hopf_point(p, 0.0, 5.0)          # once per parameter set, not per point
+            hopf = assessment.hopf_point(p)             # once per parameter set, not per point
             for o in range(n_ops):
                 members.append((i * m + k, o, p, hopf))
     th = config.thresholds.squeal_on
@@ -499,7 +497,7 @@ def _transient_grid(spec, bank, config, values, valid, speeds, forces):
         for (row, o, p, hopf), r, v, F in zip(batch, runs, vs, fs):
             if r.t.size < 10:
                 continue
-            op = stability.operating_point(p, float(v), float(F), hopf)
+            op = assessment.operating_point(p, float(v), float(F), hopf)
             rate = analysis.transient_growth_rate(p, r, op)
             if r.diverged:
                 rate = max(rate, th * 10.0) if math.isfinite(rate) else th * 10.0

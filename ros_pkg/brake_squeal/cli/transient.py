@@ -2,11 +2,12 @@
 
 Owns: their arguments, handlers and output (tables, JSON, ``simulate --out``
 files; ``simulate`` with a bank file of several modes: per-mode and summed
-output); the work is done by :mod:`brake_squeal.transient`,
-:mod:`brake_squeal.analysis` and :mod:`brake_squeal.stability`.
-
-May import: the core (transient, analysis, stability, friction, signals, plots, errors,
-validation) and :mod:`brake_squeal.cli.common`; no sim, bag or ROS module.
+output); the work is done by :mod:`brake_squeal.transient`, :mod:`brake_squeal.run_summary`,
+:mod:`brake_squeal.analysis` and :mod:`brake_squeal.assessment` (the linear critical speeds
+and growth rates).
+May import: ``analysis``, ``assessment``, ``errors``, ``plots``, ``run_summary``,
+``stability`` (its default threshold), ``transient``, ``validation``, ``cli.common``; no sim,
+bag or ROS module.
 
 ``simulate`` of one mode without ``--out``/``--plot``/``--phase-plot`` keeps no
 history: it integrates in blocks into two reused buffers and keeps only what the
@@ -17,7 +18,6 @@ stored run, value for value.
 
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +34,6 @@ COMMANDS = CommandGroup()
 
 #: ``simulate`` keeps at most about this many samples unless ``--decimation`` is given.
 _AUTO_SAMPLES = 2_000_000
-#: Least output samples per kernel call of a ``simulate`` run that keeps no history (two
-#: buffers, each at least the summary's tail).
-_BLOCK_SAMPLES = 1 << 13
-#: The summary's tail: the last ``_TAIL_S`` seconds of the run [s].
-_TAIL_S = 0.1
 
 
 #: ``register(subparsers)`` adds ``simulate``, ``sweep`` and ``stability``.
@@ -64,7 +59,7 @@ def _simulate_arguments(p):
 
 @COMMANDS.command("simulate", _simulate_arguments, help="transient simulation at one disc speed")
 def _cmd_simulate(args):
-    from brake_squeal import transient
+    from brake_squeal import run_summary, transient
     bank = bank_from_args(args)
     if bank.n_modes > 1:
         return _simulate_bank(args, bank)
@@ -78,9 +73,12 @@ def _cmd_simulate(args):
     steps = int(round(duration / dt))
     decimation = args.decimation or max(1, -(-steps // _AUTO_SAMPLES))
     if not (args.out or args.plot or args.phase_plot):
-        summary, status = _streamed_summary(p, speed, force, duration, dt, decimation, args.initial)
+        summary, why = run_summary.streamed_summary(p, speed, force, duration, dt, decimation,
+                                                    args.initial)
+        if why:
+            print(f"brake-squeal simulate: {why}", file=sys.stderr)
         summary["steps_per_period"] = args.dt_per_period
-        return _report_simulate(args, summary, status)
+        return _report_simulate(args, summary, 0 if why is None else 1)
     try:
         r = transient.simulate(p, speed, force, duration, dt=dt, decimation=decimation,
                                initial=args.initial)
@@ -88,7 +86,7 @@ def _cmd_simulate(args):
     except DivergenceError as exc:
         r, status = exc.result, 1
         print(f"brake-squeal simulate: {exc}", file=sys.stderr)
-    summary = _run_summary(r, speed, force, duration)
+    summary = run_summary.summarize_run(r, speed, force, duration)
     summary["steps_per_period"] = args.dt_per_period
     if args.out:
         _RUN_FORMATS[Path(args.out).suffix](args.out, r)
@@ -124,95 +122,6 @@ def _report_simulate(args, summary, status):
     return status
 
 
-def _run_summary(r, speed, force, duration, tail_s=_TAIL_S):
-    """Summary of a stored run ``r`` (SimResult)."""
-    return _summary(speed, force, duration, r.steps, r.dt, r.wall_s, r.realtime_factor, r.t,
-                    r.states, [float(r.mu.min()), float(r.mu.max())] if r.mu.size else None,
-                    r.final_state, int(r.t.size), r.sample_dt, r.diverged, tail_s)
-
-
-def _summary(speed, force, duration, steps, dt, wall_s, realtime_factor, t, states, mu_range,
-             final_state, samples, sample_dt, diverged, tail_s=_TAIL_S):
-    """The summary dictionary; ``t``, ``states`` may be the run's last samples only
-    (at least its last ``tail_s``)."""
-    tail = t >= t[-1] - tail_s if t.size else np.zeros(0, dtype=bool)
-    from brake_squeal import signals
-    return {
-        "speed": speed, "force": force, "duration": duration, "steps": steps, "dt": dt,
-        "wall_s": wall_s, "realtime_factor": finite_or_none(realtime_factor),
-        "max_abs_Ydot_last_0_1s": float(np.abs(states[tail, 3]).max()) if tail.any() else None,
-        "max_abs_Xdot_last_0_1s": float(np.abs(states[tail, 2]).max()) if tail.any() else None,
-        "final_state": final_state.tolist(),
-        "dominant_freq_hz": signals.dominant_frequency_hz(states[tail, 3], 1.0 / sample_dt)
-        if tail.sum() > 4 else None,
-        "mu_range": mu_range,
-        "samples": samples, "sample_dt": sample_dt, "diverged": diverged,
-    }
-
-
-def _streamed_summary(p, speed, force, duration, dt, decimation, initial, tail_s=_TAIL_S):
-    """:func:`_run_summary` of ``transient.simulate(p, speed, force, duration, dt=dt,
-    decimation=decimation, initial=initial)`` without storing the run.
-
-    The same kernel in blocks of whole output samples (bit for bit the same states: the
-    integrator carries state and decimation phase across calls) into two reused buffers;
-    kept: the samples of the last two blocks (at least the last ``tail_s``), the range of
-    mu, the count. ``wall_s`` is the kernel calls' time. Returns ``(summary, status)``,
-    status 1 (and the reason on stderr) when the state diverged.
-    """
-    from brake_squeal import transient
-    from brake_squeal.friction import check_inputs
-    speed, force = check_inputs(speed, force)
-    n_steps = transient._steps_for(duration, dt)
-    decimation = max(1, int(decimation))
-    sample_dt = decimation * dt
-    integ = transient.Integrator(p, dt=dt, state=transient.initial_state(p, initial, speed, force))
-    block = max(_BLOCK_SAMPLES, int(tail_s / sample_dt) + 3)    # the tail spans <= 2 blocks
-    bufs = []
-    for _ in range(2):                   # touched now: no first-touch page faults in the kernel
-        out, out_mu = np.empty((block, 4)), np.empty(block)
-        out.fill(0.0)
-        out_mu.fill(0.0)
-        bufs.append((out, out_mu))
-    transient.warm_up()
-    wall, written, mu_lo, mu_hi = 0.0, 0, math.inf, -math.inf
-    kept = []                            # [(index of the first sample, states)] of the last blocks
-    remaining, err, i_block = n_steps, None, 0
-    while remaining > 0 and err is None:
-        n = min(remaining, block * decimation)   # whole samples: the phase stays 0 between blocks
-        out, out_mu = bufs[i_block % 2]
-        i_block += 1
-        t0 = time.perf_counter()
-        try:
-            states, mu = integ.advance(n, speed, force, decimation, out, out_mu)
-        except DivergenceError as exc:
-            (states, mu), err = exc.result, exc
-        wall += time.perf_counter() - t0
-        remaining -= n
-        if mu.size:
-            mu_lo, mu_hi = min(mu_lo, float(mu.min())), max(mu_hi, float(mu.max()))
-        kept = kept[-1:] + [(written, states)]
-        written += states.shape[0]
-    if kept:
-        first = kept[0][0]
-        states = np.concatenate([s for _i, s in kept]) if len(kept) > 1 else kept[0][1]
-    else:
-        first, states = 0, np.zeros((0, 4))
-    t = (np.arange(first, written) + 1) * decimation * dt        # as SimResult.t
-    status = 0
-    if err is not None:
-        status = 1
-        print(f"brake-squeal simulate: simulation diverged (non-finite state) at t = "
-              f"{integ.steps * dt:.6g} s; {written} samples up to there are kept", file=sys.stderr)
-    steps = integ.steps
-    summary = _summary(speed, force, duration, steps, dt, wall,
-                       steps * dt / wall if wall > 0 else math.inf, t, states,
-                       [mu_lo, mu_hi] if written else None, integ.state.copy(), written,
-                       (2 * decimation) * dt - decimation * dt if written > 1 else dt,  # t[1] - t[0]
-                       err is not None, tail_s)
-    return summary, status
-
-
 def _write_npz(path, r):
     np.savez_compressed(path, t=r.t, X=r.states[:, 0], Y=r.states[:, 1], Xdot=r.states[:, 2],
                         Ydot=r.states[:, 3], mu=r.mu, speed=r.speed, force=r.force)
@@ -230,22 +139,9 @@ _RUN_FORMATS = {".npz": _write_npz, ".csv": _write_csv}
 
 
 # ------------------------------------------------------- simulate, a bank of modes
-#: Keys of a mode's entry in ``simulate --json`` ``"modes"`` taken from its run summary.
-_MODE_KEYS = ("max_abs_Ydot_last_0_1s", "max_abs_Xdot_last_0_1s", "dominant_freq_hz", "mu_range",
-              "final_state", "diverged")
-
-
-def _superposition(r):
-    """The bank run's modal superposition (summed states) as a SimResult; mu of all modes."""
-    from brake_squeal.transient import SimResult
-    return SimResult(t=r.t, states=r.states.sum(axis=1), mu=r.mu, dt=r.dt, steps=r.steps,
-                     wall_s=r.wall_s, final_state=r.final_state, diverged=r.diverged,
-                     speed=r.speed, force=r.force)
-
-
 def _simulate_bank(args, bank):
     """``simulate`` with a bank of several modes: one kernel call, per-mode and summed output."""
-    from brake_squeal import transient
+    from brake_squeal import run_summary, transient
     speed = check_finite("--speed", args.speed)
     force = check_nonnegative("--force", bank.shared.F_brake if args.force is None else args.force)
     duration = check_positive("--duration", check_nonnegative("--duration", args.duration))
@@ -261,18 +157,9 @@ def _simulate_bank(args, bank):
     except DivergenceError as exc:
         r, status = exc.result, 1
         print(f"brake-squeal simulate: {exc}", file=sys.stderr)
-    total = _superposition(r)
-    summary = _run_summary(total, speed, force, duration)
-    summary["steps_per_period"] = args.dt_per_period
-    summary["n_modes"] = r.n_modes
-    summary["reference_mode"] = r.names[r.reference]
-    summary["diverged_mode"] = None if r.diverged_mode is None else r.names[r.diverged_mode]
-    modes = []
-    for i, name in enumerate(r.names):
-        m = _run_summary(r.mode_result(i), speed, force, duration)
-        modes.append({"name": name, "dt": float(r.dts[i]), "steps_per_sample": int(r.steps_per_sample[i]),
-                      **{k: m[k] for k in _MODE_KEYS}})
-    summary["modes"] = modes
+    summary = run_summary.summarize_bank_run(r, speed, force, duration,
+                                             steps_per_period=args.dt_per_period)
+    modes = summary["modes"]
     if args.out:
         _BANK_FORMATS[Path(args.out).suffix](args.out, r)
         summary["out"] = args.out
@@ -283,7 +170,7 @@ def _simulate_bank(args, bank):
         summary["plot"] = args.plot
     if args.phase_plot and r.t.size:
         from brake_squeal import plots
-        plots.plot_limit_cycles({speed: total}, args.phase_plot)
+        plots.plot_limit_cycles({speed: run_summary.superposition(r)}, args.phase_plot)
         summary["phase_plot"] = args.phase_plot
     if args.json:
         emit_json(summary)
@@ -379,7 +266,7 @@ def _sweep_arguments(p):
 @COMMANDS.command("sweep", _sweep_arguments,
                   help="limit-cycle amplitude and growth versus disc speed")
 def _cmd_sweep(args):
-    from brake_squeal import analysis, stability
+    from brake_squeal import analysis, assessment, stability
     bank = bank_from_args(args)
     speeds = parse_range(args.speed, "--speed")
     check_range("--duration", args.duration, 0.1, None, low_open=True)
@@ -388,7 +275,7 @@ def _cmd_sweep(args):
     p = bank.modes[0]
     with progress(speeds.size, "sweep") as update:
         sw = analysis.speed_sweep(p, speeds, args.duration, args.force, progress=update)
-    v_lin = stability.critical_speed_exact(p, args.force)
+    v_lin = assessment.critical_speed(p, args.force)
     hopf = analysis.hopf_criticality(p, args.force)
     bif = {"kind": hopf.kind, "speed_hopf": hopf.speed_hopf, "reason": hopf.reason,
            "amplitude_below": finite_or_none(hopf.amplitude_below),
@@ -442,7 +329,7 @@ def _stability_arguments(p):
 @COMMANDS.command("stability", _stability_arguments,
                   help="critical speed: linearised vs transient criterion")
 def _cmd_stability(args):
-    from brake_squeal import analysis, stability
+    from brake_squeal import analysis, assessment, stability
     bank = bank_from_args(args)
     speeds = parse_range(args.speed, "--speed")
     threshold = check_positive("--threshold", args.threshold)
@@ -459,9 +346,9 @@ def _cmd_stability(args):
     damped = {}
     for c in args.damping:
         q = p.replace(c1=c, c2=c)
-        damped[c] = {"growth": [stability.operating_point(q, v, args.force).max_real_part
+        damped[c] = {"growth": [assessment.operating_point(q, v, args.force).max_real_part
                                 for v in speeds],
-                     "critical_speed_linear": stability.critical_speed_exact(q, args.force, threshold),
+                     "critical_speed_linear": assessment.critical_speed(q, args.force, threshold),
                      "critical_speed_coupling": stability.coupling_critical_speed(q, args.force)}
     if args.plot:
         from brake_squeal import plots

@@ -2,7 +2,12 @@
 
 Owns: the benchmark sections and their runner. It measures the whole stack (core,
 bag and the node over DDS), so it lives in the top runtime layer.
-May import: the core, ``sim.*``, ``bag.*``, ``ros.*``; rclpy inside the DDS sections.
+May import: ``assessment``, ``bank``, ``cea``, ``fe_cea``, ``fitting``, ``model``,
+``noise_report``, ``params``, ``schedule``, ``stability`` (the LAPACK reference beside the
+compiled assessment), ``transient``, ``sim.cdr``, ``sim.config``, ``sim.topics``,
+``bag.reader``, ``bag.resimulate``, ``bag.writer``, ``batch.dyno``, ``batch.executor``,
+``batch.study``, ``ros.node_latency``, ``ros.replay``, ``ros.util``; rclpy inside the DDS
+sections.
 
 Each figure records how it was measured (repeats, statistic) and the machine.
 Timings are medians of several runs on one core (the process is pinned to one
@@ -250,16 +255,13 @@ def _bench_recording(quick=False):
     import tempfile
     from pathlib import Path
 
-    from mcap_ros2._dynamic import serialize_dynamic
-
     from brake_squeal.bag import writer as R
     from brake_squeal.bag.reader import Bag
+    from brake_squeal.sim.cdr import pack_vibration
     type_name, topic = TOPICS["vibration"].type_name, resolve("vibration")
-    enc = serialize_dynamic(type_name, R.message_definition(type_name))[type_name]
-    data = enc({"header": {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "disc"}, "x": 1e-4, "y": 2e-6,
-                "x_dot": 3.0, "y_dot": 0.3, "friction_coefficient": 0.4, "sliding_speed": 2.5,
-                "brake_force": 100.0, "window_s": 0.01, "y_dot_peak": 0.4, "y_dot_rms": 0.3,
-                "dominant_freq_hz": 7180.0})
+    # x, y, x_dot, y_dot, friction_coefficient, sliding_speed, brake_force, window_s,
+    # y_dot_peak, y_dot_rms, dominant_freq_hz
+    data = pack_vibration(1, 0, (1e-4, 2e-6, 3.0, 0.3, 0.4, 2.5, 100.0, 0.01, 0.4, 0.3, 7180.0))
     n, repeats = (5_000, 1) if quick else (100_000, 3)
     out = {}
     with tempfile.TemporaryDirectory() as d:

@@ -10,9 +10,9 @@ and rejected requests) and :func:`run` (the ``brake-squeal foxglove`` loop).
 The pure parts (parameter conversion, rate limiter, filters, client accounting)
 are :mod:`brake_squeal.ros.foxglove_protocol`.
 
-May import: rclpy, rcl_interfaces, ``foxglove`` (foxglove-sdk), ``ros.util``,
+May import: rclpy, rcl_interfaces, foxglove (foxglove-sdk), ``ros.util``,
 ``bag.writer`` (the ros2msg schema text, :func:`~brake_squeal.bag.writer.message_definition`),
-``sim.topics``, ``ros.foxglove_protocol``, the core errors.
+``sim.topics``, ``ros.foxglove_protocol`` (the type map and every ROS-free part), ``errors``.
 
 What the foxglove-sdk server (0.30.3) does itself, per client, and the bridge relies on:
 a status error for invalid JSON, an unknown op, a subscription to an unknown channel, a
@@ -37,7 +37,7 @@ import time
 from dataclasses import dataclass, field
 
 from brake_squeal.errors import ParameterError
-from brake_squeal.ros import foxglove_protocol as fp
+from brake_squeal.ros import foxglove_protocol
 from brake_squeal.sim.topics import INPUTS, QOS_SENSOR_DATA, TOPICS, key_of, resolve, namespace_of
 
 __all__ = ["BRIDGE_NODE", "DEFAULT_QUEUE", "FoxgloveBridge", "BridgeStats", "run"]
@@ -65,7 +65,7 @@ class _Served:
     channel: object
     qos: object                       # rclpy QoSProfile of the subscription
     latched: bool
-    limiter: object = None            # fp.RateLimiter or None
+    limiter: object = None            # foxglove_protocol.RateLimiter or None
     sub: object = None                # raw subscription while a client is subscribed
     last: tuple = None                # (bytes, log_time) of a latched topic
     relayed: int = 0
@@ -214,8 +214,8 @@ class FoxgloveBridge:
         import foxglove
         from foxglove.websocket import Capability
         self.node = node
-        self.topic_filter = fp.NameFilter(topics, "--topics")
-        self.param_filter = fp.NameFilter(params, "--params")
+        self.topic_filter = foxglove_protocol.NameFilter(topics, "--topics")
+        self.param_filter = foxglove_protocol.NameFilter(params, "--params")
         self.rate_limits = dict(rate_limits or {})
         self.client_publish = bool(client_publish)
         self.allow_parameter_set = bool(allow_parameter_set)
@@ -223,7 +223,7 @@ class FoxgloveBridge:
         self.discovery_period = float(discovery_period)
         self.poll_period = float(poll_period)
         self.stats = BridgeStats(parameters_settable=self.allow_parameter_set, tls=self.tls)
-        self.accounting = fp.ClientAccounting()
+        self.accounting = foxglove_protocol.ClientAccounting()
         self._served = {}                 # topic -> _Served
         self._by_channel = {}             # channel id -> topic
         self._unservable = set()          # (topic, type) warned about
@@ -306,7 +306,7 @@ class FoxgloveBridge:
                               message_encoding="cdr")
             rate = self.rate_limits.get(topic)
             self._served[topic] = _Served(topic, type_name, cls, channel, qos, latched,
-                                          fp.RateLimiter(rate) if rate else None)
+                                          foxglove_protocol.RateLimiter(rate) if rate else None)
             self._by_channel[channel.id()] = topic
             self.stats.advertised.append(topic)
             _say(f"advertised {topic} ({type_name})" + (f", at most {rate:g} Hz" if rate else ""))
@@ -477,13 +477,14 @@ class FoxgloveBridge:
             else:
                 for name in names:
                     try:
-                        fqn, param = fp.split_parameter_name(name)
+                        fqn, param = foxglove_protocol.split_parameter_name(name)
                     except ValueError:
                         continue
                     wanted[fqn].append(param)
             out = []
             for fqn, params in wanted.items():
-                params = [p for p in params if self.param_filter(fp.parameter_name(fqn, p))]
+                params = [p for p in params
+                          if self.param_filter(foxglove_protocol.parameter_name(fqn, p))]
                 if not params:
                     continue
                 try:
@@ -492,8 +493,8 @@ class FoxgloveBridge:
                     _say(f"parameters: {exc}")
                     continue
                 for p, v in values:
-                    if v.type != fp.NOT_SET:
-                        out.append(_to_fox(fp.parameter_name(fqn, p), v))
+                    if v.type != foxglove_protocol.NOT_SET:
+                        out.append(_to_fox(foxglove_protocol.parameter_name(fqn, p), v))
             return out
 
     def set_parameters(self, params):
@@ -512,14 +513,15 @@ class FoxgloveBridge:
                 full = p.name
                 self.stats.parameter_sets += 1
                 try:
-                    fqn, name = fp.split_parameter_name(full)
+                    fqn, name = foxglove_protocol.split_parameter_name(full)
                     if not self.param_filter(full):
                         raise ValueError("not served by this bridge (--params)")
                     if not self.allow_parameter_set:
                         self.stats.parameter_sets_read_only += 1
-                        raise ValueError(fp.READ_ONLY_REASON)
+                        raise ValueError(foxglove_protocol.READ_ONLY_REASON)
                     (_, current), = self._values(fqn, [name])
-                    code, value = fp.from_foxglove(p.get_value(), current.type or None)
+                    code, value = foxglove_protocol.from_foxglove(p.get_value(),
+                                                                  current.type or None)
                     res = self._call(fqn, "set", SetParameters.Request(
                         parameters=[RosParameter(name=name, value=_ros_value(code, value))]))
                     result = res.results[0]
@@ -532,9 +534,9 @@ class FoxgloveBridge:
                                                id=f"parameter/{full}")
                     _say(f"set {full} rejected: {exc}")
                 try:
-                    fqn, name = fp.split_parameter_name(full)
+                    fqn, name = foxglove_protocol.split_parameter_name(full)
                     (_, v), = self._values(fqn, [name])
-                    if v.type != fp.NOT_SET:
+                    if v.type != foxglove_protocol.NOT_SET:
                         out.append(_to_fox(full, v))
                 except (ValueError, TimeoutError):
                     pass
@@ -545,9 +547,9 @@ class FoxgloveBridge:
         if not self._param_subscribed:
             return
         fqn = event.node
-        changed = [_to_fox(fp.parameter_name(fqn, p.name), p.value)
+        changed = [_to_fox(foxglove_protocol.parameter_name(fqn, p.name), p.value)
                    for p in list(event.new_parameters) + list(event.changed_parameters)
-                   if fp.parameter_name(fqn, p.name) in self._param_subscribed]
+                   if foxglove_protocol.parameter_name(fqn, p.name) in self._param_subscribed]
         if changed:
             self.server.publish_parameter_values(changed)
 
@@ -632,29 +634,26 @@ class FoxgloveBridge:
 
 
 def _to_fox(name, value):
-    """foxglove.Parameter of an rcl_interfaces ParameterValue."""
+    """foxglove.Parameter of an rcl_interfaces ParameterValue (the type map:
+    :data:`~brake_squeal.ros.foxglove_protocol.PARAMETER_KINDS`)."""
     from foxglove import Parameter, ParameterType
-    field_of = {fp.BOOL: "bool_value", fp.INTEGER: "integer_value", fp.DOUBLE: "double_value",
-                fp.STRING: "string_value", fp.BYTE_ARRAY: "byte_array_value",
-                fp.BOOL_ARRAY: "bool_array_value", fp.INTEGER_ARRAY: "integer_array_value",
-                fp.DOUBLE_ARRAY: "double_array_value", fp.STRING_ARRAY: "string_array_value"}
-    if value.type not in field_of:
+    kind = foxglove_protocol.PARAMETER_KINDS.get(value.type)
+    if kind is None:
         return Parameter(name)
-    native, hint = fp.to_foxglove(value.type, getattr(value, field_of[value.type]))
-    kind = {"float64": ParameterType.Float64, "float64_array": ParameterType.Float64Array,
-            "byte_array": ParameterType.ByteArray}.get(hint)
-    return Parameter(name, value=native, type=kind) if kind is not None else Parameter(name, value=native)
+    native, _hint = foxglove_protocol.to_foxglove(value.type, getattr(value, kind.field))
+    if kind.sdk_type is None:
+        return Parameter(name, value=native)
+    return Parameter(name, value=native, type=getattr(ParameterType, kind.sdk_type))
 
 
 def _ros_value(code, value):
-    """rcl_interfaces ParameterValue of a type code and value (from :func:`fp.from_foxglove`)."""
+    """rcl_interfaces ParameterValue of a type code and value (from
+    :func:`~brake_squeal.ros.foxglove_protocol.from_foxglove`)."""
     from rcl_interfaces.msg import ParameterValue
     v = ParameterValue(type=code)
-    field_name = {fp.BOOL: "bool_value", fp.INTEGER: "integer_value", fp.DOUBLE: "double_value",
-                  fp.STRING: "string_value", fp.BYTE_ARRAY: "byte_array_value",
-                  fp.BOOL_ARRAY: "bool_array_value", fp.INTEGER_ARRAY: "integer_array_value",
-                  fp.DOUBLE_ARRAY: "double_array_value", fp.STRING_ARRAY: "string_array_value"}[code]
-    setattr(v, field_name, [bytes([b]) for b in value] if code == fp.BYTE_ARRAY else value)
+    field_name = foxglove_protocol.PARAMETER_KINDS[code].field
+    setattr(v, field_name,
+            [bytes([b]) for b in value] if code == foxglove_protocol.BYTE_ARRAY else value)
     return v
 
 

@@ -1,7 +1,8 @@
 """The parts of the Foxglove bridge that need neither ROS nor the Foxglove SDK.
 
 Owns: ROS parameter values <-> Foxglove parameter values (:func:`to_foxglove`,
-:func:`from_foxglove`, the ROS ``ParameterType`` codes), the bridge's parameter
+:func:`from_foxglove`, the ROS ``ParameterType`` codes and the one type map
+:data:`PARAMETER_KINDS`: name, ParameterValue field, Foxglove type), the bridge's parameter
 names (``/node.param``, :func:`parameter_name`, :func:`split_parameter_name`),
 the topic and parameter filter (:class:`NameFilter`), the per-topic rate limiter
 (:class:`RateLimiter`, :func:`parse_rate_limits`), the accounting of slow
@@ -11,8 +12,8 @@ module before anything starts) and the bridge's refusal of client parameter sets
 (:data:`READ_ONLY_REASON`).
 The bridge itself (rclpy, ``foxglove``) is :mod:`brake_squeal.ros.foxglove_bridge`.
 
-May import: the core errors and the standard library (``ssl``); never ROS, the Foxglove
-SDK, MCAP, ``bag``, ``ros`` or ``cli``.
+May import: ``errors`` and the standard library (ssl); never ROS, the Foxglove
+SDK, MCAP, bag, ros or cli.
 """
 
 import base64
@@ -25,7 +26,8 @@ from pathlib import Path
 from brake_squeal.errors import ParameterError
 
 __all__ = ["NOT_SET", "BOOL", "INTEGER", "DOUBLE", "STRING", "BYTE_ARRAY", "BOOL_ARRAY",
-           "INTEGER_ARRAY", "DOUBLE_ARRAY", "STRING_ARRAY", "TYPE_NAMES", "to_foxglove",
+           "INTEGER_ARRAY", "DOUBLE_ARRAY", "STRING_ARRAY", "TYPE_NAMES", "ParameterKind",
+           "PARAMETER_KINDS", "to_foxglove",
            "from_foxglove", "parameter_name", "split_parameter_name", "NameFilter",
            "RateLimiter", "parse_rate_limits", "ClientAccounting", "ClientState",
            "read_tls_files", "READ_ONLY_REASON"]
@@ -37,12 +39,58 @@ READ_ONLY_REASON = ("parameters are read-only for the clients of this bridge (st
 # rcl_interfaces/msg/ParameterType codes.
 NOT_SET, BOOL, INTEGER, DOUBLE, STRING = 0, 1, 2, 3, 4
 BYTE_ARRAY, BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY, STRING_ARRAY = 5, 6, 7, 8, 9
-#: Type code -> the name ROS uses in messages and errors.
-TYPE_NAMES = {NOT_SET: "not set", BOOL: "bool", INTEGER: "integer", DOUBLE: "double",
-              STRING: "string", BYTE_ARRAY: "byte array", BOOL_ARRAY: "bool array",
-              INTEGER_ARRAY: "integer array", DOUBLE_ARRAY: "double array",
-              STRING_ARRAY: "string array"}
 _INT64 = (-(1 << 63), (1 << 63) - 1)
+
+
+def _byte_values(value):
+    """bytes of a ROS byte array (ints, or the one-byte ``bytes`` rclpy gives)."""
+    return bytes(bytearray(int(b) & 0xFF if isinstance(b, int) else ord(b) for b in value))
+
+
+@dataclass(frozen=True)
+class ParameterKind:
+    """One ROS parameter type, as the bridge carries it.
+
+    Attributes
+    ----------
+    name : str
+        The name ROS uses in messages and errors.
+    field : str
+        The ``rcl_interfaces/msg/ParameterValue`` field that holds the value.
+    hint : str or None
+        The Foxglove type hint :func:`to_foxglove` returns (None: the JSON type suffices).
+    sdk_type : str or None
+        The foxglove-sdk ``ParameterType`` member of that hint.
+    native : callable
+        ROS value -> the native (JSON-able) value Foxglove sends.
+    """
+
+    name: str
+    field: str
+    hint: object
+    sdk_type: object
+    native: object
+
+
+#: The one type map: ROS ``ParameterType`` code -> :class:`ParameterKind`.
+PARAMETER_KINDS = {
+    BOOL: ParameterKind("bool", "bool_value", None, None, bool),
+    INTEGER: ParameterKind("integer", "integer_value", None, None, int),
+    DOUBLE: ParameterKind("double", "double_value", "float64", "Float64", float),
+    STRING: ParameterKind("string", "string_value", None, None, str),
+    BYTE_ARRAY: ParameterKind("byte array", "byte_array_value", "byte_array", "ByteArray",
+                              _byte_values),
+    BOOL_ARRAY: ParameterKind("bool array", "bool_array_value", None, None,
+                              lambda v: [bool(x) for x in v]),
+    INTEGER_ARRAY: ParameterKind("integer array", "integer_array_value", None, None,
+                                 lambda v: [int(x) for x in v]),
+    DOUBLE_ARRAY: ParameterKind("double array", "double_array_value", "float64_array",
+                                "Float64Array", lambda v: [float(x) for x in v]),
+    STRING_ARRAY: ParameterKind("string array", "string_array_value", None, None,
+                                lambda v: [str(x) for x in v]),
+}
+#: Type code -> the name ROS uses in messages and errors.
+TYPE_NAMES = {NOT_SET: "not set", **{code: k.name for code, k in PARAMETER_KINDS.items()}}
 
 
 def to_foxglove(type_code, value):
@@ -53,7 +101,7 @@ def to_foxglove(type_code, value):
     type_code : int
         ROS ``ParameterType`` code.
     value : bool, int, float, str, bytes or list
-        The value of the field that ``type_code`` selects.
+        The value of the field that ``type_code`` selects (:attr:`ParameterKind.field`).
 
     Returns
     -------
@@ -62,25 +110,10 @@ def to_foxglove(type_code, value):
         ``"float64"`` for a double (so 1.0 stays a float on the wire), ``"float64_array"``,
         ``"byte_array"``, else None. ``(None, None)`` for an unset parameter.
     """
-    if type_code == DOUBLE:
-        return float(value), "float64"
-    if type_code == DOUBLE_ARRAY:
-        return [float(x) for x in value], "float64_array"
-    if type_code == BYTE_ARRAY:
-        return bytes(bytearray(int(b) & 0xFF if isinstance(b, int) else ord(b) for b in value)), "byte_array"
-    if type_code == BOOL:
-        return bool(value), None
-    if type_code == INTEGER:
-        return int(value), None
-    if type_code == STRING:
-        return str(value), None
-    if type_code == BOOL_ARRAY:
-        return [bool(x) for x in value], None
-    if type_code == INTEGER_ARRAY:
-        return [int(x) for x in value], None
-    if type_code == STRING_ARRAY:
-        return [str(x) for x in value], None
-    return None, None
+    kind = PARAMETER_KINDS.get(type_code)
+    if kind is None:
+        return None, None
+    return kind.native(value), kind.hint
 
 
 def _infer(value):

@@ -1,6 +1,9 @@
 """The engine's squeal-risk monitor: when to assess, what to report, for every mode of the bank.
 
-Owns: :class:`AssessmentSchedule` (when to assess) and :class:`RiskMonitor`: the periodic assessment at ``risk_rate_hz``, the
+Owns: :class:`AssessmentSchedule` (when to assess, :meth:`AssessmentSchedule.due`: the
+assessments of one tick in the monitor's order), :func:`classify_mode` (one mode's
+classification of its operating point, or WARN when it could not be linearised) and
+:class:`RiskMonitor`: the periodic assessment at ``risk_rate_hz``, the
 immediate one when an accepted input moved by more than ``risk_speed_step`` /
 ``risk_force_step``, level changes (reported at once), the squeal flag's changes
 and the critical-speed cache; per mode of the bank a classifier (thresholds and
@@ -14,7 +17,7 @@ mode; :func:`brake_squeal.stability.operating_point` agrees to ~1e-9 1/s), the c
 speed from its :meth:`~brake_squeal.assessment.BankLinearisation.critical_speeds` (as
 :func:`brake_squeal.stability.critical_speed_exact`, all modes in ~0.1 ms; kept per force).
 
-May import: the core, :mod:`brake_squeal.sim.risk`, :mod:`brake_squeal.sim.messages`.
+May import: ``assessment``, ``errors``, ``sim.messages``, ``sim.risk``.
 """
 
 import numpy as np
@@ -24,7 +27,7 @@ from brake_squeal.errors import BrakeSquealError
 from brake_squeal.sim.messages import ModeRisk, RiskReport
 from brake_squeal.sim.risk import RiskAssessment, RiskClassifier, RiskLevel
 
-__all__ = ["RiskMonitor", "AssessmentSchedule"]
+__all__ = ["RiskMonitor", "AssessmentSchedule", "classify_mode"]
 
 
 class AssessmentSchedule:
@@ -58,6 +61,27 @@ class AssessmentSchedule:
         return (self._v_eval is None or abs(speed - self._v_eval) > self._step_v
                 or abs(force - self._f_eval) > self._step_f * max(self._f_eval, self._f_contact))
 
+    def input_due(self, speed, force, stale=False):
+        """bool: accepted inputs are assessed at once (:meth:`RiskMonitor.on_inputs`): the
+        bank's assessment is STALE or the inputs :meth:`moved`."""
+        return stale or self.moved(speed, force)
+
+    def due(self, now, speed, force, inputs=True, stale=False):
+        """The assessments one tick at ``now`` [ns] makes, in :class:`RiskMonitor`'s order:
+        the input-triggered one (:meth:`RiskMonitor.on_inputs`, when ``inputs`` were
+        accepted), then the periodic one (:meth:`RiskMonitor.on_tick`).
+
+        Returns
+        -------
+        list of bool
+            One entry an assessment, ``True`` for the periodic one; call :meth:`evaluated`
+            after each.
+        """
+        due = [False] if inputs and self.input_due(speed, force, stale) else []
+        if self.periodic_due(now):
+            due.append(True)
+        return due
+
     def evaluated(self, speed, force):
         """An assessment of these inputs was made."""
         self._v_eval, self._f_eval = speed, force
@@ -74,6 +98,27 @@ class AssessmentSchedule:
         if self._next_ns <= now:
             self._next_ns = now + period
         return True
+
+
+def classify_mode(classifier, op, why="cannot assess"):
+    """One mode's assessment of its operating point, with its classifier's hysteresis.
+
+    Parameters
+    ----------
+    classifier : RiskClassifier
+    op : OperatingPoint or None
+        None: the mode could not be linearised (the classifier restarts; WARN, not squeal).
+    why : str
+        The reason reported for ``op is None``.
+
+    Returns
+    -------
+    RiskAssessment
+    """
+    if op is None:
+        classifier.reset()
+        return RiskAssessment(RiskLevel.WARN, False, why)
+    return classifier.classify(op)
 
 
 class _Mode:
@@ -162,7 +207,7 @@ class RiskMonitor:
 
         ``stale_reason(now) -> str`` says why the inputs are too old ("" when fresh).
         """
-        if self.assessment.level is RiskLevel.STALE or self.schedule.moved(speed, force):
+        if self.schedule.input_due(speed, force, self.assessment.level is RiskLevel.STALE):
             self.assess(now, speed, force, stale_reason, False, out)
 
     def on_tick(self, now, speed, force, stale_reason, out):
@@ -188,7 +233,7 @@ class RiskMonitor:
         """Linearise every mode at the held inputs (one compiled call; a mode whose inputs and
         parameters did not change keeps its linearisation) and classify each with its own
         hysteresis."""
-        modes = self._modes
+        modes, why = self._modes, ""
         try:
             if any(m.op is None or m.op.speed != speed or m.op.force != force for m in modes):
                 ops = self.linearisation.operating_points(speed, force)
@@ -199,11 +244,7 @@ class RiskMonitor:
         vcs = self._critical_speeds(force, refresh=periodic)
         for m, op, vc in zip(modes, ops, vcs):
             m.op = op
-            if op is None:
-                m.classifier.reset()
-                m.assessment = RiskAssessment(RiskLevel.WARN, False, why)
-            else:
-                m.assessment = m.classifier.classify(op)
+            m.assessment = classify_mode(m.classifier, op, why)
             m.critical_speed = float(vc)
 
     def _verdict(self):
