@@ -211,26 +211,7 @@ def read_fe_csv(path):
         mode name, no data rows.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise ParameterFileError(f"FE CEA file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterFileError(f"cannot read FE CEA file {path}: {exc}") from None
-    reader = csv.reader(text.splitlines())
-    try:
-        header = next(reader)
-    except StopIteration:
-        raise ParameterError(f"{path}: row 1: empty file (expected a header with "
-                             f"{', '.join(COLUMNS)})") from None
-    names = [h.strip().lower() for h in header]
-    index = {}
-    for col in COLUMNS:
-        if col not in names:
-            raise ParameterError(f"{_where(path, 1, col)}: missing from the header "
-                                 f"(found: {', '.join(h.strip() for h in header) or 'nothing'})")
-        index[col] = names.index(col)
-    i_note = names.index("source") if "source" in names else None
+    reader, index, i_note = _open_csv(path)
     modes = {}                                      # name -> dict(label, rows, values)
     labels = {}
     seen = {}                                       # (name, mu) -> count
@@ -238,20 +219,7 @@ def read_fe_csv(path):
         row = reader.line_num
         if not any(c.strip() for c in cells):
             continue
-        values = {}
-        for col in COLUMNS:
-            i = index[col]
-            cell = cells[i] if i < len(cells) else ""
-            if col == "mode":
-                if not cell.strip():
-                    raise ParameterError(f"{_where(path, row, col)}: empty mode id")
-                label = cell.strip()
-                try:
-                    values[col] = mode_name(label)
-                except ParameterError as exc:
-                    raise ParameterError(f"{_where(path, row, col)}: {exc}") from None
-            else:
-                values[col] = _number(path, row, col, cell)
+        values, label = _row_values(path, row, cells, index)
         name = values["mode"]
         other = labels.setdefault(name, label)
         if other != label:
@@ -272,23 +240,68 @@ def read_fe_csv(path):
             m[col].append(values[col])
     if not modes:
         raise ParameterError(f"{path}: row 2: no data rows after the header")
-    out = []
-    for name, m in modes.items():
-        mu = np.array(m["mu"])
-        distinct = np.unique(mu)
-        if distinct.size < 3:
-            rows = ", ".join(str(r) for r in m["rows"][:6]) + (", ..." if len(m["rows"]) > 6 else "")
-            raise ParameterError(f"{path}: row {m['rows'][0]}, column 'mu': mode {m['label']} has "
-                                 f"{distinct.size} distinct mu ({', '.join(f'{x:g}' for x in distinct)}; "
-                                 f"rows {rows}); a curve needs >= 3")
-        order = np.argsort(mu, kind="stable")
-        out.append(ModeData(name=name, label=m["label"], mu=mu[order],
-                            freq_hz=np.array(m["freq_hz"])[order],
-                            real_part=np.array(m["real_part"])[order],
-                            rows=np.array(m["rows"])[order], source=str(path),
-                            notes=tuple(m["notes"])))
-    return out
+    return [_mode_data(path, name, m) for name, m in modes.items()]
 
+
+def _open_csv(path):
+    """(csv reader after the header, column index of each of COLUMNS, index of ``source`` or
+    None) of the export at ``path``; raises as :func:`read_fe_csv`."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise ParameterFileError(f"FE CEA file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterFileError(f"cannot read FE CEA file {path}: {exc}") from None
+    reader = csv.reader(text.splitlines())
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise ParameterError(f"{path}: row 1: empty file (expected a header with "
+                             f"{', '.join(COLUMNS)})") from None
+    names = [h.strip().lower() for h in header]
+    index = {}
+    for col in COLUMNS:
+        if col not in names:
+            raise ParameterError(f"{_where(path, 1, col)}: missing from the header "
+                                 f"(found: {', '.join(h.strip() for h in header) or 'nothing'})")
+        index[col] = names.index(col)
+    return reader, index, (names.index("source") if "source" in names else None)
+
+
+def _row_values(path, row, cells, index):
+    """({column: the mode name or a number} of one data row, the row's mode id as written)."""
+    values, label = {}, None
+    for col in COLUMNS:
+        i = index[col]
+        cell = cells[i] if i < len(cells) else ""
+        if col == "mode":
+            if not cell.strip():
+                raise ParameterError(f"{_where(path, row, col)}: empty mode id")
+            label = cell.strip()
+            try:
+                values[col] = mode_name(label)
+            except ParameterError as exc:
+                raise ParameterError(f"{_where(path, row, col)}: {exc}") from None
+        else:
+            values[col] = _number(path, row, col, cell)
+    return values, label
+
+
+def _mode_data(path, name, m):
+    """The ModeData of one mode's collected rows ``m``, sorted by mu (>= 3 distinct mu)."""
+    mu = np.array(m["mu"])
+    distinct = np.unique(mu)
+    if distinct.size < 3:
+        rows = ", ".join(str(r) for r in m["rows"][:6]) + (", ..." if len(m["rows"]) > 6 else "")
+        raise ParameterError(f"{path}: row {m['rows'][0]}, column 'mu': mode {m['label']} has "
+                             f"{distinct.size} distinct mu ({', '.join(f'{x:g}' for x in distinct)}; "
+                             f"rows {rows}); a curve needs >= 3")
+    order = np.argsort(mu, kind="stable")
+    return ModeData(name=name, label=m["label"], mu=mu[order],
+                    freq_hz=np.array(m["freq_hz"])[order],
+                    real_part=np.array(m["real_part"])[order],
+                    rows=np.array(m["rows"])[order], source=str(path),
+                    notes=tuple(m["notes"]))
 
 def select_modes(modes, wanted):
     """The modes named in ``wanted`` (bank names or ids as written), in that order.

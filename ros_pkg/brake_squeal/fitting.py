@@ -263,10 +263,10 @@ def upper_eigenvalues(p, mu):
     if p.undamped:
         ma, mb = m[0, 0], m[1, 1]
         scale = p.k1                                       # numbers of order one
-        kk = k / scale
+        k_scaled = k / scale
         a = ma * mb
-        b = ma * kk[:, 1, 1] + mb * kk[:, 0, 0]
-        c = kk[:, 0, 0] * kk[:, 1, 1] - kk[:, 0, 1] * kk[:, 1, 0]
+        b = ma * k_scaled[:, 1, 1] + mb * k_scaled[:, 0, 0]
+        c = k_scaled[:, 0, 0] * k_scaled[:, 1, 1] - k_scaled[:, 0, 1] * k_scaled[:, 1, 0]
         sq = np.sqrt((b * b - 4.0 * a * c).astype(complex))
         s = np.stack([(-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)], axis=1) * scale
         lam = 1j * np.sqrt(-s)

@@ -101,7 +101,7 @@ def friction_coefficient(p, v, x_dot, force=None):
     ----------
     p : ModelParams
     v : float or ndarray
-        Disc sliding speed [m/s].
+        Disc sliding speed [m/s] (negative: a backward application).
     x_dot : float or ndarray
         Disc torsional velocity X' [m/s].
     force : float or ndarray, optional

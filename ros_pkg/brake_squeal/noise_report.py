@@ -231,17 +231,7 @@ def summarize(results, wall_s=None):
     results = list(results)
     n = len(results)
     squealing = [r for r in results if r.get("squeal")]
-    bands = [0] * len(BANDS)
-    outside = 0
-    for r in squealing:
-        k = band_index(r.get("freq_hz"))
-        if k is None:
-            outside += 1
-        else:
-            bands[k] += 1
-    by_band = [{"band_hz": [lo, hi], "center_hz": float(nom), "center_exact_hz": c,
-                "count": bands[k], "percent": _pct(bands[k], n)}
-               for k, (lo, hi, c, nom) in enumerate(BANDS)]
+    by_band, outside = _by_band(squealing, n)
 
     matrix = _matrix(results)
     kinds = sorted({r.get("kind") or "" for r in results})
@@ -257,16 +247,7 @@ def summarize(results, wall_s=None):
         for m in r.get("modes") or ():
             modes.setdefault(m["name"], 0)
             modes[m["name"]] += bool(m.get("squeal"))
-    keys = ("section", "index", "kind", "speed", "speed_to", "pressure", "temperature", "squeal",
-            "squeal_s", "freq_hz", "peak_y_dot", "level_db")
-    slim = []
-    for r in results:
-        row = {k: r.get(k) for k in keys}
-        row["temperature"] = _temp(row["temperature"])
-        row["squeal"] = bool(row["squeal"])
-        for k in ("freq_hz", "level_db", "peak_y_dot", "squeal_s"):
-            row[k] = _finite(row[k])
-        slim.append(row)
+    slim = [_slim(r) for r in results]
     out = {
         "applications": n,
         "squealing": len(squealing),
@@ -283,6 +264,38 @@ def summarize(results, wall_s=None):
         "wall_s": None if wall_s is None else float(wall_s),
     }
     return out
+
+
+
+def _by_band(squealing, n):
+    """(per 1/3-octave band its count and percent of all ``n`` applications, the count of
+    squealing applications outside the bands or without a frequency)."""
+    bands = [0] * len(BANDS)
+    outside = 0
+    for r in squealing:
+        k = band_index(r.get("freq_hz"))
+        if k is None:
+            outside += 1
+        else:
+            bands[k] += 1
+    return [{"band_hz": [lo, hi], "center_hz": float(nom), "center_exact_hz": c,
+             "count": bands[k], "percent": _pct(bands[k], n)}
+            for k, (lo, hi, c, nom) in enumerate(BANDS)], outside
+
+
+#: The keys of a record in a summary's ``results``.
+_SLIM_KEYS = ("section", "index", "kind", "speed", "speed_to", "pressure", "temperature", "squeal",
+              "squeal_s", "freq_hz", "peak_y_dot", "level_db")
+
+
+def _slim(r):
+    """A record's summary entry (:data:`_SLIM_KEYS`; non-finite numbers as None)."""
+    row = {k: r.get(k) for k in _SLIM_KEYS}
+    row["temperature"] = _temp(row["temperature"])
+    row["squeal"] = bool(row["squeal"])
+    for k in ("freq_hz", "level_db", "peak_y_dot", "squeal_s"):
+        row[k] = _finite(row[k])
+    return row
 
 
 def _csv_value(x):

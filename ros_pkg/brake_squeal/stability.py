@@ -153,11 +153,8 @@ def operating_point(p, v, force=None, hopf=None):
 
     Parameters
     ----------
-    p : ModelParams
-    v : float
-        Disc sliding speed [m/s].
-    force : float, optional
-        Brake force [N] (default ``p.F_brake``).
+    p, v, force
+        As :func:`steady_state`.
     hopf : HopfPoint, optional
         Precomputed Hopf point of ``p`` (saves ~5 us undamped, ~5 ms damped).
 
@@ -209,26 +206,26 @@ def operating_points(modes, v, force=None, hopfs=None):
                               for f in ("m1", "m2", "k1", "k2", "c1", "c2"))
     t = np.tan(np.array([p.theta for p in modes]))
     n = len(modes)
-    kk = np.empty((n, 2, 2))
-    kk[:, 0, 0] = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
-    kk[:, 0, 1] = k1 * (mu - t)
-    kk[:, 1, 0] = -k1 * t
-    kk[:, 1, 1] = k1
-    cc = np.empty((n, 2, 2))
-    cc[:, 0, 0] = c1 * (t * t - mu * t) + c2 * (1.0 + mu * t)
-    cc[:, 0, 1] = c1 * (mu - t)
-    cc[:, 1, 0] = -c1 * t
-    cc[:, 1, 1] = c1
+    stiff = np.empty((n, 2, 2))
+    stiff[:, 0, 0] = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
+    stiff[:, 0, 1] = k1 * (mu - t)
+    stiff[:, 1, 0] = -k1 * t
+    stiff[:, 1, 1] = k1
+    damp = np.empty((n, 2, 2))
+    damp[:, 0, 0] = c1 * (t * t - mu * t) + c2 * (1.0 + mu * t)
+    damp[:, 0, 1] = c1 * (mu - t)
+    damp[:, 1, 0] = -c1 * t
+    damp[:, 1, 1] = c1
     rhs = np.zeros((n, 2, 1))
     rhs[:, 1, 0] = -force
-    xs = np.linalg.solve(kk, rhs)[:, :, 0]
+    xs = np.linalg.solve(stiff, rhs)[:, :, 0]
     minv = np.empty((n, 2))
     minv[:, 0] = 1.0 / (m2 * (t * t + 1.0))
     minv[:, 1] = 1.0 / m1
     a = np.zeros((n, 4, 4))
     a[:, 0, 2] = a[:, 1, 3] = 1.0
-    a[:, 2:4, 0:2] = -minv[:, :, None] * kk
-    a[:, 2:4, 2:4] = -minv[:, :, None] * cc
+    a[:, 2:4, 0:2] = -minv[:, :, None] * stiff
+    a[:, 2:4, 2:4] = -minv[:, :, None] * damp
     slope = np.array([friction_slope(p, v, force) for p in modes])
     dk_x = t * (k2 - k1) * xs[:, 0] + k1 * xs[:, 1]
     a[:, 2, 2] -= minv[:, 0] * dk_x * slope

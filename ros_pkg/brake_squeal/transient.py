@@ -328,7 +328,7 @@ def simulate_bank(bank, speed, force=None, duration=0.5, steps_per_period=DEFAUL
     out, out_mu = np.empty((m, n, 4)), np.empty((m, n))
     out.fill(0.0)
     out_mu.fill(0.0)
-    ns, hs = integ.steps_per_sample(decimation), integ.mode_dts(decimation)
+    integ.steps_per_sample(decimation)          # plans the lanes before the timed call
     if n == 1:
         warm_up()
     else:
@@ -339,20 +339,29 @@ def simulate_bank(bank, speed, force=None, duration=0.5, steps_per_period=DEFAUL
         states, mu = integ.advance(n_steps, speed, force, decimation, out, out_mu)
     except DivergenceError as exc:
         (states, mu), err = exc.result, exc
-    wall = time.perf_counter() - t0
-    k = states.shape[0]
-    if n == 1:
-        mode_steps = np.array([integ.steps], dtype=np.int64)
-    else:
-        mode_steps = (integ.steps // decimation) * ns
-    res = BankResult(t=(np.arange(k) + 1) * decimation * dt, states=states, mu=mu, names=bank.names,
-                     dt=dt, dts=hs, steps_per_sample=ns, reference=integ.reference, steps=integ.steps,
-                     wall_s=wall, final_state=integ.state.copy(), diverged=err is not None,
-                     diverged_mode=None if err is None else err.mode,
-                     speed=np.full(k, speed), force=np.full(k, force), mode_steps=mode_steps)
+    res = _bank_result(integ, decimation, states, mu, time.perf_counter() - t0, speed, force, err)
     if err is not None:
         exc = DivergenceError(f"simulation diverged (non-finite state) in mode {err.mode_name} at "
-                              f"t = {integ.time_s:.6g} s; {k} samples up to there are kept", result=res)
+                              f"t = {integ.time_s:.6g} s; {res.t.size} samples up to there are kept",
+                              result=res)
         exc.mode, exc.mode_name = err.mode, err.mode_name
         raise exc
     return res
+
+
+def _bank_result(integ, decimation, states, mu, wall, speed, force, err):
+    """The BankResult of a run of ``integ`` (BankIntegrator) that wrote ``states``
+    (k, n_modes, 4) and ``mu`` (k, n_modes) in ``wall`` [s] at constant (speed [m/s],
+    force [N]); ``err`` the DivergenceError that stopped it, or None."""
+    k, dt = states.shape[0], integ.dt
+    ns, hs = integ.steps_per_sample(decimation), integ.mode_dts(decimation)
+    if integ.n_modes == 1:
+        mode_steps = np.array([integ.steps], dtype=np.int64)
+    else:
+        mode_steps = (integ.steps // decimation) * ns
+    return BankResult(t=(np.arange(k) + 1) * decimation * dt, states=states, mu=mu,
+                      names=integ.bank.names, dt=dt, dts=hs, steps_per_sample=ns,
+                      reference=integ.reference, steps=integ.steps, wall_s=wall,
+                      final_state=integ.state.copy(), diverged=err is not None,
+                      diverged_mode=None if err is None else err.mode,
+                      speed=np.full(k, speed), force=np.full(k, force), mode_steps=mode_steps)

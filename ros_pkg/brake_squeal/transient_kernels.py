@@ -94,6 +94,26 @@ def _accel(k, x, y, xd, yd):
     return xdd, ydd, mu * k[18]
 
 
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _rk4_step(k, h, x, y, xd, yd):
+    """One classic RK4 step of size ``h`` (the step of every kernel; compiled into the bank's
+    vector loop the results agree with :func:`rk4_segments`'s to rounding, not bit for bit).
+
+    ``h = 0`` leaves a finite state unchanged (the padding steps of a bank)."""
+    h2, h6 = 0.5 * h, h / 6.0
+    a1x, a1y, _m = _accel(k, x, y, xd, yd)
+    vx2, vy2 = xd + h2 * a1x, yd + h2 * a1y
+    a2x, a2y, _m = _accel(k, x + h2 * xd, y + h2 * yd, vx2, vy2)
+    vx3, vy3 = xd + h2 * a2x, yd + h2 * a2y
+    a3x, a3y, _m = _accel(k, x + h2 * vx2, y + h2 * vy2, vx3, vy3)
+    vx4, vy4 = xd + h * a3x, yd + h * a3y
+    a4x, a4y, _m = _accel(k, x + h * vx3, y + h * vy3, vx4, vy4)
+    return (x + h6 * (xd + 2.0 * vx2 + 2.0 * vx3 + vx4),
+            y + h6 * (yd + 2.0 * vy2 + 2.0 * vy3 + vy4),
+            xd + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+            yd + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y))
+
+
 @numba.njit(cache=True, fastmath=_FASTMATH)
 def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
     """Advance ``state`` (4,) in place over segments of constant inputs.
@@ -104,23 +124,12 @@ def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_
     carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
     """
     x, y, xd, yd = state[0], state[1], state[2], state[3]
-    h2, h6 = 0.5 * dt, dt / 6.0
     n_out, done = 0, 0
     cap = out.shape[0]
     for s in range(seg_v.shape[0]):
         k = _coeffs(pv, seg_v[s], seg_f[s])
         for _ in range(seg_steps[s]):
-            a1x, a1y, mu = _accel(k, x, y, xd, yd)
-            vx2, vy2 = xd + h2 * a1x, yd + h2 * a1y
-            a2x, a2y, _m = _accel(k, x + h2 * xd, y + h2 * yd, vx2, vy2)
-            vx3, vy3 = xd + h2 * a2x, yd + h2 * a2y
-            a3x, a3y, _m = _accel(k, x + h2 * vx2, y + h2 * vy2, vx3, vy3)
-            vx4, vy4 = xd + dt * a3x, yd + dt * a3y
-            a4x, a4y, _m = _accel(k, x + dt * vx3, y + dt * vy3, vx4, vy4)
-            nx = x + h6 * (xd + 2.0 * vx2 + 2.0 * vx3 + vx4)
-            ny = y + h6 * (yd + 2.0 * vy2 + 2.0 * vy3 + vy4)
-            nxd = xd + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
-            nyd = yd + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
+            nx, ny, nxd, nyd = _rk4_step(k, dt, x, y, xd, yd)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 state[0], state[1], state[2], state[3] = x, y, xd, yd
@@ -177,26 +186,6 @@ def rhs(p, s, v, force=None):
     return np.array([s[2], s[3], xdd, ydd])
 
 # ---------------------------------------------------------------- banks of modes
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _rk4_step(k, h, x, y, xd, yd):
-    """One classic RK4 step of size ``h``: the expressions of :func:`rk4_segments` (compiled
-    into a vector loop the results agree with it to rounding, not bit for bit).
-
-    ``h = 0`` leaves a finite state unchanged (the padding steps of a bank)."""
-    h2, h6 = 0.5 * h, h / 6.0
-    a1x, a1y, _m = _accel(k, x, y, xd, yd)
-    vx2, vy2 = xd + h2 * a1x, yd + h2 * a1y
-    a2x, a2y, _m = _accel(k, x + h2 * xd, y + h2 * yd, vx2, vy2)
-    vx3, vy3 = xd + h2 * a2x, yd + h2 * a2y
-    a3x, a3y, _m = _accel(k, x + h2 * vx2, y + h2 * vy2, vx3, vy3)
-    vx4, vy4 = xd + h * a3x, yd + h * a3y
-    a4x, a4y, _m = _accel(k, x + h * vx3, y + h * vy3, vx4, vy4)
-    return (x + h6 * (xd + 2.0 * vx2 + 2.0 * vx3 + vx4),
-            y + h6 * (yd + 2.0 * vy2 + 2.0 * vy3 + vy4),
-            xd + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
-            yd + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y))
-
-
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _lane(lane_k, i, signed):
     """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``lane_k`` (18, L)."""

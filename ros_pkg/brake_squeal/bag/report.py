@@ -1,7 +1,7 @@
 """Offline analysis of a recorded run: squeal episodes, critical speed, input health.
 
 Owns: the ``analyze`` report (episodes, critical speed, input gaps, plots).
-May import: ``bag.reader``, the core (plots, errors), ``sim.topics``; never rclpy.
+May import: ``bag.reader``, ``plots`` (inside the plotting functions), ``sim.topics``; never rclpy.
 
 Works on recordings made by the node, by ``brake-squeal record`` and by rosbag2
 (same profile). Decoding is pure Python (no ROS needed).
@@ -211,8 +211,26 @@ def load_run(path):
     except ValueError:
         pad_radius = _DEFAULT_PAD_RADIUS_M
     joint = params.get("wheel_joint", "")
-    decode = bag.decoder()
     t0 = info.start_ns or 0
+    pres, wheel, vib, risk, risk_rows, vib_rows, order = _decode_topics(
+        bag, t0, joint, _param_mode_names(params))
+    return RunData(
+        t0_ns=t0, pressure=np.array(pres, dtype=float).reshape(-1, 2),
+        wheel=np.array(wheel, dtype=float).reshape(-1, 2),
+        vibration={k: np.asarray(v, dtype=float) for k, v in vib.items()},
+        risk={k: np.asarray(v, dtype=float) for k, v in risk.items()},
+        counts={t.name: t.count for t in info.topics}, duration_s=info.duration_s,
+        pad_radius=pad_radius, params=params, damage=info.damage, mode_names=list(order),
+        risk_modes=_per_mode_arrays(risk_rows, order, _RISK_MODE_FIELDS),
+        vibration_modes=_per_mode_arrays(vib_rows, order, _VIB_MODE_FIELDS))
+
+
+def _decode_topics(bag, t0, joint, param_names):
+    """The run's inputs, vibration and risk decoded: (pressure rows (t [s], Pa), wheel rows
+    (t [s], rad/s), vibration and risk columns by field, the risk and vibration messages' per-mode
+    rows, the mode names in bank order). ``t0`` [ns] is the run's start, ``param_names`` the
+    recorded bank's mode names (empty: unknown)."""
+    decode = bag.decoder()
     pres, wheel = [], []
     vib = {k: [] for k in ("t",) + _VIB_FIELDS}
     risk = {k: [] for k in ("t",) + _RISK_FIELDS}
@@ -220,7 +238,6 @@ def load_run(path):
     risk_rows, vib_rows, order = [], [], []
     names_now = first_names = None                # None: no SquealRisk with mode_names yet
     pending = []                                  # vibration rows read before the first names
-    param_names = _param_mode_names(params)
 
     def note(row):
         for name in row:
@@ -258,15 +275,7 @@ def load_run(path):
         note(row)
     if param_names:                               # the recorded bank order first
         order = [n for n in param_names if n in order] + [n for n in order if n not in param_names]
-    return RunData(
-        t0_ns=t0, pressure=np.array(pres, dtype=float).reshape(-1, 2),
-        wheel=np.array(wheel, dtype=float).reshape(-1, 2),
-        vibration={k: np.asarray(v, dtype=float) for k, v in vib.items()},
-        risk={k: np.asarray(v, dtype=float) for k, v in risk.items()},
-        counts={t.name: t.count for t in info.topics}, duration_s=info.duration_s,
-        pad_radius=pad_radius, params=params, damage=info.damage, mode_names=list(order),
-        risk_modes=_per_mode_arrays(risk_rows, order, _RISK_MODE_FIELDS),
-        vibration_modes=_per_mode_arrays(vib_rows, order, _VIB_MODE_FIELDS))
+    return pres, wheel, vib, risk, risk_rows, vib_rows, order
 
 
 def _rate_stats(t):
@@ -441,16 +450,23 @@ def plot_report(run, summary, out_dir):
     list of Path
     """
     from pathlib import Path
+    out_dir = Path(out_dir)
+    return [_plot_risk_timeline(run, summary, out_dir), _plot_frequency(run, out_dir),
+            _plot_phase_portrait(run, summary, out_dir), _plot_input_gaps(run, out_dir)]
 
+
+def _mode_colours(run):
+    """(mode names, a bank of several, a colour per name) of the report's figures."""
+    names = list(run.mode_names)
+    return names, len(names) > 1, {n: f"C{i % 10}" for i, n in enumerate(names)}
+
+
+def _plot_risk_timeline(run, summary, out_dir):
+    """Speed, pressure, growth rate and flag over the run (a lane per mode for a bank)."""
     from brake_squeal import plots
     plt = plots.plt
-    out_dir = Path(out_dir)
-    written = []
-    r, v = run.risk, run.vibration
-
-    names = list(run.mode_names)
-    bank = len(names) > 1
-    colours = {n: f"C{i % 10}" for i, n in enumerate(names)}
+    r = run.risk
+    names, bank, colours = _mode_colours(run)
     if bank:    # a lane per mode under the overall flag: which mode squealed when
         fig, axes = plt.subplots(5, 1, figsize=(10, 11 + 0.25 * len(names)), sharex=True,
                                  gridspec_kw={"height_ratios": [1, 1, 1, 1, 0.3 + 0.2 * len(names)]})
@@ -503,8 +519,15 @@ def plot_report(run, summary, out_dir):
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle("squeal risk over the run")
-    written.append(plots.save_figure(fig, out_dir / "risk_timeline.png"))
+    return plots.save_figure(fig, out_dir / "risk_timeline.png")
 
+
+def _plot_frequency(run, out_dir):
+    """The dominant frequency and the vibration window summary over the run."""
+    from brake_squeal import plots
+    plt = plots.plt
+    v = run.vibration
+    names, bank, colours = _mode_colours(run)
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
     if v["t"].size:
         if bank:
@@ -523,8 +546,14 @@ def plot_report(run, summary, out_dir):
     b.legend(fontsize=8)
     for ax in (a, b):
         ax.grid(alpha=0.3)
-    written.append(plots.save_figure(fig, out_dir / "frequency.png"))
+    return plots.save_figure(fig, out_dir / "frequency.png")
 
+
+def _plot_phase_portrait(run, summary, out_dir):
+    """Phase portraits of the samples in squeal episodes."""
+    from brake_squeal import plots
+    plt = plots.plt
+    v = run.vibration
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.2))
     sel = np.zeros(v["t"].size, dtype=bool)
     for e in summary["squeal_episodes"]:
@@ -536,8 +565,13 @@ def plot_report(run, summary, out_dir):
     b.set(xlabel="Y [um]", ylabel="Y' [m/s]", title="(samples at the state rate)")
     for ax in (a, b):
         ax.grid(alpha=0.3)
-    written.append(plots.save_figure(fig, out_dir / "phase_portrait.png"))
+    return plots.save_figure(fig, out_dir / "phase_portrait.png")
 
+
+def _plot_input_gaps(run, out_dir):
+    """Inter-arrival gaps of the inputs."""
+    from brake_squeal import plots
+    plt = plots.plt
     fig, ax = plt.subplots(figsize=(10, 3.6))
     for data, label in ((run.pressure, TOPIC_PRESSURE), (run.wheel, TOPIC_WHEEL)):
         if data.shape[0] > 1:
@@ -546,5 +580,4 @@ def plot_report(run, summary, out_dir):
     ax.set_yscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    written.append(plots.save_figure(fig, out_dir / "input_gaps.png"))
-    return written
+    return plots.save_figure(fig, out_dir / "input_gaps.png")

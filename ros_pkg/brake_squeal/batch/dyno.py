@@ -200,14 +200,14 @@ _CACHES = OrderedDict()
 
 
 def _cache(bank):
-    c = _CACHES.get(bank)
-    if c is None:
-        c = _CACHES[bank] = _BankCache(bank)
+    cache = _CACHES.get(bank)
+    if cache is None:
+        cache = _CACHES[bank] = _BankCache(bank)
         if len(_CACHES) > _BANKS_MAX:
             _CACHES.popitem(last=False)
     else:
         _CACHES.move_to_end(bank)
-    return c
+    return cache
 
 
 # --------------------------------------------------------------------------- the node's flag
@@ -350,14 +350,7 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
     s_max = int(n_samp.max())
     edges = np.round(np.arange(k_max + 1) * bp / sdt).astype(np.int64)
     edges[-1] = max(edges[-1], s_max)
-    speeds = np.empty((n_apps, k_max))
-    fb = np.zeros((n_apps, k_max), dtype=bool)          # the node's (bank) flag
-    fm = np.zeros((n_apps, n_modes, k_max), dtype=bool)  # each mode's
-    for j, a in enumerate(apps):
-        v = _ticks(a, config)[3]
-        speeds[j, :v.size], speeds[j, v.size:] = v, v[-1]
-        fm[j, :, :v.size] = flags[j]
-        fb[j, :v.size] = flags[j].any(axis=0)
+    speeds, fb, fm = _tick_inputs(apps, flags, config, n_modes, k_max)
     force = np.array([a.pressure * config.force_per_pascal for a in apps])
     alive = np.ones((1, n_apps), dtype=bool)
     if n_modes == 1:     # one member per application, all in one parallel kernel call
@@ -412,10 +405,37 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         for j in hot:
             seg = (y[j] * mask[j]).reshape(rows, _SEGS, NFFT) * _HANN
             psd[j] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=1)
+    return _records(apps, banks, flags, fb, bp, (peak, mode_peak, psd, diverged), fs, min_squeal_s)
+
+
+def _tick_inputs(apps, flags, config, n_modes, k_max):
+    """Per application and tick (``k_max`` ticks; an application's last value held past its
+    end): the speed (n_apps, k_max) [m/s], the node's (bank) flag (n_apps, k_max) and each
+    mode's (n_apps, n_modes, k_max)."""
+    n_apps = len(apps)
+    speeds = np.empty((n_apps, k_max))
+    fb = np.zeros((n_apps, k_max), dtype=bool)          # the node's (bank) flag
+    fm = np.zeros((n_apps, n_modes, k_max), dtype=bool)  # each mode's
+    for j, a in enumerate(apps):
+        v = _ticks(a, config)[3]
+        speeds[j, :v.size], speeds[j, v.size:] = v, v[-1]
+        fm[j, :, :v.size] = flags[j]
+        fb[j, :v.size] = flags[j].any(axis=0)
+    return speeds, fb, fm
+
+
+def _records(apps, banks, flags, fb, bp, sums, fs, min_squeal_s):
+    """The result records of ``apps`` from their flags (``flags`` per mode, ``fb`` the bank's,
+    ticks of ``bp`` [s]) and ``sums`` = (peak |Y'| (n_apps,), each mode's (n_apps, n_modes)
+    [m/s], summed power spectra (n_apps, rows, NFFT // 2 + 1), diverged (n_apps,)); ``fs``
+    the sample rate [Hz]."""
+    peak, mode_peak, psd, diverged = sums
+    n_modes, rows = mode_peak.shape[1], psd.shape[1]
     records = []
     for j, a in enumerate(apps):
+        n_ticks = flags[j].shape[1]
         mode_s = [_flag_seconds(flags[j][i], bp, a.duration) for i in range(n_modes)]
-        bank_s = _flag_seconds(fb[j, :n_ticks[j]], bp, a.duration)
+        bank_s = _flag_seconds(fb[j, :n_ticks], bp, a.duration)
         squeal = bank_s >= min_squeal_s - 1e-9
         modes = []
         for i, name in enumerate(banks[j].names):

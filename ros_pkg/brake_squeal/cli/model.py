@@ -4,9 +4,12 @@ Owns: their arguments, handlers and output (tables, JSON); the work is done by
 :mod:`brake_squeal.cea` and :mod:`brake_squeal.fitting` (``fit`` compares both
 methods with :func:`brake_squeal.fitting.compare_methods`; ``fit --fe-csv`` fits a
 bank to an FE CEA export with :func:`brake_squeal.fe_cea.fit_fe_modes`).
-
-May import: the core (cea, fitting, fe_cea, bank, params, plots, errors, validation) and
-:mod:`brake_squeal.cli.common`; no sim, bag or ROS module.
+``cea`` prints the complex eigenvalue analysis itself: LAPACK eigenvalues of the state
+matrix over the mu grid and :func:`brake_squeal.cea.hopf_point` over its range (Brent's
+method when damped) -- the reference figures, not the steady-sliding linearisation, which
+production code takes from :mod:`brake_squeal.assessment`.
+May import: ``bank``, ``cea``, ``errors``, ``fe_cea``, ``fitting``, ``params``, ``plots``,
+``validation``, ``cli.common``; no sim, bag or ROS module.
 """
 
 import math

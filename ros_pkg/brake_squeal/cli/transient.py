@@ -253,6 +253,11 @@ def _plot_bank(r, path, title, zoom_s=0.003):
 
 
 # ------------------------------------------------------------------- sweep
+def _bank_and_speeds(args):
+    """(Bank of the parameter options, the ``--speed`` range (n,) [m/s])."""
+    return bank_from_args(args), parse_range(args.speed, "--speed")
+
+
 def _sweep_arguments(p):
     add_param_options(p)
     p.add_argument("--speed", required=True, metavar="START:STOP:STEP|LIST")
@@ -267,8 +272,7 @@ def _sweep_arguments(p):
                   help="limit-cycle amplitude and growth versus disc speed")
 def _cmd_sweep(args):
     from brake_squeal import analysis, assessment, stability
-    bank = bank_from_args(args)
-    speeds = parse_range(args.speed, "--speed")
+    bank, speeds = _bank_and_speeds(args)
     check_range("--duration", args.duration, 0.1, None, low_open=True)
     if bank.n_modes > 1:
         return _bank_speeds(args, bank, speeds, "sweep")
@@ -330,8 +334,7 @@ def _stability_arguments(p):
                   help="critical speed: linearised vs transient criterion")
 def _cmd_stability(args):
     from brake_squeal import analysis, assessment, stability
-    bank = bank_from_args(args)
-    speeds = parse_range(args.speed, "--speed")
+    bank, speeds = _bank_and_speeds(args)
     threshold = check_positive("--threshold", args.threshold)
     if speeds.size < 2:
         raise ParameterError("--speed needs at least 2 speeds")

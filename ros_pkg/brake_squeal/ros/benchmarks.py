@@ -503,16 +503,40 @@ def _bench_study(quick=False):
     same run), the issue's 5,000 x 10 linear study on the embedded cluster, and the speed-up
     of 2 Dask workers over 1 on a transient-criterion study (``quick``: the same steps with
     :data:`STUDY_SIZES_QUICK`; the keys keep the full sizes' names)."""
-    import numpy as np
-    from brake_squeal import assessment, cea, stability
     from brake_squeal.bank import Bank
     from brake_squeal.params import ModelParams
-    from brake_squeal.batch import study as st
     from brake_squeal.sim.config import NodeConfig
-    from brake_squeal.batch.executor import Executor, open_executor
     bank, config = Bank.of(ModelParams()), NodeConfig()
     size = STUDY_SIZES_QUICK if quick else STUDY_SIZES
-    # 1. assessments per second on one core (this process is pinned), side by side
+    rates, about = _study_assessment_rates(size, bank, config)
+    with _all_cpus():
+        runs, spec5, spec_t = _study_runs(size, bank, config)
+    return {
+        **rates, **runs,
+        "transient_study": f"{spec_t.samples} samples x {len(spec_t.operating_points)} points, "
+                           f"{spec_t.duration_s:g} s runs, 4 samples per task",
+        "speedup_2_over_1": runs["transient_1_worker_s"] / runs["transient_2_workers_s"],
+        "speedup_target": 1.6,
+        "method": f"assessments: assess_grid over {about[0]:,} samples x {about[1]} operating "
+                  f"points, best of {size['repeats']}, "
+                  "pinned to one core; per point: stability.operating_point (LAPACK eigvals, the Hopf "
+                  f"point precomputed as the node caches it) over {about[2]} of the same pairs, best of "
+                  f"{size['repeats']}, same run. {spec5.samples} x {len(spec5.operating_points)} (the "
+                  "study_5000x10 keys): brake-squeal study's default "
+                  "embedded cluster (one worker process per CPU), total = cluster start + study + "
+                  "close. Speed-up: embedded clusters of 1 and 2 worker processes, wall time of the "
+                  "study after a warm-up task per worker (cluster start excluded, stated apart)",
+    }
+
+
+def _study_assessment_rates(size, bank, config):
+    """Assessments per second on one core (this process is pinned), the batched compiled
+    path and the per-point LAPACK reference side by side: (figures, (samples, operating
+    points, per-point pairs))."""
+    import numpy as np
+    from brake_squeal import assessment, cea, stability
+    from brake_squeal.batch import study as st
+    from brake_squeal.params import ModelParams
     spec = st.parse_spec({**_STUDY_DOC, "samples": size["batched"]}, bank)
     values = st.draw(spec, 0, spec.samples)
     pv, _valid = st.param_rows(spec, bank, values)
@@ -524,7 +548,6 @@ def _bench_study(quick=False):
         t0 = time.perf_counter()
         g, _f = assessment.assess_grid(pv, speeds, forces)
         batched.append(time.perf_counter() - t0)
-    n_batched = g.size
     n_point = size["per_point"]
     plist = [ModelParams().replace(mu_s=float(values[i, 0]), k1=float(values[i, 1]),
                                    theta=float(values[i, 2])) for i in range(n_point // speeds.size)]
@@ -535,58 +558,49 @@ def _bench_study(quick=False):
         ref = np.array([[stability.operating_point(p, v, f, h).max_real_part
                          for v, f in zip(speeds, forces)] for p, h in zip(plist, hopfs)])
         point.append(time.perf_counter() - t0)
-    point_s = min(point)
-    err = float(np.abs(ref - g[:len(plist)]).max())
-    per_s = n_batched / min(batched)
-    point_per_s = ref.size / point_s
-    # 2. the issue's study on the embedded cluster (every CPU), start-up stated
+    per_s, point_per_s = g.size / min(batched), ref.size / min(point)
+    return ({"assessments_per_s_one_core": per_s, "assessments_target_per_s": 1_000_000,
+             "batched_assessments": g.size, "batched_wall_s": min(batched),
+             "per_point_assessments_per_s": point_per_s, "per_point_us": 1e6 / point_per_s,
+             "batched_over_per_point": per_s / point_per_s,
+             "max_abs_growth_difference_per_s": float(np.abs(ref - g[:len(plist)]).max())},
+            (spec.samples, speeds.size, ref.size))
+
+
+def _study_runs(size, bank, config):
+    """The issue's study on the embedded cluster (every CPU, start-up stated) and in process,
+    and a transient study on 1 and 2 workers: (figures, the linear spec, the transient spec)."""
+    import numpy as np
+    from brake_squeal.batch import study as st
+    from brake_squeal.batch.executor import Executor, open_executor
     spec5 = st.parse_spec({**_STUDY_DOC, "samples": size["linear"]}, bank)
-    with _all_cpus():
-        t0 = time.perf_counter()
-        with open_executor() as ex:
-            r = st.run_study(spec5, bank, config, ex)
-            start_s, workers = ex.start_s, ex.workers
-        total5 = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        r1 = st.run_study(spec5, bank, config, Executor("in-process", 1))
-        inproc5 = time.perf_counter() - t0
-        same = all(np.array_equal(r.arrays[k], r1.arrays[k], equal_nan=True) for k in r.arrays)
-        # 3. 2 workers over 1: a transient study (compute-bound, small results)
-        spec_t = st.parse_spec({**_STUDY_DOC, "samples": size["transient"], "criterion": "transient",
-                                "transient": {"duration_s": size["transient_s"]}}, bank)
-        walls, starts = {}, {}
-        for n in (1, 2):
-            with open_executor(n) if n > 1 else _one_worker_cluster() as ex:
-                st.run_study(st.parse_spec({**_STUDY_DOC, "samples": 2 * n, "criterion": "transient",
-                                            "transient": {"duration_s": 0.05}}, bank),
-                             bank, config, ex, 1)         # load the kernels in every worker
-                rt = st.run_study(spec_t, bank, config, ex, 4)
-                walls[n], starts[n] = rt.wall_s, ex.start_s
-    return {
-        "assessments_per_s_one_core": per_s, "assessments_target_per_s": 1_000_000,
-        "batched_assessments": n_batched, "batched_wall_s": min(batched),
-        "per_point_assessments_per_s": point_per_s, "per_point_us": 1e6 / point_per_s,
-        "batched_over_per_point": per_s / point_per_s,
-        "max_abs_growth_difference_per_s": err,
-        "study_5000x10_total_s": total5, "study_5000x10_target_s": 5.0,
-        "study_5000x10_cluster_start_s": start_s, "study_5000x10_wall_s": r.wall_s,
-        "study_5000x10_workers": workers, "study_5000x10_in_process_s": inproc5,
-        "study_5000x10_same_as_in_process": same,
-        "transient_study": f"{spec_t.samples} samples x {len(spec_t.operating_points)} points, "
-                           f"{spec_t.duration_s:g} s runs, 4 samples per task",
-        "transient_1_worker_s": walls[1], "transient_2_workers_s": walls[2],
-        "speedup_2_over_1": walls[1] / walls[2], "speedup_target": 1.6,
-        "cluster_start_1_worker_s": starts[1], "cluster_start_2_workers_s": starts[2],
-        "method": f"assessments: assess_grid over {spec.samples:,} samples x {speeds.size} operating "
-                  f"points, best of {size['repeats']}, "
-                  "pinned to one core; per point: stability.operating_point (LAPACK eigvals, the Hopf "
-                  f"point precomputed as the node caches it) over {ref.size} of the same pairs, best of "
-                  f"{size['repeats']}, same run. {spec5.samples} x {len(spec5.operating_points)} (the "
-                  "study_5000x10 keys): brake-squeal study's default "
-                  "embedded cluster (one worker process per CPU), total = cluster start + study + "
-                  "close. Speed-up: embedded clusters of 1 and 2 worker processes, wall time of the "
-                  "study after a warm-up task per worker (cluster start excluded, stated apart)",
-    }
+    t0 = time.perf_counter()
+    with open_executor() as ex:
+        r = st.run_study(spec5, bank, config, ex)
+        start_s, workers = ex.start_s, ex.workers
+    total5 = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    r1 = st.run_study(spec5, bank, config, Executor("in-process", 1))
+    inproc5 = time.perf_counter() - t0
+    same = all(np.array_equal(r.arrays[k], r1.arrays[k], equal_nan=True) for k in r.arrays)
+    # 2 workers over 1: a transient study (compute-bound, small results)
+    spec_t = st.parse_spec({**_STUDY_DOC, "samples": size["transient"], "criterion": "transient",
+                            "transient": {"duration_s": size["transient_s"]}}, bank)
+    walls, starts = {}, {}
+    for n in (1, 2):
+        with open_executor(n) if n > 1 else _one_worker_cluster() as ex:
+            st.run_study(st.parse_spec({**_STUDY_DOC, "samples": 2 * n, "criterion": "transient",
+                                        "transient": {"duration_s": 0.05}}, bank),
+                         bank, config, ex, 1)         # load the kernels in every worker
+            rt = st.run_study(spec_t, bank, config, ex, 4)
+            walls[n], starts[n] = rt.wall_s, ex.start_s
+    return ({"study_5000x10_total_s": total5, "study_5000x10_target_s": 5.0,
+             "study_5000x10_cluster_start_s": start_s, "study_5000x10_wall_s": r.wall_s,
+             "study_5000x10_workers": workers, "study_5000x10_in_process_s": inproc5,
+             "study_5000x10_same_as_in_process": same,
+             "transient_1_worker_s": walls[1], "transient_2_workers_s": walls[2],
+             "cluster_start_1_worker_s": starts[1], "cluster_start_2_workers_s": starts[2]},
+            spec5, spec_t)
 
 
 @contextlib.contextmanager

@@ -172,8 +172,236 @@ def fill_message(msg, data, path=""):
             raise ValueError(f"{where}: {value!r} does not fit {ftype} ({exc})".rstrip(" ()")) from None
 
 
-class FoxgloveBridge:
-    """The bridge: a Foxglove WebSocket server fed from the ROS graph.
+class _ParameterService:
+    """The bridge's Parameters capability (a part of :class:`FoxgloveBridge`): gets and sets
+    through the nodes' parameter services, changes of subscribed parameters pushed from
+    ``/parameter_events``. Uses the bridge's ``node``, ``server``, ``stats``,
+    ``param_filter``, ``allow_parameter_set`` and its parameter state (``_param_lock``,
+    ``_param_clients``, ``_param_subscribed``, ``_own``)."""
+
+    def _client(self, fqn, kind):
+        from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+        srv = {"list": ListParameters, "get": GetParameters, "set": SetParameters}[kind]
+        key = (fqn, kind)
+        if key not in self._param_clients:
+            self._param_clients[key] = self.node.create_client(srv, f"{fqn}/{kind}_parameters")
+        return self._param_clients[key]
+
+    def _call(self, fqn, kind, request):
+        cli = self._client(fqn, kind)
+        if not cli.wait_for_service(timeout_sec=_SERVICE_TIMEOUT_S):
+            raise TimeoutError(f"{fqn}: no {kind}_parameters service")
+        # Fast DDS may lose the response to the first call right after a service appears
+        # (server side: "failed to send response"): a call without a response is sent once more
+        for _attempt in range(2):
+            done = threading.Event()
+            fut = cli.call_async(request)
+            fut.add_done_callback(lambda f: done.set())
+            if done.wait(_SERVICE_TIMEOUT_S):
+                return fut.result()
+            cli.remove_pending_request(fut)
+        raise TimeoutError(f"{fqn}: {kind}_parameters timed out (twice {_SERVICE_TIMEOUT_S:g} s)")
+
+    def parameter_nodes(self):
+        """Fully qualified names of the nodes with parameter services (not the bridge)."""
+        services = {name for name, _ in self.node.get_service_names_and_types()}
+        out = []
+        for name, ns in self.node.get_node_names_and_namespaces():
+            if (name, ns) == self._own:
+                continue
+            fqn = f"{ns.rstrip('/')}/{name}"
+            if f"{fqn}/get_parameters" in services and f"{fqn}/list_parameters" in services:
+                out.append(fqn)
+        return sorted(set(out))
+
+    def _values(self, fqn, names):
+        from rcl_interfaces.srv import GetParameters
+        res = self._call(fqn, "get", GetParameters.Request(names=list(names)))
+        return list(zip(names, res.values))
+
+    def get_parameters(self, names):
+        """Foxglove Parameters (list of ``foxglove.Parameter``) of ``names`` (``/node.param``;
+        empty: every parameter of every node). Unknown names and unreachable nodes are left out."""
+        from rcl_interfaces.srv import ListParameters
+        wanted = collections.defaultdict(list)
+        with self._param_lock:
+            if not names:
+                for fqn in self.parameter_nodes():
+                    try:
+                        res = self._call(fqn, "list", ListParameters.Request(depth=0))
+                    except TimeoutError as exc:
+                        _say(f"parameters: {exc}")
+                        continue
+                    wanted[fqn] = sorted(res.result.names)
+            else:
+                for name in names:
+                    try:
+                        fqn, param = foxglove_protocol.split_parameter_name(name)
+                    except ValueError:
+                        continue
+                    wanted[fqn].append(param)
+            out = []
+            for fqn, params in wanted.items():
+                params = [p for p in params
+                          if self.param_filter(foxglove_protocol.parameter_name(fqn, p))]
+                if not params:
+                    continue
+                try:
+                    values = self._values(fqn, params)
+                except TimeoutError as exc:
+                    _say(f"parameters: {exc}")
+                    continue
+                for p, v in values:
+                    if v.type != foxglove_protocol.NOT_SET:
+                        out.append(_to_fox(foxglove_protocol.parameter_name(fqn, p), v))
+            return out
+
+    def set_parameters(self, params):
+        """Set Foxglove parameters on their nodes; returns every one with its value after the
+        attempt (unchanged where the node rejected it, which also publishes the node's reason
+        as an error status with id ``parameter/<name>``: a locked node's is ``parameters are
+        locked``). Without :attr:`allow_parameter_set` nothing is sent to a node: each set
+        gets :data:`~brake_squeal.ros.foxglove_protocol.READ_ONLY_REASON` and its current
+        value."""
+        from foxglove import StatusLevel
+        from rcl_interfaces.msg import Parameter as RosParameter
+        from rcl_interfaces.srv import SetParameters
+        out = []
+        with self._param_lock:
+            for p in params:
+                full = p.name
+                self.stats.parameter_sets += 1
+                try:
+                    fqn, name = foxglove_protocol.split_parameter_name(full)
+                    if not self.param_filter(full):
+                        raise ValueError("not served by this bridge (--params)")
+                    if not self.allow_parameter_set:
+                        self.stats.parameter_sets_read_only += 1
+                        raise ValueError(foxglove_protocol.READ_ONLY_REASON)
+                    (_, current), = self._values(fqn, [name])
+                    code, value = foxglove_protocol.from_foxglove(p.get_value(),
+                                                                  current.type or None)
+                    res = self._call(fqn, "set", SetParameters.Request(
+                        parameters=[RosParameter(name=name, value=_ros_value(code, value))]))
+                    result = res.results[0]
+                    if not result.successful:
+                        raise ValueError(result.reason or "rejected by the node")
+                    self.server.remove_status([f"parameter/{full}"])
+                except (ValueError, TimeoutError) as exc:
+                    self.stats.parameter_sets_rejected += 1
+                    self.server.publish_status(f"setting {full} failed: {exc}", StatusLevel.Error,
+                                               id=f"parameter/{full}")
+                    _say(f"set {full} rejected: {exc}")
+                try:
+                    fqn, name = foxglove_protocol.split_parameter_name(full)
+                    (_, v), = self._values(fqn, [name])
+                    if v.type != foxglove_protocol.NOT_SET:
+                        out.append(_to_fox(full, v))
+                except (ValueError, TimeoutError):
+                    pass
+        return out
+
+    def _on_parameter_event(self, event):
+        """Push changes of subscribed parameters (``/parameter_events``) to the clients."""
+        if not self._param_subscribed:
+            return
+        fqn = event.node
+        changed = [_to_fox(foxglove_protocol.parameter_name(fqn, p.name), p.value)
+                   for p in list(event.new_parameters) + list(event.changed_parameters)
+                   if foxglove_protocol.parameter_name(fqn, p.name) in self._param_subscribed]
+        if changed:
+            self.server.publish_parameter_values(changed)
+
+
+class _ClientPublish:
+    """The bridge's client publish (a part of :class:`FoxgloveBridge`): clients advertise and
+    publish the node's inputs, in ``cdr`` or ``json``, through one publisher per topic. Uses
+    the bridge's ``node``, ``server``, ``stats`` and its publish state (``_pub_lock``,
+    ``_publishers``, ``_client_channels``)."""
+
+    def _allowed(self, channel):
+        """None if a client may publish on ``channel``, else the reason."""
+        key = key_of(channel.topic)
+        if key not in INPUTS or channel.topic != resolve(key, namespace_of(channel.topic)) \
+                or not channel.topic.startswith("/"):
+            return (f"clients may publish only the node's inputs "
+                    f"({', '.join(resolve(k) for k in INPUTS)}, under any namespace)")
+        if channel.encoding not in CLIENT_ENCODINGS:
+            return f"encoding {channel.encoding!r} not supported (cdr or json)"
+        want = TOPICS[key].type_name
+        if channel.schema_name and channel.schema_name.replace("/msg/", "/") != want.replace("/msg/", "/"):
+            return f"{channel.topic} is {want}, not {channel.schema_name}"
+        return None
+
+    def client_advertise(self, client, channel):
+        from foxglove import StatusLevel
+        from brake_squeal.ros.util import message_class, to_qos_profile
+        reason = self._allowed(channel)
+        key = (client.id, channel.id)
+        if reason is not None:
+            self.stats.client_publish_refused += 1
+            self._client_channels[key] = {"refused": reason, "topic": channel.topic}
+            self.server.publish_status(f"client publish on {channel.topic} refused: {reason}",
+                                       StatusLevel.Error, id=f"client-publish/{client.id}/{channel.id}")
+            _say(f"client {client.id}: publish on {channel.topic} refused: {reason}")
+            return
+        type_name = TOPICS[key_of(channel.topic)].type_name
+        cls = message_class(type_name)
+        with self._pub_lock:
+            entry = self._publishers.get(channel.topic)
+            if entry is None:
+                entry = self._publishers[channel.topic] = [
+                    self.node.create_publisher(cls, channel.topic, to_qos_profile(QOS_SENSOR_DATA)), 0]
+            entry[1] += 1
+        self._client_channels[key] = {"topic": channel.topic, "encoding": channel.encoding,
+                                      "cls": cls, "errors": 0}
+        _say(f"client {client.id} publishes {channel.topic} ({channel.encoding})")
+
+    def client_unadvertise(self, client, channel_id):
+        info = self._client_channels.pop((client.id, channel_id), None)
+        if info is None or "refused" in info:
+            self.server.remove_status([f"client-publish/{client.id}/{channel_id}"])
+            return
+        with self._pub_lock:
+            entry = self._publishers.get(info["topic"])
+            if entry is not None:
+                entry[1] -= 1
+                if entry[1] <= 0:
+                    self.node.destroy_publisher(entry[0])
+                    del self._publishers[info["topic"]]
+
+    def client_message(self, client, channel_id, data):
+        from foxglove import StatusLevel
+        info = self._client_channels.get((client.id, channel_id))
+        if info is None or "refused" in info:
+            self.stats.client_publish_refused += 1
+            return
+        with self._pub_lock:
+            entry = self._publishers.get(info["topic"])
+        if entry is None:
+            return
+        try:
+            if info["encoding"] == "cdr":
+                payload = bytes(data)
+            else:
+                payload = info["cls"]()
+                fill_message(payload, json.loads(bytes(data).decode("utf-8")))
+            entry[0].publish(payload)
+        except (ValueError, UnicodeDecodeError) as exc:
+            self.stats.client_publish_errors += 1
+            info["errors"] += 1
+            if info["errors"] == 1 or info["errors"] % 1000 == 0:
+                self.server.publish_status(
+                    f"client message on {info['topic']} dropped ({info['errors']} so far): {exc}",
+                    StatusLevel.Error, id=f"client-publish/{client.id}/{channel_id}")
+            return
+        self.stats.client_published[info["topic"]] = self.stats.client_published.get(info["topic"], 0) + 1
+
+
+class FoxgloveBridge(_ParameterService, _ClientPublish):
+    """The bridge: a Foxglove WebSocket server fed from the ROS graph (discovery, relay,
+    statistics; the Parameters capability is :class:`_ParameterService`'s, client publish
+    :class:`_ClientPublish`'s).
 
     Parameters
     ----------
@@ -418,219 +646,6 @@ class FoxgloveBridge:
         self.stats.outbox_full = {a: c.outbox_full for a, c in self.accounting.clients.items()
                                   if c.outbox_full}
         return self.stats
-
-    # ------------------------------------------------------------ parameters
-    def _client(self, fqn, kind):
-        from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
-        srv = {"list": ListParameters, "get": GetParameters, "set": SetParameters}[kind]
-        key = (fqn, kind)
-        if key not in self._param_clients:
-            self._param_clients[key] = self.node.create_client(srv, f"{fqn}/{kind}_parameters")
-        return self._param_clients[key]
-
-    def _call(self, fqn, kind, request):
-        cli = self._client(fqn, kind)
-        if not cli.wait_for_service(timeout_sec=_SERVICE_TIMEOUT_S):
-            raise TimeoutError(f"{fqn}: no {kind}_parameters service")
-        # Fast DDS may lose the response to the first call right after a service appears
-        # (server side: "failed to send response"): a call without a response is sent once more
-        for _attempt in range(2):
-            done = threading.Event()
-            fut = cli.call_async(request)
-            fut.add_done_callback(lambda f: done.set())
-            if done.wait(_SERVICE_TIMEOUT_S):
-                return fut.result()
-            cli.remove_pending_request(fut)
-        raise TimeoutError(f"{fqn}: {kind}_parameters timed out (twice {_SERVICE_TIMEOUT_S:g} s)")
-
-    def parameter_nodes(self):
-        """Fully qualified names of the nodes with parameter services (not the bridge)."""
-        services = {name for name, _ in self.node.get_service_names_and_types()}
-        out = []
-        for name, ns in self.node.get_node_names_and_namespaces():
-            if (name, ns) == self._own:
-                continue
-            fqn = f"{ns.rstrip('/')}/{name}"
-            if f"{fqn}/get_parameters" in services and f"{fqn}/list_parameters" in services:
-                out.append(fqn)
-        return sorted(set(out))
-
-    def _values(self, fqn, names):
-        from rcl_interfaces.srv import GetParameters
-        res = self._call(fqn, "get", GetParameters.Request(names=list(names)))
-        return list(zip(names, res.values))
-
-    def get_parameters(self, names):
-        """Foxglove Parameters (list of ``foxglove.Parameter``) of ``names`` (``/node.param``;
-        empty: every parameter of every node). Unknown names and unreachable nodes are left out."""
-        from rcl_interfaces.srv import ListParameters
-        wanted = collections.defaultdict(list)
-        with self._param_lock:
-            if not names:
-                for fqn in self.parameter_nodes():
-                    try:
-                        res = self._call(fqn, "list", ListParameters.Request(depth=0))
-                    except TimeoutError as exc:
-                        _say(f"parameters: {exc}")
-                        continue
-                    wanted[fqn] = sorted(res.result.names)
-            else:
-                for name in names:
-                    try:
-                        fqn, param = foxglove_protocol.split_parameter_name(name)
-                    except ValueError:
-                        continue
-                    wanted[fqn].append(param)
-            out = []
-            for fqn, params in wanted.items():
-                params = [p for p in params
-                          if self.param_filter(foxglove_protocol.parameter_name(fqn, p))]
-                if not params:
-                    continue
-                try:
-                    values = self._values(fqn, params)
-                except TimeoutError as exc:
-                    _say(f"parameters: {exc}")
-                    continue
-                for p, v in values:
-                    if v.type != foxglove_protocol.NOT_SET:
-                        out.append(_to_fox(foxglove_protocol.parameter_name(fqn, p), v))
-            return out
-
-    def set_parameters(self, params):
-        """Set Foxglove parameters on their nodes; returns every one with its value after the
-        attempt (unchanged where the node rejected it, which also publishes the node's reason
-        as an error status with id ``parameter/<name>``: a locked node's is ``parameters are
-        locked``). Without :attr:`allow_parameter_set` nothing is sent to a node: each set
-        gets :data:`~brake_squeal.ros.foxglove_protocol.READ_ONLY_REASON` and its current
-        value."""
-        from foxglove import StatusLevel
-        from rcl_interfaces.msg import Parameter as RosParameter
-        from rcl_interfaces.srv import SetParameters
-        out = []
-        with self._param_lock:
-            for p in params:
-                full = p.name
-                self.stats.parameter_sets += 1
-                try:
-                    fqn, name = foxglove_protocol.split_parameter_name(full)
-                    if not self.param_filter(full):
-                        raise ValueError("not served by this bridge (--params)")
-                    if not self.allow_parameter_set:
-                        self.stats.parameter_sets_read_only += 1
-                        raise ValueError(foxglove_protocol.READ_ONLY_REASON)
-                    (_, current), = self._values(fqn, [name])
-                    code, value = foxglove_protocol.from_foxglove(p.get_value(),
-                                                                  current.type or None)
-                    res = self._call(fqn, "set", SetParameters.Request(
-                        parameters=[RosParameter(name=name, value=_ros_value(code, value))]))
-                    result = res.results[0]
-                    if not result.successful:
-                        raise ValueError(result.reason or "rejected by the node")
-                    self.server.remove_status([f"parameter/{full}"])
-                except (ValueError, TimeoutError) as exc:
-                    self.stats.parameter_sets_rejected += 1
-                    self.server.publish_status(f"setting {full} failed: {exc}", StatusLevel.Error,
-                                               id=f"parameter/{full}")
-                    _say(f"set {full} rejected: {exc}")
-                try:
-                    fqn, name = foxglove_protocol.split_parameter_name(full)
-                    (_, v), = self._values(fqn, [name])
-                    if v.type != foxglove_protocol.NOT_SET:
-                        out.append(_to_fox(full, v))
-                except (ValueError, TimeoutError):
-                    pass
-        return out
-
-    def _on_parameter_event(self, event):
-        """Push changes of subscribed parameters (``/parameter_events``) to the clients."""
-        if not self._param_subscribed:
-            return
-        fqn = event.node
-        changed = [_to_fox(foxglove_protocol.parameter_name(fqn, p.name), p.value)
-                   for p in list(event.new_parameters) + list(event.changed_parameters)
-                   if foxglove_protocol.parameter_name(fqn, p.name) in self._param_subscribed]
-        if changed:
-            self.server.publish_parameter_values(changed)
-
-    # ------------------------------------------------------------ client publish
-    def _allowed(self, channel):
-        """None if a client may publish on ``channel``, else the reason."""
-        key = key_of(channel.topic)
-        if key not in INPUTS or channel.topic != resolve(key, namespace_of(channel.topic)) \
-                or not channel.topic.startswith("/"):
-            return (f"clients may publish only the node's inputs "
-                    f"({', '.join(resolve(k) for k in INPUTS)}, under any namespace)")
-        if channel.encoding not in CLIENT_ENCODINGS:
-            return f"encoding {channel.encoding!r} not supported (cdr or json)"
-        want = TOPICS[key].type_name
-        if channel.schema_name and channel.schema_name.replace("/msg/", "/") != want.replace("/msg/", "/"):
-            return f"{channel.topic} is {want}, not {channel.schema_name}"
-        return None
-
-    def client_advertise(self, client, channel):
-        from foxglove import StatusLevel
-        from brake_squeal.ros.util import message_class, to_qos_profile
-        reason = self._allowed(channel)
-        key = (client.id, channel.id)
-        if reason is not None:
-            self.stats.client_publish_refused += 1
-            self._client_channels[key] = {"refused": reason, "topic": channel.topic}
-            self.server.publish_status(f"client publish on {channel.topic} refused: {reason}",
-                                       StatusLevel.Error, id=f"client-publish/{client.id}/{channel.id}")
-            _say(f"client {client.id}: publish on {channel.topic} refused: {reason}")
-            return
-        type_name = TOPICS[key_of(channel.topic)].type_name
-        cls = message_class(type_name)
-        with self._pub_lock:
-            entry = self._publishers.get(channel.topic)
-            if entry is None:
-                entry = self._publishers[channel.topic] = [
-                    self.node.create_publisher(cls, channel.topic, to_qos_profile(QOS_SENSOR_DATA)), 0]
-            entry[1] += 1
-        self._client_channels[key] = {"topic": channel.topic, "encoding": channel.encoding,
-                                      "cls": cls, "errors": 0}
-        _say(f"client {client.id} publishes {channel.topic} ({channel.encoding})")
-
-    def client_unadvertise(self, client, channel_id):
-        info = self._client_channels.pop((client.id, channel_id), None)
-        if info is None or "refused" in info:
-            self.server.remove_status([f"client-publish/{client.id}/{channel_id}"])
-            return
-        with self._pub_lock:
-            entry = self._publishers.get(info["topic"])
-            if entry is not None:
-                entry[1] -= 1
-                if entry[1] <= 0:
-                    self.node.destroy_publisher(entry[0])
-                    del self._publishers[info["topic"]]
-
-    def client_message(self, client, channel_id, data):
-        from foxglove import StatusLevel
-        info = self._client_channels.get((client.id, channel_id))
-        if info is None or "refused" in info:
-            self.stats.client_publish_refused += 1
-            return
-        with self._pub_lock:
-            entry = self._publishers.get(info["topic"])
-        if entry is None:
-            return
-        try:
-            if info["encoding"] == "cdr":
-                payload = bytes(data)
-            else:
-                payload = info["cls"]()
-                fill_message(payload, json.loads(bytes(data).decode("utf-8")))
-            entry[0].publish(payload)
-        except (ValueError, UnicodeDecodeError) as exc:
-            self.stats.client_publish_errors += 1
-            info["errors"] += 1
-            if info["errors"] == 1 or info["errors"] % 1000 == 0:
-                self.server.publish_status(
-                    f"client message on {info['topic']} dropped ({info['errors']} so far): {exc}",
-                    StatusLevel.Error, id=f"client-publish/{client.id}/{channel_id}")
-            return
-        self.stats.client_published[info["topic"]] = self.stats.client_published.get(info["topic"], 0) + 1
 
 
 def _to_fox(name, value):

@@ -122,30 +122,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))
     try:
-        line = node.stderr.readline()          # the "running" log line: warm and spinning
-        if "running" not in line:
-            raise RuntimeError(f"node did not start: {line.strip()}")
-        threading.Thread(target=node.stderr.read, daemon=True).start()   # keep the pipe drained
-        drv = subprocess.Popen([python, "-m", DRIVER_MODULE, str(duration + 2.0), str(rate_hz),
-                                str(STEP_PERIOD_S), *map(str, speeds)], env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=_cpus("driver"))
-        # lateness of 2 ms sleeps on the node's CPU: what any process there sees from the
-        # machine (its scheduling jitter), not from the node. Started now so that its
-        # interpreter's start-up falls before the window it measures (it waits for it).
-        t_window = time.monotonic() + 3.0        # discovery + the first second of the profile
-        jit = subprocess.Popen([python, "-m", PROBE_MODULE, str(max(1.0, duration - 1.0)),
-                                "--start-at", repr(t_window)],
-                               stdout=subprocess.PIPE, text=True, preexec_fn=_cpus("node"))
-        time.sleep(max(0.0, t_window - time.monotonic()))
-        c0, w0 = _cpu_ticks(node.pid), time.monotonic()
-        time.sleep(max(1.0, duration - 1.0))
-        c1, w1 = _cpu_ticks(node.pid), time.monotonic()
-        jitter = json.loads(jit.communicate(timeout=60)[0])
-        out, err = drv.communicate(timeout=duration + 60)
-        if drv.returncode != 0:
-            raise RuntimeError(f"driver failed: {err.strip().splitlines()[-1:]}")
-        res = json.loads(out.strip().splitlines()[-1])
+        res, jitter, cpu_percent = _measure_load(node, python, env, duration, rate_hz, speeds)
     finally:
         if node.poll() is None:
             node.send_signal(2)
@@ -153,13 +130,11 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
                 node.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 node.kill()
-    hz = os.sysconf("SC_CLK_TCK")
-    lat = res["latency_ms"]
     diags = res["diagnostics"]
     return {
-        "node_cpu_percent_one_core": 100.0 * (c1 - c0) / hz / (w1 - w0),
+        "node_cpu_percent_one_core": cpu_percent,
         "cpu_target_percent": 30.0,
-        "latency_ms": _summary(lat),
+        "latency_ms": _summary(res["latency_ms"]),
         "flag_latency_ms": _summary(res.get("flag_latency_ms", [])),
         "latency_target_ms": {"p50": 0.5, "p99": 1.0},
         "machine_wakeup_lateness_ms": jitter,
@@ -183,6 +158,37 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
                   "process on the node's CPU during the load window (the machine's scheduling "
                   "jitter: a latency tail that size is the machine's, not the node's)",
     }
+
+
+def _measure_load(node, python, env, duration, rate_hz, speeds):
+    """With the node process ``node`` started: run the input driver and the wake-up probe
+    beside it for ``duration`` [s]; (the driver's result, the probe's lateness figures, the
+    node's CPU over the load window [% of one core])."""
+    line = node.stderr.readline()          # the "running" log line: warm and spinning
+    if "running" not in line:
+        raise RuntimeError(f"node did not start: {line.strip()}")
+    threading.Thread(target=node.stderr.read, daemon=True).start()   # keep the pipe drained
+    drv = subprocess.Popen([python, "-m", DRIVER_MODULE, str(duration + 2.0), str(rate_hz),
+                            str(STEP_PERIOD_S), *map(str, speeds)], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=_cpus("driver"))
+    # lateness of 2 ms sleeps on the node's CPU: what any process there sees from the
+    # machine (its scheduling jitter), not from the node. Started now so that its
+    # interpreter's start-up falls before the window it measures (it waits for it).
+    t_window = time.monotonic() + 3.0        # discovery + the first second of the profile
+    jit = subprocess.Popen([python, "-m", PROBE_MODULE, str(max(1.0, duration - 1.0)),
+                            "--start-at", repr(t_window)],
+                           stdout=subprocess.PIPE, text=True, preexec_fn=_cpus("node"))
+    time.sleep(max(0.0, t_window - time.monotonic()))
+    c0, w0 = _cpu_ticks(node.pid), time.monotonic()
+    time.sleep(max(1.0, duration - 1.0))
+    c1, w1 = _cpu_ticks(node.pid), time.monotonic()
+    jitter = json.loads(jit.communicate(timeout=60)[0])
+    out, err = drv.communicate(timeout=duration + 60)
+    if drv.returncode != 0:
+        raise RuntimeError(f"driver failed: {err.strip().splitlines()[-1:]}")
+    res = json.loads(out.strip().splitlines()[-1])
+    return res, jitter, 100.0 * (c1 - c0) / os.sysconf("SC_CLK_TCK") / (w1 - w0)
 
 
 if __name__ == "__main__":

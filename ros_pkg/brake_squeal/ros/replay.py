@@ -1,7 +1,7 @@
 """Replay of MCAP recordings onto ROS 2 topics with their recorded timing.
 
 Owns: :func:`replay` (publishers with the recorded QoS, optional /clock).
-May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``.
+May import: rclpy, ``bag.reader``, ``errors``, ``ros.util``, ``sim.topics``.
 
 ``rate`` scales time (1 = real time); ``clock`` publishes /clock
 (rosgraph_msgs/Clock) with the recorded log times, so a node running with
@@ -127,38 +127,12 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     if wait_s > 0:
         wait_for_subscribers(pubs.values(), min_subscribers, wait_s, should_stop=stop)
     t0_wall = time.monotonic()
-    last_progress = t0_wall
+    reported = [t0_wall]                  # wall time of the last progress call, across loops
     try:
         while True:
-            loop_start_wall = time.monotonic()
-            first_ns, last_clock_ns = None, None
-            for m in bag.messages(chosen):
-                if first_ns is None:
-                    first_ns = m.log_time_ns
-                due = loop_start_wall + (m.log_time_ns - first_ns) * 1e-9 / rate
-                while True:
-                    now = time.monotonic()
-                    if stop():
-                        return stats
-                    if clock_pub is not None:
-                        rec_ns = first_ns + int(min(now - loop_start_wall, due - loop_start_wall) * rate * 1e9)
-                        if last_clock_ns is None or rec_ns - last_clock_ns >= _CLOCK_PERIOD_S * 1e9:
-                            _publish_clock(clock_pub, Clock, rec_ns)
-                            last_clock_ns = rec_ns
-                            stats.clock_messages += 1
-                    if now >= due:
-                        break
-                    time.sleep(min(due - now, _CLOCK_PERIOD_S / rate if clock_pub else 0.05))
-                stats.max_lateness_s = max(stats.max_lateness_s, time.monotonic() - due)
-                if clock_pub is not None and (last_clock_ns is None or last_clock_ns < m.log_time_ns):
-                    _publish_clock(clock_pub, Clock, m.log_time_ns)
-                    last_clock_ns = m.log_time_ns
-                    stats.clock_messages += 1
-                pubs[m.topic].publish(m.data)
-                stats.published[m.topic] += 1
-                if progress and time.monotonic() - last_progress > 0.5:
-                    last_progress = time.monotonic()
-                    progress((m.log_time_ns - first_ns) * 1e-9, info.duration_s)
+            if not _play_once(bag, chosen, pubs, (clock_pub, Clock), rate, stats, stop,
+                              (progress, reported, info.duration_s)):
+                return stats
             stats.loops += 1
             stats.damage = bag.damage
             if not loop or stop():
@@ -167,6 +141,46 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
         stats.wall_s = time.monotonic() - t0_wall
         if own:
             node.destroy_node()
+
+
+
+def _play_once(bag, chosen, pubs, clock_out, rate, stats, stop, report):
+    """Publish the recording's messages on ``chosen`` once, each at its recorded time from
+    now scaled by ``rate``, and /clock through ``clock_out`` = (publisher or None, Clock
+    type); counts into ``stats``; ``report`` = (progress callable or None, [wall time of its
+    last call], the recording's span [s]). Returns False when ``stop()`` ended it early."""
+    progress, reported, span_s = report
+    clock_pub = clock_out[0]
+    loop_start_wall = time.monotonic()
+    first_ns, last_clock_ns = None, None
+    for m in bag.messages(chosen):
+        if first_ns is None:
+            first_ns = m.log_time_ns
+        due = loop_start_wall + (m.log_time_ns - first_ns) * 1e-9 / rate
+        while True:
+            now = time.monotonic()
+            if stop():
+                return False
+            if clock_pub is not None:
+                rec_ns = first_ns + int(min(now - loop_start_wall, due - loop_start_wall) * rate * 1e9)
+                if last_clock_ns is None or rec_ns - last_clock_ns >= _CLOCK_PERIOD_S * 1e9:
+                    _publish_clock(*clock_out, rec_ns)
+                    last_clock_ns = rec_ns
+                    stats.clock_messages += 1
+            if now >= due:
+                break
+            time.sleep(min(due - now, _CLOCK_PERIOD_S / rate if clock_pub is not None else 0.05))
+        stats.max_lateness_s = max(stats.max_lateness_s, time.monotonic() - due)
+        if clock_pub is not None and (last_clock_ns is None or last_clock_ns < m.log_time_ns):
+            _publish_clock(*clock_out, m.log_time_ns)
+            last_clock_ns = m.log_time_ns
+            stats.clock_messages += 1
+        pubs[m.topic].publish(m.data)
+        stats.published[m.topic] += 1
+        if progress and time.monotonic() - reported[0] > 0.5:
+            reported[0] = time.monotonic()
+            progress((m.log_time_ns - first_ns) * 1e-9, span_s)
+    return True
 
 
 def _publish_clock(pub, clock_type, ns):

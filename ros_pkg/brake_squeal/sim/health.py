@@ -11,7 +11,7 @@ the snapshots it is given, so tests
 check them without a node; ``brake_squeal.ros.diagnostics`` turns the statuses
 into ``/diagnostics``.
 
-May import: the core, ``sim.*``; no ROS.
+May import: ``sim.messages``, ``sim.risk``; no ROS.
 """
 
 import math
@@ -229,7 +229,7 @@ def input_status(w, index, config):
     """Status "input <topic>" of input ``index`` (0 pressure, 1 wheel) over the window."""
     cur, prev = w.cur.engine, w.prev.engine
     inp, old = cur.inputs[index], prev.inputs[index]
-    st, c = Status(), config
+    st = Status()
     acc = inp.accepted - old.accepted
     rej = inp.rejected_total - old.rejected_total
     rate = acc / w.span_s
@@ -238,21 +238,21 @@ def input_status(w, index, config):
         st.summary(STALE, "no valid sample received yet"
                    + (f" ({inp.rejected_total} rejected, last: {inp.last_reject})"
                       if inp.rejected_total else ""))
-    elif age > c.input_timeout:
+    elif age > config.input_timeout:
         st.summary(STALE, f"no valid sample for {age:.2f} s "
-                   f"(input_timeout {c.input_timeout:g} s); holding the last value")
+                   f"(input_timeout {config.input_timeout:g} s); holding the last value")
     elif rej and not acc:
         st.summary(ERROR, f"all {rej} samples rejected ({inp.last_reject})")
     elif rej:
         st.summary(WARN, f"{rej} samples rejected ({inp.last_reject})")
-    elif not c.input_rate_min_hz <= rate <= c.input_rate_max_hz:
+    elif not config.input_rate_min_hz <= rate <= config.input_rate_max_hz:
         st.summary(WARN, f"rate {rate:.1f} Hz outside "
-                   f"[{c.input_rate_min_hz:g}, {c.input_rate_max_hz:g}] Hz")
+                   f"[{config.input_rate_min_hz:g}, {config.input_rate_max_hz:g}] Hz")
     else:
         st.summary(OK, f"{rate:.1f} Hz")
     st.add("topic", inp.topic)
     st.add("rate [Hz]", rate)
-    st.add("expected rate [Hz]", f"{c.input_rate_min_hz:g} .. {c.input_rate_max_hz:g}")
+    st.add("expected rate [Hz]", f"{config.input_rate_min_hz:g} .. {config.input_rate_max_hz:g}")
     st.add("age [s]", age if math.isfinite(age) else "never")
     st.add("received", inp.received)
     st.add("accepted", inp.accepted)
@@ -276,7 +276,7 @@ def input_status(w, index, config):
 def realtime_status(w, config):
     """Status "real-time": real-time factor, lag, overruns, tick and CPU figures."""
     prev, cur, start, span = w.prev, w.cur, w.start, w.span_s
-    pe, ce, c = prev.engine, cur.engine, config
+    pe, ce = prev.engine, cur.engine
     pl, cl = prev.loop, cur.loop
     st = Status()
     rtf = (ce.integrated_s - pe.integrated_s) / span if not w.first else 1.0
@@ -288,14 +288,14 @@ def realtime_status(w, config):
     steps = ce.steps - pe.steps
     step_ns = (ce.step_wall_s - pe.step_wall_s) / steps * 1e9 if steps else 0.0
     cpu = (cl.cpu_s - pl.cpu_s) / max(1e-9, cl.mono_s - pl.mono_s) * 100.0
-    if cl.silent_s > max(0.5, 20 * c.block_period):
+    if cl.silent_s > max(0.5, 20 * config.block_period):
         st.summary(ERROR, f"real-time loop not ticking for {cl.silent_s:.2f} s")
     elif over:
-        st.summary(WARN, f"{over} overrun(s): fell behind by > max_lag {c.max_lag:g} s and "
+        st.summary(WARN, f"{over} overrun(s): fell behind by > max_lag {config.max_lag:g} s and "
                    "skipped ahead")
     elif cl.loop_errors:
         st.summary(WARN, f"{cl.loop_errors} loop error(s): {cl.last_loop_error}")
-    elif lag > 0.5 * c.max_lag:
+    elif lag > 0.5 * config.max_lag:
         st.summary(WARN, f"lagging {lag * 1e3:.1f} ms behind the clock")
     else:
         st.summary(OK, f"real-time factor {rtf:.3f}, lag {lag * 1e3:.2f} ms")
