@@ -234,7 +234,11 @@ class SimResult:
 
 
 class Integrator:
-    """Stateful block integrator (what the node drives in real time).
+    """The single-mode fast special case of :class:`BankIntegrator`: one mode's (4,) state and
+    (k, 4) samples, with the same block step as a bank of one (:class:`_SingleStepper`: bit
+    for bit its states, mu, steps and decimation phase). The node drives a
+    :class:`BankIntegrator` (a bank of one is a bank); this is for callers that hold one
+    mode (the streamed ``simulate`` summary, the kernel benchmark).
 
     Parameters
     ----------

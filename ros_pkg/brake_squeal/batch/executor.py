@@ -2,11 +2,12 @@
 existing Dask cluster given by its scheduler's address.
 
 Owns: :class:`Executor` (``map(fn, shared, tasks)``: ``fn(*shared, task)`` for every
-task, results in task order) and :func:`open_executor` (chooses and starts one). The
+task, results in task order), :func:`open_executor` (chooses and starts one) and
+:func:`embedded_cluster` (a cluster of worker processes on this machine). The
 noise matrix (:func:`brake_squeal.batch.dyno.run_matrix`) and the parameter studies
 (:func:`brake_squeal.batch.study.run_study`) run through it.
-May import: the core (``errors``), numba, ``dask.distributed`` (imported when a
-cluster is used); no ROS, no MCAP.
+May import: ``errors``, numba, dask.distributed (imported when a cluster is used); no ROS,
+no MCAP.
 
 Kinds
 -----
@@ -37,7 +38,7 @@ import uuid
 
 from brake_squeal.errors import ClusterError, ParameterError
 
-__all__ = ["Executor", "open_executor", "check_workers", "default_workers", "KINDS",
+__all__ = ["Executor", "open_executor", "embedded_cluster", "check_workers", "default_workers", "KINDS",
            "DEFAULT_CONNECT_TIMEOUT_S"]
 
 #: The executor kinds, as reported in ``engine.kind``.
@@ -221,7 +222,7 @@ def open_executor(workers=None, scheduler=None, dashboard=None,
         import importlib.util
         if importlib.util.find_spec("bokeh") is None:
             raise ParameterError("--dashboard needs the bokeh package (not installed)")
-    return _local(workers, dashboard)
+    return embedded_cluster(workers, dashboard)
 
 
 def _quiet_logs():
@@ -230,7 +231,21 @@ def _quiet_logs():
         logging.getLogger(name).setLevel(logging.ERROR)
 
 
-def _local(workers, dashboard):
+def embedded_cluster(workers, dashboard=None):
+    """An embedded Dask cluster of ``workers`` worker processes (one thread each) on loopback.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes (1 too: unlike ``open_executor(1)``, which runs in process).
+    dashboard : str, optional
+        Dashboard address (default none: no dashboard, the lean scheduler).
+
+    Returns
+    -------
+    Executor
+        Of kind ``local``; its ``start_s`` is the cluster's start-up time [s].
+    """
     import dask
     from distributed import Client, LocalCluster    # before dask.config.set (its defaults)
     _quiet_logs()

@@ -607,7 +607,7 @@ def _study_runs(size, bank, config):
 def _one_worker_cluster():
     """An embedded cluster of one worker process (``open_executor(1)`` runs in process)."""
     from brake_squeal.batch import executor
-    ex = executor._local(1, None)
+    ex = executor.embedded_cluster(1)
     try:
         yield ex
     finally:
