@@ -241,11 +241,13 @@ def _bank_lane_constants(pvs, v, force, lane_k):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _rk4_bank_run(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu, signed):
+def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     """Body of the bank kernels (``signed`` is a constant in each of them).
 
-    Lanes i < L (``s`` (4, L) structure of arrays, L a multiple of 8; ``s0`` (4, L) the
-    sample-start states, ``lane_k`` (18, L) the lanes' constants: scratch): lane i takes
+    ``lanes`` = (s, s0, lane_k, pvs, hs, ns), ``inputs`` = (v [m/s], force [N], n_samples)
+    (tuples between compiled functions: unpacked at compile time). Lanes i < L (``s``
+    (4, L) structure of arrays, L a multiple of 8; ``s0`` (4, L) the sample-start states,
+    ``lane_k`` (18, L) the lanes' constants: scratch): lane i takes
     ``ns[i]`` steps of ``hs[i]`` per output sample and zero-length steps up to ``max(ns)``;
     padding lanes (i >= n_modes = ``out.shape[1]``) have ``ns = 0``. The loop over lanes
     is branch-free (selects only) so that it vectorises; the blow-up test is
@@ -253,6 +255,8 @@ def _rk4_bank_run(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu, 
     superset of the exact rule) and a flagged sample is redone by
     :func:`_bank_replay`. Returns (samples written, samples done, status, mode).
     """
+    s, s0, lane_k, pvs, hs, ns = lanes
+    v, force, n_samples = inputs
     n_lanes, n_modes = s.shape[1], out.shape[1]
     max_n = 0
     for i in range(n_lanes):
@@ -287,13 +291,13 @@ def _rk4_bank_run(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu, 
 @numba.njit(cache=True, fastmath=_FASTMATH)
 def _rk4_bank_paper(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
     """Bank kernel for the 'paper' friction law (no tanh: the lane loop vectorises)."""
-    return _rk4_bank_run(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu, False)
+    return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, False)
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
 def _rk4_bank_signed(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
     """Bank kernel for the 'signed' friction law (libm tanh per lane: not vectorised)."""
-    return _rk4_bank_run(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu, True)
+    return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, True)
 
 
 def bank_kernel(law):
