@@ -1,6 +1,14 @@
-"""Stability of steady sliding with velocity-dependent friction (paper Sec. 4).
+"""Stability of steady sliding with velocity-dependent friction (paper Sec. 4): the reference.
 
-May import: ``cea``, ``convergence``, ``model``, ``friction``; no ROS, no MCAP.
+Owns: the steady state and its Jacobian (:func:`steady_state`, :func:`jacobian`), the
+reference linearisation (:func:`operating_point`, :func:`operating_points`: LAPACK
+``eigvals`` of the 4x4 Jacobian), the reference critical speed
+(:func:`critical_speed_exact`: Brent's method), :class:`OperatingPoint`, the coupling onset
+(:func:`coupling_critical_speed`), the grid interpolation :func:`critical_speed` and
+:func:`beat_period_s`. Production code linearises with the compiled
+:mod:`brake_squeal.assessment` (the node, the noise matrix, the study, the sweeps); the
+LAPACK and Brent versions here are its reference and the tests' oracle.
+May import: ``cea``, ``convergence``, ``friction``, ``model``; no ROS, no MCAP.
 
 Steady sliding at disc speed v and brake force F is the static equilibrium
 ``x_s = K(mu_s(v))^-1 F`` with ``X' = 0``, where ``mu_s(v)`` is the friction
@@ -115,11 +123,8 @@ def jacobian(p, v, force=None):
 
     Parameters
     ----------
-    p : ModelParams
-    v : float
-        Disc sliding speed [m/s].
-    force : float, optional
-        Brake force [N] (default ``p.F_brake``).
+    p, v, force
+        As :func:`steady_state`.
 
     Returns
     -------
@@ -141,15 +146,15 @@ def _jacobian_at(p, v, force, s, mu):
 
 
 def operating_point(p, v, force=None, hopf=None):
-    """Eigenvalue margins of steady sliding at (v, F).
+    """Eigenvalue margins of steady sliding at (v, F): the reference (LAPACK ``eigvals``).
+
+    Production code uses :func:`brake_squeal.assessment.operating_point` (compiled; growth
+    rates equal to ~1e-9 1/s, ``tests/test_assessment.py``).
 
     Parameters
     ----------
-    p : ModelParams
-    v : float
-        Disc sliding speed [m/s].
-    force : float, optional
-        Brake force [N] (default ``p.F_brake``).
+    p, v, force
+        As :func:`steady_state`.
     hopf : HopfPoint, optional
         Precomputed Hopf point of ``p`` (saves ~5 us undamped, ~5 ms damped).
 
@@ -170,7 +175,8 @@ def operating_point(p, v, force=None, hopf=None):
 
 
 def operating_points(modes, v, force=None, hopfs=None):
-    """:func:`operating_point` of several modes sharing the friction law, in one pass.
+    """:func:`operating_point` of several modes sharing the friction law, in one pass: the
+    reference of :class:`brake_squeal.assessment.BankLinearisation`.
 
     The steady states, Jacobians and eigenvalues of all modes are computed as stacked
     arrays (one ``solve`` and one ``eigvals`` call); each entry equals
@@ -200,26 +206,26 @@ def operating_points(modes, v, force=None, hopfs=None):
                               for f in ("m1", "m2", "k1", "k2", "c1", "c2"))
     t = np.tan(np.array([p.theta for p in modes]))
     n = len(modes)
-    kk = np.empty((n, 2, 2))
-    kk[:, 0, 0] = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
-    kk[:, 0, 1] = k1 * (mu - t)
-    kk[:, 1, 0] = -k1 * t
-    kk[:, 1, 1] = k1
-    cc = np.empty((n, 2, 2))
-    cc[:, 0, 0] = c1 * (t * t - mu * t) + c2 * (1.0 + mu * t)
-    cc[:, 0, 1] = c1 * (mu - t)
-    cc[:, 1, 0] = -c1 * t
-    cc[:, 1, 1] = c1
+    stiff = np.empty((n, 2, 2))
+    stiff[:, 0, 0] = k1 * (t * t - mu * t) + k2 * (1.0 + mu * t)
+    stiff[:, 0, 1] = k1 * (mu - t)
+    stiff[:, 1, 0] = -k1 * t
+    stiff[:, 1, 1] = k1
+    damp = np.empty((n, 2, 2))
+    damp[:, 0, 0] = c1 * (t * t - mu * t) + c2 * (1.0 + mu * t)
+    damp[:, 0, 1] = c1 * (mu - t)
+    damp[:, 1, 0] = -c1 * t
+    damp[:, 1, 1] = c1
     rhs = np.zeros((n, 2, 1))
     rhs[:, 1, 0] = -force
-    xs = np.linalg.solve(kk, rhs)[:, :, 0]
+    xs = np.linalg.solve(stiff, rhs)[:, :, 0]
     minv = np.empty((n, 2))
     minv[:, 0] = 1.0 / (m2 * (t * t + 1.0))
     minv[:, 1] = 1.0 / m1
     a = np.zeros((n, 4, 4))
     a[:, 0, 2] = a[:, 1, 3] = 1.0
-    a[:, 2:4, 0:2] = -minv[:, :, None] * kk
-    a[:, 2:4, 2:4] = -minv[:, :, None] * cc
+    a[:, 2:4, 0:2] = -minv[:, :, None] * stiff
+    a[:, 2:4, 2:4] = -minv[:, :, None] * damp
     slope = np.array([friction_slope(p, v, force) for p in modes])
     dk_x = t * (k2 - k1) * xs[:, 0] + k1 * xs[:, 1]
     a[:, 2, 2] -= minv[:, 0] * dk_x * slope
@@ -295,7 +301,10 @@ def critical_speed(speeds, growth, threshold=DEFAULT_GROWTH_THRESHOLD):
 
 
 def critical_speed_exact(p, force=None, threshold=DEFAULT_GROWTH_THRESHOLD, v_max=20.0):
-    """Speed where the linearised growth rate equals ``threshold`` (Brent root).
+    """Speed where the linearised growth rate equals ``threshold`` (Brent root): the reference.
+
+    Production code uses :func:`brake_squeal.assessment.critical_speed` (the same grid,
+    bisection; equal to ~1e-9 m/s).
 
     Parameters
     ----------
