@@ -194,34 +194,59 @@ def test_tick_contract():
     assert s.input("/brake/pressure").accepted == 200 and s.risks_emitted == n_risk
 
 
-def test_on_risk_gets_the_risk_before_the_integration_and_nothing_changes():
-    """``tick(now, samples, on_risk)``: the tick's risk reports and flag changes come to the
-    callback before the kernel integrates (the integrator has not moved, the held inputs
-    are still the old ones), once per tick, and are then not in the returned outputs;
-    every output is the same as without the callback, in content and order per topic."""
-    plain, early = Engine(ModelParams(), NodeConfig()), Engine(ModelParams(), NodeConfig())
-    got_plain, got_early = [], []
-    seen = []
-
-    def on_risk(out):
-        seen.append((early.integrator.steps, early.speed, len(out.states)))
-        got_early.append(("risk", out.risks, out.squeal, out.accepted))
-
+def test_assess_gives_the_risk_before_the_integration_and_nothing_changes():
+    """``assess(now, samples)`` then ``advance(now)``: the step's risk reports and flag
+    changes come from assess before the kernel integrates (the integrator has not moved, the
+    held inputs are still the old ones), the states from advance; every output is the same
+    as from ``tick`` in one call, in content and order per topic."""
+    plain, split = Engine(ModelParams(), NodeConfig()), Engine(ModelParams(), NodeConfig())
+    got_plain = []
     speeds = [2.5] * 100 + [3.5] * 100 + [2.0] * 100       # flag changes both ways
     for k, v in enumerate(speeds):
         now = (1_000 + 2 * k) * MS
         samples = [pressure(now, 1e6), wheel(now, v / 0.1)]
         a = plain.tick(now, samples)
         got_plain.append((a.states, a.risks, a.squeal, a.accepted))
-        steps_before, speed_before = early.integrator.steps, early.speed
-        b = early.tick(now, samples, on_risk)
-        assert seen[-1] == (steps_before, speed_before, 0)   # before the kernel ran
-        assert len(seen) == k + 1 and not b.risks and not b.squeal
-        _tag, risks, squeal, accepted = got_early[-1]
-        assert (b.states, risks, squeal, accepted) == got_plain[-1]
-        assert b.accepted == accepted
+        steps_before, speed_before = split.integrator.steps, split.speed
+        risk = split.assess(now, samples)
+        assert (split.integrator.steps, split.speed, risk.states) == (steps_before, speed_before, [])
+        states = split.advance(now)
+        assert not states.risks and not states.squeal and not states.accepted
+        assert (states.states, risk.risks, risk.squeal, risk.accepted) == got_plain[-1]
     flags = [f for _s, _r, sq, _a in got_plain for _ns, f in sq]
     assert flags == [True, False, True]
+
+
+def test_one_encoder_for_the_node_and_resimulate():
+    """:func:`sim.outputs.step` (what the node and resimulate both call): the risk messages
+    are emitted before the kernel runs, then the states; the returned file order is the
+    states, the risks, the flag changes, each encoded once with the raw packers (the bytes of
+    ``pack_state`` / ``pack_risk`` / ``pack_bool`` of ``tick``'s outputs)."""
+    from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
+    from brake_squeal.sim.outputs import OutputMessage, step
+    plain, stepped = Engine(ModelParams(), NodeConfig()), Engine(ModelParams(), NodeConfig())
+    speeds = [2.5] * 60 + [3.5] * 60
+    n_flags = 0
+    for k, v in enumerate(speeds):
+        now = (1_000 + 2 * k) * MS
+        samples = [pressure(now, 1e6), wheel(now, v / 0.1)]
+        a = plain.tick(now, samples)
+        want = ([OutputMessage("vibration", ns, pack_state(ns, vals, modes))
+                 for ns, vals, modes in a.states]
+                + [OutputMessage("risk", r.stamp_ns, pack_risk(r)) for r in a.risks]
+                + [OutputMessage("squeal", ns, pack_bool(f)) for ns, f in a.squeal])
+        emitted = []
+
+        def emit(m):
+            emitted.append((m, stepped.integrator.steps))
+        steps_before = stepped.integrator.steps
+        got = step(stepped, now, samples, emit)
+        assert got == want
+        n_risk = len(a.risks) + len(a.squeal)
+        assert [m for m, _s in emitted] == want[len(a.states):] + want[:len(a.states)]
+        assert all(s == steps_before for _m, s in emitted[:n_risk])   # before the kernel
+        n_flags += len(a.squeal)
+    assert n_flags >= 1
 
 
 def test_risk_report_builds_speed_margin_once():

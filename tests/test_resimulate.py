@@ -69,3 +69,38 @@ def test_cli(cli, decel, tmp_path):
     assert d["out"] == str(tmp_path / "c.mcap")
     code, _, err = cli("resimulate", str(tmp_path / "nope.mcap"))
     assert code == 2 and "recording not found" in err
+
+
+def test_resimulate_writes_the_nodes_step_messages_in_the_nodes_file_order(decel, tmp_path):
+    """The node records, per step, the inputs it took (at the step's time) and then the
+    messages :func:`sim.outputs.step` returns; resimulate writes the same: its file holds,
+    step by step, the inputs logged up to the step and then exactly the messages of
+    ``step`` over those inputs (the one encoder, the one order: states, risks, flags)."""
+    from brake_squeal.sim.config import from_values
+    from brake_squeal.sim.engine import Engine
+    from brake_squeal.sim.outputs import step
+    from brake_squeal.bag.resimulate import recorded_parameters
+    out = tmp_path / "order.mcap"
+    resimulate(decel, out=out)
+    ins = ["/brake/pressure", "/wheel/speed"]
+    outs = {"vibration": "/brake_squeal/vibration", "risk": "/brake_squeal/risk",
+            "squeal": "/brake_squeal/squeal"}
+    got = [(m.topic, m.log_time_ns, m.data) for m in Bag(out).messages()
+           if m.topic in ins or m.topic in outs.values()]
+    bag = Bag(decel)
+    bank, config, _ = from_values(recorded_parameters(bag.info()))
+    engine = Engine(bank, config, "/brake/pressure", "/wheel/speed")
+    msgs = sorted(bag.messages(ins), key=lambda m: m.log_time_ns)
+    block_ns = int(round(config.block_period * 1e9))
+    want, i, now = [], 0, msgs[0].log_time_ns
+    while i < len(msgs):
+        j = i
+        while j < len(msgs) and msgs[j].log_time_ns <= now:
+            j += 1
+        want += [(m.topic, m.log_time_ns, m.data) for m in msgs[i:j]]
+        samples = [("pressure" if m.topic == ins[0] else "wheel", m.data) for m in msgs[i:j]]
+        want += [(outs[o.key], o.stamp_ns, o.data) for o in step(engine, now, samples)]
+        i, now = j, now + block_ns
+    assert len(got) == len(want) and got == want
+    kinds = [t for t, _ns, _d in got if t in outs.values()]
+    assert kinds.count("/brake_squeal/risk") > 50 and "/brake_squeal/squeal" in kinds

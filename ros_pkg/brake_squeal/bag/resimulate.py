@@ -1,18 +1,23 @@
 """Offline re-simulation of a recorded run: the node's engine driven by the
 recorded inputs, as fast as possible, with no DDS.
 
-Owns: :func:`resimulate` (a driver of :meth:`Engine.tick <brake_squeal.sim.engine.Engine.tick>`
-over recorded inputs) and the recorded-parameter reading.
-May import: ``bag.*``, ``sim.*``, the core; never rclpy.
+Owns: :func:`resimulate` (a driver of the engine over recorded inputs, through the
+node's own step :func:`brake_squeal.sim.outputs.step`) and the recorded-parameter
+reading.
+May import: ``bag.reader``, ``bag.writer``, ``sim.config``, ``sim.engine``,
+``sim.outputs``, ``sim.topics``, the core (``brake_squeal`` for its version, ``bank``,
+``errors``, ``params``); never rclpy.
 
 The inputs (the FluidPressure and JointState topics of the recording) are
 replayed into :class:`brake_squeal.sim.engine.Engine` on the node's own schedule:
-ticks every ``block_period`` of recorded time, each integrating up to the tick
-and then taking the inputs logged up to it, exactly as the node drains its
-subscriptions. The outputs (vibration, risk, squeal flag) are written to a new
-MCAP together with the unchanged inputs, so the result opens in the same tools
-and ``analyze`` compares it with the original. Same inputs and parameters give
-identical outputs. Diagnostics are not re-created offline.
+a step every ``block_period`` of recorded time, taking the inputs logged up to it
+(exactly as the node drains its subscriptions), assessing them and then integrating
+up to the step. The outputs (vibration, risk, squeal flag) are written to a new
+MCAP together with the unchanged inputs, in the node's file order (per step: the
+inputs taken, then the step's messages as :func:`~brake_squeal.sim.outputs.step`
+returns them), so the result opens in the same tools and ``analyze`` compares it
+with the original. Same inputs and parameters give identical outputs. Diagnostics
+are not re-created offline.
 """
 
 import math
@@ -24,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from brake_squeal.bag.reader import Bag, BagReadError, RecordedMessage
-from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.engine import Engine
+from brake_squeal.sim.outputs import step
 from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
 from brake_squeal.bank import MODE_FIELDS, is_bank_key
@@ -189,17 +194,12 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     tick = t0
     last_progress = t_wall
     for j in ends.tolist():
-        due = engine.tick(tick, samples[i:j])
-        # file order as the node's: states integrated up to the tick, the inputs, the risk
-        for ns_, vals, mode_vals in due.states:
-            write(topics["vibration"], pack_state(ns_, vals, mode_vals), ns_)
+        # file order as the node's: the inputs taken, then the step's outputs
         for m in msgs[i:j]:
             write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+        for out_msg in step(engine, tick, samples[i:j]):
+            write(topics[out_msg.key], out_msg.data, out_msg.stamp_ns)
         i = j
-        for report in due.risks:
-            write(topics["risk"], pack_risk(report), report.stamp_ns)
-        for ns_, flag in due.squeal:
-            write(topics["squeal"], pack_bool(flag), ns_)
         tick += block_ns
         if progress and time.perf_counter() - last_progress > 0.5:
             last_progress = time.perf_counter()

@@ -4,21 +4,26 @@ Owns: building ``VibrationState`` / ``SquealRisk`` / ``Bool`` objects from
 :data:`brake_squeal.sim.messages.VIBRATION_FIELDS` and
 :class:`~brake_squeal.sim.messages.RiskReport` (the fallback when the raw CDR
 packers of :mod:`brake_squeal.sim.cdr` do not match this RMW's serialisation),
-and the check that they do (:func:`raw_packers_match`).
+the check that they do (:func:`raw_packers_match`) and the output packers of that
+fallback (:data:`MESSAGE_PACKERS`: rclpy's serialisation of these objects, for
+:func:`brake_squeal.sim.outputs.step`).
 
-May import: rclpy, the generated messages, ``sim.*``.
+May import: rclpy, the generated messages, ``sim.cdr``, ``sim.messages``,
+``sim.outputs``.
 """
 
 from builtin_interfaces.msg import Time as TimeMsg
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Bool
 
 from brake_squeal_msgs.msg import SquealRisk, VibrationState
 from brake_squeal.sim.cdr import pack_risk, pack_state
+from brake_squeal.sim.outputs import Packers
 from brake_squeal.sim.messages import (RISK_FLOAT_FIELDS, RISK_MODE_FIELDS, VIBRATION_FIELDS,
                                        VIBRATION_MODE_FIELDS, RiskReport)
 
-__all__ = ["stamp", "vibration_msg", "risk_msg", "bool_msg", "raw_packers_match"]
+__all__ = ["stamp", "vibration_msg", "risk_msg", "bool_msg", "raw_packers_match",
+           "MESSAGE_PACKERS"]
 
 
 def stamp(ns):
@@ -71,3 +76,11 @@ def raw_packers_match():
                 and deserialize_message(pack_risk(rep), SquealRisk) == risk_msg(rep))
     except Exception:  # pragma: no cover - depends on the RMW
         return False
+
+
+#: The output packers when the raw ones do not match this RMW: message objects serialized
+#: by rclpy (published as those bytes, recorded as they are).
+MESSAGE_PACKERS = Packers(lambda ns, values, mode_values: serialize_message(
+                              vibration_msg(ns, values, mode_values)),
+                          lambda report: serialize_message(risk_msg(report)),
+                          lambda flag: serialize_message(bool_msg(flag)))

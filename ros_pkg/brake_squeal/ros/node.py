@@ -98,24 +98,19 @@ from brake_squeal.bank import MODE_FIELDS, bank_from_values, flatten, mode_param
 from brake_squeal.errors import BrakeSquealError, ParameterError, ParameterFileError
 from brake_squeal.params import NODE_NAME, PARAM_SPECS, read_ros_parameters
 from brake_squeal.ros import diagnostics
-from brake_squeal.ros.msg_objects import bool_msg, raw_packers_match, risk_msg, vibration_msg
+from brake_squeal.ros.msg_objects import MESSAGE_PACKERS, raw_packers_match
 from brake_squeal.ros.util import raw_subscription, take_all, to_qos_profile
 from brake_squeal.sim import health
-from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.config import (ALL_PARAM_SPECS, FILE_KEYS, NodeConfig, coerce_value,
                                      load_node_file, run_parameters, spec_of, split_values)
 from brake_squeal.sim.engine import Engine
+from brake_squeal.sim.outputs import RAW_PACKERS, step
 from brake_squeal.sim.topics import INPUT_DEPTH, INPUTS, TOPICS, input_qos
 from brake_squeal.transient import default_dt
 
 __all__ = ["BrakeSquealNode", "BrakeSquealLifecycleNode", "NodeCore", "main", "main_managed", "run",
            "NODE_NAME"]
 
-#: Raw packers and message builders of the outputs, by topic key: ``f(stamp_ns, content)``.
-_PACK = {"vibration": lambda ns, vals: pack_state(ns, *vals),
-         "risk": lambda _ns, report: pack_risk(report)}
-_BUILD = {"vibration": lambda ns, vals: vibration_msg(ns, *vals),
-          "risk": lambda _ns, report: risk_msg(report)}
 #: The bank's mode names: read at start (the modes' parameter groups are declared from it).
 _MODE_NAMES_DESCRIPTOR = ParameterDescriptor(
     name="mode_names", type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
@@ -293,12 +288,11 @@ class NodeCore:
         self.loop_errors = 0
         self.last_loop_error = ""
         self.ticks = 0
-        self.published = dict.fromkeys(_PACK, 0) | {"squeal": 0}
+        self.published = {"vibration": 0, "risk": 0, "squeal": 0}
         self.tick_wall_max_s = 0.0
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()
-        self._raw_ok = raw_packers_match()
-        self._early = ((), ())            # a tick's risk outputs, published before its states
+        self._packers = RAW_PACKERS if raw_packers_match() else MESSAGE_PACKERS
         self.recorder, self.record_error, self._closed_recorder = None, "", None
         if self.config.record_path:
             self._start_recorder(strict_recorder)
@@ -631,7 +625,7 @@ class NodeCore:
                 append((key, r[0]))
                 k += 1
             if k >= INPUT_DEPTH:
-                self.engine.tracks[key].queue_full += 1
+                self.engine.count_queue_full(key)
         return samples
 
     def _tick(self, mono, held=(), take=True):
@@ -651,7 +645,7 @@ class NodeCore:
             if rec is not None:
                 for key, raw in samples:
                     rec.write(self.topics[key], raw, now)
-            self._publish(self.engine.tick(now, samples, self._publish_risk))
+            self._record(step(self.engine, now, samples, self._emit, self._packers))
         dtw = time.perf_counter() - t0
         self.ticks += 1
         self.tick_wall_sum_s += dtw
@@ -660,48 +654,21 @@ class NodeCore:
         self.last_tick_mono = mono
 
     # ------------------------------------------------------------ outputs
-    def _publish_risk(self, early):
-        """``on_risk`` of :meth:`Engine.tick <brake_squeal.sim.engine.Engine.tick>`: the
-        tick's risk reports and squeal-flag changes, published before the integration (an
-        assessment that a moved input triggered is what a consumer waits for); their CDR
-        is kept for the recording, which :meth:`_publish` writes in stamp order."""
-        self._early = ([(r.stamp_ns, self._send("risk", r.stamp_ns, r)) for r in early.risks],
-                       [(ns, self._send_flag(flag)) for ns, flag in early.squeal])
+    def _emit(self, message):
+        """Publish one :class:`~brake_squeal.sim.outputs.OutputMessage` of a step (its CDR:
+        from the raw packers when they match this RMW, else rclpy's serialisation of a
+        message object, see :meth:`_packers`)."""
+        self._pubs[message.key].publish(message.data)
+        self.published[message.key] += 1
 
-    def _publish(self, out):
-        """Publish the states one tick produced (raw CDR from the packers that ``resimulate``
-        uses when they match this RMW, else message objects) and record the tick: states,
-        risks, flag changes, as before the risk was published first (the order of their
-        stamps)."""
-        states = [(ns, self._send("vibration", ns, (vals, mode_vals)))
-                  for ns, vals, mode_vals in out.states]
-        risks, flags = self._early
-        self._early = ((), ())
+    def _record(self, messages):
+        """Record a step's messages in the file order :func:`~brake_squeal.sim.outputs.step`
+        gives."""
         rec = self.recorder
         if rec is not None:
             topics = self.topics
-            for key, items in (("vibration", states), ("risk", risks), ("squeal", flags)):
-                topic = topics[key]
-                for ns, data in items:
-                    rec.write(topic, data, ns)
-
-    def _send(self, key, ns, content):
-        """Publish one output; returns its CDR (packed, or serialized when recording)."""
-        if self._raw_ok:
-            data = _PACK[key](ns, content)
-            self._pubs[key].publish(data)
-        else:
-            m = _BUILD[key](ns, content)
-            self._pubs[key].publish(m)
-            data = serialize_message(m) if self.recorder is not None else None
-        self.published[key] += 1
-        return data
-
-    def _send_flag(self, flag):
-        data = pack_bool(flag)
-        self._pubs["squeal"].publish(data if self._raw_ok else bool_msg(flag))
-        self.published["squeal"] += 1
-        return data
+            for message in messages:
+                rec.write(topics[message.key], message.data, message.stamp_ns)
 
     # ------------------------------------------------------------ diagnostics
     def _diag_tick(self):

@@ -2,7 +2,8 @@
 
 Owns: message classes by name, QoS conversions, raw subscriptions and their take
 loop, waiting for subscribers.
-May import: rclpy, ``sim.topics``, ``sim.inputs`` (stamps), the core errors.
+May import: rclpy, ``ros.rcl_adapter`` (rclpy's private subscriptions), ``sim.topics``,
+``sim.inputs`` (stamps), the core ``errors``.
 """
 
 import importlib
@@ -102,11 +103,8 @@ def raw_subscription(node, msg_type, topic, qos):
     rclpy subscription handle
         Destroy with ``destroy_when_not_in_use()``.
     """
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-    from rclpy.type_support import check_is_valid_msg_type
-    check_is_valid_msg_type(msg_type)
-    with node.handle:
-        return _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+    from brake_squeal.ros import rcl_adapter
+    return rcl_adapter.subscription(node, msg_type, topic, qos)
 
 
 def take_all(handle, msg_type, limit=None):

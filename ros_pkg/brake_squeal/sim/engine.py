@@ -3,9 +3,9 @@
 Owns: :class:`Engine` (held inputs, block integration of every mode of the bank
 against a clock in one kernel call, the decimated state output as the modal
 superposition plus each mode's own, the window summaries and the risk monitor,
-stepped by :meth:`Engine.tick`) and :class:`EngineStats` (a consistent snapshot
+stepped by :meth:`Engine.assess` and :meth:`Engine.advance`) and :class:`EngineStats` (a consistent snapshot
 of its counters for diagnostics and final counts, readable from any thread while
-another ticks: :meth:`Engine.stats`).
+another steps: :meth:`Engine.stats`).
 
 A bank of one mode (every single-mode parameter file) gives exactly the
 outputs of the single-mode engine; ``tests/data/single_mode_golden.json`` holds
@@ -14,37 +14,44 @@ at its own step (see :class:`~brake_squeal.transient.BankIntegrator`); the
 engine counts time in steps of the reference mode (the highest coalescence
 frequency), whose decimation sets the common output sample rate.
 
-The tick contract, in the spirit of scipy's ``OdeSolver.step()``: a driver calls
-``out = engine.tick(now_ns, samples)`` once per ``block_period`` with the node
-clock and the input payloads taken since the last call, and publishes what
-``out`` (a :class:`~brake_squeal.sim.messages.TickOutputs`) holds. The node
-(``brake_squeal.ros.node``) drives it in real time from DDS, ``resimulate``
-(:mod:`brake_squeal.bag.resimulate`) from a recording as fast as it can, the
-tests without either; all three through this one method, so an offline re-run
-sees what the node saw. Per tick, in this order:
+The step contract, in the spirit of scipy's ``OdeSolver.step()``: a driver steps the
+engine once per ``block_period`` with the node clock and the input payloads taken since
+the last step, in two halves, and publishes what each returns (a
+:class:`~brake_squeal.sim.messages.TickOutputs`):
+``risk = engine.assess(now_ns, samples)``, then ``states = engine.advance(now_ns)``.
+:meth:`Engine.tick` is both halves in one call. The node (``brake_squeal.ros``) drives it
+in real time from DDS, ``resimulate`` (:mod:`brake_squeal.bag.resimulate`) from a
+recording as fast as it can, the tests without either; both drivers through
+:func:`brake_squeal.sim.outputs.step`, which also encodes the outputs, so an offline
+re-run sees (and records) what the node saw. Per step, in this order:
 
 1. a clock that jumped back re-bases the schedule (and the inputs' stamp checks);
 2. take the samples (decode, check; counted by reason when rejected);
 3. if an accepted input moved by more than the risk steps: assess the new inputs at
    once (a level change is reported immediately);
-4. the periodic assessment at ``risk_rate_hz``;
+4. the periodic assessment at ``risk_rate_hz`` (1 to 4: :meth:`Engine.assess`);
 5. integrate the simulated time up to ``now_ns`` with the inputs held until now
    (one kernel call of at most ``4 * block_period``; more than ``max_lag``
    behind: skip ahead and count an overrun) and emit the VibrationStates that
-   fall due at ``state_rate_hz``; then hold the new inputs.
+   fall due at ``state_rate_hz``; then hold the new inputs (:meth:`Engine.advance`).
 
 The assessment needs the inputs only, not the state, so it comes before the
-integration: a driver that passes ``on_risk`` gets the tick's risk reports and
-squeal-flag changes before the kernel runs (the node publishes them at once). The
-outputs are the same as in the order "integrate, take, assess" of the first
-round, message for message (``tests/data/single_mode_golden.json``).
+integration: a driver publishes the step's risk reports and squeal-flag changes
+before the kernel runs (the node does). The outputs are the same as in the order
+"integrate, take, assess" of the first round, message for message
+(``tests/data/single_mode_golden.json``).
 
-A driver may also call ``tick`` between its periodic calls, as soon as an input arrives
-that moves the risk (:meth:`Engine.moves` tells, without changing anything): the tick
+A driver may also step between its periodic steps, as soon as an input arrives
+that moves the risk (:meth:`Engine.moves` tells, without changing anything): the step
 integrates up to that input's arrival and assesses at once, so the input-to-risk latency
-does not include the wait for the next periodic tick (the node does this).
+does not include the wait for the next periodic step (the node does this).
 
-May import: the core, ``sim.*``; no ROS, no MCAP.
+The engine owns every counter of its inputs, including the driver's finding that a
+subscription queue was full (:meth:`Engine.count_queue_full`).
+
+May import: the core (``bank``, ``cea``, ``errors``, ``transient``), ``sim.cdr``,
+``sim.inputs``, ``sim.messages``, ``sim.monitor``, ``sim.risk``, ``sim.topics``,
+``sim.window``; no ROS, no MCAP.
 """
 
 import contextlib
@@ -228,15 +235,16 @@ class Engine:
         self.window = None
         self._mode_vals = ((0.0,) * bank.n_modes, (0.0,) * bank.n_modes)
         self.risk = None
-        # a sequence count, odd while a tick (or configure) changes the engine: stats() from
-        # another thread reads between two ticks without the ticking thread ever waiting
+        # a sequence count, odd while a half step (or configure) changes the engine: stats()
+        # from another thread reads between two changes without the stepping thread waiting
         self._seq = 0
         self._writer = None
+        self._assessed_inputs = None    # (speed, force) taken by assess, held from advance on
         self.configure(bank, config, first=True)
 
     @contextlib.contextmanager
     def _changing(self):
-        """Marks a change of the engine's state (a tick, a reconfiguration) for :meth:`stats`."""
+        """Marks a change of the engine's state (half a step, a reconfiguration) for :meth:`stats`."""
         if self._writer == threading.get_ident():      # nested (configure inside a change)
             yield
             return
@@ -249,19 +257,19 @@ class Engine:
             self._writer = None
 
     # ------------------------------------------------------------ set-up
-    def configure(self, bank, c, first=False):
-        """(Re)build everything derived from the parameters (between ticks only).
+    def configure(self, bank, config, first=False):
+        """(Re)build everything derived from the parameters (between steps only).
 
         Parameters
         ----------
         bank : Bank or ModelParams
             Same mode names as at start (the number of modes is fixed).
-        c : NodeConfig
+        config : NodeConfig
         first : bool
             Initial set-up.
         """
         with self._changing():
-            self._configure(Bank.of(bank), c, first)
+            self._configure(Bank.of(bank), config, first)
 
     def _configure(self, bank, c, first):
         model_changed = first or bank != self.bank
@@ -319,101 +327,152 @@ class Engine:
         return self.bank.shared
 
     # ------------------------------------------------------------ the step
-    def tick(self, now_ns, samples=(), on_risk=None):
-        """One step of the engine at clock time ``now_ns`` (see the module docstring).
+    def assess(self, now_ns, samples=()):
+        """The first half of a step at clock time ``now_ns``: take the samples and assess.
+
+        Steps 1 to 4 of the module docstring: the samples are decoded, checked and
+        counted, and the risk is assessed at the new inputs (at once when an input moved,
+        and the periodic assessment when due). Nothing is integrated: the new inputs are
+        held only from :meth:`advance` on, which the driver calls next (after publishing
+        what this returns, so the risk goes out before the kernel runs). Each half is one
+        change for :meth:`stats`: a snapshot taken between them shows the step's samples
+        taken and assessed, not yet integrated.
 
         Parameters
         ----------
         now_ns : int
             Node clock [ns] (wall or simulated time); ``<= 0`` does nothing
-            (a simulated clock that has not started).
+            (a simulated clock that has not started: :meth:`advance` does nothing either).
         samples : iterable of (str, bytes)
-            ``(input key, serialized CDR payload)`` taken since the last tick,
+            ``(input key, serialized CDR payload)`` taken since the last step,
             in arrival order; keys ``pressure`` and ``wheel``.
-        on_risk : callable, optional
-            ``on_risk(early)`` with a :class:`~brake_squeal.sim.messages.TickOutputs`
-            holding this tick's risk reports and squeal-flag changes (``early.accepted``
-            set, no states), called once per tick before the integration; they are
-            then not in the returned outputs. Without it the returned outputs hold
-            everything.
 
         Returns
         -------
         TickOutputs
-            States, risk reports and squeal-flag changes due in this tick.
+            The risk reports and squeal-flag changes of this step, ``accepted`` set; no
+            states.
         """
         out = TickOutputs()
         if now_ns <= 0:
             return out
         with self._changing():
-            return self._tick(now_ns, samples, on_risk, out)
+            self._assess(now_ns, samples, out)
+        return out
 
-    def _tick(self, now_ns, samples, on_risk, out):
+    def _assess(self, now_ns, samples, out):
         self._rebase(now_ns)
-        c, moved = self.config, 0
+        config, accepted = self.config, 0
         speed, force = self.speed, self.force
         for key, raw in samples:
             track = self.tracks[key]
-            if track.take(raw, now_ns, c):
-                moved += 1
+            if track.take(raw, now_ns, config):
+                accepted += 1
                 if track is self.in_pressure:
-                    force = track.value * c.force_per_pascal
+                    force = track.model_value(track.value, config)
                 else:
-                    speed = track.value * c.pad_radius
-        early = out if on_risk is None else TickOutputs()
-        early.accepted = out.accepted = moved
+                    speed = track.model_value(track.value, config)
+        out.accepted = accepted
         risk = self.risk
-        if moved:
-            risk.on_inputs(now_ns, speed, force, self.stale_reason, early)
-        risk.on_tick(now_ns, speed, force, self.stale_reason, early)
-        if on_risk is not None:
-            on_risk(early)
-        self._integrate_to(now_ns, out)      # with the inputs held until now
-        self.speed, self.force = speed, force
+        if accepted:
+            risk.on_inputs(now_ns, speed, force, self.stale_reason, out)
+        risk.on_tick(now_ns, speed, force, self.stale_reason, out)
+        self._assessed_inputs = (speed, force)
+
+    def advance(self, now_ns):
+        """The second half of a step: integrate up to ``now_ns``, then hold the new inputs.
+
+        Step 5 of the module docstring: the simulated time is integrated up to the clock
+        ``now_ns`` with the inputs held until now, and the VibrationStates that fall due
+        are returned; then the inputs :meth:`assess` took are held. Call it after
+        :meth:`assess` with the same ``now_ns``.
+
+        Parameters
+        ----------
+        now_ns : int
+            Node clock [ns], as given to :meth:`assess`; ``<= 0`` does nothing.
+
+        Returns
+        -------
+        TickOutputs
+            The states of this step (no risk reports, no flag changes).
+        """
+        out = TickOutputs()
+        if now_ns <= 0:
+            return out
+        with self._changing():
+            self._rebase(now_ns)                 # (a no-op after assess)
+            self._integrate_to(now_ns, out)      # with the inputs held until now
+            if self._assessed_inputs is not None:
+                self.speed, self.force = self._assessed_inputs
+                self._assessed_inputs = None
         return out
+
+    def tick(self, now_ns, samples=()):
+        """One whole step at clock time ``now_ns``: :meth:`assess` then :meth:`advance`.
+
+        For drivers that publish nothing in between (``resimulate``, the tests): the
+        outputs of both halves in one :class:`~brake_squeal.sim.messages.TickOutputs`.
+
+        Parameters
+        ----------
+        now_ns : int
+            Node clock [ns]; ``<= 0`` does nothing.
+        samples : iterable of (str, bytes)
+            As for :meth:`assess`.
+
+        Returns
+        -------
+        TickOutputs
+            States, risk reports and squeal-flag changes due in this step.
+        """
+        out = self.assess(now_ns, samples)
+        out.states = self.advance(now_ns).states
+        return out
+
+    def count_queue_full(self, key):
+        """The driver found the subscription queue of input ``key`` (``pressure``, ``wheel``)
+        full when it took the samples (samples may have been lost before they were taken)."""
+        with self._changing():
+            self.tracks[key].queue_full += 1
 
     def moves(self, samples):
         """Whether taking ``samples`` now would assess the risk at once (step 3 of
-        :meth:`tick`): a sample that moves the held speed or force by more than the risk
+        :meth:`assess`): a sample that moves the held speed or force by more than the risk
         steps since the last assessment, or any sample while the risk is STALE.
 
         Read-only (nothing is counted, held or assessed): a driver woken per input arrival
-        calls :meth:`tick` at once when this is True and otherwise leaves the samples for
-        its next periodic tick. Samples are decoded with the fast path only; one it does
-        not take counts as moving (the tick decides). A sample the tick would reject may
-        count as moving too: the only cost is a tick earlier than the periodic one.
+        steps at once when this is True and otherwise leaves the samples for its next
+        periodic step. Samples are decoded with the fast path only
+        (:meth:`~brake_squeal.sim.inputs.InputTrack.peek`); one it does not take counts as
+        moving (the step decides). A sample the step would reject may count as moving too:
+        the only cost is a step earlier than the periodic one.
 
         Parameters
         ----------
         samples : iterable of (str, bytes)
-            As for :meth:`tick`.
+            As for :meth:`assess`.
 
         Returns
         -------
         bool
         """
-        risk, c = self.risk, self.config
+        risk, config = self.risk, self.config
         if risk.assessment.level is RiskLevel.STALE:
             return any(True for _ in samples)
         speed, force, moved = self.speed, self.force, risk.schedule.moved
         for key, raw in samples:
             track = self.tracks[key]
             try:
-                decoded = track._parse(raw, c)
+                value = track.peek(raw, config)
             except CdrError:
                 return True
+            if value is None:
+                continue
             if track is self.in_pressure:
-                force = decoded[1] * c.force_per_pascal
+                force = track.model_value(value, config)
             else:
-                _stamp, names, vel = decoded
-                i = 0
-                if c.wheel_joint:
-                    if c.wheel_joint not in names:
-                        continue
-                    i = names.index(c.wheel_joint)
-                if i >= len(vel):
-                    continue
-                speed = vel[i] * c.pad_radius
+                speed = track.model_value(value, config)
             if moved(speed, force):
                 return True
         return False
@@ -528,9 +587,10 @@ class Engine:
     def stats(self, now_ns):
         """EngineStats at clock time ``now_ns`` [ns]: a consistent snapshot, from any thread.
 
-        Read between two ticks: a reader that finds a tick (or a reconfiguration) in
-        progress in another thread, or sees one start while it reads, reads again once it
-        is over; the ticking thread never waits for a reader. Called from inside a tick
+        Read between two changes: a reader that finds half a step (:meth:`assess`,
+        :meth:`advance`) or a reconfiguration in progress in another thread, or sees one
+        start while it reads, reads again once it is over; the stepping thread never waits
+        for a reader. Called from inside a change
         (its own thread), it reads the state as it is.
 
         Parameters

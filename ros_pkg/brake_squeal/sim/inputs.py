@@ -5,9 +5,12 @@ good value and when it came) and its two kinds, :class:`PressureInput`
 (FluidPressure [Pa] -> brake force [N]) and :class:`WheelInput` (JointState
 [rad/s] -> sliding speed [m/s]). Each takes a serialized CDR payload through the
 struct fast path of :mod:`brake_squeal.sim.cdr`, with a full decoder handed in
-for anything else (the node passes rclpy's, ``resimulate`` the MCAP one).
+for anything else (the node passes rclpy's, ``resimulate`` the MCAP one). The public
+read-only view of a payload, :meth:`InputTrack.parse` (fast path) and
+:meth:`InputTrack.peek` (the value it would hold), is what both the take and the
+engine's wake-on-input check (``Engine.moves``) use.
 
-May import: :mod:`brake_squeal.sim.cdr`; no ROS, no MCAP.
+May import: ``sim.cdr``; no ROS, no MCAP.
 """
 
 import math
@@ -50,7 +53,8 @@ class InputTrack:
     last_accept_ns : int or None
         Node-clock time of the last accepted sample [ns].
     queue_full : int
-        Ticks at which the subscription queue was found full (set by the driver).
+        Steps at which the driver found the subscription queue full (counted through
+        ``Engine.count_queue_full``).
     """
 
     def __init__(self, topic, fallback=None):
@@ -103,19 +107,57 @@ class InputTrack:
     def take(self, raw, now, config):
         """Count, decode and check one serialized sample; True if accepted.
 
-        The CDR fast path (:meth:`_parse`) first; anything it does not take goes
+        The CDR fast path (:meth:`parse`) first; anything it does not take goes
         to the full decoder (:meth:`_from_message`); a sample neither decodes is
         counted ``undecodable``.
         """
         self.received += 1
         try:
-            decoded = self._parse(raw, config)
+            decoded = self.parse(raw, config)
         except CdrError:
             try:
                 decoded = self._from_message(self.fallback(raw), config)
             except Exception:  # noqa: BLE001 - whatever the decoder raises (or no decoder)
                 return self.reject("undecodable")
         return self.accept(*decoded, now, config)
+
+    def peek(self, raw, config):
+        """The value a serialized sample carries, before any check; nothing is counted.
+
+        Parameters
+        ----------
+        raw : bytes
+            Serialized CDR payload.
+        config : NodeConfig
+
+        Returns
+        -------
+        float or None
+            Pressure [Pa] or wheel speed [rad/s]; None when the sample carries none
+            (the wheel joint missing or without a velocity).
+
+        Raises
+        ------
+        CdrError
+            The fast path does not take the payload.
+        """
+        return self.select(*self.parse(raw, config)[1:], config)
+
+    @staticmethod
+    def parse(raw, config):
+        """Decode a serialized sample with the CDR fast path (no fallback).
+
+        Returns
+        -------
+        tuple
+            ``(stamp_ns, ...)``: the arguments of :meth:`accept` before ``now``.
+
+        Raises
+        ------
+        CdrError
+            The fast path does not take the payload.
+        """
+        raise NotImplementedError
 
     def age_s(self, now_ns):
         """Seconds since the last accepted sample (inf if none)."""
@@ -159,8 +201,20 @@ class PressureInput(InputTrack):
         return self._hold(pa, now)
 
     @staticmethod
-    def _parse(raw, config):
+    def parse(raw, config):
+        """``(stamp_ns, pressure [Pa])`` of a serialized FluidPressure (see
+        :meth:`InputTrack.parse`)."""
         return parse_fluid_pressure(raw)
+
+    @staticmethod
+    def select(pa, config):
+        """The pressure [Pa] of a decoded sample (it always carries one)."""
+        return pa
+
+    @staticmethod
+    def model_value(pa, config):
+        """The brake force [N] of a pressure ``pa`` [Pa]."""
+        return pa * config.force_per_pascal
 
     @staticmethod
     def _from_message(msg, config):
@@ -177,22 +231,13 @@ class WheelInput(InputTrack):
         empty), ``vel`` the velocities [rad/s]; ``stamp``, ``now``, ``config`` and
         the result as for :meth:`PressureInput.accept`.
         """
-        joint = config.wheel_joint
-        if len(vel) == 0:
-            n_names = len(names) if joint else names
-            return self.reject("empty" if n_names == 0 else "no_velocity")
-        i = 0
-        if joint:
-            try:
-                i = names.index(joint)
-            except ValueError:
-                return self.reject("joint_not_found", repr(joint))
-            if i >= len(vel):
-                return self.reject("no_velocity", f"{joint!r} has no velocity entry")
+        i, reason, detail = self.joint_index(names, vel, config)
+        if i is None:
+            return self.reject(reason, detail)
         w = vel[i]
         if not math.isfinite(w):
             return self.reject("non_finite", repr(w))
-        v = w * config.pad_radius
+        v = self.model_value(w, config)
         if abs(v) > config.max_sliding_speed:
             return self.reject("out_of_range", f"|v| = {abs(v):g} m/s > max_sliding_speed")
         if not self.check_stamp(stamp, now):
@@ -200,8 +245,53 @@ class WheelInput(InputTrack):
         return self._hold(w, now)
 
     @staticmethod
-    def _parse(raw, config):
+    def joint_index(names, vel, config):
+        """Where the wheel speed of a decoded JointState is: the one joint selection.
+
+        Parameters
+        ----------
+        names : list of str or int
+            Joint names (or their count when ``wheel_joint`` is empty).
+        vel : sequence of float
+            Velocities [rad/s].
+        config : NodeConfig
+
+        Returns
+        -------
+        (int or None, str, str)
+            The index into ``vel`` (``wheel_joint``'s, else 0) with ``""``, ``""``; or
+            None with the rejection reason and its detail.
+        """
+        joint = config.wheel_joint
+        if len(vel) == 0:
+            n_names = len(names) if joint else names
+            return None, ("empty" if n_names == 0 else "no_velocity"), ""
+        if not joint:
+            return 0, "", ""
+        try:
+            i = names.index(joint)
+        except ValueError:
+            return None, "joint_not_found", repr(joint)
+        if i >= len(vel):
+            return None, "no_velocity", f"{joint!r} has no velocity entry"
+        return i, "", ""
+
+    @classmethod
+    def select(cls, names, vel, config):
+        """The wheel speed [rad/s] of a decoded sample, or None (:meth:`joint_index`)."""
+        i = cls.joint_index(names, vel, config)[0]
+        return None if i is None else vel[i]
+
+    @staticmethod
+    def parse(raw, config):
+        """``(stamp_ns, names, velocities [rad/s])`` of a serialized JointState (see
+        :meth:`InputTrack.parse`; ``names`` is the count when ``wheel_joint`` is empty)."""
         return parse_joint_state(raw, bool(config.wheel_joint))
+
+    @staticmethod
+    def model_value(w, config):
+        """The sliding speed [m/s] of a wheel speed ``w`` [rad/s]."""
+        return w * config.pad_radius
 
     @staticmethod
     def _from_message(msg, config):

@@ -13,7 +13,7 @@ publish cost on this machine, measured the same way as the node's. The node's la
 minus this floor is the node's own work.
 
 May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``,
-``sim.topics``, ``ros.util``.
+``sim.topics``, ``ros.util``, ``ros.rcl_adapter``.
 
 Command line::
 
@@ -36,11 +36,11 @@ def main(argv=None):
     threshold = float(argv[0]) if argv else 3.0
     radius = float(argv[1]) if len(argv) > 1 else 0.1
     import rclpy
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import FluidPressure, JointState
     from std_msgs.msg import Bool
     from brake_squeal_msgs.msg import SquealRisk
+    from brake_squeal.ros import rcl_adapter
     from brake_squeal.ros.util import raw_subscription, to_qos_profile
     from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, parse_joint_state
     from brake_squeal.sim.topics import TOPICS, input_qos
@@ -51,8 +51,7 @@ def main(argv=None):
     risk = node.create_publisher(SquealRisk, TOPICS["risk"].name, to_qos_profile(TOPICS["risk"].qos))
     flag = node.create_publisher(Bool, TOPICS["squeal"].name, to_qos_profile(TOPICS["squeal"].qos))
     stop = threading.Event()
-    with node.context.handle:
-        gc = _rclpy.GuardCondition(node.context.handle)
+    gc = rcl_adapter.guard_condition(node.context)
 
     def _stop(*_):
         stop.set()
@@ -62,7 +61,7 @@ def main(argv=None):
         signal.signal(sig, _stop)
 
     def loop():
-        ws = _rclpy.WaitSet(2, 1, 0, 0, 0, 0, node.context.handle)
+        ws = rcl_adapter.wait_set(2, 1, node.context)
         state = None
         handles = [h for _t, h in subs]
         with handles[0], handles[1], gc, node.context.handle:

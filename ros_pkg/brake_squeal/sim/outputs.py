@@ -1,0 +1,122 @@
+"""The one output path of the engine: a step's outputs as CDR messages, in one order.
+
+Owns: :class:`OutputMessage` (``(topic key, stamp_ns, CDR bytes)``), :class:`Packers`
+(the serialisers of the three output kinds; :data:`RAW_PACKERS` are the struct packers
+of :mod:`brake_squeal.sim.cdr`), :func:`encode` (a
+:class:`~brake_squeal.sim.messages.TickOutputs` to messages: the VibrationStates, then
+the SquealRisks, then the squeal-flag changes) and :func:`step` (one engine step as
+every driver takes it: assess, hand over the risk messages, advance, hand over the
+state messages; returns the step's messages in file order).
+
+Every driver goes through :func:`step`: the node publishes each message as it is handed
+over and records the returned list, ``resimulate`` writes the returned list. The
+messages are encoded once, and the file order of a step's outputs is the same in a
+node's recording and in a re-simulation: the states (stamped at or before the step's
+clock time), then the risk reports and the flag changes (stamped at it), i.e. stamp
+order; the publish order puts the risk first (it is known before the kernel runs).
+
+May import: ``sim.cdr``; no ROS, no MCAP.
+"""
+
+from typing import Callable, NamedTuple
+
+from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
+
+__all__ = ["OutputMessage", "Packers", "RAW_PACKERS", "encode", "step"]
+
+
+class OutputMessage(NamedTuple):
+    """One encoded output message.
+
+    Attributes
+    ----------
+    key : str
+        Topic key of :data:`brake_squeal.sim.topics.TOPICS` (``vibration``, ``risk``,
+        ``squeal``).
+    stamp_ns : int
+        Its time on the node clock [ns] (the recording's log time).
+    data : bytes
+        Serialized CDR.
+    """
+
+    key: str
+    stamp_ns: int
+    data: bytes
+
+
+class Packers(NamedTuple):
+    """The serialisers of the output kinds (each returns CDR bytes).
+
+    Attributes
+    ----------
+    state : callable
+        ``state(stamp_ns, values, mode_values)``: a VibrationState.
+    risk : callable
+        ``risk(report)``: a SquealRisk of a :class:`~brake_squeal.sim.messages.RiskReport`.
+    flag : callable
+        ``flag(bool)``: a std_msgs/Bool.
+    """
+
+    state: Callable
+    risk: Callable
+    flag: Callable
+
+
+#: The struct packers of :mod:`brake_squeal.sim.cdr` (what the node uses when they match
+#: its RMW's serialisation, and what ``resimulate`` uses).
+RAW_PACKERS = Packers(pack_state, pack_risk, pack_bool)
+
+
+def encode(outputs, packers=RAW_PACKERS):
+    """The messages of ``outputs``: states, then risk reports, then flag changes.
+
+    Parameters
+    ----------
+    outputs : TickOutputs
+    packers : Packers
+
+    Returns
+    -------
+    list of OutputMessage
+    """
+    state, risk, flag = packers
+    messages = [OutputMessage("vibration", ns, state(ns, values, mode_values))
+                for ns, values, mode_values in outputs.states]
+    messages += [OutputMessage("risk", report.stamp_ns, risk(report)) for report in outputs.risks]
+    messages += [OutputMessage("squeal", ns, flag(on)) for ns, on in outputs.squeal]
+    return messages
+
+
+def step(engine, now_ns, samples, emit=None, packers=RAW_PACKERS):
+    """One step of ``engine`` at clock time ``now_ns``, with its outputs encoded.
+
+    :meth:`Engine.assess <brake_squeal.sim.engine.Engine.assess>`, the risk messages handed
+    to ``emit`` (before the kernel runs), :meth:`Engine.advance
+    <brake_squeal.sim.engine.Engine.advance>`, the state messages handed to ``emit``.
+
+    Parameters
+    ----------
+    engine : Engine
+    now_ns : int
+        Node clock [ns].
+    samples : sequence of (str, bytes)
+        Input payloads taken since the last step (see ``Engine.assess``).
+    emit : callable, optional
+        ``emit(message)`` per :class:`OutputMessage`, in publish order (the node
+        publishes).
+    packers : Packers
+
+    Returns
+    -------
+    list of OutputMessage
+        The step's messages in file order (states, risks, flag changes).
+    """
+    risk = encode(engine.assess(now_ns, samples), packers)
+    if emit is not None:
+        for message in risk:
+            emit(message)
+    states = encode(engine.advance(now_ns), packers)
+    if emit is not None:
+        for message in states:
+            emit(message)
+    return states + risk
