@@ -55,7 +55,7 @@ def test_the_lock_settings_are_read_only_specs_of_the_one_table():
 def test_the_lock_descriptors_are_typed():
     pytest.importorskip("rclpy")
     from rcl_interfaces.msg import ParameterType
-    from brake_squeal.ros.node import _descriptor
+    from brake_squeal.ros.node_parameters import descriptor as _descriptor
     d = _descriptor(NODE_PARAM_SPECS["lock_parameters"])
     assert d.type == ParameterType.PARAMETER_BOOL and d.read_only
     d = _descriptor(NODE_PARAM_SPECS["unlocked_parameters"])

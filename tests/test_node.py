@@ -126,7 +126,7 @@ def test_cdr_fast_paths_match_rclpy_serialization():
 
 def test_descriptors_cover_all_parameters():
     from rcl_interfaces.msg import ParameterType
-    from brake_squeal.ros.node import _descriptor
+    from brake_squeal.ros.node_parameters import descriptor as _descriptor
     from brake_squeal.sim.config import NODE_PARAM_SPECS
     from brake_squeal.params import PARAM_SPECS
     d = _descriptor(PARAM_SPECS["theta"])

@@ -149,7 +149,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     values = recorded_parameters(info)
     if params_file:
         values = _override(values, read_ros_parameters(params_file))
-    bank, c, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
+    bank, config, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
     out = Path(out) if out else _default_out(path)
     if out.resolve() == Path(path).resolve():
         raise ParameterError("--out must differ from the input recording")
@@ -158,7 +158,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     topics = {k: resolve(k, ns) for k in ("vibration", "risk", "squeal")}
     from brake_squeal import __version__
     writer = BagWriter(out, overwrite=overwrite, metadata={
-        "brake_squeal_params": run_parameters(bank, c),
+        "brake_squeal_params": run_parameters(bank, config),
         "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
                                  "node": "brake-squeal resimulate"},
         "brake_squeal_resimulate": {"source": str(path)}})
@@ -174,11 +174,11 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
         writer.close()
         raise BagReadError(f"{path}: the input topics hold no messages")
     decode = bag.decoder()
-    engine = Engine(bank, c, sorted(pressure_topics)[0] if pressure_topics else "-",
+    engine = Engine(bank, config, sorted(pressure_topics)[0] if pressure_topics else "-",
                     sorted(wheel_topics)[0] if wheel_topics else "-",
                     decoders={"pressure": _raw_decoder(decode, "pressure", PRESSURE_TYPE),
                               "wheel": _raw_decoder(decode, "wheel", WHEEL_TYPE)})
-    block_ns = int(round(c.block_period * 1e9))
+    block_ns = int(round(config.block_period * 1e9))
     t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     counts = {t: 0 for t in pressure_topics | wheel_topics}
     counts.update(Counter(m.topic for m in msgs))
@@ -210,7 +210,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     outputs = {topics[k]: writer.message_counts[topics[k]] for k in topics}
     return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
                       speedup=span / wall if wall > 0 else math.inf,
-                      params=run_parameters(bank, c), damage=bag.damage)
+                      params=run_parameters(bank, config), damage=bag.damage)
 
 
 

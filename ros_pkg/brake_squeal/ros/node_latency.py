@@ -78,6 +78,16 @@ def _summary(xs):
             "max": max(xs) if xs else None, "n": len(xs)}
 
 
+def _bench_env(domain_id):
+    """The processes' environment: loopback discovery, UDPv4, a private ROS_DOMAIN_ID
+    (``domain_id``, default random in 140-160)."""
+    env = dict(os.environ)
+    env.setdefault("HOME", tempfile.gettempdir())
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
+               ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
+    return env
+
+
 def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, params_file=None,
                speeds=(2.5, 3.5), node_args=(), floor=False):
     """Run the node under load and return its figures.
@@ -111,10 +121,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         of an idle process on the node's CPU), and how each was measured.
     """
     python = python or sys.executable
-    env = dict(os.environ)
-    env.setdefault("HOME", tempfile.gettempdir())
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
-               ROS_DOMAIN_ID=str(domain_id if domain_id is not None else random.randint(140, 160)))
+    env = _bench_env(domain_id)
     extra = (["--params-file", str(params_file)] if params_file else []) + list(node_args)
     cmd = ([python, "-m", FLOOR_MODULE, repr(0.5 * (speeds[0] + speeds[1]))] if floor
            else [python, "-m", "brake_squeal.ros.node", *extra])
@@ -153,11 +160,18 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
                 node.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 node.kill()
-    hz = os.sysconf("SC_CLK_TCK")
+    cpu_percent = 100.0 * (c1 - c0) / os.sysconf("SC_CLK_TCK") / (w1 - w0)
+    return _figures(res, jitter, cpu_percent, rate_hz, params_file, node_args, floor, speeds,
+                    duration)
+
+
+def _figures(res, jitter, cpu_percent, rate_hz, params_file, node_args, floor, speeds, duration):
+    """The figures :func:`bench_node` returns, from the driver's result ``res``, the probe's
+    ``jitter``, the node's CPU [% of a core] and the run's settings."""
     lat = res["latency_ms"]
     diags = res["diagnostics"]
     return {
-        "node_cpu_percent_one_core": 100.0 * (c1 - c0) / hz / (w1 - w0),
+        "node_cpu_percent_one_core": cpu_percent,
         "cpu_target_percent": 30.0,
         "latency_ms": _summary(lat),
         "flag_latency_ms": _summary(res.get("flag_latency_ms", [])),

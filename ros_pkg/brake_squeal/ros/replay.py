@@ -1,7 +1,8 @@
 """Replay of MCAP recordings onto ROS 2 topics with their recorded timing.
 
 Owns: :func:`replay` (publishers with the recorded QoS, optional /clock).
-May import: rclpy, ``ros.util``, ``bag.*``, ``sim.topics``.
+May import: rclpy, rosgraph_msgs, yaml, ``bag.reader``, the core ``errors``, ``ros.util``,
+``sim.topics``.
 
 ``rate`` scales time (1 = real time); ``clock`` publishes /clock
 (rosgraph_msgs/Clock) with the recorded log times, so a node running with
@@ -106,6 +107,43 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
     bag = Bag(path)
     info = bag.info()
     available = {t.name: t for t in info.topics}
+    chosen = _chosen_topics(path, info, available, topics)
+    own = node is None
+    if own:
+        import rclpy
+        node = rclpy.create_node("brake_squeal_replay")
+    pubs = {t: node.create_publisher(message_class(available[t].type_name), t,
+                                     to_qos_profile(_qos_of(available[t]))) for t in chosen}
+    stats = ReplayStats(published={t: 0 for t in chosen}, recording_s=info.duration_s)
+    replay_clock = _ReplayClock(node.create_publisher(Clock, CLOCK_TOPIC, 10), Clock, stats) \
+        if clock else None
+    stop = should_stop or (lambda: False)
+    if wait_s > 0:
+        wait_for_subscribers(pubs.values(), min_subscribers, wait_s, should_stop=stop)
+    t0_wall = time.monotonic()
+    last_progress = [t0_wall]
+
+    def report(t_s):
+        if progress and time.monotonic() - last_progress[0] > 0.5:
+            last_progress[0] = time.monotonic()
+            progress(t_s, info.duration_s)
+    try:
+        while True:
+            if _play_once(bag, chosen, pubs, replay_clock, rate, stop, stats, report):
+                return stats
+            stats.loops += 1
+            stats.damage = bag.damage
+            if not loop or stop():
+                return stats
+    finally:
+        stats.wall_s = time.monotonic() - t0_wall
+        if own:
+            node.destroy_node()
+
+
+def _chosen_topics(path, info, available, topics):
+    """The topics to replay: ``topics`` (each in the recording), else all but
+    :data:`SKIPPED_TOPICS`; raises when there is nothing to replay."""
     if topics:
         missing = sorted(set(topics) - set(available))
         if missing:
@@ -115,58 +153,63 @@ def replay(path, rate=1.0, loop=False, clock=False, topics=None, node=None, shou
         chosen = [t for t in available if t not in SKIPPED_TOPICS]
     if not chosen or info.message_count == 0:
         raise BagReadError(f"{path}: nothing to replay" + (f" ({info.damage})" if info.damage else ""))
-    own = node is None
-    if own:
-        import rclpy
-        node = rclpy.create_node("brake_squeal_replay")
-    pubs = {t: node.create_publisher(message_class(available[t].type_name), t,
-                                     to_qos_profile(_qos_of(available[t]))) for t in chosen}
-    clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10) if clock else None
-    stats = ReplayStats(published={t: 0 for t in chosen}, recording_s=info.duration_s)
-    stop = should_stop or (lambda: False)
-    if wait_s > 0:
-        wait_for_subscribers(pubs.values(), min_subscribers, wait_s, should_stop=stop)
-    t0_wall = time.monotonic()
-    last_progress = t0_wall
-    try:
+    return chosen
+
+
+def _play_once(bag, chosen, pubs, replay_clock, rate, stop, stats, report):
+    """One pass over the recording, each message at its time scaled by ``rate``; True when
+    ``stop`` ended it. ``report(t_s)`` is called after each message with its recording
+    time [s] since the first."""
+    loop_start_wall = time.monotonic()
+    first_ns = None
+    if replay_clock is not None:
+        replay_clock.last_ns = None
+    for m in bag.messages(chosen):
+        if first_ns is None:
+            first_ns = m.log_time_ns
+        due = loop_start_wall + (m.log_time_ns - first_ns) * 1e-9 / rate
         while True:
-            loop_start_wall = time.monotonic()
-            first_ns, last_clock_ns = None, None
-            for m in bag.messages(chosen):
-                if first_ns is None:
-                    first_ns = m.log_time_ns
-                due = loop_start_wall + (m.log_time_ns - first_ns) * 1e-9 / rate
-                while True:
-                    now = time.monotonic()
-                    if stop():
-                        return stats
-                    if clock_pub is not None:
-                        rec_ns = first_ns + int(min(now - loop_start_wall, due - loop_start_wall) * rate * 1e9)
-                        if last_clock_ns is None or rec_ns - last_clock_ns >= _CLOCK_PERIOD_S * 1e9:
-                            _publish_clock(clock_pub, Clock, rec_ns)
-                            last_clock_ns = rec_ns
-                            stats.clock_messages += 1
-                    if now >= due:
-                        break
-                    time.sleep(min(due - now, _CLOCK_PERIOD_S / rate if clock_pub else 0.05))
-                stats.max_lateness_s = max(stats.max_lateness_s, time.monotonic() - due)
-                if clock_pub is not None and (last_clock_ns is None or last_clock_ns < m.log_time_ns):
-                    _publish_clock(clock_pub, Clock, m.log_time_ns)
-                    last_clock_ns = m.log_time_ns
-                    stats.clock_messages += 1
-                pubs[m.topic].publish(m.data)
-                stats.published[m.topic] += 1
-                if progress and time.monotonic() - last_progress > 0.5:
-                    last_progress = time.monotonic()
-                    progress((m.log_time_ns - first_ns) * 1e-9, info.duration_s)
-            stats.loops += 1
-            stats.damage = bag.damage
-            if not loop or stop():
-                return stats
-    finally:
-        stats.wall_s = time.monotonic() - t0_wall
-        if own:
-            node.destroy_node()
+            now = time.monotonic()
+            if stop():
+                return True
+            if replay_clock is not None:
+                replay_clock.every_period(
+                    first_ns + int(min(now - loop_start_wall, due - loop_start_wall) * rate * 1e9))
+            if now >= due:
+                break
+            time.sleep(min(due - now, _CLOCK_PERIOD_S / rate if replay_clock else 0.05))
+        stats.max_lateness_s = max(stats.max_lateness_s, time.monotonic() - due)
+        if replay_clock is not None:
+            replay_clock.reach(m.log_time_ns)
+        pubs[m.topic].publish(m.data)
+        stats.published[m.topic] += 1
+        report((m.log_time_ns - first_ns) * 1e-9)
+    return False
+
+
+class _ReplayClock:
+    """/clock of a replay: the recorded time every :data:`_CLOCK_PERIOD_S` of it while
+    waiting, and at least each message's time before it is published."""
+
+    def __init__(self, pub, clock_type, stats):
+        self.pub, self.clock_type, self.stats = pub, clock_type, stats
+        #: The last recorded time published [ns] (None: none in this pass).
+        self.last_ns = None
+
+    def every_period(self, rec_ns):
+        """Publish ``rec_ns`` [ns] if a clock period has passed since the last one."""
+        if self.last_ns is None or rec_ns - self.last_ns >= _CLOCK_PERIOD_S * 1e9:
+            self._send(rec_ns)
+
+    def reach(self, ns):
+        """Publish ``ns`` [ns] unless the clock is there already."""
+        if self.last_ns is None or self.last_ns < ns:
+            self._send(ns)
+
+    def _send(self, ns):
+        _publish_clock(self.pub, self.clock_type, ns)
+        self.last_ns = ns
+        self.stats.clock_messages += 1
 
 
 def _publish_clock(pub, clock_type, ns):

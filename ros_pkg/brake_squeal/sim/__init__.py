@@ -1,7 +1,8 @@
 """The real-time engine without ROS.
 
-Owns: the engine (:mod:`~brake_squeal.sim.engine`, one step method ``tick``), its
-settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
+Owns: the engine (:mod:`~brake_squeal.sim.engine`, one step in two halves, ``assess``
+then ``advance``), the one output path (``outputs``: a step's outputs encoded in one
+order, for every driver), its settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
 inputs and their gating (``inputs``), the Ydot window (``window``), the risk
 classifier and monitor (``risk``, ``monitor``), the content of the output messages
 (``messages``), health statuses as pure functions (``health``) and the bench

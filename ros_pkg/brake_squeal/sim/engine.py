@@ -271,14 +271,14 @@ class Engine:
         with self._changing():
             self._configure(Bank.of(bank), config, first)
 
-    def _configure(self, bank, c, first):
+    def _configure(self, bank, config, first):
         model_changed = first or bank != self.bank
         if first:
-            self.integrator = BankIntegrator(bank, c.steps_per_period)
+            self.integrator = BankIntegrator(bank, config.steps_per_period)
         else:
             dt_old = self.integrator.dt
-            if model_changed or c.steps_per_period != self.config.steps_per_period:
-                self.integrator.set_params(bank, c.steps_per_period)
+            if model_changed or config.steps_per_period != self.config.steps_per_period:
+                self.integrator.set_params(bank, config.steps_per_period)
             if self.integrator.dt != dt_old and self._origin_ns is not None:
                 self._origin_ns = self.sim_ns        # re-base the step count on the new dt
                 self._steps = 0
@@ -286,21 +286,21 @@ class Engine:
         if model_changed:
             self.hopfs = tuple(cea.hopf_point(p, 0.0, 5.0) for p in bank.modes)
         if self.risk is None:
-            self.risk = RiskMonitor(bank, c, self.hopfs)
+            self.risk = RiskMonitor(bank, config, self.hopfs)
         else:
-            self.risk.configure(bank, c, self.hopfs, model_changed)
-        self.bank, self.config = bank, c
+            self.risk.configure(bank, config, self.hopfs, model_changed)
+        self.bank, self.config = bank, config
         dt = self.integrator.dt
-        self._dec = max(1, int(round(c.steps_per_period / SAMPLES_PER_PERIOD)))
+        self._dec = max(1, int(round(config.steps_per_period / SAMPLES_PER_PERIOD)))
         self.sample_rate_hz = 1.0 / (self._dec * dt)
-        self._cap_steps = max(1, int(4 * c.block_period / dt))
-        self._block_steps = max(1, int(c.block_period / dt))
-        self._state_steps = 1.0 / (c.state_rate_hz * dt)
+        self._cap_steps = max(1, int(4 * config.block_period / dt))
+        self._block_steps = max(1, int(config.block_period / dt))
+        self._state_steps = 1.0 / (config.state_rate_hz * dt)
         m = self._cap_steps // self._dec + 2
         n_modes = bank.n_modes
         if first or self._out.shape[0] < m:
             self._out, self._out_mu = np.empty((m, n_modes, 4)), np.empty((m, n_modes))
-        w = max(8, int(round(c.summary_window * self.sample_rate_hz)))
+        w = max(8, int(round(config.summary_window * self.sample_rate_hz)))
         if self.window is None or w != self.window.size:
             self.window = YdotWindow(w, n_modes)
 

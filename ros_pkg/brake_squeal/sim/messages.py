@@ -2,12 +2,15 @@
 
 Owns: the VibrationState field list (:data:`VIBRATION_FIELDS`, message order),
 :class:`RiskReport` (a SquealRisk's content, with ``speed_margin`` computed here
-and nowhere else) and :class:`TickOutputs` (what one :meth:`Engine.tick
+and nowhere else) and :class:`TickOutputs` (what one half of an engine step, :meth:`Engine.assess
+<brake_squeal.sim.engine.Engine.assess>` or :meth:`Engine.advance
+<brake_squeal.sim.engine.Engine.advance>`, or a whole :meth:`Engine.tick
 <brake_squeal.sim.engine.Engine.tick>` produced). The CDR packers in
-:mod:`brake_squeal.sim.cdr` serialise these; the ROS layer fills message objects
-from the same field lists (``brake_squeal.ros.msg_objects``).
+:mod:`brake_squeal.sim.cdr` serialise these (:mod:`brake_squeal.sim.outputs` in one
+order); the ROS layer fills message objects from the same field lists
+(``brake_squeal.ros.msg_objects``).
 
-May import: the core; nothing of ROS or MCAP.
+May import: no module of the package (the standard library only); nothing of ROS or MCAP.
 """
 
 import math

@@ -32,6 +32,7 @@ __all__ = ["main"]
 
 
 def main(argv=None):
+    """Run the echo floor until SIGINT/SIGTERM (see the module docstring); returns 0."""
     argv = sys.argv[1:] if argv is None else argv
     threshold = float(argv[0]) if argv else 3.0
     radius = float(argv[1]) if len(argv) > 1 else 0.1
@@ -42,7 +43,6 @@ def main(argv=None):
     from brake_squeal_msgs.msg import SquealRisk
     from brake_squeal.ros import rcl_adapter
     from brake_squeal.ros.util import raw_subscription, to_qos_profile
-    from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, parse_joint_state
     from brake_squeal.sim.topics import TOPICS, input_qos
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("brake_squeal_echo_floor")
@@ -59,34 +59,8 @@ def main(argv=None):
             gc.trigger_guard_condition()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _stop)
-
-    def loop():
-        ws = rcl_adapter.wait_set(2, 1, node.context)
-        state = None
-        handles = [h for _t, h in subs]
-        with handles[0], handles[1], gc, node.context.handle:
-            while not stop.is_set():
-                ws.clear_entities()
-                for h in handles:
-                    ws.add_subscription(h)
-                ws.add_guard_condition(gc)
-                ws.wait(100_000_000)
-                for typ, h in subs:
-                    while True:
-                        r = h.take_message(typ, True)
-                        if r is None:
-                            break
-                        if typ is not JointState:
-                            continue
-                        stamp, _n, vel = parse_joint_state(r[0], False)
-                        squeal = bool(vel) and vel[0] * radius < threshold
-                        if squeal != state:
-                            state = squeal
-                            sec, nsec = divmod(stamp, 1_000_000_000)
-                            risk.publish(pack_squeal_risk(sec, nsec, squeal, 2 if squeal else 0,
-                                                          (0.0,) * 7, "echo floor"))
-                            flag.publish(pack_bool(squeal))
-    t = threading.Thread(target=loop, name="echo_floor", daemon=True)
+    t = threading.Thread(target=_echo, name="echo_floor", daemon=True,
+                         args=(node, subs, gc, stop, (risk, flag), threshold, radius))
     t.start()
     print("running (echo floor)", file=sys.stderr, flush=True)
     stop.wait()
@@ -94,6 +68,41 @@ def main(argv=None):
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
+
+
+def _echo(node, subs, gc, stop, publishers, threshold, radius):
+    """The waiting thread: take every sample; when the sliding speed (wheel speed [rad/s]
+    times ``radius`` [m]) crosses ``threshold`` [m/s] publish a SquealRisk and the flag
+    (``publishers``: risk, flag)."""
+    from sensor_msgs.msg import JointState
+    from brake_squeal.ros import rcl_adapter
+    from brake_squeal.sim.cdr import pack_bool, pack_squeal_risk, parse_joint_state
+    risk, flag = publishers
+    ws = rcl_adapter.wait_set(2, 1, node.context)
+    state = None
+    handles = [h for _t, h in subs]
+    with handles[0], handles[1], gc, node.context.handle:
+        while not stop.is_set():
+            ws.clear_entities()
+            for h in handles:
+                ws.add_subscription(h)
+            ws.add_guard_condition(gc)
+            ws.wait(100_000_000)
+            for typ, h in subs:
+                while True:
+                    r = h.take_message(typ, True)
+                    if r is None:
+                        break
+                    if typ is not JointState:
+                        continue
+                    stamp, _n, vel = parse_joint_state(r[0], False)
+                    squeal = bool(vel) and vel[0] * radius < threshold
+                    if squeal != state:
+                        state = squeal
+                        sec, nsec = divmod(stamp, 1_000_000_000)
+                        risk.publish(pack_squeal_risk(sec, nsec, squeal, 2 if squeal else 0,
+                                                      (0.0,) * 7, "echo floor"))
+                        flag.publish(pack_bool(squeal))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,260 @@
+"""The node's real-time thread: wait, take, step, emit.
+
+Owns: the mixin :class:`TickLoop` of :class:`~brake_squeal.ros.node_core.NodeCore` (the
+thread's start and stop, the one loop, taking the queued input samples, one engine step
+through :func:`brake_squeal.sim.outputs.step`, publishing and recording its messages,
+and the loop's own counters).
+
+Real-time design. rclpy's executor costs a few hundred microseconds of Python per
+wake-up on small machines (measured: ~400 us on a 2-core VM), far too much for
+2 x 1 kHz input callbacks plus a 1 kHz state stream within 30 % of a core. The hot path
+therefore runs in one dedicated thread, one loop (:meth:`TickLoop._run`): it waits in an
+rcl wait set until the next step, every ``block_period`` (2 ms, wall-clock paced), takes
+the queued input samples directly from the two subscriptions as serialized CDR (no
+executor callbacks) and steps the engine with ``node.get_clock()`` (wall or /clock with
+use_sim_time). The engine assesses the new inputs before it integrates
+(``Engine.assess``, then ``Engine.advance``): the thread publishes the risk and a
+squeal-flag change as soon as they are known, then the states (raw CDR from the same
+packers ``resimulate`` uses, when they match this RMW), and records the step's inputs and
+then its messages in the file order ``resimulate`` writes. With ``--wake-on-input`` the
+thread also waits on the two subscriptions: it takes each input as it arrives and steps
+at once when it moves the risk (``Engine.moves``), so the latency loses the wait for the
+next step, for a wake-up per sample (more CPU; a periodic step due within half a period
+is taken at such a wake-up). The regular executor (main thread) keeps the parameter
+services, /clock and the diagnostics timer, so neither side blocks the other.
+
+May import: ``ros.rcl_adapter``, ``sim.outputs``, ``sim.topics``.
+"""
+
+import contextlib
+import threading
+import time
+from dataclasses import dataclass, field
+
+from brake_squeal.ros import rcl_adapter
+from brake_squeal.sim.outputs import step
+from brake_squeal.sim.topics import INPUT_DEPTH
+
+__all__ = ["TickLoop"]
+
+
+@dataclass
+class _Schedule:
+    """The loop's schedule between two passes.
+
+    Attributes
+    ----------
+    next_tick : float
+        When the next periodic step is due (``time.monotonic()`` [s]).
+    live : bool
+        The node clock has started (a simulated clock may not have yet).
+    waiting : list of (str, bytes)
+        Samples taken at input wake-ups and not yet stepped (for the next step).
+    """
+
+    next_tick: float
+    live: bool
+    waiting: list = field(default_factory=list)
+
+
+class TickLoop:
+    """Mixin: the real-time thread (see the module docstring).
+
+    Uses the node's :attr:`engine`, :attr:`config`, :attr:`recorder`, ``topics``, the
+    output publishers ``_pubs`` and the input subscriptions ``_inputs`` (``(key, handle)``
+    with ``_msg_types[key]`` their classes), and :meth:`_apply_pending`.
+    """
+
+    #: Wake the real-time thread per input arrival (``--wake-on-input``); default: periodic.
+    wake_on_input = False
+
+    def _init_loop(self):
+        """The thread's state before any set-up."""
+        self._running = False
+        self._thread = None
+        self._wake = None               # guard condition that ends the thread's wait
+        self._clock_handle = self.get_clock().handle
+        self.last_tick_mono = time.monotonic()
+
+    def _reset_loop_counters(self):
+        """The loop's counters (read by the diagnostics), zero (at set-up)."""
+        self.loop_errors = 0
+        self.last_loop_error = ""
+        self.ticks = 0
+        self.published = {"vibration": 0, "risk": 0, "squeal": 0}
+        self.tick_wall_max_s = 0.0
+        self.tick_wall_sum_s = 0.0
+        self.last_tick_mono = time.monotonic()
+
+    # ------------------------------------------------------------ start and stop
+    def start(self):
+        """Start the real-time thread."""
+        if self._thread is None:
+            self._running = True
+            if self._wake is None:
+                self._wake = rcl_adapter.guard_condition(self.context)
+            self._thread = threading.Thread(target=self._run, name="brake_squeal_rt", daemon=True)
+            self._thread.start()
+
+    def _on_context_shutdown(self):
+        self._running = False
+        self._wake_thread()
+
+    def _wake_thread(self):
+        """Wake the real-time thread from its wait (to stop)."""
+        gc = self._wake
+        if gc is not None:
+            try:
+                with gc:
+                    gc.trigger_guard_condition()
+            except Exception:  # noqa: BLE001 - the context is going away under it
+                pass
+
+    def stop(self):
+        """Stop and join the real-time thread."""
+        self._running = False
+        self._wake_thread()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    # ------------------------------------------------------------ the loop
+    def _run(self):
+        """The one loop of the thread, until :meth:`stop` or the context's shutdown.
+
+        Each pass (:meth:`_pass`) waits in an rcl wait set until the next periodic step
+        (wall-clock pacing every block_period; the simulated time follows the node clock;
+        stop() ends the wait through a guard condition) and steps. With wake_on_input the
+        wait set also holds the two input subscriptions. A simulated clock that has not
+        started: the inputs are not waited on (they wait for it, as steps do; checked at
+        each periodic step). The loop survives any error (counted, logged).
+        """
+        handles = [h for _key, h in self._inputs] if self.wake_on_input else []
+        ws = rcl_adapter.wait_set(len(handles), 1, self.context)
+        schedule = _Schedule(next_tick=time.monotonic(),
+                             live=self._clock_handle.get_now().nanoseconds > 0)
+        with contextlib.ExitStack() as keep:     # the handles stay valid while waited on
+            for h in (*handles, self._wake, self.context.handle):
+                keep.enter_context(h)
+            while self._running:      # cleared by stop() and on context shutdown
+                try:
+                    if not self._pass(ws, handles, schedule):
+                        break
+                except Exception as exc:  # the loop must survive anything
+                    if not self._loop_error(exc):
+                        break
+                    schedule.next_tick = time.monotonic()
+
+    def _pass(self, ws, handles, schedule):
+        """One pass of :meth:`_run`; False when the thread is to stop.
+
+        Samples that arrive (wake_on_input) are taken at once: when they move the risk
+        (Engine.moves) the thread steps at once (the risk of the new inputs is published
+        before the integration up to their arrival); otherwise they wait for the periodic
+        step, which is taken at that wake-up when it is due within half a block period, so
+        that input wake-ups replace timer wake-ups instead of adding to them.
+        """
+        mono = time.monotonic()
+        if schedule.next_tick > mono:
+            ws.clear_entities()
+            if schedule.live:
+                for h in handles:
+                    ws.add_subscription(h)
+            ws.add_guard_condition(self._wake)
+            ws.wait(int((schedule.next_tick - mono) * 1e9))
+            if not self._running:
+                return False
+            # (no get_ready_entities: taking costs less than asking which is ready)
+            new = self._take() if handles and schedule.live else None
+            if not new:
+                return True           # the timeout: the periodic step
+            schedule.waiting.extend(new)
+            mono = time.monotonic()
+            due = mono >= schedule.next_tick - 0.5 * self.config.block_period
+            if not (due or self.engine.moves(new)):
+                return True           # waiting for the periodic step
+            samples, schedule.waiting = schedule.waiting, []
+            self._tick(mono, samples, take=False)        # an input step
+            if not due:
+                return True
+        else:
+            samples, schedule.waiting = schedule.waiting, []
+            self._tick(mono, samples)                    # the periodic step
+        schedule.live = self._clock_handle.get_now().nanoseconds > 0
+        schedule.next_tick += self.config.block_period
+        if schedule.next_tick < mono:
+            schedule.next_tick = mono + self.config.block_period
+        return True
+
+    def _loop_error(self, exc):
+        """Count and log an error of the real-time loop; False when shutting down."""
+        if not (self._running and self.context.ok()):
+            return False   # shutting down: the context went away under a publish
+        self.loop_errors += 1
+        self.last_loop_error = f"{type(exc).__name__}: {exc}"
+        if self.loop_errors < 5 or self.loop_errors % 1000 == 0:
+            self.get_logger().error(f"real-time loop: {self.last_loop_error}")
+        time.sleep(self.config.block_period)
+        return True
+
+    # ------------------------------------------------------------ one step
+    def _take(self):
+        """The input payloads queued since the last take, as ``(key, raw)`` (the loop of
+        :func:`~brake_squeal.ros.util.take_all`, inlined: it runs per input arrival); a
+        queue found full is counted by the engine."""
+        samples = []
+        append = samples.append
+        for key, handle in self._inputs:
+            typ, k = self._msg_types[key], 0
+            while k < 4 * INPUT_DEPTH:
+                with handle:
+                    r = handle.take_message(typ, True)
+                if r is None:
+                    break
+                append((key, r[0]))
+                k += 1
+            if k >= INPUT_DEPTH:
+                self.engine.count_queue_full(key)
+        return samples
+
+    def _tick(self, mono, taken=(), take=True):
+        """One engine step with the samples ``taken`` earlier and, with ``take``, those
+        queued now: the inputs recorded, the step's messages published (risk first) and
+        recorded (:meth:`_record`)."""
+        t0 = time.perf_counter()
+        self._apply_pending()
+        clock = self._clock_handle.get_now        # node clock [ns] (sim time aware), no Time object
+        if clock().nanoseconds > 0:
+            samples = self._take() if take else []
+            if taken:
+                samples = taken + samples
+            # the step's time is read after the queues are drained, so no sample counts as
+            # accepted (its age, the input timeout) before it arrived
+            now = clock().nanoseconds
+            rec = self.recorder
+            if rec is not None:
+                for key, raw in samples:
+                    rec.write(self.topics[key], raw, now)
+            self._record(step(self.engine, now, samples, self._emit, self._packers))
+        dtw = time.perf_counter() - t0
+        self.ticks += 1
+        self.tick_wall_sum_s += dtw
+        if dtw > self.tick_wall_max_s:
+            self.tick_wall_max_s = dtw
+        self.last_tick_mono = mono
+
+    def _emit(self, message):
+        """Publish one :class:`~brake_squeal.sim.outputs.OutputMessage` of a step (its CDR:
+        from the raw packers when they match this RMW, else rclpy's serialisation of a
+        message object: ``_packers``)."""
+        self._pubs[message.key].publish(message.data)
+        self.published[message.key] += 1
+
+    def _record(self, messages):
+        """Record a step's messages in the file order :func:`~brake_squeal.sim.outputs.step`
+        gives."""
+        rec = self.recorder
+        if rec is not None:
+            topics = self.topics
+            for message in messages:
+                rec.write(topics[message.key], message.data, message.stamp_ns)
