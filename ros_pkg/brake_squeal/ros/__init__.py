@@ -11,7 +11,8 @@ bench publisher (``bench_publisher``), the output monitor (``output_monitor``), 
 node latency benchmark and the programs it runs (``node_latency``,
 ``bench_programs``), rclpy helpers (``util``), the benchmark runner behind
 ``scripts/bench`` (``benchmarks``) and the Foxglove bridge (``foxglove_bridge``, its
-ROS-free parts in ``foxglove_protocol``).
+capabilities in ``foxglove_parameters`` and ``foxglove_client_publish``, its ROS-free
+parts in ``foxglove_protocol``).
 
 May import: rclpy, the messages, the core, ``sim``, ``bag``; never ``cli``.
 """

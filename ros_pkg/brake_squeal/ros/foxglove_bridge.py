@@ -3,16 +3,19 @@ WebSocket protocol (``foxglove.sdk.v1``), as foxglove_bridge does for a full ROS
 
 Owns: :class:`FoxgloveBridge` (graph discovery -> one Foxglove channel per topic,
 raw relay of the CDR bytes stamped with their receive time, per-topic rate limits,
-subscriptions on demand, the Parameters capability through the nodes' parameter
-services (read-only for clients unless ``allow_parameter_set``), client publish of the
-node's inputs, ``wss://`` only with a TLS certificate and key, statuses for slow clients
-and rejected requests) and :func:`run` (the ``brake-squeal foxglove`` loop).
-The pure parts (parameter conversion, rate limiter, filters, client accounting)
-are :mod:`brake_squeal.ros.foxglove_protocol`.
+subscriptions on demand, ``wss://`` only with a TLS certificate and key, statuses for
+slow clients) and :func:`run` (the ``brake-squeal foxglove`` loop). Its capabilities are
+mixins of their own: the Parameters capability through the nodes' parameter services
+(read-only for clients unless ``allow_parameter_set``,
+:mod:`brake_squeal.ros.foxglove_parameters`) and client publish of the node's inputs
+(:mod:`brake_squeal.ros.foxglove_client_publish`). The pure parts (parameter
+conversion, rate limiter, filters, client accounting) are
+:mod:`brake_squeal.ros.foxglove_protocol`.
 
-May import: rclpy, rcl_interfaces, ``foxglove`` (foxglove-sdk), ``ros.util``,
+May import: rclpy, rcl_interfaces, foxglove (foxglove-sdk), the core ``errors``,
 ``bag.writer`` (the ros2msg schema text, :func:`~brake_squeal.bag.writer.message_definition`),
-``sim.topics``, ``ros.foxglove_protocol``, the core errors.
+``ros.foxglove_client_publish``, ``ros.foxglove_parameters``, ``ros.foxglove_protocol``,
+``ros.util``.
 
 What the foxglove-sdk server (0.30.3) does itself, per client, and the bridge relies on:
 a status error for invalid JSON, an unknown op, a subscription to an unknown channel, a
@@ -29,7 +32,6 @@ it has no client authentication: TLS protects the link, not who may connect.
 """
 
 import collections
-import json
 import logging
 import sys
 import threading
@@ -38,7 +40,8 @@ from dataclasses import dataclass, field
 
 from brake_squeal.errors import ParameterError
 from brake_squeal.ros import foxglove_protocol as fp
-from brake_squeal.sim.topics import INPUTS, QOS_SENSOR_DATA, TOPICS, key_of, resolve, namespace_of
+from brake_squeal.ros.foxglove_client_publish import CLIENT_ENCODINGS, ClientPublish
+from brake_squeal.ros.foxglove_parameters import ParameterCapability
 
 __all__ = ["BRIDGE_NODE", "DEFAULT_QUEUE", "FoxgloveBridge", "BridgeStats", "run"]
 
@@ -46,13 +49,6 @@ __all__ = ["BRIDGE_NODE", "DEFAULT_QUEUE", "FoxgloveBridge", "BridgeStats", "run
 BRIDGE_NODE = "brake_squeal_foxglove_bridge"
 #: Default outbox of each client [messages] (the SDK's default: ~1 s of the 1 kHz vibration).
 DEFAULT_QUEUE = 1024
-#: Message encodings a client may publish in (with ``client_publish``).
-CLIENT_ENCODINGS = ("cdr", "json")
-_SERVICE_TIMEOUT_S = 2.0
-
-
-def _say(msg):
-    print(f"foxglove: {msg}", file=sys.stderr, flush=True)
 
 
 @dataclass
@@ -141,38 +137,7 @@ def _subscription_qos(offered):
     return to_qos_profile(spec), spec.durability == "transient_local"
 
 
-def fill_message(msg, data, path=""):
-    """Set the fields of ROS message ``msg`` from a JSON object ``data`` (nested messages as
-    objects, arrays as lists; fields left out keep their defaults).
-
-    Raises
-    ------
-    ValueError
-        Unknown field or a value of the wrong type (naming the field).
-    """
-    if not isinstance(data, dict):
-        raise ValueError(f"{path or 'message'}: expected a JSON object")
-    fields = msg.get_fields_and_field_types()
-    for name, value in data.items():
-        where = f"{path}{name}"
-        if name not in fields:
-            raise ValueError(f"{where}: no such field in {type(msg).__name__}")
-        current = getattr(msg, name)
-        if hasattr(current, "get_fields_and_field_types"):
-            fill_message(current, value, where + ".")
-            continue
-        ftype = fields[name]
-        try:
-            if ftype in ("double", "float") and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            elif ftype.startswith("sequence<double") or ftype.startswith("sequence<float"):
-                value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
-            setattr(msg, name, value)
-        except (AssertionError, TypeError, ValueError) as exc:
-            raise ValueError(f"{where}: {value!r} does not fit {ftype} ({exc})".rstrip(" ()")) from None
-
-
-class FoxgloveBridge:
+class FoxgloveBridge(ParameterCapability, ClientPublish):
     """The bridge: a Foxglove WebSocket server fed from the ROS graph.
 
     Parameters
@@ -231,12 +196,8 @@ class FoxgloveBridge:
         self._wake = threading.Event()    # subscriptions changed
         self._next_discovery = 0.0        # time.monotonic() of the next graph poll [s]
         self._sdk_events = collections.deque(maxlen=10000)
-        self._param_lock = threading.RLock()
-        self._param_clients = {}          # (node fqn, kind) -> client
-        self._param_subscribed = set()
-        self._pub_lock = threading.Lock()
-        self._publishers = {}             # topic -> [publisher, refcount]
-        self._client_channels = {}        # (client id, channel id) -> dict
+        self._init_parameters()
+        self._init_client_publish()
         self._own = (node.get_name(), node.get_namespace())
 
         fox = logging.getLogger("foxglove")
@@ -298,7 +259,7 @@ class FoxgloveBridge:
                 text = message_definition(type_name)
             except ParameterError as exc:
                 self._unservable.add((topic, type_name))
-                _say(f"not serving {topic}: {exc}")
+                fp.say(f"not serving {topic}: {exc}")
                 continue
             qos, latched = _subscription_qos(offered)
             channel = Channel(topic, schema=Schema(name=type_name, encoding="ros2msg",
@@ -309,7 +270,7 @@ class FoxgloveBridge:
                                           fp.RateLimiter(rate) if rate else None)
             self._by_channel[channel.id()] = topic
             self.stats.advertised.append(topic)
-            _say(f"advertised {topic} ({type_name})" + (f", at most {rate:g} Hz" if rate else ""))
+            fp.say(f"advertised {topic} ({type_name})" + (f", at most {rate:g} Hz" if rate else ""))
 
     def _unadvertise(self, topic):
         s = self._served.pop(topic)
@@ -318,7 +279,7 @@ class FoxgloveBridge:
         s.channel.close()
         self._relayed_before[topic] = self._relayed_before.get(topic, 0) + s.relayed
         self.stats.unadvertised.append(topic)
-        _say(f"unadvertised {topic}")
+        fp.say(f"unadvertised {topic}")
 
     # ------------------------------------------------------------ relay
     def _drop_subscription(self, s):
@@ -375,12 +336,12 @@ class FoxgloveBridge:
                 f"client {addr} is not keeping up: its outbox of queued messages is full and "
                 f"the oldest are dropped (event {st.outbox_full}; the SDK reports at most one "
                 "per 30 s)", StatusLevel.Warning, id=f"outbox/{addr}")
-            _say(f"client {addr}: outbox full, oldest messages dropped (event {st.outbox_full})")
+            fp.say(f"client {addr}: outbox full, oldest messages dropped (event {st.outbox_full})")
         elif event == "disconnected":
             self.server.remove_status([f"outbox/{addr}"])
-            _say(f"client {addr} disconnected")
+            fp.say(f"client {addr} disconnected")
         else:
-            _say(f"client {addr} connected")
+            fp.say(f"client {addr} connected")
 
     def step(self, now=None):
         """One pass of the relay loop: SDK events, discovery when due, subscriptions, relay."""
@@ -419,244 +380,6 @@ class FoxgloveBridge:
                                   if c.outbox_full}
         return self.stats
 
-    # ------------------------------------------------------------ parameters
-    def _client(self, fqn, kind):
-        from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
-        srv = {"list": ListParameters, "get": GetParameters, "set": SetParameters}[kind]
-        key = (fqn, kind)
-        if key not in self._param_clients:
-            self._param_clients[key] = self.node.create_client(srv, f"{fqn}/{kind}_parameters")
-        return self._param_clients[key]
-
-    def _call(self, fqn, kind, request):
-        cli = self._client(fqn, kind)
-        if not cli.wait_for_service(timeout_sec=_SERVICE_TIMEOUT_S):
-            raise TimeoutError(f"{fqn}: no {kind}_parameters service")
-        # Fast DDS may lose the response to the first call right after a service appears
-        # (server side: "failed to send response"): a call without a response is sent once more
-        for _attempt in range(2):
-            done = threading.Event()
-            fut = cli.call_async(request)
-            fut.add_done_callback(lambda f: done.set())
-            if done.wait(_SERVICE_TIMEOUT_S):
-                return fut.result()
-            cli.remove_pending_request(fut)
-        raise TimeoutError(f"{fqn}: {kind}_parameters timed out (twice {_SERVICE_TIMEOUT_S:g} s)")
-
-    def parameter_nodes(self):
-        """Fully qualified names of the nodes with parameter services (not the bridge)."""
-        services = {name for name, _ in self.node.get_service_names_and_types()}
-        out = []
-        for name, ns in self.node.get_node_names_and_namespaces():
-            if (name, ns) == self._own:
-                continue
-            fqn = f"{ns.rstrip('/')}/{name}"
-            if f"{fqn}/get_parameters" in services and f"{fqn}/list_parameters" in services:
-                out.append(fqn)
-        return sorted(set(out))
-
-    def _values(self, fqn, names):
-        from rcl_interfaces.srv import GetParameters
-        res = self._call(fqn, "get", GetParameters.Request(names=list(names)))
-        return list(zip(names, res.values))
-
-    def get_parameters(self, names):
-        """Foxglove Parameters (list of ``foxglove.Parameter``) of ``names`` (``/node.param``;
-        empty: every parameter of every node). Unknown names and unreachable nodes are left out."""
-        from rcl_interfaces.srv import ListParameters
-        wanted = collections.defaultdict(list)
-        with self._param_lock:
-            if not names:
-                for fqn in self.parameter_nodes():
-                    try:
-                        res = self._call(fqn, "list", ListParameters.Request(depth=0))
-                    except TimeoutError as exc:
-                        _say(f"parameters: {exc}")
-                        continue
-                    wanted[fqn] = sorted(res.result.names)
-            else:
-                for name in names:
-                    try:
-                        fqn, param = fp.split_parameter_name(name)
-                    except ValueError:
-                        continue
-                    wanted[fqn].append(param)
-            out = []
-            for fqn, params in wanted.items():
-                params = [p for p in params if self.param_filter(fp.parameter_name(fqn, p))]
-                if not params:
-                    continue
-                try:
-                    values = self._values(fqn, params)
-                except TimeoutError as exc:
-                    _say(f"parameters: {exc}")
-                    continue
-                for p, v in values:
-                    if v.type != fp.NOT_SET:
-                        out.append(_to_fox(fp.parameter_name(fqn, p), v))
-            return out
-
-    def set_parameters(self, params):
-        """Set Foxglove parameters on their nodes; returns every one with its value after the
-        attempt (unchanged where the node rejected it, which also publishes the node's reason
-        as an error status with id ``parameter/<name>``: a locked node's is ``parameters are
-        locked``). Without :attr:`allow_parameter_set` nothing is sent to a node: each set
-        gets :data:`~brake_squeal.ros.foxglove_protocol.READ_ONLY_REASON` and its current
-        value."""
-        from foxglove import StatusLevel
-        from rcl_interfaces.msg import Parameter as RosParameter
-        from rcl_interfaces.srv import SetParameters
-        out = []
-        with self._param_lock:
-            for p in params:
-                full = p.name
-                self.stats.parameter_sets += 1
-                try:
-                    fqn, name = fp.split_parameter_name(full)
-                    if not self.param_filter(full):
-                        raise ValueError("not served by this bridge (--params)")
-                    if not self.allow_parameter_set:
-                        self.stats.parameter_sets_read_only += 1
-                        raise ValueError(fp.READ_ONLY_REASON)
-                    (_, current), = self._values(fqn, [name])
-                    code, value = fp.from_foxglove(p.get_value(), current.type or None)
-                    res = self._call(fqn, "set", SetParameters.Request(
-                        parameters=[RosParameter(name=name, value=_ros_value(code, value))]))
-                    result = res.results[0]
-                    if not result.successful:
-                        raise ValueError(result.reason or "rejected by the node")
-                    self.server.remove_status([f"parameter/{full}"])
-                except (ValueError, TimeoutError) as exc:
-                    self.stats.parameter_sets_rejected += 1
-                    self.server.publish_status(f"setting {full} failed: {exc}", StatusLevel.Error,
-                                               id=f"parameter/{full}")
-                    _say(f"set {full} rejected: {exc}")
-                try:
-                    fqn, name = fp.split_parameter_name(full)
-                    (_, v), = self._values(fqn, [name])
-                    if v.type != fp.NOT_SET:
-                        out.append(_to_fox(full, v))
-                except (ValueError, TimeoutError):
-                    pass
-        return out
-
-    def _on_parameter_event(self, event):
-        """Push changes of subscribed parameters (``/parameter_events``) to the clients."""
-        if not self._param_subscribed:
-            return
-        fqn = event.node
-        changed = [_to_fox(fp.parameter_name(fqn, p.name), p.value)
-                   for p in list(event.new_parameters) + list(event.changed_parameters)
-                   if fp.parameter_name(fqn, p.name) in self._param_subscribed]
-        if changed:
-            self.server.publish_parameter_values(changed)
-
-    # ------------------------------------------------------------ client publish
-    def _allowed(self, channel):
-        """None if a client may publish on ``channel``, else the reason."""
-        key = key_of(channel.topic)
-        if key not in INPUTS or channel.topic != resolve(key, namespace_of(channel.topic)) \
-                or not channel.topic.startswith("/"):
-            return (f"clients may publish only the node's inputs "
-                    f"({', '.join(resolve(k) for k in INPUTS)}, under any namespace)")
-        if channel.encoding not in CLIENT_ENCODINGS:
-            return f"encoding {channel.encoding!r} not supported (cdr or json)"
-        want = TOPICS[key].type_name
-        if channel.schema_name and channel.schema_name.replace("/msg/", "/") != want.replace("/msg/", "/"):
-            return f"{channel.topic} is {want}, not {channel.schema_name}"
-        return None
-
-    def client_advertise(self, client, channel):
-        from foxglove import StatusLevel
-        from brake_squeal.ros.util import message_class, to_qos_profile
-        reason = self._allowed(channel)
-        key = (client.id, channel.id)
-        if reason is not None:
-            self.stats.client_publish_refused += 1
-            self._client_channels[key] = {"refused": reason, "topic": channel.topic}
-            self.server.publish_status(f"client publish on {channel.topic} refused: {reason}",
-                                       StatusLevel.Error, id=f"client-publish/{client.id}/{channel.id}")
-            _say(f"client {client.id}: publish on {channel.topic} refused: {reason}")
-            return
-        type_name = TOPICS[key_of(channel.topic)].type_name
-        cls = message_class(type_name)
-        with self._pub_lock:
-            entry = self._publishers.get(channel.topic)
-            if entry is None:
-                entry = self._publishers[channel.topic] = [
-                    self.node.create_publisher(cls, channel.topic, to_qos_profile(QOS_SENSOR_DATA)), 0]
-            entry[1] += 1
-        self._client_channels[key] = {"topic": channel.topic, "encoding": channel.encoding,
-                                      "cls": cls, "errors": 0}
-        _say(f"client {client.id} publishes {channel.topic} ({channel.encoding})")
-
-    def client_unadvertise(self, client, channel_id):
-        info = self._client_channels.pop((client.id, channel_id), None)
-        if info is None or "refused" in info:
-            self.server.remove_status([f"client-publish/{client.id}/{channel_id}"])
-            return
-        with self._pub_lock:
-            entry = self._publishers.get(info["topic"])
-            if entry is not None:
-                entry[1] -= 1
-                if entry[1] <= 0:
-                    self.node.destroy_publisher(entry[0])
-                    del self._publishers[info["topic"]]
-
-    def client_message(self, client, channel_id, data):
-        from foxglove import StatusLevel
-        info = self._client_channels.get((client.id, channel_id))
-        if info is None or "refused" in info:
-            self.stats.client_publish_refused += 1
-            return
-        with self._pub_lock:
-            entry = self._publishers.get(info["topic"])
-        if entry is None:
-            return
-        try:
-            if info["encoding"] == "cdr":
-                payload = bytes(data)
-            else:
-                payload = info["cls"]()
-                fill_message(payload, json.loads(bytes(data).decode("utf-8")))
-            entry[0].publish(payload)
-        except (ValueError, UnicodeDecodeError) as exc:
-            self.stats.client_publish_errors += 1
-            info["errors"] += 1
-            if info["errors"] == 1 or info["errors"] % 1000 == 0:
-                self.server.publish_status(
-                    f"client message on {info['topic']} dropped ({info['errors']} so far): {exc}",
-                    StatusLevel.Error, id=f"client-publish/{client.id}/{channel_id}")
-            return
-        self.stats.client_published[info["topic"]] = self.stats.client_published.get(info["topic"], 0) + 1
-
-
-def _to_fox(name, value):
-    """foxglove.Parameter of an rcl_interfaces ParameterValue."""
-    from foxglove import Parameter, ParameterType
-    field_of = {fp.BOOL: "bool_value", fp.INTEGER: "integer_value", fp.DOUBLE: "double_value",
-                fp.STRING: "string_value", fp.BYTE_ARRAY: "byte_array_value",
-                fp.BOOL_ARRAY: "bool_array_value", fp.INTEGER_ARRAY: "integer_array_value",
-                fp.DOUBLE_ARRAY: "double_array_value", fp.STRING_ARRAY: "string_array_value"}
-    if value.type not in field_of:
-        return Parameter(name)
-    native, hint = fp.to_foxglove(value.type, getattr(value, field_of[value.type]))
-    kind = {"float64": ParameterType.Float64, "float64_array": ParameterType.Float64Array,
-            "byte_array": ParameterType.ByteArray}.get(hint)
-    return Parameter(name, value=native, type=kind) if kind is not None else Parameter(name, value=native)
-
-
-def _ros_value(code, value):
-    """rcl_interfaces ParameterValue of a type code and value (from :func:`fp.from_foxglove`)."""
-    from rcl_interfaces.msg import ParameterValue
-    v = ParameterValue(type=code)
-    field_name = {fp.BOOL: "bool_value", fp.INTEGER: "integer_value", fp.DOUBLE: "double_value",
-                  fp.STRING: "string_value", fp.BYTE_ARRAY: "byte_array_value",
-                  fp.BOOL_ARRAY: "bool_array_value", fp.INTEGER_ARRAY: "integer_array_value",
-                  fp.DOUBLE_ARRAY: "double_array_value", fp.STRING_ARRAY: "string_array_value"}[code]
-    setattr(v, field_name, [bytes([b]) for b in value] if code == fp.BYTE_ARRAY else value)
-    return v
-
 
 class _Listener:
     """The SDK's ServerListener: hands every callback to the bridge (never raises into the SDK)."""
@@ -668,7 +391,7 @@ class _Listener:
         try:
             return fn(*args)
         except Exception as exc:          # a bug must not kill the SDK's thread
-            _say(f"internal error in {getattr(fn, '__name__', fn)}: {type(exc).__name__}: {exc}")
+            fp.say(f"internal error in {getattr(fn, '__name__', fn)}: {type(exc).__name__}: {exc}")
             return default
 
     def on_subscribe(self, client, channel):
@@ -737,10 +460,7 @@ def run(host="127.0.0.1", port=8765, topics=None, rate_limits=None, client_publi
         bridge = FoxgloveBridge(node, host, port, topics, rate_limits, client_publish, queue_size,
                                 params, allow_parameter_set, tls)
         spin.start()
-        _say(f"listening on {'wss' if tls is not None else 'ws'}://{host}:{bridge.port} "
-             f"(subprotocol foxglove.sdk.v1{', TLS only' if tls is not None else ''}); "
-             f"client publish {'on' if client_publish else 'off'}; parameters "
-             f"{'settable by clients' if allow_parameter_set else 'read-only for clients'}")
+        fp.say(_listening(host, bridge.port, tls is not None, client_publish, allow_parameter_set))
         while not stop() and rclpy.ok() and (duration is None or time.monotonic() - t0 < duration):
             t = time.monotonic()
             bridge.step(t)
@@ -763,6 +483,14 @@ def run(host="127.0.0.1", port=8765, topics=None, rate_limits=None, client_publi
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()
     return stats
+
+
+def _listening(host, port, tls, client_publish, allow_parameter_set):
+    """The bridge's "listening on" line (what it serves, how)."""
+    return (f"listening on {'wss' if tls else 'ws'}://{host}:{port} "
+            f"(subprotocol foxglove.sdk.v1{', TLS only' if tls else ''}); "
+            f"client publish {'on' if client_publish else 'off'}; parameters "
+            f"{'settable by clients' if allow_parameter_set else 'read-only for clients'}")
 
 
 def _spin(ex, done):

@@ -7,30 +7,36 @@ the topic and parameter filter (:class:`NameFilter`), the per-topic rate limiter
 (:class:`RateLimiter`, :func:`parse_rate_limits`), the accounting of slow
 clients from the SDK's log records (:class:`ClientAccounting`), the TLS certificate
 and key of ``wss://`` (:func:`read_tls_files`, checked with the standard ``ssl``
-module before anything starts) and the bridge's refusal of client parameter sets
-(:data:`READ_ONLY_REASON`).
+module before anything starts), the bridge's refusal of client parameter sets
+(:data:`READ_ONLY_REASON`) and its log line (:func:`say`).
 The bridge itself (rclpy, ``foxglove``) is :mod:`brake_squeal.ros.foxglove_bridge`.
 
-May import: the core errors and the standard library (``ssl``); never ROS, the Foxglove
-SDK, MCAP, ``bag``, ``ros`` or ``cli``.
+May import: the core ``errors`` and the standard library (ssl); never ROS, the
+Foxglove SDK, MCAP, ``bag``, ``ros`` or ``cli``.
 """
 
 import base64
 import math
 import re
 import ssl
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from brake_squeal.errors import ParameterError
 
-__all__ = ["NOT_SET", "BOOL", "INTEGER", "DOUBLE", "STRING", "BYTE_ARRAY", "BOOL_ARRAY",
+__all__ = ["say", "NOT_SET", "BOOL", "INTEGER", "DOUBLE", "STRING", "BYTE_ARRAY", "BOOL_ARRAY",
            "INTEGER_ARRAY", "DOUBLE_ARRAY", "STRING_ARRAY", "TYPE_NAMES", "to_foxglove",
            "from_foxglove", "parameter_name", "split_parameter_name", "NameFilter",
            "RateLimiter", "parse_rate_limits", "ClientAccounting", "ClientState",
            "read_tls_files", "READ_ONLY_REASON"]
 
 #: The reason a bridge started without ``--allow-parameter-set`` gives a client's set.
+def say(msg):
+    """The bridge's log line on stderr (``foxglove: msg``)."""
+    print(f"foxglove: {msg}", file=sys.stderr, flush=True)
+
+
 READ_ONLY_REASON = ("parameters are read-only for the clients of this bridge (start it with "
                     "--allow-parameter-set to let them set parameters)")
 
