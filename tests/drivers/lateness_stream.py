@@ -24,7 +24,7 @@ def _probe_module():
     """brake_squeal/ros/bench_programs/wakeup_probe.py loaded by file: without the package, whose
     ``__init__`` imports numpy and the model (0.8 s and tens of MB per probe process)."""
     pkg = importlib.util.find_spec("brake_squeal")          # finds it, does not import it
-    path = Path(pkg.origin).parent / "ros" / "drivers" / "wakeup_probe.py"
+    path = Path(pkg.origin).parent / "ros" / "bench_programs" / "wakeup_probe.py"
     spec = importlib.util.spec_from_file_location("wakeup_probe", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
