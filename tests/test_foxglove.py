@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 import rostools
-from brake_squeal.ros import foxglove_protocol as fp
+from brake_squeal.ros import foxglove_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "ros_pkg" / "foxglove" / "brake_squeal.json"
@@ -40,64 +40,64 @@ ros = pytest.mark.ros
 
 # ---------------------------------------------------------------- the pure helpers
 def test_parameter_values_both_ways():
-    assert fp.to_foxglove(fp.DOUBLE, 1) == (1.0, "float64")
-    assert fp.to_foxglove(fp.DOUBLE_ARRAY, [1, 2.5]) == ([1.0, 2.5], "float64_array")
-    assert fp.to_foxglove(fp.BYTE_ARRAY, [b"\x01", b"\xff"]) == (b"\x01\xff", "byte_array")
-    assert fp.to_foxglove(fp.STRING_ARRAY, ["a"]) == (["a"], None)
-    assert fp.to_foxglove(fp.NOT_SET, None) == (None, None)
+    assert foxglove_protocol.to_foxglove(foxglove_protocol.DOUBLE, 1) == (1.0, "float64")
+    assert foxglove_protocol.to_foxglove(foxglove_protocol.DOUBLE_ARRAY, [1, 2.5]) == ([1.0, 2.5], "float64_array")
+    assert foxglove_protocol.to_foxglove(foxglove_protocol.BYTE_ARRAY, [b"\x01", b"\xff"]) == (b"\x01\xff", "byte_array")
+    assert foxglove_protocol.to_foxglove(foxglove_protocol.STRING_ARRAY, ["a"]) == (["a"], None)
+    assert foxglove_protocol.to_foxglove(foxglove_protocol.NOT_SET, None) == (None, None)
     # a slider's integer for a double, a whole float for an integer: the parameter's type wins
-    assert fp.from_foxglove(7, fp.DOUBLE) == (fp.DOUBLE, 7.0)
-    assert fp.from_foxglove(3.0, fp.INTEGER) == (fp.INTEGER, 3)
-    assert fp.from_foxglove([1, 2], fp.DOUBLE_ARRAY) == (fp.DOUBLE_ARRAY, [1.0, 2.0])
-    assert fp.from_foxglove("AQI=", fp.BYTE_ARRAY) == (fp.BYTE_ARRAY, b"\x01\x02")
-    assert fp.from_foxglove(True) == (fp.BOOL, True)
-    assert fp.from_foxglove([1, 2.5]) == (fp.DOUBLE_ARRAY, [1.0, 2.5])
-    assert fp.from_foxglove(["a", "b"]) == (fp.STRING_ARRAY, ["a", "b"])
-    for value, code, match in [(3.5, fp.INTEGER, "expected integer"), ("x", fp.DOUBLE, "expected double"),
-                               (True, fp.DOUBLE, "expected double"), (None, None, "deleting"),
+    assert foxglove_protocol.from_foxglove(7, foxglove_protocol.DOUBLE) == (foxglove_protocol.DOUBLE, 7.0)
+    assert foxglove_protocol.from_foxglove(3.0, foxglove_protocol.INTEGER) == (foxglove_protocol.INTEGER, 3)
+    assert foxglove_protocol.from_foxglove([1, 2], foxglove_protocol.DOUBLE_ARRAY) == (foxglove_protocol.DOUBLE_ARRAY, [1.0, 2.0])
+    assert foxglove_protocol.from_foxglove("AQI=", foxglove_protocol.BYTE_ARRAY) == (foxglove_protocol.BYTE_ARRAY, b"\x01\x02")
+    assert foxglove_protocol.from_foxglove(True) == (foxglove_protocol.BOOL, True)
+    assert foxglove_protocol.from_foxglove([1, 2.5]) == (foxglove_protocol.DOUBLE_ARRAY, [1.0, 2.5])
+    assert foxglove_protocol.from_foxglove(["a", "b"]) == (foxglove_protocol.STRING_ARRAY, ["a", "b"])
+    for value, code, match in [(3.5, foxglove_protocol.INTEGER, "expected integer"), ("x", foxglove_protocol.DOUBLE, "expected double"),
+                               (True, foxglove_protocol.DOUBLE, "expected double"), (None, None, "deleting"),
                                ([1, "a"], None, "one type"), ([], None, "empty array"),
-                               (1 << 70, fp.INTEGER, "64-bit"), ({"a": 1}, None, "not ROS parameter"),
-                               ([1.5], fp.INTEGER_ARRAY, "element 0")]:
+                               (1 << 70, foxglove_protocol.INTEGER, "64-bit"), ({"a": 1}, None, "not ROS parameter"),
+                               ([1.5], foxglove_protocol.INTEGER_ARRAY, "element 0")]:
         with pytest.raises(ValueError, match=match):
-            fp.from_foxglove(value, code)
+            foxglove_protocol.from_foxglove(value, code)
 
 
 def test_parameter_names():
-    assert fp.parameter_name("/brake_squeal_node", "modes.m7nd.c1") == "/brake_squeal_node.modes.m7nd.c1"
-    assert fp.split_parameter_name("/rig1/brake_squeal_node.modes.m7nd.c1") == \
+    assert foxglove_protocol.parameter_name("/brake_squeal_node", "modes.m7nd.c1") == "/brake_squeal_node.modes.m7nd.c1"
+    assert foxglove_protocol.split_parameter_name("/rig1/brake_squeal_node.modes.m7nd.c1") == \
         ("/rig1/brake_squeal_node", "modes.m7nd.c1")
     for bad in ("mu_s", "/node", "/node.", "node.mu_s", "/.mu_s"):
         with pytest.raises(ValueError):
-            fp.split_parameter_name(bad)
+            foxglove_protocol.split_parameter_name(bad)
 
 
 def test_rate_limiter_keeps_the_average_rate():
-    lim = fp.RateLimiter(60.0)
+    lim = foxglove_protocol.RateLimiter(60.0)
     passed = sum(lim.allow(k * 1_000_000) for k in range(10_000))        # 10 s of 1 kHz
     assert 599 <= passed <= 601 and lim.dropped == 10_000 - passed
-    lim = fp.RateLimiter(60.0)
+    lim = foxglove_protocol.RateLimiter(60.0)
     assert lim.allow(0) and not lim.allow(1_000_000)
     assert lim.allow(5_000_000_000) and not lim.allow(5_001_000_000)   # after a pause: at once, no burst
     with pytest.raises(ValueError):
-        fp.RateLimiter(0)
+        foxglove_protocol.RateLimiter(0)
 
 
 def test_rate_limit_option_and_filters():
-    assert fp.parse_rate_limits(["/brake_squeal/vibration=60", "/a=0.5"]) == \
+    assert foxglove_protocol.parse_rate_limits(["/brake_squeal/vibration=60", "/a=0.5"]) == \
         {"/brake_squeal/vibration": 60.0, "/a": 0.5}
     from brake_squeal.errors import ParameterError
     for bad in (["vibration=60"], ["/a=0"], ["/a=x"], ["/a"], ["/a=1", "/a=2"], ["/a=inf"]):
         with pytest.raises(ParameterError, match="--rate-limit"):
-            fp.parse_rate_limits(bad)
-    f = fp.NameFilter(["/brake_squeal/.*", "/diagnostics"])
+            foxglove_protocol.parse_rate_limits(bad)
+    f = foxglove_protocol.NameFilter(["/brake_squeal/.*", "/diagnostics"])
     assert f("/brake_squeal/risk") and f("/diagnostics") and not f("/rosout") and not f("/diagnostics_agg")
-    assert fp.NameFilter(None)("/anything")
+    assert foxglove_protocol.NameFilter(None)("/anything")
     with pytest.raises(ParameterError, match="--params"):
-        fp.NameFilter(["("], "--params")
+        foxglove_protocol.NameFilter(["("], "--params")
 
 
 def test_client_accounting_reads_the_sdk_records():
-    acc = fp.ClientAccounting()
+    acc = foxglove_protocol.ClientAccounting()
     assert acc.feed("Registered client 127.0.0.1:5000") == ("connected", "127.0.0.1:5000")
     assert acc.feed("outbox for client 127.0.0.1:5000 full") == ("outbox_full", "127.0.0.1:5000")
     assert acc.feed("something else") is None

@@ -20,7 +20,7 @@ import pytest
 
 import rostools
 from brake_squeal.errors import ParameterError
-from brake_squeal.ros import foxglove_protocol as fp
+from brake_squeal.ros import foxglove_protocol
 from brake_squeal.sim import health
 from brake_squeal.sim.config import NODE_PARAM_SPECS, NodeConfig, from_values, parameters_from_record, \
     run_parameters
@@ -55,7 +55,7 @@ def test_the_lock_settings_are_read_only_specs_of_the_one_table():
 def test_the_lock_descriptors_are_typed():
     pytest.importorskip("rclpy")
     from rcl_interfaces.msg import ParameterType
-    from brake_squeal.ros.node import _descriptor
+    from brake_squeal.ros.node_parameters import descriptor as _descriptor
     d = _descriptor(NODE_PARAM_SPECS["lock_parameters"])
     assert d.type == ParameterType.PARAMETER_BOOL and d.read_only
     d = _descriptor(NODE_PARAM_SPECS["unlocked_parameters"])
@@ -111,8 +111,8 @@ def tls(tmp_path_factory):
 
 def test_tls_files_are_checked_with_one_line_errors(tls, cli, tmp_path):
     cert, key = tls["cert"], tls["key"]
-    assert fp.read_tls_files(None, None) is None
-    assert fp.read_tls_files(cert, key) == (cert.read_bytes(), key.read_bytes())
+    assert foxglove_protocol.read_tls_files(None, None) is None
+    assert foxglove_protocol.read_tls_files(cert, key) == (cert.read_bytes(), key.read_bytes())
     garbage = tmp_path / "garbage.pem"
     garbage.write_text("-----BEGIN PRIVATE KEY-----\nnot base64\n-----END PRIVATE KEY-----\n")
     for argv, match in [(["--tls-cert", cert], "--tls-cert and --tls-key go together"),
@@ -244,8 +244,8 @@ def test_a_tls_bridge_serves_wss_only_and_parameters_read_only(locked, tls):
         name = f"{NODE}.warn_off"
         assert _value_once_served(c, name) == 3.6
         assert _set(c, name, 3.5, "s1")[name]["value"] == 3.6
-        assert c.wait(lambda: any(fp.READ_ONLY_REASON in s["message"] for s in c.statuses), 10)
-        st = next(s for s in c.statuses if fp.READ_ONLY_REASON in s["message"])
+        assert c.wait(lambda: any(foxglove_protocol.READ_ONLY_REASON in s["message"] for s in c.statuses), 10)
+        st = next(s for s in c.statuses if foxglove_protocol.READ_ONLY_REASON in s["message"])
         assert st["level"] == 2 and name in st["message"]
         assert _get(c, [name], "g2")[name]["value"] == 3.6
     finally:

@@ -1,18 +1,23 @@
 """Offline re-simulation of a recorded run: the node's engine driven by the
 recorded inputs, as fast as possible, with no DDS.
 
-Owns: :func:`resimulate` (a driver of :meth:`Engine.tick <brake_squeal.sim.engine.Engine.tick>`
-over recorded inputs) and the recorded-parameter reading.
-May import: ``bag.*``, ``sim.*``, the core; never rclpy.
+Owns: :func:`resimulate` (a driver of the engine over recorded inputs, through the
+node's own step :func:`brake_squeal.sim.outputs.step`) and the recorded-parameter
+reading.
+May import: ``bag.reader``, ``bag.writer``, ``sim.config``, ``sim.engine``,
+``sim.outputs``, ``sim.topics``, the core (``brake_squeal`` for its version, ``bank``,
+``errors``, ``params``); never rclpy.
 
 The inputs (the FluidPressure and JointState topics of the recording) are
 replayed into :class:`brake_squeal.sim.engine.Engine` on the node's own schedule:
-ticks every ``block_period`` of recorded time, each integrating up to the tick
-and then taking the inputs logged up to it, exactly as the node drains its
-subscriptions. The outputs (vibration, risk, squeal flag) are written to a new
-MCAP together with the unchanged inputs, so the result opens in the same tools
-and ``analyze`` compares it with the original. Same inputs and parameters give
-identical outputs. Diagnostics are not re-created offline.
+a step every ``block_period`` of recorded time, taking the inputs logged up to it
+(exactly as the node drains its subscriptions), assessing them and then integrating
+up to the step. The outputs (vibration, risk, squeal flag) are written to a new
+MCAP together with the unchanged inputs, in the node's file order (per step: the
+inputs taken, then the step's messages as :func:`~brake_squeal.sim.outputs.step`
+returns them), so the result opens in the same tools and ``analyze`` compares it
+with the original. Same inputs and parameters give identical outputs. Diagnostics
+are not re-created offline.
 """
 
 import math
@@ -24,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from brake_squeal.bag.reader import Bag, BagReadError, RecordedMessage
-from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
 from brake_squeal.sim.engine import Engine
+from brake_squeal.sim.outputs import step
 from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
 from brake_squeal.bank import MODE_FIELDS, is_bank_key
@@ -144,7 +149,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     values = recorded_parameters(info)
     if params_file:
         values = _override(values, read_ros_parameters(params_file))
-    bank, c, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
+    bank, config, _ = from_values({k: v for k, v in values.items() if k not in _NOT_REPLAYED})
     out = Path(out) if out else _default_out(path)
     if out.resolve() == Path(path).resolve():
         raise ParameterError("--out must differ from the input recording")
@@ -153,7 +158,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     topics = {k: resolve(k, ns) for k in ("vibration", "risk", "squeal")}
     from brake_squeal import __version__
     writer = BagWriter(out, overwrite=overwrite, metadata={
-        "brake_squeal_params": run_parameters(bank, c),
+        "brake_squeal_params": run_parameters(bank, config),
         "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
                                  "node": "brake-squeal resimulate"},
         "brake_squeal_resimulate": {"source": str(path)}})
@@ -169,11 +174,11 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
         writer.close()
         raise BagReadError(f"{path}: the input topics hold no messages")
     decode = bag.decoder()
-    engine = Engine(bank, c, sorted(pressure_topics)[0] if pressure_topics else "-",
+    engine = Engine(bank, config, sorted(pressure_topics)[0] if pressure_topics else "-",
                     sorted(wheel_topics)[0] if wheel_topics else "-",
                     decoders={"pressure": _raw_decoder(decode, "pressure", PRESSURE_TYPE),
                               "wheel": _raw_decoder(decode, "wheel", WHEEL_TYPE)})
-    block_ns = int(round(c.block_period * 1e9))
+    block_ns = int(round(config.block_period * 1e9))
     t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     counts = {t: 0 for t in pressure_topics | wheel_topics}
     counts.update(Counter(m.topic for m in msgs))
@@ -189,17 +194,12 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     tick = t0
     last_progress = t_wall
     for j in ends.tolist():
-        due = engine.tick(tick, samples[i:j])
-        # file order as the node's: states integrated up to the tick, the inputs, the risk
-        for ns_, vals, mode_vals in due.states:
-            write(topics["vibration"], pack_state(ns_, vals, mode_vals), ns_)
+        # file order as the node's: the inputs taken, then the step's outputs
         for m in msgs[i:j]:
             write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+        for out_msg in step(engine, tick, samples[i:j]):
+            write(topics[out_msg.key], out_msg.data, out_msg.stamp_ns)
         i = j
-        for report in due.risks:
-            write(topics["risk"], pack_risk(report), report.stamp_ns)
-        for ns_, flag in due.squeal:
-            write(topics["squeal"], pack_bool(flag), ns_)
         tick += block_ns
         if progress and time.perf_counter() - last_progress > 0.5:
             last_progress = time.perf_counter()
@@ -210,7 +210,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     outputs = {topics[k]: writer.message_counts[topics[k]] for k in topics}
     return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
                       speedup=span / wall if wall > 0 else math.inf,
-                      params=run_parameters(bank, c), damage=bag.damage)
+                      params=run_parameters(bank, config), damage=bag.damage)
 
 
 
