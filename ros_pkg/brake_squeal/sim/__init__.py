@@ -1,12 +1,12 @@
 """The real-time engine without ROS.
 
-Owns: the engine (:mod:`~brake_squeal.sim.engine`, one step in two halves, ``assess``
-then ``advance``), the one output path (``outputs``: a step's outputs encoded in one
-order, for every driver), its settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
-inputs and their gating (``inputs``), the Ydot window (``window``), the risk
-classifier and monitor (``risk``, ``monitor``), the content of the output messages
-(``messages``), health statuses as pure functions (``health``) and the bench
-profiles (``profiles``). Batch work that uses the engine's classifier is ``batch``.
+Owns: the engine (``engine``: one step in two halves, ``assess`` then ``advance``), the
+one output path (``outputs``: a step's outputs encoded in one order, for every driver),
+its settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
+inputs and their gating (``inputs``), the Ydot window (``window``), the risk classifier
+and monitor (``risk``, ``monitor``), the content of the output messages (``messages``),
+health statuses as pure functions (``health``) and the bench profiles (``profiles``).
+Batch work that uses the engine's classifier is :mod:`brake_squeal.batch`.
 
 May import: the core; never ROS, MCAP, ``bag``, ``ros`` or ``cli``.
 """
