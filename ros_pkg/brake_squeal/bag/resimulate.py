@@ -139,13 +139,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     """
     bag = Bag(path)
     info = bag.info()
-    by_type = {}
-    for t in info.topics:
-        by_type.setdefault(t.type_name, []).append(t.name)
-    if PRESSURE_TYPE not in by_type and WHEEL_TYPE not in by_type:
-        raise BagReadError(f"{path}: no input topics ({PRESSURE_TYPE} or {WHEEL_TYPE}) to re-simulate")
-    pressure_topics = set(by_type.get(PRESSURE_TYPE, ()))
-    wheel_topics = set(by_type.get(WHEEL_TYPE, ()))
+    pressure_topics, wheel_topics = _input_topics(path, info)
     values = recorded_parameters(info)
     if params_file:
         values = _override(values, read_ros_parameters(params_file))
@@ -153,22 +147,9 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     out = Path(out) if out else _default_out(path)
     if out.resolve() == Path(path).resolve():
         raise ParameterError("--out must differ from the input recording")
-
     ns = namespace_of(sorted(pressure_topics | wheel_topics)[0])
     topics = {k: resolve(k, ns) for k in ("vibration", "risk", "squeal")}
-    from brake_squeal import __version__
-    writer = BagWriter(out, overwrite=overwrite, metadata={
-        "brake_squeal_params": run_parameters(bank, config),
-        "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
-                                 "node": "brake-squeal resimulate"},
-        "brake_squeal_resimulate": {"source": str(path)}})
-    for t in sorted(pressure_topics):
-        writer.add_topic(t, PRESSURE_TYPE, TOPICS["pressure"].qos)
-    for t in sorted(wheel_topics):
-        writer.add_topic(t, WHEEL_TYPE, TOPICS["wheel"].qos)
-    for k, name in topics.items():
-        writer.add_topic(name, TOPICS[k].type_name, TOPICS[k].qos)
-
+    writer = _open_writer(out, overwrite, path, bank, config, pressure_topics, wheel_topics, topics)
     msgs = sorted(bag.messages(pressure_topics | wheel_topics), key=lambda m: m.log_time_ns)
     if not msgs:
         writer.close()
@@ -178,23 +159,60 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
                     sorted(wheel_topics)[0] if wheel_topics else "-",
                     decoders={"pressure": _raw_decoder(decode, "pressure", PRESSURE_TYPE),
                               "wheel": _raw_decoder(decode, "wheel", WHEEL_TYPE)})
-    block_ns = int(round(config.block_period * 1e9))
-    t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     counts = {t: 0 for t in pressure_topics | wheel_topics}
     counts.update(Counter(m.topic for m in msgs))
-    key_of_topic = {t: ("pressure" if t in pressure_topics else "wheel") for t in counts}
-    samples = [(key_of_topic[m.topic], m.data) for m in msgs]
-    # the node's schedule: a tick every block_period, taking what arrived up to it
+    t_wall = time.perf_counter()
+    _run_ticks(engine, config, msgs, pressure_topics, topics, writer.write, progress)
+    writer.close()
+    wall = time.perf_counter() - t_wall
+    span = (msgs[-1].log_time_ns - msgs[0].log_time_ns) * 1e-9
+    outputs = {topics[k]: writer.message_counts[topics[k]] for k in topics}
+    return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
+                      speedup=span / wall if wall > 0 else math.inf,
+                      params=run_parameters(bank, config), damage=bag.damage)
+
+
+def _input_topics(path, info):
+    """The recording's FluidPressure and JointState topics (sets of names); raises
+    BagReadError when it has neither."""
+    by_type = {}
+    for t in info.topics:
+        by_type.setdefault(t.type_name, []).append(t.name)
+    if PRESSURE_TYPE not in by_type and WHEEL_TYPE not in by_type:
+        raise BagReadError(f"{path}: no input topics ({PRESSURE_TYPE} or {WHEEL_TYPE}) to re-simulate")
+    return set(by_type.get(PRESSURE_TYPE, ())), set(by_type.get(WHEEL_TYPE, ()))
+
+
+def _open_writer(out, overwrite, source, bank, config, pressure_topics, wheel_topics, topics):
+    """The output recording with its metadata and channels: the inputs, then the outputs."""
+    from brake_squeal import __version__
+    writer = BagWriter(out, overwrite=overwrite, metadata={
+        "brake_squeal_params": run_parameters(bank, config),
+        "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
+                                 "node": "brake-squeal resimulate"},
+        "brake_squeal_resimulate": {"source": str(source)}})
+    for t in sorted(pressure_topics):
+        writer.add_topic(t, PRESSURE_TYPE, TOPICS["pressure"].qos)
+    for t in sorted(wheel_topics):
+        writer.add_topic(t, WHEEL_TYPE, TOPICS["wheel"].qos)
+    for k, name in topics.items():
+        writer.add_topic(name, TOPICS[k].type_name, TOPICS[k].qos)
+    return writer
+
+
+def _run_ticks(engine, config, msgs, pressure_topics, topics, write, progress):
+    """The node's schedule over the recorded inputs ``msgs`` (sorted by log time): a tick
+    every ``block_period``, taking what arrived up to it; per tick the inputs taken, then
+    the step's outputs (:func:`brake_squeal.sim.outputs.step`), in the node's file order."""
+    block_ns = int(round(config.block_period * 1e9))
+    t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
+    samples = [("pressure" if m.topic in pressure_topics else "wheel", m.data) for m in msgs]
     n_ticks = -(-(t_end - t0) // block_ns) + 1      # the last tick takes the last input
     ends = np.searchsorted(np.array([m.log_time_ns for m in msgs], dtype=np.int64),
                            t0 + block_ns * np.arange(n_ticks, dtype=np.int64), side="right")
-    write = writer.write
-    t_wall = time.perf_counter()
-    i = 0
-    tick = t0
-    last_progress = t_wall
+    i, tick = 0, t0
+    last_progress = time.perf_counter()
     for j in ends.tolist():
-        # file order as the node's: the inputs taken, then the step's outputs
         for m in msgs[i:j]:
             write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
         for out_msg in step(engine, tick, samples[i:j]):
@@ -204,13 +222,6 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
         if progress and time.perf_counter() - last_progress > 0.5:
             last_progress = time.perf_counter()
             progress((tick - t0) / max(1, t_end - t0))
-    writer.close()
-    wall = time.perf_counter() - t_wall
-    span = (t_end - t0) * 1e-9
-    outputs = {topics[k]: writer.message_counts[topics[k]] for k in topics}
-    return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
-                      speedup=span / wall if wall > 0 else math.inf,
-                      params=run_parameters(bank, config), damage=bag.damage)
 
 
 

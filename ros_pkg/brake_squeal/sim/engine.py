@@ -188,7 +188,183 @@ class EngineStats:
         return next(i for i in self.inputs if i.topic == topic)
 
 
-class Engine:
+class _Snapshots:
+    """The part of :class:`Engine` that makes :meth:`stats` a consistent snapshot from any
+    thread (a sequence count, odd while a change is in progress)."""
+
+    @contextlib.contextmanager
+    def _changing(self):
+        """Marks a change of the engine's state (half a step, a reconfiguration) for :meth:`stats`."""
+        if self._writer == threading.get_ident():      # nested (configure inside a change)
+            yield
+            return
+        self._writer = threading.get_ident()
+        self._seq += 1
+        try:
+            yield
+        finally:
+            self._seq += 1
+            self._writer = None
+
+    def stats(self, now_ns):
+        """EngineStats at clock time ``now_ns`` [ns]: a consistent snapshot, from any thread.
+
+        Read between two changes: a reader that finds half a step (:meth:`assess`,
+        :meth:`advance`) or a reconfiguration in progress in another thread, or sees one
+        start while it reads, reads again once it is over; the stepping thread never waits
+        for a reader. Called from inside a change
+        (its own thread), it reads the state as it is.
+
+        Parameters
+        ----------
+        now_ns : int
+            Clock time of the snapshot [ns].
+
+        Returns
+        -------
+        EngineStats
+        """
+        if self._writer == threading.get_ident():
+            return self._snapshot(now_ns)
+        while True:
+            seq = self._seq
+            if seq & 1:
+                time.sleep(0.0001)            # a tick in progress: typically < 1 ms
+                continue
+            try:
+                snap = self._snapshot(now_ns)
+            except Exception:                  # e.g. a dict changed size under the read
+                if self._seq != seq:
+                    continue
+                raise
+            if self._seq == seq:
+                return snap
+
+    def _snapshot(self, now_ns):
+        r = self.risk
+        return EngineStats(
+            now_ns=int(now_ns), sim_ns=self.sim_ns, integrated_s=self.integrated_s,
+            skipped_s=self.skipped_s, overruns=self.overruns, capped_ticks=self.capped_ticks,
+            clock_jumps=self.clock_jumps, divergences=self.divergences,
+            nonfinite_skipped=self.nonfinite_skipped, last_divergence=self.last_divergence,
+            step_wall_s=self.step_wall_s, steps=self.integrator.steps,
+            sim_time_s=self.integrator.time_s, dt_s=self.integrator.dt,
+            sample_rate_hz=self.sample_rate_hz, states_emitted=self.emitted_states,
+            risks_emitted=r.emitted, speed=self.speed, force=self.force,
+            state=tuple(float(v) for v in self.integrator.state.sum(axis=0)), summary=self.summary,
+            assessment=r.assessment, op=r.op, critical_speed=r.critical_speed,
+            thresholds=r.thresholds, level_changes=r.level_changes,
+            inputs=tuple(InputStats(i.topic, i.received, i.accepted, i.rejected_total,
+                                    dict(i.rejected), i.last_reject, i.queue_full,
+                                    i.stamp_resyncs, i.value, i.last_accept_ns)
+                         for i in self.inputs),
+            mode_names=self.bank.names,
+            mode_states=tuple(tuple(float(v) for v in row) for row in self.integrator.state),
+            mode_summaries=tuple(self.mode_summaries), modes=r.modes,
+            mode_dt_s=tuple(float(d) for d in self.integrator.mode_dts(self._dec)))
+
+
+class _StateIntegration:
+    """The part of :class:`Engine` that integrates the simulated time up to the clock (one
+    kernel call per step, overruns skipped ahead and counted) and emits the decimated
+    VibrationStates that fall due, with the window summaries."""
+
+    def _rebase(self, now):
+        """The first tick (or the first after :meth:`hold`), or a clock that jumped back by
+        more than :data:`CLOCK_JUMP_NS`: the schedule starts again at ``now`` [ns]."""
+        if self._origin_ns is None or now < self.sim_ns - CLOCK_JUMP_NS:
+            if self._origin_ns is not None:
+                self.clock_jumps += 1
+                for inp in self.inputs:
+                    inp.clock_jumped_back(now)
+            self._origin_ns, self._steps, self._next_state_step = now, 0, 0.0
+            self.sim_ns = now
+
+    def _integrate_to(self, now, out):
+        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call; after
+        :meth:`_rebase`)."""
+        dt = self.integrator.dt
+        target = int((now - self._origin_ns) * 1e-9 / dt)
+        behind = target - self._steps
+        if behind <= 0:
+            return
+        if behind * dt > self.config.max_lag:
+            skip = behind - self._block_steps
+            self._steps += skip
+            self.skipped_s += skip * dt
+            self.overruns += 1
+            behind = self._block_steps
+            if self._next_state_step < self._steps:
+                self._next_state_step = float(self._steps)
+        n = behind
+        if n > self._cap_steps:
+            n = self._cap_steps
+            self.capped_ticks += 1
+        self._advance(n, out)
+
+    def _advance(self, n, out):
+        """Integrate ``n`` steps (rounded down to whole output samples) in one kernel call
+        and emit the states that fall due, from the decimated samples."""
+        dec = self._dec
+        n -= n % dec        # whole samples: the kernel's decimation phase stays 0 at call ends
+        if n <= 0:
+            return
+        integ, dt = self.integrator, self.integrator.dt
+        t0 = time.perf_counter()
+        steps0 = self._steps
+        try:
+            states, mus = integ.advance(n, self.speed, self.force, dec, self._out, self._out_mu)
+        except DivergenceError as exc:
+            self.divergences += 1
+            mode = getattr(exc, "mode", None)
+            if self.bank.n_modes > 1 and mode is not None:
+                self.last_divergence = f"mode {self.bank.names[mode]}: {exc}"
+                integ.state[mode] = 0.0   # that mode restarts from rest
+            else:
+                self.last_divergence = str(exc)
+                integ.state[:] = 0.0   # restart from rest; the state is never published non-finite
+            states = self._out[:0]
+        k = states.shape[0]
+        if k:
+            self.window.push_modes(states[:, :, 3])
+        self._steps = steps0 + n
+        self.integrated_s += n * dt
+        origin = self._origin_ns
+        self.sim_ns = origin + int(round(self._steps * dt * 1e9))
+        while self._next_state_step <= self._steps:
+            j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)
+            if j < k:
+                ns = origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
+                self._emit_state(states[j], mus[j], ns, out)
+            self._next_state_step += self._state_steps
+        self.step_wall_s += time.perf_counter() - t0
+
+    def _emit_state(self, s, mu, ns, out):
+        """Emit the state ``s`` (n_modes, 4) with ``mu`` (n_modes,) at ``ns``."""
+        if s.shape[0] == 1:
+            s = s[0]
+            mode_y_dot = (float(s[3]),)
+        else:
+            mode_y_dot = tuple(s[:, 3].tolist())
+            s = s.sum(axis=0)
+        x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
+        if ns >= self._next_summary_ns:
+            # the window summaries are refreshed once per window, not per message
+            self.summary, self.mode_summaries = self.window.summaries(self.sample_rate_hz)
+            self._mode_vals = (tuple(m[0] for m in self.mode_summaries),
+                               tuple(m[2] for m in self.mode_summaries))
+            self._next_summary_ns = ns + int(1e9 * self.config.summary_window)
+        peak, rms, freq = self.summary
+        vals = (x, y, xd, yd, float(mu[0]), self.speed, self.force,
+                self.window.count / self.sample_rate_hz, peak, rms, freq)
+        if not math.isfinite(math.fsum(vals) + math.fsum(mode_y_dot)):
+            self.nonfinite_skipped += 1
+            return
+        out.states.append((ns, vals, (mode_y_dot,) + self._mode_vals))
+        self.emitted_states += 1
+
+
+class Engine(_StateIntegration, _Snapshots):
     """Simulation engine of ``brake_squeal_node`` (see the module docstring).
 
     Parameters
@@ -241,20 +417,6 @@ class Engine:
         self._writer = None
         self._assessed_inputs = None    # (speed, force) taken by assess, held from advance on
         self.configure(bank, config, first=True)
-
-    @contextlib.contextmanager
-    def _changing(self):
-        """Marks a change of the engine's state (half a step, a reconfiguration) for :meth:`stats`."""
-        if self._writer == threading.get_ident():      # nested (configure inside a change)
-            yield
-            return
-        self._writer = threading.get_ident()
-        self._seq += 1
-        try:
-            yield
-        finally:
-            self._seq += 1
-            self._writer = None
 
     # ------------------------------------------------------------ set-up
     def configure(self, bank, config, first=False):
@@ -488,155 +650,3 @@ class Engine:
                 return f"{inp.topic} silent for {age:.2f} s (> input_timeout {timeout:g} s)"
         return ""
 
-    # ------------------------------------------------------------ integration
-    def _rebase(self, now):
-        """The first tick (or the first after :meth:`hold`), or a clock that jumped back by
-        more than :data:`CLOCK_JUMP_NS`: the schedule starts again at ``now`` [ns]."""
-        if self._origin_ns is None or now < self.sim_ns - CLOCK_JUMP_NS:
-            if self._origin_ns is not None:
-                self.clock_jumps += 1
-                for inp in self.inputs:
-                    inp.clock_jumped_back(now)
-            self._origin_ns, self._steps, self._next_state_step = now, 0, 0.0
-            self.sim_ns = now
-
-    def _integrate_to(self, now, out):
-        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call; after
-        :meth:`_rebase`)."""
-        dt = self.integrator.dt
-        target = int((now - self._origin_ns) * 1e-9 / dt)
-        behind = target - self._steps
-        if behind <= 0:
-            return
-        if behind * dt > self.config.max_lag:
-            skip = behind - self._block_steps
-            self._steps += skip
-            self.skipped_s += skip * dt
-            self.overruns += 1
-            behind = self._block_steps
-            if self._next_state_step < self._steps:
-                self._next_state_step = float(self._steps)
-        n = behind
-        if n > self._cap_steps:
-            n = self._cap_steps
-            self.capped_ticks += 1
-        self._advance(n, out)
-
-    def _advance(self, n, out):
-        """Integrate ``n`` steps (rounded down to whole output samples) in one kernel call
-        and emit the states that fall due, from the decimated samples."""
-        dec = self._dec
-        n -= n % dec        # whole samples: the kernel's decimation phase stays 0 at call ends
-        if n <= 0:
-            return
-        integ, dt = self.integrator, self.integrator.dt
-        t0 = time.perf_counter()
-        steps0 = self._steps
-        try:
-            states, mus = integ.advance(n, self.speed, self.force, dec, self._out, self._out_mu)
-        except DivergenceError as exc:
-            self.divergences += 1
-            mode = getattr(exc, "mode", None)
-            if self.bank.n_modes > 1 and mode is not None:
-                self.last_divergence = f"mode {self.bank.names[mode]}: {exc}"
-                integ.state[mode] = 0.0   # that mode restarts from rest
-            else:
-                self.last_divergence = str(exc)
-                integ.state[:] = 0.0   # restart from rest; the state is never published non-finite
-            states = self._out[:0]
-        k = states.shape[0]
-        if k:
-            self.window.push_modes(states[:, :, 3])
-        self._steps = steps0 + n
-        self.integrated_s += n * dt
-        origin = self._origin_ns
-        self.sim_ns = origin + int(round(self._steps * dt * 1e9))
-        while self._next_state_step <= self._steps:
-            j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)
-            if j < k:
-                ns = origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
-                self._emit_state(states[j], mus[j], ns, out)
-            self._next_state_step += self._state_steps
-        self.step_wall_s += time.perf_counter() - t0
-
-    def _emit_state(self, s, mu, ns, out):
-        """Emit the state ``s`` (n_modes, 4) with ``mu`` (n_modes,) at ``ns``."""
-        if s.shape[0] == 1:
-            s = s[0]
-            mode_y_dot = (float(s[3]),)
-        else:
-            mode_y_dot = tuple(s[:, 3].tolist())
-            s = s.sum(axis=0)
-        x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
-        if ns >= self._next_summary_ns:
-            # the window summaries are refreshed once per window, not per message
-            self.summary, self.mode_summaries = self.window.summaries(self.sample_rate_hz)
-            self._mode_vals = (tuple(m[0] for m in self.mode_summaries),
-                               tuple(m[2] for m in self.mode_summaries))
-            self._next_summary_ns = ns + int(1e9 * self.config.summary_window)
-        peak, rms, freq = self.summary
-        vals = (x, y, xd, yd, float(mu[0]), self.speed, self.force,
-                self.window.count / self.sample_rate_hz, peak, rms, freq)
-        if not math.isfinite(math.fsum(vals) + math.fsum(mode_y_dot)):
-            self.nonfinite_skipped += 1
-            return
-        out.states.append((ns, vals, (mode_y_dot,) + self._mode_vals))
-        self.emitted_states += 1
-
-    # ------------------------------------------------------------ statistics
-    def stats(self, now_ns):
-        """EngineStats at clock time ``now_ns`` [ns]: a consistent snapshot, from any thread.
-
-        Read between two changes: a reader that finds half a step (:meth:`assess`,
-        :meth:`advance`) or a reconfiguration in progress in another thread, or sees one
-        start while it reads, reads again once it is over; the stepping thread never waits
-        for a reader. Called from inside a change
-        (its own thread), it reads the state as it is.
-
-        Parameters
-        ----------
-        now_ns : int
-            Clock time of the snapshot [ns].
-
-        Returns
-        -------
-        EngineStats
-        """
-        if self._writer == threading.get_ident():
-            return self._snapshot(now_ns)
-        while True:
-            seq = self._seq
-            if seq & 1:
-                time.sleep(0.0001)            # a tick in progress: typically < 1 ms
-                continue
-            try:
-                snap = self._snapshot(now_ns)
-            except Exception:                  # e.g. a dict changed size under the read
-                if self._seq != seq:
-                    continue
-                raise
-            if self._seq == seq:
-                return snap
-
-    def _snapshot(self, now_ns):
-        r = self.risk
-        return EngineStats(
-            now_ns=int(now_ns), sim_ns=self.sim_ns, integrated_s=self.integrated_s,
-            skipped_s=self.skipped_s, overruns=self.overruns, capped_ticks=self.capped_ticks,
-            clock_jumps=self.clock_jumps, divergences=self.divergences,
-            nonfinite_skipped=self.nonfinite_skipped, last_divergence=self.last_divergence,
-            step_wall_s=self.step_wall_s, steps=self.integrator.steps,
-            sim_time_s=self.integrator.time_s, dt_s=self.integrator.dt,
-            sample_rate_hz=self.sample_rate_hz, states_emitted=self.emitted_states,
-            risks_emitted=r.emitted, speed=self.speed, force=self.force,
-            state=tuple(float(v) for v in self.integrator.state.sum(axis=0)), summary=self.summary,
-            assessment=r.assessment, op=r.op, critical_speed=r.critical_speed,
-            thresholds=r.thresholds, level_changes=r.level_changes,
-            inputs=tuple(InputStats(i.topic, i.received, i.accepted, i.rejected_total,
-                                    dict(i.rejected), i.last_reject, i.queue_full,
-                                    i.stamp_resyncs, i.value, i.last_accept_ns)
-                         for i in self.inputs),
-            mode_names=self.bank.names,
-            mode_states=tuple(tuple(float(v) for v in row) for row in self.integrator.state),
-            mode_summaries=tuple(self.mode_summaries), modes=r.modes,
-            mode_dt_s=tuple(float(d) for d in self.integrator.mode_dts(self._dec)))
