@@ -59,7 +59,11 @@ def test_recording_holds_inputs_outputs_and_parameters(tmp_path):
     # (the probe's long wake-ups during the run) explain
     integrated, skipped = node_counts["integrated_s"], node_counts["skipped_s"]
     states = node_counts["states_published"]
-    assert states == pytest.approx(1000 * integrated, abs=2 + node_counts["overruns"])
+    # at most 2 more at either end; fewer also by the last step's states, integrated but not
+    # published when the context shut down under its publish: a step is capped at 4 block
+    # periods (8 states at 1 kHz; seen 2 short under a busy loop on one CPU)
+    ends = 2 + node_counts["overruns"]
+    assert 1000 * integrated - ends - 8 <= states <= 1000 * integrated + ends, (states, integrated)
     assert states - 5 <= counts["/brake_squeal/vibration"] <= states   # (a few at shutdown)
     held = probe.held_s(t_start, t_stop, over=0.02)
     assert integrated + skipped >= BENCH_S and skipped <= 0.02 * (t_stop - t_start) + held, \

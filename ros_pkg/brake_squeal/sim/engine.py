@@ -49,7 +49,7 @@ does not include the wait for the next periodic step (the node does this).
 The engine owns every counter of its inputs, including the driver's finding that a
 subscription queue was full (:meth:`Engine.count_queue_full`).
 
-May import: the core (``bank``, ``cea``, ``errors``, ``transient``), ``sim.cdr``,
+May import: the core (``assessment``, ``bank``, ``errors``, ``transient``), ``sim.cdr``,
 ``sim.inputs``, ``sim.messages``, ``sim.monitor``, ``sim.risk``, ``sim.topics``,
 ``sim.window``; no ROS, no MCAP.
 """
@@ -62,7 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from brake_squeal import cea
+from brake_squeal import assessment
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError
 from brake_squeal.sim.cdr import CdrError
@@ -446,7 +446,8 @@ class Engine(_StateIntegration, _Snapshots):
                 self._steps = 0
                 self._next_state_step = 0.0
         if model_changed:
-            self.hopfs = tuple(cea.hopf_point(p, 0.0, 5.0) for p in bank.modes)
+            # the production Hopf point (the closed form when undamped, else compiled)
+            self.hopfs = tuple(assessment.hopf_point(p, assessment.HOPF_MU_MAX) for p in bank.modes)
         if self.risk is None:
             self.risk = RiskMonitor(bank, config, self.hopfs)
         else:
