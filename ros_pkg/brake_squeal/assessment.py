@@ -18,7 +18,7 @@ parameter matrix at every operating point), :func:`hopf_points` (the Hopf point 
 helpers :func:`param_matrix` and :func:`set_column`, :func:`check_values` (ranges of
 sampled parameters), and :class:`BankLinearisation` (every mode's full operating point,
 all four eigenvalues, at one operating point: the node's risk monitor).
-May import: ``cea``, ``friction``, ``model``, ``params``, ``stability`` (OperatingPoint),
+May import: ``cea``, ``convergence`` (EPS), ``friction``, ``model``, ``params``, ``stability`` (OperatingPoint),
 ``transient_kernels`` (the kernels' parameter-vector format), numpy, numba; no ROS, no MCAP.
 
 Method
@@ -57,6 +57,7 @@ import numba
 import numpy as np
 
 from brake_squeal import model
+from brake_squeal.convergence import EPS
 from brake_squeal.cea import RE_TOL, HopfMethod, HopfPoint, hopf_point_closed_form
 from brake_squeal.friction import check_inputs
 from brake_squeal.params import PARAM_SPECS
@@ -75,13 +76,13 @@ _MAX_ITER = 80
 #: Aberth steps (roots scaled to ~1) below this: one more step, then done (cubic
 #: convergence: that step lands at the rounding floor).
 _TOL = 1e-9
-#: Backward error (|p(z)| over the sum of |coefficient| |z|^k, :func:`_backward_error`) at
+#: Backward error (|p(z)| over the sum of |coefficient| |z|^k, :func:`_backward_ok`) at
 #: which a root is accepted when the step test has not fired within ``_MAX_ITER``: the
 #: polynomial's own rounding is ~5 EPS there (Horner, four multiply-adds), so 256 EPS
 #: (5.7e-14) is a root of the quartic to its coefficients' rounding. The step test alone
 #: reads the iteration's progress, and that stalls at the rounding floor differently on
 #: different CPUs (FMA contraction, another numba target) near a double root.
-_BACKWARD_TOL = 256.0 * 2.220446049250313e-16
+_BACKWARD_TOL = 256.0 * EPS
 #: Imaginary parts (scaled) below this leave the conjugate-pair iteration for the full one.
 _MIN_IMAG = 1e-4
 _TWO_PI = 2.0 * math.pi
