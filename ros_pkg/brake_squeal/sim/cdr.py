@@ -1,7 +1,8 @@
 """CDR fast paths for the node's hot topics (pure ``struct``, no ROS).
 
-Owns: packing the outputs (VibrationState, SquealRisk, Bool) and the bench's
-inputs, and parsing the inputs (FluidPressure, JointState), as serialized CDR.
+Owns: packing the outputs (VibrationState, SquealRisk, Bool, MeasuredNoise) and the
+bench's and the virtual rig's inputs, and parsing the inputs (FluidPressure, JointState,
+Temperature, audio_common's AudioDataStamped and AudioInfo), as serialized CDR.
 May import: nothing of the package (``struct`` only).
 
 rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
@@ -17,7 +18,9 @@ import functools
 import struct
 
 __all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_risk", "pack_bool", "pack_fluid_pressure",
-           "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "CdrError"]
+           "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "pack_temperature",
+           "parse_temperature", "pack_audio_data_stamped", "parse_audio_data_stamped", "pack_audio_info",
+           "parse_audio_info", "pack_measured_noise", "MEASURED_FLOAT_FIELDS", "CdrError"]
 
 #: What a malformed payload raises.
 CdrError = (ValueError, struct.error, UnicodeError)
@@ -205,3 +208,107 @@ def pack_risk(report):
     sec, nsec = divmod(report.stamp_ns, 1_000_000_000)
     return pack_squeal_risk(sec, nsec, report.squeal, report.level, report.floats(), report.reason,
                             report.mode_arrays())
+
+
+def pack_temperature(sec, nanosec, temperature_c, variance=0.0):
+    """Serialized sensor_msgs/Temperature with an empty frame_id (the layout of FluidPressure:
+    header, ``temperature`` [degC], ``variance``)."""
+    return _FP.pack(_CDR_LE, sec, nanosec, 1, b"\x00", temperature_c, variance)
+
+
+def parse_temperature(b):
+    """(stamp [ns], temperature [degC]) from serialized sensor_msgs/Temperature."""
+    stamp, off = _parse_header(b)
+    off = _align(off, 8)
+    if off + 16 > len(b):
+        raise ValueError("truncated Temperature")
+    return stamp, _F64.unpack_from(b, off)[0]
+
+
+def pack_audio_data_stamped(sec, nanosec, data, frame_id=""):
+    """Serialized audio_common_msgs/AudioDataStamped: header, then ``audio.data`` (uint8[])."""
+    fb = frame_id.encode("utf-8") + b"\x00"
+    out = bytearray(_CDR_LE + _HDR.pack(sec, nanosec, len(fb)) + fb)
+    _pad(out, 4)
+    out += _U32.pack(len(data))
+    out += data
+    return bytes(out)
+
+
+def parse_audio_data_stamped(b):
+    """(stamp [ns], PCM bytes as a memoryview of ``b``) from a serialized AudioDataStamped."""
+    stamp, off = _parse_header(b)
+    off = _align(off, 4)
+    if off + 4 > len(b):
+        raise ValueError("truncated AudioDataStamped")
+    n = _U32.unpack_from(b, off)[0]
+    off += 4
+    if off + n > len(b):
+        raise ValueError("truncated AudioData")
+    return stamp, memoryview(b)[off:off + n]
+
+
+def _string(out, text):
+    tb = text.encode("utf-8") + b"\x00"
+    _pad(out, 4)
+    out += _U32.pack(len(tb)) + tb
+
+
+def _parse_string(b, off):
+    off = _align(off, 4)
+    n = _U32.unpack_from(b, off)[0]
+    off += 4
+    if n < 1 or off + n > len(b):
+        raise ValueError("truncated string")
+    return b[off:off + n - 1].decode("utf-8", "replace"), off + n
+
+
+def pack_audio_info(channels, sample_rate, sample_format, bitrate, coding_format):
+    """Serialized audio_common_msgs/AudioInfo (``channels`` uint8, ``sample_rate`` uint32 [Hz],
+    ``sample_format`` str, ``bitrate`` uint32 [bit/s], ``coding_format`` str)."""
+    out = bytearray(_CDR_LE + bytes((int(channels),)))
+    _pad(out, 4)
+    out += _U32.pack(int(sample_rate))
+    _string(out, sample_format)
+    _pad(out, 4)
+    out += _U32.pack(int(bitrate))
+    _string(out, coding_format)
+    return bytes(out)
+
+
+def parse_audio_info(b):
+    """dict(channels, sample_rate, sample_format, bitrate, coding_format) from a serialized
+    AudioInfo."""
+    if len(b) < 12 or b[0] != 0 or b[1] != 1:
+        raise ValueError("not CDR little endian")
+    channels = b[4]
+    off = _align(5, 4)
+    rate = _U32.unpack_from(b, off)[0]
+    fmt, off = _parse_string(b, off + 4)
+    off = _align(off, 4)
+    bitrate = _U32.unpack_from(b, off)[0]
+    coding, off = _parse_string(b, off + 4)
+    return {"channels": channels, "sample_rate": rate, "sample_format": fmt, "bitrate": bitrate,
+            "coding_format": coding}
+
+
+#: The float64 fields of MeasuredNoise after ``squeal``, in message order.
+MEASURED_FLOAT_FIELDS = ("level_dba", "peak_freq_hz", "overall_dba", "threshold_dba", "frame_s")
+
+
+def pack_measured_noise(stamp_ns, squeal, values, calibrated, clipped, band_center_hz, band_level_dba,
+                        mode_name, predicted_squeal, predicted_freq_hz):
+    """Serialized brake_squeal_msgs/MeasuredNoise (empty frame_id) at ``stamp_ns`` [ns];
+    ``values`` = the :data:`MEASURED_FLOAT_FIELDS` in order."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    out = bytearray(_CDR_LE + _HDR.pack(sec, nsec, 1) + b"\x00" + (b"\x01" if squeal else b"\x00"))
+    _pad(out, 8)
+    out += struct.pack("<5d", *values)
+    out += bytes((bool(calibrated), bool(clipped)))
+    _f64_array(out, band_center_hz)
+    _f64_array(out, band_level_dba)
+    _string(out, mode_name)
+    out += b"\x01" if predicted_squeal else b"\x00"
+    _pad(out, 8)
+    out += _F64.pack(predicted_freq_hz)
+    return bytes(out)

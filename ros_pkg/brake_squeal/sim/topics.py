@@ -12,7 +12,7 @@ May import: nothing of the package (pure data).
 from dataclasses import dataclass, replace
 
 __all__ = ["QosSpec", "QOS_SENSOR_DATA", "QOS_RELIABLE", "QOS_LATCHED", "Topic", "TOPICS",
-           "INPUT_DEPTH", "input_qos", "INPUTS", "OUTPUTS", "resolve", "namespace_of", "key_of"]
+           "INPUT_DEPTH", "input_qos", "INPUTS", "MEASURED_INPUTS", "OUTPUTS", "resolve", "namespace_of", "key_of"]
 
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
@@ -102,17 +102,27 @@ TOPICS = {t.key: t for t in (
           "fluid_pressure [Pa]; brake force F = pressure * force_per_pascal"),
     Topic("wheel", "wheel/speed", "sensor_msgs/msg/JointState", QOS_SENSOR_DATA, "in",
           "velocity [rad/s] of wheel_joint; sliding speed v = omega * pad_radius"),
+    Topic("temperature", "brake/temperature", "sensor_msgs/msg/Temperature", QOS_SENSOR_DATA, "in",
+          "brake (rotor or pad) temperature [degC]; sets mu_s(T) from the temperature table"),
+    Topic("microphone", "brake/microphone/audio_stamped", "audio_common_msgs/msg/AudioDataStamped",
+          QOS_SENSOR_DATA, "in", "the rig microphone's PCM chunks (audio_common's audio_capture)"),
+    Topic("audio_info", "brake/microphone/audio_info", "audio_common_msgs/msg/AudioInfo",
+          QOS_LATCHED, "in", "the microphone's format: wave, S16LE/S24LE/S32LE/F32LE, rate, channels"),
     Topic("vibration", "brake_squeal/vibration", "brake_squeal_msgs/msg/VibrationState",
           QOS_RELIABLE, "out", "state, friction and Ydot window summary at state_rate_hz"),
     Topic("risk", "brake_squeal/risk", "brake_squeal_msgs/msg/SquealRisk", QOS_RELIABLE, "out",
           "squeal risk at risk_rate_hz and on every level change"),
     Topic("squeal", "brake_squeal/squeal", "std_msgs/msg/Bool", QOS_LATCHED, "out",
           "the squeal flag, on change (latched)"),
+    Topic("measured", "brake_squeal/measured", "brake_squeal_msgs/msg/MeasuredNoise", QOS_RELIABLE,
+          "out", "J2521 detection on the microphone per ~125 ms frame, beside the prediction"),
     Topic("diagnostics", "/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", QOS_RELIABLE,
           "out", "health of inputs, real-time loop, integrator, recorder"),
 )}
-#: Input keys in the order the engine takes them.
-INPUTS = tuple(k for k, t in TOPICS.items() if t.direction == "in")
+#: Input keys of the engine (taken by the real-time thread), in the order it takes them.
+INPUTS = ("pressure", "wheel")
+#: Input keys of the measured side (taken by executor callbacks, never the real-time thread).
+MEASURED_INPUTS = tuple(k for k, t in TOPICS.items() if t.direction == "in" and k not in INPUTS)
 #: Output keys.
 OUTPUTS = tuple(k for k, t in TOPICS.items() if t.direction == "out")
 #: Subscription queue depth of the node's inputs: 200 ms of 1 kHz kept while the
