@@ -30,6 +30,9 @@ __all__ = ["TOPIC_PRESSURE", "TOPIC_WHEEL", "TOPIC_VIBRATION", "TOPIC_RISK", "TO
 (TOPIC_PRESSURE, TOPIC_WHEEL, TOPIC_VIBRATION, TOPIC_RISK, TOPIC_SQUEAL,
  TOPIC_DIAGNOSTICS) = (resolve(k) for k in ("pressure", "wheel", "vibration", "risk", "squeal",
                                             "diagnostics"))
+#: The topics :func:`load_run` reads, by key, unless told other names.
+_DEFAULT_NAMES = {"pressure": TOPIC_PRESSURE, "wheel": TOPIC_WHEEL, "vibration": TOPIC_VIBRATION,
+                  "risk": TOPIC_RISK}
 _DEFAULT_PAD_RADIUS_M = 0.1
 #: Flag transitions below this sliding speed are the disc stopping, not a critical speed [m/s].
 _STANDSTILL_M_S = 0.1
@@ -182,13 +185,17 @@ def _wheel_speed(msg, joint):
     return vel[0]
 
 
-def load_run(path):
+def load_run(path, topics=None):
     """Decode the topics of a run into arrays.
 
     Parameters
     ----------
     path : str or os.PathLike
         MCAP file or bag directory.
+    topics : mapping of str to str, optional
+        The names of the run's ``pressure``, ``wheel``, ``vibration`` and ``risk``
+        topics (keys of the topic table) where they are not the root namespace's
+        (a namespaced or remapped recording); a key left out keeps its default.
 
     Returns
     -------
@@ -201,7 +208,8 @@ def load_run(path):
     """
     bag = Bag(path)
     info = bag.info()
-    known = {TOPIC_PRESSURE, TOPIC_WHEEL, TOPIC_VIBRATION, TOPIC_RISK, TOPIC_SQUEAL, TOPIC_DIAGNOSTICS}
+    names = {**_DEFAULT_NAMES, **(topics or {})}
+    known = set(names.values()) | {TOPIC_SQUEAL, TOPIC_DIAGNOSTICS}
     if not any(t.name in known for t in info.topics):
         raise BagReadError(f"{path}: none of the brake_squeal topics ({', '.join(sorted(known))}) "
                            "is recorded" + (f"; {info.damage}" if info.damage else ""))
@@ -213,7 +221,7 @@ def load_run(path):
     joint = params.get("wheel_joint", "")
     t0 = info.start_ns or 0
     pres, wheel, vib, risk, risk_rows, vib_rows, order = _decode_topics(
-        bag, t0, joint, _param_mode_names(params))
+        bag, t0, joint, _param_mode_names(params), names)
     return RunData(
         t0_ns=t0, pressure=np.array(pres, dtype=float).reshape(-1, 2),
         wheel=np.array(wheel, dtype=float).reshape(-1, 2),
@@ -225,11 +233,11 @@ def load_run(path):
         vibration_modes=_per_mode_arrays(vib_rows, order, _VIB_MODE_FIELDS))
 
 
-def _decode_topics(bag, t0, joint, param_names):
+def _decode_topics(bag, t0, joint, param_names, topic_names):
     """The run's inputs, vibration and risk decoded: (pressure rows (t [s], Pa), wheel rows
     (t [s], rad/s), vibration and risk columns by field, the risk and vibration messages' per-mode
     rows, the mode names in bank order). ``t0`` [ns] is the run's start, ``param_names`` the
-    recorded bank's mode names (empty: unknown)."""
+    recorded bank's mode names (empty: unknown), ``topic_names`` the topic names by key."""
     decode = bag.decoder()
     pres, wheel = [], []
     vib = {k: [] for k in ("t",) + _VIB_FIELDS}
@@ -243,14 +251,14 @@ def _decode_topics(bag, t0, joint, param_names):
         for name in row:
             if name not in order:
                 order.append(name)
-    for m in bag.messages([TOPIC_PRESSURE, TOPIC_WHEEL, TOPIC_VIBRATION, TOPIC_RISK]):
+    for m in bag.messages([topic_names[k] for k in _DEFAULT_NAMES]):
         t = (m.log_time_ns - t0) * 1e-9
         msg = decode(m)
-        if m.topic == TOPIC_PRESSURE:
+        if m.topic == topic_names["pressure"]:
             pres.append((t, msg.fluid_pressure))
-        elif m.topic == TOPIC_WHEEL:
+        elif m.topic == topic_names["wheel"]:
             wheel.append((t, _wheel_speed(msg, joint)))
-        elif m.topic == TOPIC_VIBRATION:
+        elif m.topic == topic_names["vibration"]:
             vib["t"].append(t)
             for k in _VIB_FIELDS:
                 vib[k].append(getattr(msg, k))
