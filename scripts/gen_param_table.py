@@ -70,7 +70,7 @@ def _default(spec):
     if isinstance(d, bool):
         return f"`{'true' if d else 'false'}`"
     if isinstance(d, tuple):
-        return f"`[{', '.join(d)}]`"
+        return f"`[{', '.join(x if isinstance(x, str) else _num(float(x)) for x in d)}]`"
     if isinstance(d, str):
         return f"`'{d}'`" if d == "" else f"`{d}`"
     return _num(float(d))

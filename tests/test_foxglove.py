@@ -34,6 +34,7 @@ SUBPROTOCOL = "foxglove.sdk.v1"
 NODE_TOPICS = {"/brake_squeal/vibration": "brake_squeal_msgs/msg/VibrationState",
                "/brake_squeal/risk": "brake_squeal_msgs/msg/SquealRisk",
                "/brake_squeal/squeal": "std_msgs/msg/Bool",
+               "/brake_squeal/measured": "brake_squeal_msgs/msg/MeasuredNoise",
                "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
 ros = pytest.mark.ros
 

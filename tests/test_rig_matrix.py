@@ -16,7 +16,7 @@ from brake_squeal.sim.profiles import DEFAULT_GAP_S, get_profile, load_profile_f
 from bagtools import _add_topics, _header, encode
 
 #: Two drags at 1 MPa, a decel through the boundary, a short decel above it (with a
-#: temperature the bench cannot play).
+#: temperature).
 SCHEDULE = """\
 name: small
 sections:
@@ -147,8 +147,10 @@ def test_schedule_profile_times_gaps_ramps(tmp_path):
     assert prof.speed(6.75) == pytest.approx(3.5) and prof.pressure(6.75) == 0.0
     t = np.linspace(0, 7, 7001)
     assert np.all(np.isfinite(prof.speed(t))) and set(np.unique(prof.pressure(t))) == {0.0, 1e6}
-    # temperatures are not played: said once
-    assert len(prof.notes) == 1 and "80 degC" in prof.notes[0] and "temperature" in prof.notes[0]
+    # the schedule's temperatures play: each application's from its start, held through the gap
+    assert prof.notes == () and prof.has_temperature
+    assert math.isnan(prof.temperature(0.5)) and math.isnan(prof.temperature(5.25))
+    assert prof.temperature(5.5) == pytest.approx(80.0) and prof.temperature(6.75) == pytest.approx(80.0)
 
 
 def test_schedule_profile_default_gap_and_errors(tmp_path):
@@ -164,7 +166,8 @@ def test_schedule_profile_default_gap_and_errors(tmp_path):
     with pytest.raises(ParameterError, match="schedule"):
         get_profile("decel", gap_s=1.0)
     no_temp = schedule_file(tmp_path, SCHEDULE.replace("    temperature: [80.0]\n", ""), "cold.yaml")
-    assert load_profile_file(no_temp).notes == ()
+    cold = load_profile_file(no_temp)
+    assert cold.notes == () and not cold.has_temperature and math.isnan(cold.temperature(0.5))
 
 
 def test_bench_gap_is_checked_before_ros(cli, tmp_path):

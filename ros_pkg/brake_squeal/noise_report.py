@@ -1,7 +1,8 @@
 """Noise-matrix results: the record of one application, the summary and the report files.
 
 Owns: the result record format (:data:`RECORD_KEYS`, :data:`MODE_KEYS`), the
-squeal criterion's default (:data:`MIN_SQUEAL_S`), the vibration level
+squeal criterion's default (:data:`MIN_SQUEAL_S`), the brake-on rule's floor and blip
+(:data:`PRESSURE_FLOOR_PA`, :data:`MIN_BLIP_S`), the vibration level
 (:func:`level_db`), the 1/3-octave bands of dyno reports (:data:`BANDS`,
 :func:`band_index`), the dominant frequency of a power spectrum
 (:func:`dominant_frequency`), :func:`summarize` (the ``--json`` object of
@@ -44,12 +45,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MIN_SQUEAL_S", "LEVEL_REF_M_S", "RECORD_KEYS", "MODE_KEYS", "BANDS", "NOMINAL_CENTERS_HZ",
+__all__ = ["MIN_SQUEAL_S", "PRESSURE_FLOOR_PA", "MIN_BLIP_S", "LEVEL_REF_M_S", "RECORD_KEYS", "MODE_KEYS", "BANDS", "NOMINAL_CENTERS_HZ",
            "band_edges", "band_index", "level_db", "dominant_frequency", "summarize",
            "write_report", "json_safe", "CSV_COLUMNS", "REPORT_FILES"]
 
 #: An application squeals when the squeal flag is raised for at least this long [s].
 MIN_SQUEAL_S = 0.05
+#: Pressure below this is never "brake on" [Pa] (0.1 bar; 1 N at the default 1e-4 N/Pa): the
+#: segmentation of a recording (``bag.applications``) and the node's live scorecard.
+PRESSURE_FLOOR_PA = 1.0e4
+#: Releases and applications shorter than this are dropouts and blips [s].
+MIN_BLIP_S = 0.1
 #: Reference of :func:`level_db` [m/s].
 LEVEL_REF_M_S = 1e-3
 #: Keys of a result record, in order.

@@ -130,7 +130,7 @@ class ParamSpec:
     Attributes
     ----------
     name : str
-    default : float, str, bool or tuple of str
+    default : float, int, str, bool, tuple of str or tuple of float
     unit : str
         SI unit (``""`` for dimensionless or text).
     description : str
@@ -140,8 +140,10 @@ class ParamSpec:
         Exclude the bound itself.
     choices : tuple of str or None
         Allowed values of a ``string``.
-    type : {"double", "string", "bool", "string_array"}
-        A ``string_array`` value is a tuple of str (ROS ``PARAMETER_STRING_ARRAY``).
+    type : {"double", "integer", "string", "bool", "string_array", "double_array"}
+        A ``string_array`` value is a tuple of str (ROS ``PARAMETER_STRING_ARRAY``), a
+        ``double_array`` a tuple of finite floats (``PARAMETER_DOUBLE_ARRAY``; ``low`` and
+        ``high`` bound each element), an ``integer`` an int (``PARAMETER_INTEGER``).
     read_only : bool
         Fixed at start (a ROS ``read_only`` descriptor; run-time changes are refused).
     """
@@ -182,6 +184,17 @@ class ParamSpec:
                     or not all(isinstance(x, str) for x in value):
                 raise ParameterError(f"{self.name} must be a list of strings, got {value!r}")
             return tuple(value)
+        if self.type == "double_array":
+            if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+                raise ParameterError(f"{self.name} must be a list of numbers, got {value!r}")
+            return tuple(check_range(f"{self.name}[{i}]", parse_float(f"{self.name}[{i}]", x),
+                                     self.low, self.high, low_open=self.low_open,
+                                     high_open=self.high_open) for i, x in enumerate(value))
+        if self.type == "integer":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ParameterError(f"{self.name} must be an integer, got {value!r}")
+            return int(check_range(self.name, value, self.low, self.high,
+                                   low_open=self.low_open, high_open=self.high_open))
         return check_range(self.name, value, self.low, self.high,
                            low_open=self.low_open, high_open=self.high_open)
 
@@ -190,8 +203,10 @@ class ParamSpec:
         ``string_array`` a list (what a ROS parameter holds)."""
         if self.type == "double" and isinstance(value, int) and not isinstance(value, bool):
             return float(value)
-        if self.type == "string_array" and isinstance(value, tuple):
-            return list(value)
+        if self.type in ("string_array", "double_array") and isinstance(value, tuple):
+            value = list(value)
+        if self.type == "double_array" and isinstance(value, list):
+            return [float(x) if isinstance(x, int) and not isinstance(x, bool) else x for x in value]
         return value
 
     def parse(self, text):
@@ -209,6 +224,13 @@ class ParamSpec:
             return _BOOL_WORDS[word]
         if self.type == "string_array":
             return tuple(x.strip() for x in str(text).split(",") if x.strip())
+        if self.type == "double_array":
+            return self.validate([x for x in str(text).split(",") if x.strip()])
+        if self.type == "integer":
+            try:
+                return self.validate(int(str(text).strip()))
+            except ValueError:
+                raise ParameterError(f"{self.name} must be an integer, got {text!r}") from None
         return self.validate(parse_float(self.name, text))
 
     def format(self, value):
@@ -218,6 +240,8 @@ class ParamSpec:
             return "true" if value else "false"
         if self.type == "string_array":
             return ",".join(value)
+        if self.type == "double_array":
+            return ",".join(repr(float(x)) for x in value)
         return value
 
     def constraint_text(self):
@@ -233,20 +257,29 @@ class ParamSpec:
 
 
 def spec_field(name, default, unit="", description="", low=None, high=None, *, low_open=False,
-               high_open=False, choices=None, read_only=False):
+               high_open=False, choices=None, read_only=False, kind=None):
     """A dataclass field whose metadata holds its :class:`ParamSpec` (``metadata["spec"]``).
 
-    The type follows the default: a str is a ``string``, a bool a ``bool``, a tuple (of str)
-    a ``string_array``, anything else a ``double``.
+    The type follows the default unless ``kind`` names it: a str is a ``string``, a bool a
+    ``bool``, a tuple of str (or an empty tuple) a ``string_array``, a
+    tuple of numbers a ``double_array``, anything else a ``double``.
     """
-    if isinstance(default, str):
-        kind = "string"
-    elif isinstance(default, bool):
-        kind = "bool"
-    elif isinstance(default, (tuple, list)):
-        kind, default = "string_array", tuple(default)
-    else:
-        kind, default = "double", float(default)
+    if kind is None:
+        if isinstance(default, str):
+            kind = "string"
+        elif isinstance(default, bool):
+            kind = "bool"
+        elif isinstance(default, (tuple, list)):
+            numbers = bool(default) and not any(isinstance(x, str) for x in default)
+            kind = "double_array" if numbers else "string_array"
+        else:
+            kind = "double"
+    if kind in ("string_array", "double_array"):
+        default = tuple(float(x) for x in default) if kind == "double_array" else tuple(default)
+    elif kind == "double":
+        default = float(default)
+    elif kind == "integer":
+        default = int(default)
     spec = ParamSpec(name, default, unit, description, low, high, low_open, high_open,
                      tuple(choices) if choices else None, kind, read_only)
     return dataclasses.field(default=spec.default, metadata={"spec": spec})

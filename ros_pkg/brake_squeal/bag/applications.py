@@ -5,7 +5,8 @@ pressure), the measured values of each (pressure, start and end speed, kind),
 the node's verdict over each (squeal flag time, frequency, peak Y', per mode),
 the matching of the segments to a schedule's applications and the matrix
 records of ``brake-squeal analyze --matrix``.
-May import: the core (``noise_report``: the record format, ``MIN_SQUEAL_S``, ``level_db``);
+May import: the core (``noise_report``: the record format, ``MIN_SQUEAL_S``, the brake-on rule's
+``PRESSURE_FLOOR_PA`` and ``MIN_BLIP_S``, ``level_db``);
 it reads a :class:`~brake_squeal.bag.report.RunData` and a schedule's applications
 (:class:`~brake_squeal.schedule.Application`) handed to it; never rclpy, ``cli`` or ``ros``.
 
@@ -47,18 +48,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from brake_squeal.noise_report import MIN_SQUEAL_S, level_db
+from brake_squeal.noise_report import MIN_BLIP_S, MIN_SQUEAL_S, PRESSURE_FLOOR_PA, level_db
 
 __all__ = ["PRESSURE_FLOOR_PA", "ON_FRACTION", "MIN_BLIP_S", "DRAG_TOLERANCE_M_S", "RECORDED_SECTION",
            "Segment", "Matching", "on_threshold", "time_sorted", "find_segments", "node_verdict",
            "match_schedule", "describe_application", "rig_results"]
 
-#: Pressure below this is never "brake on" [Pa] (0.1 bar; 1 N at the default 1e-4 N/Pa).
-PRESSURE_FLOOR_PA = 1.0e4
 #: The on-threshold is this fraction of the median pressure above the floor.
 ON_FRACTION = 0.05
-#: Releases and applications shorter than this are dropouts and blips [s].
-MIN_BLIP_S = 0.1
 #: An application is a drag if its speed changes by at most this + 5 % of the faster [m/s].
 DRAG_TOLERANCE_M_S = 0.1
 _DRAG_RELATIVE = 0.05

@@ -1,9 +1,10 @@
-"""Bench publisher: a braking profile played on the node's two input topics.
+"""Bench publisher: a braking profile played on the node's input topics.
 
 Owns: the publisher loop behind ``brake-squeal bench`` -- the publishers of the
 node's inputs (names, types and QoS from :data:`brake_squeal.sim.topics.TOPICS`:
 ``brake/pressure`` FluidPressure, ``wheel/speed`` JointState with
-omega = v / pad_radius), the wait for subscribers,
+omega = v / pad_radius, and ``brake/temperature`` Temperature at :data:`TEMPERATURE_RATE_HZ`
+when the profile gives temperatures: a schedule's), the wait for subscribers,
 profile playback at a fixed rate (once, for a duration, or looped), dropping
 samples instead of bursting when the machine fell far behind, and the counts
 of what was sent (:class:`BenchStats`). Argument checks and terminal output
@@ -17,17 +18,19 @@ import math
 import time
 from dataclasses import dataclass
 
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
 
 from brake_squeal.ros.util import to_qos_profile, wait_for_subscribers
-from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state
+from brake_squeal.sim.cdr import pack_fluid_pressure, pack_joint_state, pack_temperature
 from brake_squeal.sim.topics import TOPICS
 
-__all__ = ["MAX_BEHIND_S", "BenchStats", "BenchPublisher"]
+__all__ = ["MAX_BEHIND_S", "TEMPERATURE_RATE_HZ", "BenchStats", "BenchPublisher"]
 
 #: The bench publisher skips samples rather than bursting when it is this far behind [s]
 #: (up to this, the node's 200-sample input queues take the catch-up burst).
 MAX_BEHIND_S = 0.1
+#: Rate of the brake temperature a schedule profile plays [Hz] (a thermocouple's).
+TEMPERATURE_RATE_HZ = 10.0
 
 
 @dataclass
@@ -77,6 +80,10 @@ class BenchPublisher:
         pressure, wheel = TOPICS["pressure"], TOPICS["wheel"]
         self.pub_pressure = node.create_publisher(FluidPressure, pressure.name, to_qos_profile(pressure.qos))
         self.pub_wheel = node.create_publisher(JointState, wheel.name, to_qos_profile(wheel.qos))
+        temp = TOPICS["temperature"]
+        self.pub_temperature = (node.create_publisher(Temperature, temp.name, to_qos_profile(temp.qos))
+                                if profile.has_temperature else None)
+        self._temp_every = max(1, int(round(rate_hz / TEMPERATURE_RATE_HZ)))
 
     @property
     def topics(self):
@@ -136,6 +143,10 @@ class BenchPublisher:
             sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
             self.pub_pressure.publish(pack_fluid_pressure(sec, nsec, pa))
             self.pub_wheel.publish(pack_joint_state(sec, nsec, self.joint, v / self.pad_radius))
+            if self.pub_temperature is not None and k % self._temp_every == 0:
+                temp_c = profile.temperature(tp)
+                if math.isfinite(temp_c):
+                    self.pub_temperature.publish(pack_temperature(sec, nsec, temp_c))
             stats.sent += 1
             k += 1
             if t >= next_print:

@@ -6,13 +6,15 @@ Owns: :class:`NodeCore`, the one implementation behind
 subscriptions from the topic table, the engine, the run recording, ``/diagnostics`` and
 the final counts, composed with the parameters
 (:class:`~brake_squeal.ros.node_parameters.NodeParameters`), the parameter lock
-(:class:`~brake_squeal.ros.parameter_lock.ParameterLock`) and the real-time thread
-(:class:`~brake_squeal.ros.tick_loop.TickLoop`). All simulation, input checking and risk
+(:class:`~brake_squeal.ros.parameter_lock.ParameterLock`), the real-time thread
+(:class:`~brake_squeal.ros.tick_loop.TickLoop`) and the measured side (microphone,
+temperature: :class:`~brake_squeal.ros.measured_side.MeasuredSide`). All simulation, input checking and risk
 logic lives in ``sim/``, all statuses in :mod:`brake_squeal.sim.health`.
 
 May import: rclpy, the generated messages, the core (``brake_squeal`` for its version,
 ``errors``), ``bag.recorder``, ``ros.diagnostics``, ``ros.msg_objects``,
-``ros.node_parameters``, ``ros.parameter_lock``, ``ros.tick_loop``, ``ros.util``,
+``ros.measured_side``, ``ros.node_parameters``, ``ros.parameter_lock``, ``ros.tick_loop``,
+``ros.util``,
 ``sim.config``, ``sim.engine``, ``sim.health``, ``sim.outputs``, ``sim.topics``.
 """
 
@@ -29,6 +31,7 @@ from brake_squeal_msgs.msg import SquealRisk, VibrationState
 
 from brake_squeal.errors import BrakeSquealError
 from brake_squeal.ros import diagnostics
+from brake_squeal.ros.measured_side import MEASURED_MSG_TYPES, MeasuredSide
 from brake_squeal.ros.msg_objects import MESSAGE_PACKERS, raw_packers_match
 from brake_squeal.ros.node_parameters import NodeParameters
 from brake_squeal.ros.parameter_lock import ParameterLock
@@ -44,10 +47,10 @@ __all__ = ["NodeCore", "MSG_TYPES"]
 
 #: Message classes by topic key.
 MSG_TYPES = {"pressure": FluidPressure, "wheel": JointState, "vibration": VibrationState,
-             "risk": SquealRisk, "squeal": Bool}
+             "risk": SquealRisk, "squeal": Bool, **MEASURED_MSG_TYPES}
 
 
-class NodeCore(NodeParameters, ParameterLock, TickLoop):
+class NodeCore(NodeParameters, ParameterLock, TickLoop, MeasuredSide):
     """What the plain and the managed node share: parameters, set-up, thread, outputs.
 
     A mixin used with :class:`rclpy.node.Node` (``BrakeSquealNode``) or
@@ -67,6 +70,7 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
         self._init_parameters()
         self._init_lock()
         self._init_loop()
+        self._init_measured()
         self.bank = self.config = self.engine = None
         self.recorder, self.record_error = None, ""
         self._closed_recorder = None
@@ -100,6 +104,7 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
         self.in_pressure, self.in_wheel = self.engine.in_pressure, self.engine.in_wheel
         self._reset_loop_counters()
         self._packers = RAW_PACKERS if raw_packers_match() else MESSAGE_PACKERS
+        self._setup_measured()
         self.recorder, self.record_error, self._closed_recorder = None, "", None
         if self.config.record_path:
             self._start_recorder(strict_recorder)
@@ -111,7 +116,8 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
         queue for many steps of samples."""
         self.topics = {k: self.resolve_topic_name(t.name) for k, t in TOPICS.items()}
         self._pubs = {k: self._create_output(MSG_TYPES[k], t.name, to_qos_profile(t.qos))
-                      for k, t in TOPICS.items() if t.direction == "out" and k in MSG_TYPES}
+                      for k, t in TOPICS.items()
+                      if t.direction == "out" and k not in MEASURED_MSG_TYPES}
         self._inputs = [(key, raw_subscription(self, MSG_TYPES[key], TOPICS[key].name,
                                                to_qos_profile(input_qos(key))))
                         for key in INPUTS]
@@ -129,6 +135,7 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
         self.updater.add("recorder", lambda: health.recorder_status(self._recorder_info(),
                                                                     self.config.record_path))
         self.updater.add("parameter lock", lambda: health.lock_status(self._health))
+        self._add_measured_diagnostics()
         self._diag_timer = self.create_timer(self.config.diagnostic_period, self._diag_tick)
 
     def _teardown(self):
@@ -148,6 +155,7 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
         for pub in self._pubs.values():
             self._destroy_output(pub)
         self._pubs = {}
+        self._teardown_measured()
         self._destroy_inputs()
         self.engine = None
 
@@ -158,6 +166,11 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
             except Exception:  # pragma: no cover - best effort at shutdown
                 pass
         self._inputs = []
+
+    def _apply_pending(self):
+        """The queued parameter change, then the brake temperature's ``mu_s`` (between steps)."""
+        NodeParameters._apply_pending(self)
+        self._apply_temperature()
 
     def _drain_inputs(self):
         """Drop the queued input samples (not taken)."""
@@ -176,7 +189,8 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop):
         ``strict``: raised)."""
         from brake_squeal import __version__
         from brake_squeal.bag.recorder import RunRecorder
-        topics = {self.topics[k]: (t.type_name, t.qos) for k, t in TOPICS.items()}
+        topics = {self.topics[k]: (TOPICS[k].type_name, TOPICS[k].qos)
+                  for k in self._recorded_topics()}
         meta = {"brake_squeal_params": run_parameters(self.bank, self.config),
                 "brake_squeal_version": {"version": __version__, "ros_distro": "jazzy",
                                          "node": self.get_fully_qualified_name(),

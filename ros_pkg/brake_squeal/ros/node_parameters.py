@@ -19,7 +19,7 @@ import dataclasses
 import threading
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.parameter import Parameter
 
 from brake_squeal.bank import MODE_FIELDS, bank_from_values, mode_param_name
@@ -37,7 +37,13 @@ _MODE_NAMES_DESCRIPTOR = ParameterDescriptor(
                 "k2, theta, c1, c2 (empty: one mode from the top-level m1 ... c2; set at start)")
 #: ROS parameter types of the spec types other than ``double``.
 _ROS_TYPES = {"string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PARAMETER_BOOL,
-              "string_array": ParameterType.PARAMETER_STRING_ARRAY}
+              "integer": ParameterType.PARAMETER_INTEGER,
+              "string_array": ParameterType.PARAMETER_STRING_ARRAY,
+              "double_array": ParameterType.PARAMETER_DOUBLE_ARRAY}
+
+#: Arrays declared statically typed (with no value) when a file or --ros-args gives them.
+_ARRAY_TYPES = {"string_array": Parameter.Type.STRING_ARRAY,
+                "double_array": Parameter.Type.DOUBLE_ARRAY}
 
 
 def descriptor(spec):
@@ -56,6 +62,8 @@ def descriptor(spec):
     unit = f" [{spec.unit}]" if spec.unit else ""
     d = ParameterDescriptor(name=spec.name, description=f"{spec.description}{unit}",
                             read_only=spec.read_only, additional_constraints=spec.constraint_text())
+    if spec.type == "integer" and spec.low is not None and spec.high is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
     if spec.type in _ROS_TYPES:
         d.type = _ROS_TYPES[spec.type]
         return d
@@ -110,9 +118,9 @@ class NodeParameters:
         overrides = getattr(self, "_parameter_overrides", {})
         for name, spec in ALL_PARAM_SPECS.items():
             default = spec.default
-            if spec.type == "string_array":
+            if spec.type in _ARRAY_TYPES:
                 given = name in overrides and bool(overrides[name].value)
-                default = Parameter.Type.STRING_ARRAY if given else list(default)
+                default = _ARRAY_TYPES[spec.type] if given else list(default)
             self._declare(name, default, descriptor(spec))
         # the bank: mode names first, then each mode's group (defaults: the top-level fields)
         given = "mode_names" in overrides

@@ -81,7 +81,7 @@ class TickLoop:
         self.loop_errors = 0
         self.last_loop_error = ""
         self.ticks = 0
-        self.published = {"vibration": 0, "risk": 0, "squeal": 0}
+        self.published = {"vibration": 0, "risk": 0, "squeal": 0, "measured": 0}
         self.tick_wall_max_s = 0.0
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()

@@ -7,7 +7,8 @@ run-time changes and the README table are generated from it), the combined
 table :data:`ALL_PARAM_SPECS` (model parameters are node parameters too, same
 names), and reading one parameter file into both (:func:`load_node_file`).
 
-May import: the core (``params``, ``bank``, ``temperature``, ``validation``, ``errors``) and
+May import: the core (``params``, ``bank``, ``temperature``, ``noise_report``, ``validation``,
+``errors``) and
 :mod:`brake_squeal.sim.risk`; no ROS, no MCAP.
 """
 
@@ -17,7 +18,8 @@ from dataclasses import dataclass, fields
 from brake_squeal.bank import (BANK_KEYS, MODE_FIELDS, bank_from_values, flat_values, flatten,
                                is_bank_key)
 from brake_squeal.errors import ParameterError
-from brake_squeal.temperature import TEMPERATURE_KEYS
+from brake_squeal.noise_report import MIN_SQUEAL_S
+from brake_squeal.temperature import TEMPERATURE_KEYS, TEMPERATURE_RANGE_C, table_from_values
 from brake_squeal.params import PARAM_SPECS, read_ros_parameters
 from brake_squeal.sim.risk import RiskThresholds
 from brake_squeal.validation import Specified, spec_field, specs_of
@@ -99,6 +101,41 @@ class NodeConfig(Specified):
     unlocked_parameters: tuple = spec_field("unlocked_parameters", (), "", "parameters that may "
                                             "still be set while lock_parameters is true (set at "
                                             "start)", read_only=True)
+    temperature_c: float = spec_field("temperature_c", 20.0, "degC", "brake temperature for the "
+                                      "mu_s(T) table while no brake/temperature sample has arrived",
+                                      *TEMPERATURE_RANGE_C)
+    temperature_timeout: float = spec_field("temperature_timeout", 5.0, "s", "brake/temperature "
+                                            "older than this is STALE (WARN; its last value is "
+                                            "held)", 0.0, 3600.0, low_open=True)
+    mu_s_temperature_c: tuple = spec_field("mu_s_temperature_c", (), "degC", "temperatures of the "
+                                           "mu_s(T) table, strictly increasing (empty: mu_s at "
+                                           "every temperature; set at start)",
+                                           *TEMPERATURE_RANGE_C, read_only=True, kind="double_array")
+    mu_s_table: tuple = spec_field("mu_s_table", (), "-", "mu_s at those temperatures, linear "
+                                   "between them, the end values outside (set at start)", 0.0,
+                                   None, read_only=True, kind="double_array")
+    mic_channel: int = spec_field("mic_channel", 0, "", "channel of an interleaved multi-channel "
+                                  "microphone stream that is analysed (0 = the first)", 0, 255,
+                                  kind="integer")
+    mic_pa_per_full_scale: float = spec_field("mic_pa_per_full_scale", 0.0, "Pa", "sound pressure "
+                                              "of a full-scale sample (brake-squeal mic-calibrate "
+                                              "derives it; 0 = uncalibrated: levels assume 1 Pa, "
+                                              "WARN; set at start)", 0.0, 1e6, read_only=True)
+    squeal_band_hz: tuple = spec_field("squeal_band_hz", (1250.0, 16000.0), "Hz", "[low, high] "
+                                       "band of the J2521 squeal peak (2000-16000 without a full "
+                                       "suspension corner)", 20.0, 100000.0)
+    squeal_threshold_dba: float = spec_field("squeal_threshold_dba", 70.0, "dB(A)", "a measured "
+                                             "frame squeals when its peak level is at or above "
+                                             "this (J2521: 70)", 0.0, 200.0)
+    min_squeal_s: float = spec_field("min_squeal_s", MIN_SQUEAL_S, "s", "an application squeals "
+                                     "(measured, or predicted) when the flag is raised this long "
+                                     "(the matrix's criterion)", 0.0, 60.0)
+    match_tolerance_pct: float = spec_field("match_tolerance_pct", 3.0, "%", "a measured peak "
+                                            "belongs to the bank mode whose predicted frequency is "
+                                            "within this", 0.0, 50.0, low_open=True)
+    record_microphone: bool = spec_field("record_microphone", True, "", "the recording holds the "
+                                         "microphone topics (about 96 kB/s at 48 kHz S16 mono; set "
+                                         "at start)", read_only=True)
     squeal_on: float = _THRESHOLD_FIELDS["squeal_on"]
     squeal_off: float = _THRESHOLD_FIELDS["squeal_off"]
     warn_on: float = _THRESHOLD_FIELDS["warn_on"]
@@ -115,9 +152,19 @@ class NodeConfig(Specified):
             raise ParameterError(f"max_lag must be >= 2 * block_period, got {self.max_lag:g} s "
                                  f"< 2 * {self.block_period:g} s")
         self.thresholds  # validates the ordering
+        self.temperature_table  # validates the table
+        if len(self.squeal_band_hz) != 2 or self.squeal_band_hz[0] >= self.squeal_band_hz[1]:
+            raise ParameterError(f"squeal_band_hz must be [low, high] with low < high, got "
+                                 f"{list(self.squeal_band_hz)}")
         unknown = [n for n in self.unlocked_parameters if spec_of(n) is None and n != "use_sim_time"]
         if unknown:
             raise ParameterError(f"unlocked_parameters: no such parameter(s): {', '.join(unknown)}")
+
+    @property
+    def temperature_table(self):
+        """TemperatureTable: ``mu_s(T)`` of :attr:`mu_s_temperature_c` and :attr:`mu_s_table`."""
+        return table_from_values({TEMPERATURE_KEYS[0]: self.mu_s_temperature_c,
+                                  TEMPERATURE_KEYS[1]: self.mu_s_table})
 
     @property
     def thresholds(self):
@@ -130,9 +177,10 @@ NODE_PARAM_SPECS = specs_of(NodeConfig)
 #: Every parameter the node declares: model parameters, then node settings.
 ALL_PARAM_SPECS = {**PARAM_SPECS, **NODE_PARAM_SPECS}
 #: Names a parameter file may hold besides the model parameters (``modes.<name>.<field>``
-#: names of a flattened bank too, see :func:`brake_squeal.bank.is_bank_key`; the ``mu_s``
-#: temperature table, read by the matrix, :mod:`brake_squeal.temperature`).
-FILE_KEYS = frozenset(NODE_PARAM_SPECS) | {"use_sim_time"} | BANK_KEYS | set(TEMPERATURE_KEYS)
+#: names of a flattened bank too, see :func:`brake_squeal.bank.is_bank_key`). The ``mu_s``
+#: temperature table (:mod:`brake_squeal.temperature`) is a node setting too: the node
+#: applies it at its brake temperature, the matrix at each application's.
+FILE_KEYS = frozenset(NODE_PARAM_SPECS) | {"use_sim_time"} | BANK_KEYS
 
 if set(NODE_PARAM_SPECS) & set(PARAM_SPECS):  # pragma: no cover - table consistency
     raise RuntimeError("node and model parameter names overlap")

@@ -58,6 +58,7 @@ import contextlib
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,8 @@ __all__ = ["Engine", "EngineStats", "InputStats", "SAMPLES_PER_PERIOD", "CLOCK_J
 
 #: Output samples per period of the coalescence frequency (resolves ~7.2 kHz).
 SAMPLES_PER_PERIOD = 8
+#: Risk reports kept in :attr:`Engine.reports` (80 s at the default 50 Hz).
+REPORTS_KEPT = 4096
 #: The clock may go back by this much before it counts as jumped [ns].
 CLOCK_JUMP_NS = 1_000_000
 
@@ -411,6 +414,9 @@ class Engine(_StateIntegration, _Snapshots):
         self.window = None
         self._mode_vals = ((0.0,) * bank.n_modes, (0.0,) * bank.n_modes)
         self.risk = None
+        #: The latest risk reports (RiskReport), appended as they are made, for a consumer on
+        #: another thread (the node's measured side compares its frames with them); bounded.
+        self.reports = deque(maxlen=REPORTS_KEPT)
         # a sequence count, odd while a half step (or configure) changes the engine: stats()
         # from another thread reads between two changes without the stepping thread waiting
         self._seq = 0
@@ -540,6 +546,8 @@ class Engine(_StateIntegration, _Snapshots):
         if accepted:
             risk.on_inputs(now_ns, speed, force, self.stale_reason, out)
         risk.on_tick(now_ns, speed, force, self.stale_reason, out)
+        if out.risks:
+            self.reports.extend(out.risks)
         self._assessed_inputs = (speed, force)
 
     def advance(self, now_ns):

@@ -6,7 +6,9 @@ statistics of the driver's loop (:class:`LoopStats`), the diagnostics window
 (:class:`Snapshot`, :class:`HealthWindow`: rates and deltas between two
 snapshots, since-start figures), the parameter lock's counts (:class:`LockStats`) and
 one task per status: :func:`risk_status`, :func:`input_status`, :func:`realtime_status`,
-:func:`integrator_status`, :func:`recorder_status`, :func:`lock_status`. Each reads only
+:func:`integrator_status`, :func:`recorder_status`, :func:`lock_status`, and the measured
+side's :func:`microphone_status`, :func:`temperature_status` and :func:`agreement_status`.
+Each reads only
 the snapshots it is given, so tests
 check them without a node; ``brake_squeal.ros.diagnostics`` turns the statuses
 into ``/diagnostics``.
@@ -23,7 +25,7 @@ from brake_squeal.sim.risk import RiskLevel
 __all__ = ["OK", "WARN", "ERROR", "STALE", "level_name", "Status", "LoopStats", "Snapshot",
            "HealthWindow", "risk_status", "input_status", "realtime_status", "integrator_status",
            "recorder_status", "RecorderInfo", "LockStats", "lock_status", "LOCKED_REASON",
-           "NO_CALLER"]
+           "NO_CALLER", "microphone_status", "temperature_status", "agreement_status"]
 
 #: The reason a locked node gives for every parameter set it refuses (``lock_parameters``).
 LOCKED_REASON = "parameters are locked"
@@ -412,4 +414,131 @@ def lock_status(w):
         st.add(f"refused.{name}", k)
     st.add("last_refused", cur.last_refused or "none")
     st.add("caller", NO_CALLER)
+    return st
+
+
+def microphone_status(cur, prev, now_ns, config):
+    """Status "microphone": stream health and calibration.
+
+    Parameters
+    ----------
+    cur, prev : MicrophoneStats
+        Now and at the previous report (the window's deltas).
+    now_ns : int
+        Node clock [ns].
+    config : NodeConfig
+    """
+    st = Status()
+    age = math.inf if cur.last_chunk_ns is None else (now_ns - cur.last_chunk_ns) * 1e-9
+    dropped, late = cur.dropped - prev.dropped, cur.late - prev.late
+    clipped, bad = cur.clipped - prev.clipped, cur.bad - prev.bad
+    info = cur.info
+    if cur.last_chunk_ns is None:
+        st.summary(STALE, f"no audio on {cur.topic} yet")
+    elif age > config.input_timeout:
+        st.summary(STALE, f"no audio for {age:.2f} s (input_timeout {config.input_timeout:g} s): "
+                   "the stream stopped")
+    elif cur.format_error:
+        st.summary(ERROR, cur.format_error)
+    elif bad:
+        st.summary(ERROR, f"{bad} chunks could not be decoded as {info['sample_format']}")
+    else:
+        st.summary(OK, f"{info['sample_rate']} Hz {info['sample_format']} x{info['channels']}, "
+                   f"channel {config.mic_channel}; last frame {finite_or(cur.last_level_dba):.1f} "
+                   f"dB(A) at {finite_or(cur.last_freq_hz):.0f} Hz")
+        if cur.rate_warning:
+            st.merge(WARN, cur.rate_warning)
+        if not cur.calibrated:
+            st.merge(WARN, "uncalibrated: levels assume 1 Pa per full scale (set "
+                     "mic_pa_per_full_scale; brake-squeal mic-calibrate derives it)")
+        if dropped or late:
+            st.merge(WARN, f"{dropped} chunks dropped, {late} late in the window")
+        if clipped:
+            st.merge(WARN, f"{clipped} samples clipped in the window")
+    st.add("topic", cur.topic)
+    st.add("info_topic", cur.info_topic)
+    for k in ("coding_format", "sample_format", "sample_rate", "channels"):
+        st.add(k, "none" if info is None else info[k])
+    st.add("channel", config.mic_channel)
+    st.add("calibrated", cur.calibrated)
+    st.add("pa_per_full_scale [Pa]", cur.pa_per_full_scale)
+    st.add("age [s]", age if math.isfinite(age) else "never")
+    for k in ("chunks", "samples", "dropped", "late", "bad", "clipped", "frames", "squeal_frames"):
+        st.add(k, getattr(cur, k))
+    st.add("last_level [dB(A)]", finite_or(cur.last_level_dba))
+    st.add("last_peak_freq [Hz]", finite_or(cur.last_freq_hz))
+    return st
+
+
+def temperature_status(track, now_ns, config, mu_s):
+    """Status "input <temperature topic>": the brake temperature and the ``mu_s`` it sets.
+
+    Parameters
+    ----------
+    track : TemperatureInput
+    now_ns : int
+    config : NodeConfig
+    mu_s : float
+        The ``mu_s`` in force [-].
+    """
+    st = Status()
+    age = track.age_s(now_ns)
+    t = track.temperature_c(config)
+    flat = config.temperature_table.flat
+    if track.last_accept_ns is None:
+        st.summary(OK, f"no sample: temperature_c {config.temperature_c:g} degC"
+                   + (" (no mu_s table: mu_s constant)" if flat else f", mu_s {mu_s:.4g}"))
+        if track.rejected_total:
+            st.merge(WARN, f"{track.rejected_total} samples rejected ({track.last_reject})")
+    elif age > config.temperature_timeout:
+        st.summary(WARN, f"STALE: no sample for {age:.1f} s (temperature_timeout "
+                   f"{config.temperature_timeout:g} s); holding {t:g} degC")
+    else:
+        st.summary(OK, f"{t:.1f} degC, mu_s {mu_s:.4g}" + (" (no table)" if flat else ""))
+    st.add("topic", track.topic)
+    st.add("temperature [degC]", t)
+    st.add("source", "topic" if track.last_accept_ns is not None else "temperature_c parameter")
+    st.add("mu_s [-]", mu_s)
+    st.add("age [s]", age if math.isfinite(age) else "never")
+    st.add("received", track.received)
+    st.add("accepted", track.accepted)
+    st.add("rejected", track.rejected_total)
+    return st
+
+
+def agreement_status(card, mic_fresh):
+    """Status "prediction vs measurement": the running counts per application.
+
+    Parameters
+    ----------
+    card : LiveScorecard
+    mic_fresh : bool
+        The microphone is delivering frames.
+    """
+    st = Status()
+    c = card.counts
+    n = card.scored
+    if not n:
+        st.summary(OK, "no application scored yet" + ("" if mic_fresh else " (no microphone)"))
+    else:
+        st.summary(OK, f"{card.agreement_percent:.0f} % agree over {n} applications: "
+                   f"{c['hit']} hit, {c['miss']} miss, {c['false_alarm']} false alarm, "
+                   f"{c['silent']} silent")
+        if c["miss"] or c["false_alarm"]:
+            st.merge(WARN, "the model and the rig disagree")
+    last = card.last
+    for k in ("hit", "miss", "false_alarm", "silent", "unmeasured"):
+        st.add(k, c[k])
+    st.add("agreement [%]", finite_or(card.agreement_percent, -1.0) if n else "none")
+    st.add("blips (not scored)", card.blips)
+    st.add("in application", card.current is not None)
+    if last is not None:
+        st.add("last.index", last.index)
+        st.add("last.outcome", last.outcome)
+        st.add("last.predicted_s", last.predicted_s)
+        st.add("last.measured_s", last.measured_s)
+        st.add("last.measured_level [dB(A)]", finite_or(last.measured_level_dba))
+        st.add("last.measured_freq [Hz]", finite_or(last.measured_freq_hz))
+        st.add("last.measured_mode", last.measured_mode or "none")
+        st.add("last.predicted_freq [Hz]", finite_or(last.predicted_freq_hz))
     return st

@@ -1,23 +1,26 @@
-"""The engine's two inputs: decoding, gating and the held values.
+"""The node's scalar inputs: decoding, gating and the held values.
 
 Owns: :class:`InputTrack` (counters, rejections by reason, stamp order, the last
-good value and when it came) and its two kinds, :class:`PressureInput`
+good value and when it came) and its kinds: the engine's two, :class:`PressureInput`
 (FluidPressure [Pa] -> brake force [N]) and :class:`WheelInput` (JointState
-[rad/s] -> sliding speed [m/s]). Each takes a serialized CDR payload through the
+[rad/s] -> sliding speed [m/s]), and the brake temperature, :class:`TemperatureInput`
+(sensor_msgs/Temperature [degC] -> ``mu_s`` of the temperature table). Each takes a serialized CDR payload through the
 struct fast path of :mod:`brake_squeal.sim.cdr`, with a full decoder handed in
 for anything else (the node passes rclpy's, ``resimulate`` the MCAP one). The public
 read-only view of a payload, :meth:`InputTrack.parse` (fast path) and
 :meth:`InputTrack.peek` (the value it would hold), is what both the take and the
 engine's wake-on-input check (``Engine.moves``) use.
 
-May import: ``sim.cdr``; no ROS, no MCAP.
+May import: ``sim.cdr``, the core (``temperature``); no ROS, no MCAP.
 """
 
 import math
 
-from brake_squeal.sim.cdr import CdrError, parse_fluid_pressure, parse_joint_state
+from brake_squeal.sim.cdr import CdrError, parse_fluid_pressure, parse_joint_state, parse_temperature
+from brake_squeal.temperature import TEMPERATURE_RANGE_C
 
-__all__ = ["InputTrack", "PressureInput", "WheelInput", "STAMP_RESYNC_NS", "stamp_ns"]
+__all__ = ["InputTrack", "PressureInput", "WheelInput", "TemperatureInput", "STAMP_RESYNC_NS",
+           "stamp_ns"]
 
 #: Stamps this far ahead of a clock that jumped back are stale; a stamp this close
 #: to the new clock re-synchronises the input's stamp order [ns].
@@ -297,3 +300,38 @@ class WheelInput(InputTrack):
     def _from_message(msg, config):
         names = list(msg.name) if config.wheel_joint else len(msg.name)
         return stamp_ns(msg.header.stamp), names, [float(x) for x in msg.velocity]
+
+
+class TemperatureInput(InputTrack):
+    """Brake temperature (sensor_msgs/Temperature, degC); the held value picks ``mu_s`` from
+    the temperature table (:meth:`temperature_c`: the ``temperature_c`` parameter until the
+    first sample, the last sample's value after, also when it is old: STALE is a WARN)."""
+
+    def accept(self, stamp, temperature_c, now, config):
+        """Check a temperature sample [degC]; hold it if good (see :meth:`PressureInput.accept`)."""
+        if not math.isfinite(temperature_c):
+            return self.reject("non_finite", repr(temperature_c))
+        lo, hi = TEMPERATURE_RANGE_C
+        if not lo <= temperature_c <= hi:
+            return self.reject("out_of_range", f"{temperature_c:g} degC")
+        if not self.check_stamp(stamp, now):
+            return False
+        return self._hold(temperature_c, now)
+
+    @staticmethod
+    def parse(raw, config):
+        """``(stamp_ns, temperature [degC])`` of a serialized Temperature."""
+        return parse_temperature(raw)
+
+    @staticmethod
+    def select(temperature_c, config):
+        """The temperature [degC] of a decoded sample."""
+        return temperature_c
+
+    def temperature_c(self, config):
+        """The brake temperature in force [degC]: the last sample's, else ``temperature_c``."""
+        return config.temperature_c if self.value is None else self.value
+
+    @staticmethod
+    def _from_message(msg, config):
+        return stamp_ns(msg.header.stamp), float(msg.temperature)

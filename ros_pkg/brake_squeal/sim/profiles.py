@@ -37,8 +37,10 @@ speed (drag: constant, decel: a linear ramp from ``speed_from`` to
 ``speed_to``) at its pressure for its duration, then a release gap of
 ``gap_s`` (default :data:`DEFAULT_GAP_S`, ``brake-squeal bench --gap``) at
 pressure 0 in which the speed ramps linearly to the next application's start
-speed (after the last application it holds). Temperatures cannot be played
-(there is no temperature input): :attr:`Profile.notes` says so.
+speed (after the last application it holds). A schedule's temperatures play too
+(:meth:`Profile.temperature`): each application's from its start, held through its release
+gap and until the next application that gives one (NaN before the first; the bench
+publishes ``brake/temperature`` when the schedule gives any).
 """
 
 import csv
@@ -96,7 +98,10 @@ class Profile:
     applications : tuple of TimedApplication
         A schedule profile's applications with their times (empty otherwise).
     notes : tuple of str
-        What the bench cannot play (a schedule's temperatures); the CLI prints them once.
+        What the bench cannot play; the CLI prints them once.
+    temperature_fn : callable or None
+        ``temperature_fn(t)`` -> brake temperature [degC] (NaN: none given), vectorised;
+        None: the profile has no temperatures.
     """
 
     name: str
@@ -106,6 +111,19 @@ class Profile:
     description: str = ""
     applications: tuple = ()
     notes: tuple = ()
+    temperature_fn: object = field(default=None, repr=False)
+
+    @property
+    def has_temperature(self):
+        """bool: the profile gives temperatures (a schedule's)."""
+        return self.temperature_fn is not None
+
+    def temperature(self, t):
+        """Brake temperature [degC] at ``t`` (NaN where none is given; float for scalar ``t``)."""
+        if self.temperature_fn is None:
+            return math.nan if np.ndim(t) == 0 else np.full(np.shape(t), np.nan)
+        out = np.asarray(self.temperature_fn(self._clip(t)), dtype=float)
+        return float(out) if out.ndim == 0 else out
 
     def _clip(self, t):
         return np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
@@ -293,17 +311,25 @@ def schedule_profile(schedule, gap_s=DEFAULT_GAP_S):
     def pressure_fn(t):
         return pr[piece(t)]
 
-    temps = sorted({float(a.temperature) for a in schedule.applications
-                    if a.temperature is not None and math.isfinite(a.temperature)})
-    notes = ()
-    if temps:
-        notes = (f"schedule {schedule.name} sets temperatures ({', '.join(f'{x:g}' for x in temps)} degC) "
-                 "that the bench cannot play: there is no temperature topic yet, so the node "
-                 "runs every application with its parameters as they are",)
     n = len(timed)
     return Profile(schedule.name, float(en[-1]), speed_fn, pressure_fn,
                    f"schedule, {n} application{'s' if n != 1 else ''} with {gap_s:g} s release gaps",
-                   applications=timed, notes=notes)
+                   applications=timed, temperature_fn=_temperature_fn(timed))
+
+
+def _temperature_fn(timed):
+    """The held temperature of the timed applications (None when none gives one)."""
+    given = [(ta.start_s, float(ta.application.temperature)) for ta in timed
+             if ta.application.temperature is not None and math.isfinite(ta.application.temperature)]
+    if not given:
+        return None
+    starts = np.array([g[0] for g in given])
+    temps = np.array([g[1] for g in given])
+
+    def temperature_fn(t):
+        k = np.searchsorted(starts, np.asarray(t, dtype=float), side="right") - 1
+        return np.where(k >= 0, temps[np.clip(k, 0, temps.size - 1)], np.nan)
+    return temperature_fn
 
 
 def _load_schedule(spec):
