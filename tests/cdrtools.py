@@ -1,7 +1,7 @@
 """CDR encoding and decoding for the tests, independent of the project's codecs: rosbags'
-public typestore (ROS 2 Jazzy types plus ``brake_squeal_msgs`` parsed from the message
-definitions the recorder writes). Messages are plain nested dictionaries (field name ->
-value, a missing field zero or empty); sequences are lists."""
+public typestore (ROS 2 Jazzy types plus ``brake_squeal_msgs`` and ``audio_common_msgs``
+parsed from the message definitions the recorder writes). Messages are plain nested
+dictionaries (field name -> value, a missing field zero or empty); sequences are lists."""
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
@@ -10,7 +10,9 @@ from brake_squeal.bag.writer import message_definition
 
 __all__ = ["encode", "decode"]
 
-_PROJECT_TYPES = ("brake_squeal_msgs/msg/VibrationState", "brake_squeal_msgs/msg/SquealRisk")
+_PROJECT_TYPES = ("brake_squeal_msgs/msg/VibrationState", "brake_squeal_msgs/msg/SquealRisk",
+                  "brake_squeal_msgs/msg/MeasuredNoise", "audio_common_msgs/msg/AudioData",
+                  "audio_common_msgs/msg/AudioDataStamped", "audio_common_msgs/msg/AudioInfo")
 _STORE = []
 _NUMPY = {"bool": np.bool_, "uint8": np.uint8, "int8": np.int8, "uint16": np.uint16,
           "int16": np.int16, "uint32": np.uint32, "int32": np.int32, "uint64": np.uint64,

@@ -99,7 +99,7 @@ def test_non_finite_growth_is_warn():
 
 
 def test_level_values_match_message_constants():
-    # msgs_schema/msg/SquealRisk.msg: OK=0, WARN=1, SQUEAL=2, STALE=3
+    # msgs_schema/brake_squeal_msgs/msg/SquealRisk.msg: OK=0, WARN=1, SQUEAL=2, STALE=3
     assert [int(x) for x in (RiskLevel.OK, RiskLevel.WARN, RiskLevel.SQUEAL, RiskLevel.STALE)] == [0, 1, 2, 3]
 
 

@@ -9,9 +9,10 @@
 #   Imported target "std_msgs::std_msgs__rosidl_generator_py" includes
 #   non-existent path "/opt/python/cp311-cp311/include/python3.11"
 #
-# This file is NOT referenced from CMakeLists.txt (which stays a plain
-# ament_cmake package that colcon builds in a regular ROS 2 workspace). It is
-# injected by scripts/build_msgs with
+# This file is NOT referenced from the packages' CMakeLists.txt (msgs_schema/
+# brake_squeal_msgs/ and the upstream copy msgs_schema/audio_common_msgs/ stay
+# plain ament_cmake packages that colcon builds in a regular ROS 2 workspace). It
+# is injected into each package's configure by scripts/build_msgs with
 #   -DCMAKE_PROJECT_INCLUDE=<this file>
 # and, at the end of configuring the top-level directory (cmake_language(DEFER)),
 # rewrites those paths of every imported target to the include dir of the

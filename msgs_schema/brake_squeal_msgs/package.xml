@@ -3,7 +3,7 @@
 <package format="3">
   <name>brake_squeal_msgs</name>
   <version>0.1.0</version>
-  <description>Message definitions for the brake_squeal minimal-model node: vibration state summaries and squeal-risk assessments.</description>
+  <description>Message definitions for the brake_squeal minimal-model node: vibration state summaries, squeal-risk assessments and the noise measured at the rig microphone.</description>
   <maintainer email="brake_squeal@example.com">brake_squeal maintainers</maintainer>
   <license>Apache-2.0</license>
 
