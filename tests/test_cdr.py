@@ -57,3 +57,45 @@ def test_squeal_risk_with_modes_decodes_independently():
         assert list(msg.mode_names) == ["low", "m7nd"] and list(msg.mode_level) == [2, 1]
         assert [bool(b) for b in msg.mode_squeal] == [True, False]
         assert list(msg.mode_critical_speed) == [4.7, 2.7] and msg.reason == "mode low: ..."
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 1024])
+def test_audio_messages_and_temperature_against_rclpy(n):
+    """AudioDataStamped, AudioInfo and Temperature packed by hand decode with rclpy, and the
+    parsers read what rclpy serialises (padding bytes aside, which rclpy leaves as they are)."""
+    from audio_common_msgs.msg import AudioDataStamped, AudioInfo
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Temperature
+    from brake_squeal.sim import cdr
+    data = bytes(range(256)) * (n // 256) + bytes(range(n % 256))
+    m = deserialize_message(cdr.pack_audio_data_stamped(5, 7, data, "mic"), AudioDataStamped)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (5, 7, "mic")
+    assert bytes(m.audio.data) == data
+    stamp, view = cdr.parse_audio_data_stamped(serialize_message(m))
+    assert stamp == 5_000_000_007 and bytes(view) == data
+    for ch, rate, fmt, coding in ((1, 48000, "S16LE", "wave"), (3, 44100, "F32LE", "mp3"), (255, 1, "", "")):
+        info = AudioInfo(channels=ch, sample_rate=rate, sample_format=fmt, bitrate=rate * 16,
+                         coding_format=coding)
+        assert deserialize_message(cdr.pack_audio_info(ch, rate, fmt, rate * 16, coding), AudioInfo) == info
+        assert cdr.parse_audio_info(serialize_message(info)) == dict(
+            channels=ch, sample_rate=rate, sample_format=fmt, bitrate=rate * 16, coding_format=coding)
+    t = deserialize_message(cdr.pack_temperature(3, 4, 155.25, 0.5), Temperature)
+    assert (t.header.stamp.sec, t.header.stamp.nanosec, t.temperature, t.variance) == (3, 4, 155.25, 0.5)
+    assert cdr.parse_temperature(serialize_message(t)) == (3_000_000_004, 155.25)
+
+
+@pytest.mark.parametrize("bands", [0, 1, 12])
+def test_measured_noise_against_rclpy(bands):
+    from brake_squeal_msgs.msg import MeasuredNoise
+    from brake_squeal.sim.cdr import MEASURED_FLOAT_FIELDS, pack_measured_noise
+    vals = (71.5, 2011.25, 73.0, 70.0, 0.125)
+    centres = tuple(1250.0 * 10 ** (i / 10) for i in range(bands))
+    levels = tuple(50.0 + i for i in range(bands))
+    raw = pack_measured_noise(12_000_000_345, True, vals, False, True, centres, levels, "mode b",
+                              True, 2010.0)
+    m = deserialize_message(raw, MeasuredNoise)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (12, 345)
+    assert m.squeal is True and m.calibrated is False and m.clipped is True
+    assert tuple(getattr(m, f) for f in MEASURED_FLOAT_FIELDS) == vals
+    assert tuple(m.band_center_hz) == centres and tuple(m.band_level_dba) == levels
+    assert m.mode_name == "mode b" and m.predicted_squeal is True and m.predicted_freq_hz == 2010.0
