@@ -7,8 +7,8 @@ whole recording (:func:`detect_recording`), the measured and predicted verdict o
 one application, the temperature of an application and the result of
 ``brake-squeal analyze --measured`` (:func:`analyze`).
 May import: ``bag.reader``, ``bag.report``, ``bag.applications``, ``bag.resimulate``,
-``sim.cdr``, ``sim.topics``, the core (``agreement``, ``pcm``, ``squeal_detector``,
-``noise_report``, ``errors``); never rclpy, ``cli`` or ``ros``.
+``sim.cdr``, ``sim.config``, ``sim.topics``, the core (``agreement``, ``pcm``,
+``squeal_detector``, ``noise_report``, ``params``, ``errors``); never rclpy, ``cli`` or ``ros``.
 
 The rules (README "The measured brake"):
 
@@ -22,10 +22,10 @@ The rules (README "The measured brake"):
   sample (the last sample's time + 1 / rate: the chunk's *end*), as the stamp of
   ``MeasuredNoise`` is the end of its frame; sample k of a chunk of n samples is at
   ``stamp - (n - k) / rate``. A chunk without a stamp (0) ends at its log time.
-  The samples of consecutive chunks are one contiguous run while each chunk starts
-  within :data:`GAP_TOLERANCE_S` (or half the chunk, if longer) of where the previous
-  ended; a larger jump (a lost chunk, a restart, a stamp going back) starts a new run,
-  so no detector frame spans a gap. Within a run the sample clock counts, anchored to
+  The samples of consecutive chunks (in stamp order) are one contiguous run while
+  each chunk starts within half its own length (:data:`GAP_FRACTION`) of where the
+  previous ended, as the node counts gaps; a larger jump (lost chunks, a restart, a
+  repeated chunk) starts a new run, so no detector frame spans a gap. Within a run the sample clock counts, anchored to
   the chunk stamps (no drift over long recordings).
 * **measured squeal** of an application: the detector's frames whose centre lies
   within the application; squeal when frames flagged ``squeal`` cover at least the
@@ -40,9 +40,12 @@ The rules (README "The measured brake"):
   frequency the median of its ``mode_freq_hz`` over the application.
 * **temperature**: the mean of the temperature topic over the application, else the
   schedule's, else NaN.
-* **calibration**: the given Pa per full scale, else the recording's node parameter
-  ``mic_pa_per_full_scale`` (metadata ``brake_squeal_params``; 0 or absent: none),
-  else uncalibrated: levels re 1 Pa per full scale, and a warning.
+* **settings**: the detector's band, threshold and ``min_squeal_s``, the mode matching
+  tolerance, the channel and the calibration are the node's settings
+  (:data:`SETTINGS`) as the recording carries them (metadata ``brake_squeal_params``;
+  the node's defaults where it does not), overridden by a ``--params`` file's and by
+  the options. **Calibration**: ``mic_pa_per_full_scale`` (0: none); uncalibrated,
+  levels are re 1 Pa per full scale, and a warning says so.
 """
 
 import dataclasses
@@ -58,19 +61,24 @@ from brake_squeal import squeal_detector as D
 from brake_squeal.bag import applications as A
 from brake_squeal.bag import report
 from brake_squeal.bag.reader import Bag, BagReadError
-from brake_squeal.noise_report import MIN_SQUEAL_S
+from brake_squeal.errors import ParameterError
+from brake_squeal.params import read_ros_parameters
 from brake_squeal.sim import cdr
+from brake_squeal.sim.config import NodeConfig, coerce_value, parameters_from_record
 from brake_squeal.sim.topics import TOPICS, key_of, namespace_of, resolve
 
-__all__ = ["MIC_TYPE", "INFO_TYPE", "GAP_TOLERANCE_S", "CHUNK_STAMP", "RecordingTopics",
+__all__ = ["MIC_TYPE", "INFO_TYPE", "GAP_FRACTION", "CHUNK_STAMP", "SETTINGS", "RecordingTopics",
            "AudioRun", "AudioTrack", "FrameSeries", "MeasuredAnalysis", "find_topics",
-           "recorded_calibration", "read_audio", "detect_recording", "analyze"]
+           "measurement_settings", "read_audio", "detect_recording", "analyze"]
 
 MIC_TYPE = TOPICS["microphone"].type_name
 INFO_TYPE = TOPICS["audio_info"].type_name
-#: A chunk starting more than this (or half the chunk, if longer) from where the
-#: previous one ended starts a new run [s].
-GAP_TOLERANCE_S = 0.005
+#: A chunk starting more than this fraction of its own length from where the previous one
+#: ended starts a new run (the node's rule, :mod:`brake_squeal.sim.microphone`).
+GAP_FRACTION = 0.5
+#: The node settings of the measured side (:func:`measurement_settings`).
+SETTINGS = ("mic_channel", "mic_pa_per_full_scale", "squeal_band_hz", "squeal_threshold_dba",
+            "min_squeal_s", "match_tolerance_pct")
 #: What an audio chunk's header stamp marks (see the module docstring).
 CHUNK_STAMP = "end: the time of the chunk's last sample + 1 / sample_rate"
 #: The roles :func:`find_topics` looks for: role -> (topic-table key, required).
@@ -85,13 +93,13 @@ class RecordingTopics:
 
     Attributes
     ----------
-    microphone, audio_info, pressure : str
-    wheel, risk, vibration, temperature : str or None
+    microphone, audio_info : str
+    pressure, wheel, risk, vibration, temperature : str or None
     """
 
     microphone: str
     audio_info: str
-    pressure: str
+    pressure: str = None
     wheel: str = None
     risk: str = None
     vibration: str = None
@@ -114,7 +122,7 @@ def _pick(names, key, namespace):
     return (named or names)[0]
 
 
-def find_topics(info, path=""):
+def find_topics(info, path="", inputs=True):
     """The recording's topics by type.
 
     Parameters
@@ -122,6 +130,8 @@ def find_topics(info, path=""):
     info : brake_squeal.bag.reader.BagInfo
     path : str
         For the messages.
+    inputs : bool
+        Require the pressure input (False: the microphone alone, a calibration).
 
     Returns
     -------
@@ -130,7 +140,7 @@ def find_topics(info, path=""):
     Raises
     ------
     BagReadError
-        No microphone (AudioDataStamped), no AudioInfo, or no pressure input.
+        No microphone (AudioDataStamped), no AudioInfo, or (``inputs``) no pressure input.
     """
     by_type = {}
     for t in info.topics:
@@ -145,30 +155,43 @@ def find_topics(info, path=""):
     if found["audio_info"] is None:
         raise BagReadError(f"{path}: the microphone's format is unknown: no {INFO_TYPE} topic "
                            "is recorded (audio_capture publishes it transient-local)")
-    if found["pressure"] is None:
+    if inputs and found["pressure"] is None:
         raise BagReadError(f"{path}: no inputs: no {TOPICS['pressure'].type_name} topic is recorded "
                            "(the brake pressure cuts the recording into applications)")
     return RecordingTopics(**found)
 
 
-def recorded_calibration(info):
-    """The node parameter ``mic_pa_per_full_scale`` a recording carries [Pa], or None.
+def measurement_settings(info, params_file=None):
+    """The node settings of the measured side a recording (and a parameter file) give.
 
     Parameters
     ----------
     info : brake_squeal.bag.reader.BagInfo
+    params_file : str or os.PathLike, optional
+        A ROS parameter YAML whose values override the recorded ones.
 
     Returns
     -------
-    float or None
-        None when absent, not a number, or not > 0 (the node's "uncalibrated").
+    dict
+        :data:`SETTINGS` (``mic_channel``, ``mic_pa_per_full_scale``, ``squeal_band_hz``,
+        ``squeal_threshold_dba``, ``min_squeal_s``, ``match_tolerance_pct``): the node's
+        defaults, then the recording's ``brake_squeal_params``, then the file's.
+
+    Raises
+    ------
+    BagReadError
+        A recorded value that is not a number.
     """
-    raw = info.metadata.get("brake_squeal_params", {}).get("mic_pa_per_full_scale")
+    values = {k: getattr(NodeConfig(), k) for k in SETTINGS}
     try:
-        value = float(raw)
-    except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) and value > 0 else None
+        recorded = parameters_from_record(info.metadata.get("brake_squeal_params", {}))
+    except ParameterError as exc:
+        raise BagReadError(f"recorded parameter: {exc}") from None
+    values.update({k: recorded[k] for k in SETTINGS if k in recorded})
+    if params_file is not None:
+        given = read_ros_parameters(params_file)
+        values.update({k: coerce_value(k, given[k]) for k in SETTINGS if k in given})
+    return values
 
 
 # ------------------------------------------------------------------ the microphone
@@ -275,7 +298,7 @@ def _runs(chunks, rate):
     runs, gaps, cur, prev_end = [], [], [], None
     for x, end_s in chunks:
         start = end_s - x.size / rate
-        if prev_end is not None and abs(start - prev_end) > max(GAP_TOLERANCE_S, 0.5 * x.size / rate):
+        if prev_end is not None and abs(start - prev_end) > GAP_FRACTION * x.size / rate:
             runs.append(cur)
             gaps.append((prev_end, start - prev_end))
             cur = []
@@ -358,23 +381,21 @@ class FrameSeries:
         return self.end_s - 0.5 * self.frame_s
 
 
-def detect_recording(track, pa_per_full_scale=None, progress=None):
+def detect_recording(track, config, progress=None):
     """Run the squeal detector over every run of a microphone track.
 
     Parameters
     ----------
     track : AudioTrack
-    pa_per_full_scale : float, optional
-        Calibration [Pa per full scale] (None: levels re 1 Pa per full scale).
+    config : brake_squeal.squeal_detector.DetectorConfig
+        At the track's sample rate.
     progress : callable, optional
         Called with the fraction of samples done (0..1).
 
     Returns
     -------
     FrameSeries
-    config : brake_squeal.squeal_detector.DetectorConfig
     """
-    config = D.DetectorConfig(sample_rate_hz=track.sample_rate_hz, pa_per_full_scale=pa_per_full_scale)
     parts, done, total = [], 0, max(track.samples_total, 1)
     for run in track.runs:                       # a new stream per run: no frame spans a gap
         det = D.Detector(config)
@@ -389,7 +410,7 @@ def detect_recording(track, pa_per_full_scale=None, progress=None):
     cols = [np.concatenate([p[k] for p in parts]) if parts else np.zeros(0, dtype)
             for k, dtype in enumerate((float, float, float, bool, bool))]
     rate = track.sample_rate_hz
-    return FrameSeries(*cols, frame_s=config.frame_len / rate, hop_s=config.hop_len / rate), config
+    return FrameSeries(*cols, frame_s=config.frame_len / rate, hop_s=config.hop_len / rate)
 
 
 def _measured_verdict(frames, a, b, min_squeal_s):
@@ -418,9 +439,9 @@ def _median_in(t, values, a, b):
     return float(np.median(v)) if v.size else None
 
 
-def _predicted_verdict(run, segment):
+def _predicted_verdict(run, segment, min_squeal_s):
     """squeal, freq_hz, mode and the modes' predicted frequencies over one application."""
-    v = A.node_verdict(run, segment, MIN_SQUEAL_S)
+    v = A.node_verdict(run, segment, min_squeal_s)
     names = list(run.mode_names) or [report.SINGLE_MODE_NAME]
     t = run.risk["t"]
     freqs = {n: _median_in(t, run.risk_modes.get(n, {}).get("freq_hz", np.zeros(t.size)),
@@ -498,6 +519,8 @@ class MeasuredAnalysis:
     sections : list of str
         Per application its schedule section (``recorded`` without a schedule).
     warnings : list of str
+    config : brake_squeal.squeal_detector.DetectorConfig
+        The detector's settings.
     """
 
     result: dict
@@ -506,6 +529,7 @@ class MeasuredAnalysis:
     prediction: object
     sections: list
     warnings: list
+    config: object = None
 
 
 def _schedule_labels(segments, schedule, thr, warnings):
@@ -543,8 +567,59 @@ def _by_section(apps, sections):
     return out
 
 
-def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, channel=0,
-            threshold_pa=None, tolerance_pct=agreement.DEFAULT_TOLERANCE_PCT, progress=None):
+def _calibration(settings, pa_per_full_scale, warnings):
+    scale = pa_per_full_scale if pa_per_full_scale is not None else settings["mic_pa_per_full_scale"]
+    if not scale or scale <= 0:
+        warnings.append("the microphone is not calibrated: levels are dB(A) re 1 Pa per full scale "
+                        "(give --mic-pa-per-full-scale, see brake-squeal mic-calibrate)")
+        return None
+    return float(scale)
+
+
+def _measure(bag, topics, run, settings, channel, scale, path, progress, warnings):
+    """The microphone track, the detector's frames over it and the detector's settings."""
+    track = read_audio(bag, topics, run.t0_ns, settings["mic_channel"] if channel is None else channel,
+                       path)
+    band = tuple(settings["squeal_band_hz"])
+    config = D.DetectorConfig(sample_rate_hz=track.sample_rate_hz, band_hz=band,
+                              threshold_dba=settings["squeal_threshold_dba"], pa_per_full_scale=scale,
+                              min_squeal_s=settings["min_squeal_s"])
+    line = pcm.band_warning(track.sample_rate_hz, band)
+    if line:
+        warnings.append(line)
+    return track, detect_recording(track, config, progress), config
+
+
+def _score(segments, prediction, frames, config, temps, labels, tolerance_pct):
+    """The ``applications`` entries, the hits' mode frequency errors and the sections."""
+    apps, errors, sections = [], [], []
+    for seg in segments:
+        app = labels.get(seg.index)
+        entry, err = _application(seg, _predicted_verdict(prediction, seg, config.min_squeal_s),
+                                  _measured_verdict(frames, seg.start_s, seg.end_s, config.min_squeal_s),
+                                  _temperature(temps, seg, app), tolerance_pct)
+        apps.append(entry)
+        sections.append(app.section if app is not None else A.RECORDED_SECTION)
+        if err is not None:
+            errors.append(err)
+    return apps, errors, sections
+
+
+def _describe(track, frames, config):
+    return {"microphone": {"topic": track.topic, "sample_rate_hz": track.sample_rate_hz,
+                           "channels": track.channels, "sample_format": track.sample_format,
+                           "channel": track.channel,
+                           "duration_s": track.samples_total / track.sample_rate_hz,
+                           "gaps": len(track.gaps), "clipped_samples": track.clipped,
+                           "bad_chunks": track.bad_chunks},
+            "detector": {"threshold_dba": config.threshold_dba, "band_hz": list(config.band_hz),
+                         "frame_s": frames.frame_s, "hop_s": frames.hop_s,
+                         "min_squeal_s": config.min_squeal_s},
+            "chunk_stamp": CHUNK_STAMP}
+
+
+def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, channel=None,
+            threshold_pa=None, tolerance_pct=None, progress=None):
     """Score a rig recording's measured squeal against the model, application by application.
 
     Parameters
@@ -554,17 +629,18 @@ def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, chann
     params_file : str or os.PathLike, optional
         Parameters (ROS YAML or a bank file): predict by re-simulating the recorded
         inputs with them (else the recording's SquealRisk topic, re-simulating with
-        the recorded parameters only when it has none).
+        the recorded parameters only when it has none); its measured-side settings
+        override the recorded ones.
     pa_per_full_scale : float, optional
-        Microphone calibration [Pa per full scale] (default: the recorded one).
+        Microphone calibration [Pa per full scale] (default: the settings').
     schedule : brake_squeal.schedule.Schedule, optional
         Labels the applications with sections and temperatures.
-    channel : int
-        Microphone channel (0-based).
+    channel : int, optional
+        Microphone channel (0-based; default: the settings' ``mic_channel``).
     threshold_pa : float, optional
         Brake-on threshold (default: from the recording).
-    tolerance_pct : float
-        Mode matching tolerance [%].
+    tolerance_pct : float, optional
+        Mode matching tolerance [%] (default: the settings' ``match_tolerance_pct``).
     progress : callable, optional
         Called with the fraction done (0..1).
 
@@ -578,8 +654,10 @@ def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, chann
         ``frequency_error_pct``, ``occurrence_percent`` (see
         :func:`brake_squeal.agreement.scorecard`), ``by_section``, ``calibrated``,
         ``mic_pa_per_full_scale``, ``source`` (``risk_topic`` or ``resimulated``),
-        ``risk_topic``, ``microphone`` (topic, format, channel, gaps, clipped),
-        ``chunk_stamp``, ``warnings``, ``damage``.
+        ``risk_topic``, ``params_file``, ``microphone`` (topic, format, channel,
+        duration, gaps, clipped samples, bad chunks), ``detector`` (threshold,
+        band, frame, hop, min_squeal_s), ``chunk_stamp``, ``tolerance_pct``,
+        ``warnings``, ``damage``.
 
     Raises
     ------
@@ -590,49 +668,33 @@ def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, chann
     bag = Bag(path)
     info = bag.info()
     topics = find_topics(info, str(path))
+    settings = measurement_settings(info, params_file)
+    tolerance_pct = settings["match_tolerance_pct"] if tolerance_pct is None else tolerance_pct
     warnings = []
-    scale = pa_per_full_scale if pa_per_full_scale is not None else recorded_calibration(info)
-    if scale is None:
-        warnings.append("the microphone is not calibrated: levels are dB(A) re 1 Pa per full scale "
-                        "(give --mic-pa-per-full-scale, see brake-squeal mic-calibrate)")
+    scale = _calibration(settings, pa_per_full_scale, warnings)
     run = A.time_sorted(report.load_run(path, topics.run_topics()))
     segments, thr = A.find_segments(run, threshold_pa)
     if not segments:
         raise BagReadError(f"{path}: no brake application: the pressure on {topics.pressure} is "
                            f"never above {thr:g} Pa for {A.MIN_BLIP_S:g} s or longer")
     resim = params_file is not None or topics.risk is None
-    track = read_audio(bag, topics, run.t0_ns, channel, str(path))
-    band = pcm.band_warning(track.sample_rate_hz)
-    if band:
-        warnings.append(band)
-    frames, config = detect_recording(track, scale, lambda f: report_progress((0.5 if resim else 0.9) * f))
+    share = 0.5 if resim else 0.9
+    track, frames, config = _measure(bag, topics, run, settings, channel, scale, str(path),
+                                     lambda f: report_progress(share * f), warnings)
     prediction = run
     if resim:
-        sim = _resimulated_run(path, params_file, lambda f: report_progress(0.5 + 0.5 * f))
+        sim = _resimulated_run(path, params_file, lambda f: report_progress(share + (1 - share) * f))
         prediction = A.time_sorted(_shifted(sim, (sim.t0_ns - run.t0_ns) * 1e-9))
-    temps = _temperatures(bag, topics.temperature, run.t0_ns)
     labels = _schedule_labels(segments, schedule, thr, warnings)
-    apps, errors, sections = [], [], []
-    for seg in segments:
-        app = labels.get(seg.index)
-        entry, err = _application(seg, _predicted_verdict(prediction, seg),
-                                  _measured_verdict(frames, seg.start_s, seg.end_s, config.min_squeal_s),
-                                  _temperature(temps, seg, app), tolerance_pct)
-        apps.append(entry)
-        sections.append(app.section if app is not None else A.RECORDED_SECTION)
-        if err is not None:
-            errors.append(err)
+    apps, errors, sections = _score(segments, prediction, frames, config,
+                                    _temperatures(bag, topics.temperature, run.t0_ns), labels,
+                                    tolerance_pct)
     report_progress(1.0)
     result = {"applications": apps, **agreement.scorecard(apps, errors),
               "by_section": _by_section(apps, sections), "calibrated": scale is not None,
               "mic_pa_per_full_scale": scale, "source": "resimulated" if resim else "risk_topic",
               "risk_topic": None if resim else topics.risk,
               "params_file": None if params_file is None else str(params_file),
-              "microphone": {"topic": track.topic, "sample_rate_hz": track.sample_rate_hz,
-                             "channels": track.channels, "sample_format": track.sample_format,
-                             "channel": track.channel, "duration_s": track.samples_total / track.sample_rate_hz,
-                             "gaps": len(track.gaps), "clipped_samples": track.clipped,
-                             "bad_chunks": track.bad_chunks},
-              "chunk_stamp": CHUNK_STAMP, "tolerance_pct": tolerance_pct, "warnings": warnings,
-              "damage": info.damage}
-    return MeasuredAnalysis(result, track, frames, prediction, sections, warnings)
+              **_describe(track, frames, config), "tolerance_pct": tolerance_pct,
+              "warnings": warnings, "damage": info.damage}
+    return MeasuredAnalysis(result, track, frames, prediction, sections, warnings, config)

@@ -3,12 +3,14 @@
 Owns: their arguments, handlers and output (``ros2 bag info``-like text, JSON,
 ``analyze --out`` summary.json, the ``analyze --matrix`` table and its schedule
 mismatch messages); the work is done by :mod:`brake_squeal.bag` (reader,
-report, applications, resimulate) and the matrix report writer. ``record`` and ``replay`` talk DDS and live in
+report, applications, resimulate) and the matrix report writer. ``analyze
+--measured`` is handled by :mod:`brake_squeal.cli.measured` (its arguments are
+declared here). ``record`` and ``replay`` talk DDS and live in
 :mod:`brake_squeal.cli.ros`.
 
 May import: the core (errors, validation, schedule, noise_report: inside the
-handlers), :mod:`brake_squeal.bag` and :mod:`brake_squeal.cli.common`; no ROS module
-(rclpy, messages, brake_squeal.ros).
+handlers), :mod:`brake_squeal.bag`, :mod:`brake_squeal.cli.common` and
+:mod:`brake_squeal.cli.measured`; no ROS module (rclpy, messages, brake_squeal.ros).
 """
 
 import json
@@ -96,12 +98,24 @@ def _analyze_arguments(p):
     p.add_argument("--matrix", action="store_true",
                    help="cut the recording into brake applications (pressure on/off) and write "
                         "the noise-matrix report of `brake-squeal matrix` from what the node flagged")
+    p.add_argument("--measured", action="store_true",
+                   help="score the microphone's measured squeal (SAE J2521: >= 70 dB(A) in "
+                        "1.25-16 kHz) against the model's prediction, application by application")
     p.add_argument("--schedule", metavar="FILE|NAME",
                    help="with --matrix: the schedule the rig played; labels the applications "
-                        "with it and reports missing or extra ones (exit 1)")
+                        "with it and reports missing or extra ones (exit 1); with --measured: "
+                        "sections and temperatures")
     p.add_argument("--on-pressure", type=float, metavar="PA",
-                   help="with --matrix: brake-on threshold (default 5 %% of the median pressure "
-                        "above 1e4 Pa, at least 1e4 Pa)")
+                   help="with --matrix or --measured: brake-on threshold (default 5 %% of the "
+                        "median pressure above 1e4 Pa, at least 1e4 Pa)")
+    p.add_argument("--params", metavar="FILE|BANK.yaml",
+                   help="with --measured: predict by re-simulating the recorded inputs with these "
+                        "parameters (default: the recording's SquealRisk topic)")
+    p.add_argument("--mic-pa-per-full-scale", type=float, metavar="PA",
+                   help="with --measured: the microphone's calibration (default: the recorded node "
+                        "parameter mic_pa_per_full_scale; see mic-calibrate)")
+    p.add_argument("--channel", type=int, metavar="N",
+                   help="with --measured: the microphone channel (0-based, default 0)")
     p.add_argument("--json", action="store_true")
 
 
@@ -110,11 +124,19 @@ def _analyze_arguments(p):
                        "the noise matrix of its brake applications")
 def _cmd_analyze(args):
     from brake_squeal.bag import report
+    from brake_squeal.cli.measured import MEASURED_ONLY, analyze_measured
+    if args.matrix and args.measured:
+        raise ParameterError("--matrix and --measured are two reports: give one")
+    if args.measured:
+        return analyze_measured(args)
+    for opt, attr in MEASURED_ONLY:
+        if getattr(args, attr) is not None:
+            raise ParameterError(f"{opt} needs --measured")
     if args.matrix:
         return _analyze_matrix(args)
     for opt, val in (("--schedule", args.schedule), ("--on-pressure", args.on_pressure)):
         if val is not None:
-            raise ParameterError(f"{opt} needs --matrix")
+            raise ParameterError(f"{opt} needs --matrix or --measured")
     run = report.load_run(args.file)
     summary = report.summarize(run)
     if args.out:
