@@ -2,7 +2,8 @@
 
 Owns: the writer (``writer``), the damage-tolerant reader (``reader``), the node run
 recording (``recorder``), offline re-simulation (``resimulate``), the
-analysis report (``report``) and a run cut into brake applications (``applications``).
+analysis report (``report``), a run cut into brake applications (``applications``) and a
+rig recording's microphone scored against the model (``measured``).
 
 May import: the core, ``sim``, ``mcap``; never rclpy, ``ros`` or ``cli``.
 """

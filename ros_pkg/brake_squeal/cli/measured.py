@@ -41,13 +41,12 @@ def analyze_measured(args):
     if scale is not None:
         scale = check_positive("--mic-pa-per-full-scale", scale)
     threshold = None if args.on_pressure is None else check_positive("--on-pressure", args.on_pressure)
-    channel = 0 if args.channel is None else args.channel
     schedule = None
     if args.schedule is not None:
         from brake_squeal.schedule import load_schedule
         schedule = load_schedule(args.schedule)
     with progress(100, "analyze", unit="%", enabled=not args.json) as update:
-        res = MS.analyze(args.file, args.params, scale, schedule, channel, threshold,
+        res = MS.analyze(args.file, args.params, scale, schedule, args.channel, threshold,
                          progress=(lambda f: update(int(100 * f))) if update else None)
     for line in res.warnings:
         print(f"brake-squeal analyze: warning: {line}", file=sys.stderr)
