@@ -583,7 +583,8 @@ def _measure(bag, topics, run, settings, channel, scale, path, progress, warning
     band = tuple(settings["squeal_band_hz"])
     config = D.DetectorConfig(sample_rate_hz=track.sample_rate_hz, band_hz=band,
                               threshold_dba=settings["squeal_threshold_dba"], pa_per_full_scale=scale,
-                              min_squeal_s=settings["min_squeal_s"])
+                              min_squeal_s=settings["min_squeal_s"],
+                              clip_limits_fs=pcm.clip_limits_fs(track.sample_format))
     line = pcm.band_warning(track.sample_rate_hz, band)
     if line:
         warnings.append(line)
