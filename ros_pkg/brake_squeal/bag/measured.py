@@ -2,7 +2,7 @@
 
 Owns: finding a recording's microphone, input, risk and temperature topics by type
 (:func:`find_topics`), the time of an audio chunk (:data:`CHUNK_STAMP`), reading the
-microphone into gap-free runs (:func:`read_audio`), the offline detection over a
+microphone into gap-free runs (:func:`read_measured`), the offline detection over a
 whole recording (:func:`detect_recording`), the measured and predicted verdict of
 one application, the temperature of an application and the result of
 ``brake-squeal analyze --measured`` (:func:`analyze`).
@@ -69,7 +69,7 @@ from brake_squeal.sim.topics import TOPICS, key_of, namespace_of, resolve
 
 __all__ = ["MIC_TYPE", "INFO_TYPE", "GAP_FRACTION", "CHUNK_STAMP", "SETTINGS", "RecordingTopics",
            "AudioRun", "AudioTrack", "FrameSeries", "MeasuredAnalysis", "find_topics",
-           "measurement_settings", "read_audio", "detect_recording", "analyze"]
+           "measurement_settings", "read_measured", "detect_recording", "analyze"]
 
 MIC_TYPE = TOPICS["microphone"].type_name
 INFO_TYPE = TOPICS["audio_info"].type_name
@@ -266,27 +266,36 @@ class AudioTrack:
         return sum(r.samples.size for r in self.runs)
 
 
-def _audio_info(bag, topic, path):
-    for m in bag.messages([topic]):
-        try:
-            return cdr.parse_audio_info(m.data)
-        except cdr.CdrError as exc:
-            raise BagReadError(f"{path}: cannot parse the AudioInfo on {topic}: {exc}") from None
-    raise BagReadError(f"{path}: the microphone's format is unknown: {topic} holds no AudioInfo")
+def _scan(bag, topics, t0_ns):
+    """One pass over the measured topics: the first AudioInfo's payload (None: none), the
+    chunks' (log time [ns], payload) and the temperature rows ((t [s], degC), by log time)."""
+    info, chunks, temps = None, [], []
+    wanted = [t for t in (topics.audio_info, topics.microphone, topics.temperature) if t]
+    for m in bag.messages(wanted):
+        if m.topic == topics.microphone:
+            chunks.append((m.log_time_ns, m.data))
+        elif m.topic == topics.audio_info:
+            info = m.data if info is None else info
+        else:
+            try:
+                temps.append(((m.log_time_ns - t0_ns) * 1e-9, cdr.parse_temperature(m.data)[1]))
+            except cdr.CdrError:
+                continue
+    return info, chunks, np.array(temps, dtype=float).reshape(-1, 2)
 
 
-def _chunks(bag, topic, t0_ns, fmt, channel):
+def _chunks(raw_chunks, t0_ns, fmt, channel):
     """(samples, end [s]) of every decodable chunk in time order, clipped count, bad count."""
     chunks, clipped, bad = [], 0, 0
-    for m in bag.messages([topic]):
+    for log_ns, raw in raw_chunks:
         try:
-            stamp, data = cdr.parse_audio_data_stamped(m.data)
+            stamp, data = cdr.parse_audio_data_stamped(raw)
             x, n_clip = pcm.decode(data, fmt["sample_format"], fmt["channels"], channel)
         except (pcm.AudioFormatError, *cdr.CdrError):
             bad += 1
             continue
         if x.size:
-            end_ns = stamp if stamp else m.log_time_ns
+            end_ns = stamp if stamp else log_ns
             chunks.append((x, (end_ns - t0_ns) * 1e-9))
             clipped += n_clip
     chunks.sort(key=lambda c: c[1])
@@ -314,8 +323,8 @@ def _runs(chunks, rate):
     return out, gaps
 
 
-def read_audio(bag, topics, t0_ns, channel=0, path=""):
-    """The microphone of a recording, one channel, in gap-free runs.
+def read_measured(bag, topics, t0_ns, channel=0, path=""):
+    """The microphone of a recording (one channel, in gap-free runs) and its temperatures.
 
     Parameters
     ----------
@@ -330,25 +339,35 @@ def read_audio(bag, topics, t0_ns, channel=0, path=""):
 
     Returns
     -------
-    AudioTrack
+    track : AudioTrack
+    temperatures : ndarray, shape (n, 2)
+        (t [s] by log time, degC) of the temperature topic (empty without one).
 
     Raises
     ------
     BagReadError
-        No AudioInfo message, or no decodable chunk.
+        No (readable) AudioInfo message, or no decodable chunk.
     brake_squeal.pcm.AudioFormatError
         A format that cannot be decoded (mp3, an unknown sample format, a bad channel).
     """
-    fmt = _audio_info(bag, topics.audio_info, path)
+    raw_info, raw_chunks, temps = _scan(bag, topics, t0_ns)
+    if raw_info is None:
+        raise BagReadError(f"{path}: the microphone's format is unknown: {topics.audio_info} "
+                           "holds no AudioInfo")
+    try:
+        fmt = cdr.parse_audio_info(raw_info)
+    except cdr.CdrError as exc:
+        raise BagReadError(f"{path}: cannot parse the AudioInfo on {topics.audio_info}: {exc}") from None
     rate = float(fmt["sample_rate"])
     pcm.check_format(fmt["coding_format"], fmt["sample_format"], fmt["channels"], rate, channel)
-    chunks, clipped, bad = _chunks(bag, topics.microphone, t0_ns, fmt, channel)
+    chunks, clipped, bad = _chunks(raw_chunks, t0_ns, fmt, channel)
     if not chunks:
         raise BagReadError(f"{path}: the microphone {topics.microphone} holds no audio"
                            + (f" ({bad} chunks could not be decoded)" if bad else ""))
     runs, gaps = _runs(chunks, rate)
-    return AudioTrack(topics.microphone, rate, int(fmt["channels"]), fmt["sample_format"], channel,
-                      runs, gaps, clipped, bad)
+    track = AudioTrack(topics.microphone, rate, int(fmt["channels"]), fmt["sample_format"], channel,
+                       runs, gaps, clipped, bad)
+    return track, temps
 
 
 # ------------------------------------------------------------------ detection
@@ -479,21 +498,8 @@ def _resimulated_run(path, params_file, progress):
 
 
 # ------------------------------------------------------------------ temperature
-def _temperatures(bag, topic, t0_ns):
-    """(t [s], degC) of the temperature topic (by log time), or None."""
-    if topic is None:
-        return None
-    rows = []
-    for m in bag.messages([topic]):
-        try:
-            rows.append(((m.log_time_ns - t0_ns) * 1e-9, cdr.parse_temperature(m.data)[1]))
-        except cdr.CdrError:
-            continue
-    return np.array(rows, dtype=float).reshape(-1, 2)
-
-
 def _temperature(temps, segment, app):
-    if temps is not None and temps.size:
+    if temps.size:
         sel = (temps[:, 0] >= segment.start_s) & (temps[:, 0] < segment.end_s) & np.isfinite(temps[:, 1])
         if sel.any():
             return float(np.mean(temps[sel, 1]))
@@ -577,9 +583,10 @@ def _calibration(settings, pa_per_full_scale, warnings):
 
 
 def _measure(bag, topics, run, settings, channel, scale, path, progress, warnings):
-    """The microphone track, the detector's frames over it and the detector's settings."""
-    track = read_audio(bag, topics, run.t0_ns, settings["mic_channel"] if channel is None else channel,
-                       path)
+    """The microphone track, the detector's frames over it, the detector's settings and the
+    temperatures."""
+    track, temps = read_measured(bag, topics, run.t0_ns,
+                                 settings["mic_channel"] if channel is None else channel, path)
     band = tuple(settings["squeal_band_hz"])
     config = D.DetectorConfig(sample_rate_hz=track.sample_rate_hz, band_hz=band,
                               threshold_dba=settings["squeal_threshold_dba"], pa_per_full_scale=scale,
@@ -588,7 +595,7 @@ def _measure(bag, topics, run, settings, channel, scale, path, progress, warning
     line = pcm.band_warning(track.sample_rate_hz, band)
     if line:
         warnings.append(line)
-    return track, detect_recording(track, config, progress), config
+    return track, detect_recording(track, config, progress), config, temps
 
 
 def _score(segments, prediction, frames, config, temps, labels, tolerance_pct):
@@ -680,15 +687,14 @@ def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, chann
                            f"never above {thr:g} Pa for {A.MIN_BLIP_S:g} s or longer")
     resim = params_file is not None or topics.risk is None
     share = 0.5 if resim else 0.9
-    track, frames, config = _measure(bag, topics, run, settings, channel, scale, str(path),
-                                     lambda f: report_progress(share * f), warnings)
+    track, frames, config, temps = _measure(bag, topics, run, settings, channel, scale, str(path),
+                                            lambda f: report_progress(share * f), warnings)
     prediction = run
     if resim:
         sim = _resimulated_run(path, params_file, lambda f: report_progress(share + (1 - share) * f))
         prediction = A.time_sorted(_shifted(sim, (sim.t0_ns - run.t0_ns) * 1e-9))
     labels = _schedule_labels(segments, schedule, thr, warnings)
-    apps, errors, sections = _score(segments, prediction, frames, config,
-                                    _temperatures(bag, topics.temperature, run.t0_ns), labels,
+    apps, errors, sections = _score(segments, prediction, frames, config, temps, labels,
                                     tolerance_pct)
     report_progress(1.0)
     result = {"applications": apps, **agreement.scorecard(apps, errors),

@@ -134,7 +134,7 @@ def _cmd_mic_calibrate(args):
     bag = Bag(args.file)
     info = bag.info()
     topics = MS.find_topics(info, str(args.file), inputs=False)
-    track = MS.read_audio(bag, topics, info.start_ns or 0, args.channel, str(args.file))
+    track, _temps = MS.read_measured(bag, topics, info.start_ns or 0, args.channel, str(args.file))
     run = max(track.runs, key=lambda r: r.samples.size)      # the longest gap-free stretch
     value = D.calibrator_pa_per_full_scale(run.samples, track.sample_rate_hz, tone_db, tone_hz)
     if not math.isfinite(value):
