@@ -29,6 +29,8 @@ OUTCOME_COLOURS = {"hit": "tab:green", "miss": "tab:red", "false_alarm": "tab:or
                    "silent": "0.6"}
 #: Samples per spectrogram column and the most columns drawn over a recording.
 _NPERSEG, _MAX_COLUMNS = 2048, 2000
+#: Outcomes are written over the spectrogram up to this many applications.
+_MAX_LABELS = 30
 #: Frequency ticks of the level scatter [kHz].
 _FREQ_TICKS_KHZ = (0.5, 1.0, 1.25, 2.0, 3.15, 5.0, 8.0, 12.5, 16.0, 20.0)
 #: Reference of the spectrogram's levels [Pa].
@@ -111,16 +113,20 @@ def plot_spectrogram(runs, pa_per_full_scale, prediction, frames, applications, 
     levels = np.concatenate([d.ravel() for _, _, d in parts if d.size]) if parts else np.zeros(0)
     vmax = float(np.percentile(levels, 99.9)) if levels.size else 0.0
     for t, f, db in parts:
-        if t.size > 1:
-            image = ax.pcolormesh(t, f / 1e3, db, shading="nearest", cmap="magma", vmin=vmax - 80.0,
-                                  vmax=vmax, rasterized=True)
+        if t.size > 1:              # columns evenly spaced within a run (its sample clock)
+            half = 0.5 * (t[-1] - t[0]) / (t.size - 1)
+            image = ax.imshow(db, origin="lower", aspect="auto", cmap="magma", vmin=vmax - 80.0,
+                              vmax=vmax, interpolation="nearest",
+                              extent=(t[0] - half, t[-1] + half, 0.0, f[-1] / 1e3))
             f_top = max(f_top, float(f[-1]))
-    r = prediction.risk
+    risk = prediction.risk
     for k, name in enumerate(prediction.mode_names or []):
         fm = prediction.risk_modes.get(name, {}).get("freq_hz")
         if fm is not None and np.isfinite(fm).any():
-            ax.plot(r["t"], fm / 1e3, lw=1.0, ls="--", color=f"C{k % 10}", label=f"mode {name} (predicted)")
+            ax.plot(risk["t"], fm / 1e3, lw=1.0, ls="--", color=f"C{k % 10}", label=f"mode {name} (predicted)")
     ax.set_ylim(0.0, (f_top or 24000.0) / 1e3)
+    ends = [run.time_at(run.samples.size) for run in runs] + list(risk["t"][-1:])
+    ax.set_xlim(min([0.0] + [run.start_s for run in runs]), max(ends + [1e-3]))
     ax.set(ylabel="frequency [kHz]")
     fig.suptitle(title)
     if prediction.mode_names:
@@ -128,9 +134,9 @@ def plot_spectrogram(runs, pa_per_full_scale, prediction, frames, applications, 
     if image is not None:
         unit = "dB re (20 uPa)^2/Hz" if pa_per_full_scale else "dB re (20 uPa)^2/Hz at 1 Pa/FS"
         fig.colorbar(image, ax=[ax, flags], label=unit, shrink=0.8)
-    _shade_applications(ax, applications)
-    if r["t"].size:
-        flags.step(r["t"], 1.0 + 0.8 * (r["squeal"] > 0.5), where="post", color="tab:blue",
+    _shade_applications(ax, applications, label=len(applications) <= _MAX_LABELS)
+    if risk["t"].size:
+        flags.step(risk["t"], 1.0 + 0.8 * (risk["squeal"] > 0.5), where="post", color="tab:blue",
                    label="predicted squeal")
     flags.step(frames.centre_s, 0.8 * frames.squeal, where="mid", color="tab:red",
                label="measured squeal (>= threshold)")
