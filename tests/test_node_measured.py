@@ -161,7 +161,7 @@ def test_diagnostics_bad_format_low_rate_uncalibrated_and_stale(tmp_path):
     bad = during(0)
     assert bad and all(s["level"] == 2 and "format:=wave" in s["message"] for s in bad), bad[:2]
     low = during(1)
-    assert low and all(s["level"] == 1 and "8000 Hz" in s["message"] for s in low), low[:2]
+    assert low and all(s["level"] == 1 and "8 kHz" in s["message"] for s in low), low[:2]
     good = during(2)
     assert good and all(s["level"] == 1 and "uncalibrated" in s["message"] for s in good), good[:2]
     stale = during(3)

@@ -3,8 +3,9 @@
 Owns: the node, in parts with one job each: its entry points (``node``), the plain and
 the managed node (``plain_node``, ``lifecycle_node``), what both share (``node_core``:
 set-up, teardown, recording, diagnostics), its parameters (``node_parameters``) and their
-lock (``parameter_lock``), its real-time thread (``tick_loop``: wait, take, step, emit)
-and the one wrapper of rclpy's private API (``rcl_adapter``); its message objects
+lock (``parameter_lock``), its real-time thread (``tick_loop``: wait, take, step, emit),
+its measured side (``measured_side``: microphone, temperature, MeasuredNoise) and the one
+wrapper of rclpy's private API (``rcl_adapter``); its message objects
 (``msg_objects``), ``/diagnostics``
 (``diagnostics``), the topic recorder (``topic_recorder``), replay (``replay``), the
 bench publisher (``bench_publisher``), the output monitor (``output_monitor``), the

@@ -344,7 +344,8 @@ NODE_RUN_S, NODE_RUN_QUICK_S = 60.0, 3.0
 
 def _bench_node(quick=False, domain_id=None):
     """The node with the paper's mode and with the 8-mode example bank, the paper's mode
-    with ``--wake-on-input`` (latency against CPU), and the latency floor (an rclpy echo in
+    with ``--wake-on-input`` (latency against CPU) and with a 48 kHz microphone (its CPU
+    with the J2521 detector at work), and the latency floor (an rclpy echo in
     the node's place, :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one
     after the other, on ``domain_id`` if given)."""
     from brake_squeal.params import PAPER_PARAMS_FILE
@@ -355,6 +356,7 @@ def _bench_node(quick=False, domain_id=None):
     bank = bench_node(params_file=PAPER_PARAMS_FILE.parent / "bank_example.yaml",
                       speeds=(6.0, 7.5), **kw)
     wake = bench_node(node_args=["--wake-on-input"], **kw)
+    mic = bench_node(mic_rate_hz=48000.0, **kw)
     floor = bench_node(floor=True, **kw)
     return {**single, "bank8": bank,
             "bank8_cpu_ratio": bank["node_cpu_percent_one_core"] / single["node_cpu_percent_one_core"],
@@ -362,6 +364,9 @@ def _bench_node(quick=False, domain_id=None):
             "wake_on_input": wake,
             "wake_on_input_cpu_ratio": wake["node_cpu_percent_one_core"]
             / single["node_cpu_percent_one_core"],
+            "microphone_48k": mic,
+            "microphone_cpu_delta_percent": mic["node_cpu_percent_one_core"]
+            - single["node_cpu_percent_one_core"],
             "latency_floor": floor}
 
 

@@ -79,7 +79,7 @@ def _summary(xs):
 
 
 def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, params_file=None,
-               speeds=(2.5, 3.5), node_args=(), floor=False):
+               speeds=(2.5, 3.5), node_args=(), floor=False, mic_rate_hz=0.0):
     """Run the node under load and return its figures.
 
     Parameters
@@ -100,6 +100,9 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         More arguments of the node (e.g. ``["--wake-on-input"]``).
     floor : bool
         Run the echo :data:`FLOOR_MODULE` instead of the node (the latency floor).
+    mic_rate_hz : float
+        A microphone stream beside the inputs at this sample rate (S16LE mono, 1024-sample
+        chunks; 0: none), for the node's CPU with its detector at work.
 
     Returns
     -------
@@ -122,7 +125,8 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_cpus("node"))
     try:
-        res, jitter, cpu_percent = _measure_load(node, python, env, duration, rate_hz, speeds)
+        res, jitter, cpu_percent = _measure_load(node, python, env, duration, rate_hz, speeds,
+                                                 mic_rate_hz)
     finally:
         if node.poll() is None:
             node.send_signal(2)
@@ -148,6 +152,8 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         "node_args": list(node_args),
         "process": FLOOR_MODULE if floor else "brake_squeal.ros.node",
         "step_speeds_m_s": list(speeds),
+        "microphone_hz": mic_rate_hz,
+        "microphone_chunks": res.get("mic_chunks", 0),
         "duration_s": duration,
         "placement": "node on CPU 0, driver on the other CPUs" if _cpus("node") else "shared",
         "method": "node and driver in separate processes over DDS (loopback, UDPv4); CPU = "
@@ -160,7 +166,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     }
 
 
-def _measure_load(node, python, env, duration, rate_hz, speeds):
+def _measure_load(node, python, env, duration, rate_hz, speeds, mic_rate_hz=0.0):
     """With the node process ``node`` started: run the input driver and the wake-up probe
     beside it for ``duration`` [s]; (the driver's result, the probe's lateness figures, the
     node's CPU over the load window [% of one core])."""
@@ -169,7 +175,7 @@ def _measure_load(node, python, env, duration, rate_hz, speeds):
         raise RuntimeError(f"node did not start: {line.strip()}")
     threading.Thread(target=node.stderr.read, daemon=True).start()   # keep the pipe drained
     drv = subprocess.Popen([python, "-m", DRIVER_MODULE, str(duration + 2.0), str(rate_hz),
-                            str(STEP_PERIOD_S), *map(str, speeds)], env=env,
+                            str(STEP_PERIOD_S), *map(str, speeds), str(mic_rate_hz)], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                            preexec_fn=_cpus("driver"))
     # lateness of 2 ms sleeps on the node's CPU: what any process there sees from the

@@ -147,11 +147,7 @@ class MicrophoneInput:
         self.detector = None
         try:
             pcm.check_format(info["coding_format"], info["sample_format"], info["channels"],
-                             info["sample_rate"])
-            if config.mic_channel >= info["channels"]:
-                raise pcm.AudioFormatError(
-                    f"mic_channel {config.mic_channel} does not exist: the stream has "
-                    f"{info['channels']} channel(s) (set mic_channel to 0..{info['channels'] - 1})")
+                             info["sample_rate"], config.mic_channel)
         except pcm.AudioFormatError as exc:
             self.format_error = str(exc)
             return
@@ -162,7 +158,8 @@ class MicrophoneInput:
         self.detector = Detector(DetectorConfig(
             sample_rate_hz=rate, band_hz=tuple(config.squeal_band_hz),
             threshold_dba=config.squeal_threshold_dba, pa_per_full_scale=pa if pa > 0.0 else None,
-            min_squeal_s=config.min_squeal_s))
+            min_squeal_s=config.min_squeal_s,
+            clip_limits_fs=pcm.clip_limits_fs(info["sample_format"])))
         self._restart()
 
     def _restart(self):
@@ -230,7 +227,7 @@ class MicrophoneInput:
                 self.dropped += max(1, int(round(gap / chunk_ns)))
                 self._restart()
         self._end_ns = stamp
-        frames = self.detector.feed(x, clipped)
+        frames = self.detector.feed(x)
         self._fed += n
         out = []
         for f in frames:

@@ -26,7 +26,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-from brake_squeal.agreement import OUTCOMES, match_mode, outcome
+from brake_squeal.agreement import OUTCOMES, agreement_percent, match_mode, outcome
 from brake_squeal.noise_report import MIN_BLIP_S, PRESSURE_FLOOR_PA
 
 __all__ = ["PredictionTrack", "LiveApplication", "LiveScorecard", "UNMEASURED_AFTER_S"]
@@ -185,5 +185,5 @@ class LiveScorecard:
     @property
     def agreement_percent(self):
         """float: hits and silent applications over the scored ones [%] (NaN: none)."""
-        n = self.scored
-        return math.nan if not n else 100.0 * (self.counts["hit"] + self.counts["silent"]) / n
+        pct = agreement_percent(self.counts)
+        return math.nan if pct is None else pct

@@ -20,10 +20,13 @@ May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``
 
 Command line::
 
-    python -m brake_squeal.ros.bench_programs.node_load DURATION RATE STEP [LOW HIGH]
+    python -m brake_squeal.ros.bench_programs.node_load DURATION RATE STEP [LOW HIGH [MIC_RATE]]
 
 DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps, LOW and HIGH the two
-speeds [m/s] (the node must squeal at LOW and not at HIGH). Prints one JSON
+speeds [m/s] (the node must squeal at LOW and not at HIGH), MIC_RATE [Hz] a microphone
+stream beside the inputs (0: none): S16LE mono in chunks of :data:`MIC_CHUNK` samples, a
+2 kHz tone at 80 dB(A) over white noise, with its AudioInfo (latched), as audio_capture
+publishes it. Prints one JSON
 line: ``{"latency_ms": [...], "flag_latency_ms": [...], "diagnostics": [{"t", "lag_ms",
 "overruns", "cpu"}, ...], "risks": n, "samples": n, "wall_s": s}``.
 """
@@ -34,7 +37,41 @@ import time
 
 from brake_squeal.sim.topics import TOPICS
 
-__all__ = ["main"]
+__all__ = ["main", "MIC_CHUNK"]
+
+#: Samples per AudioDataStamped chunk of the microphone stream (audio_capture-like).
+MIC_CHUNK = 1024
+
+
+class _Microphone:
+    """A microphone stream published in real time beside the inputs (see the docstring)."""
+
+    def __init__(self, node, rate_hz):
+        import numpy as np
+        from audio_common_msgs.msg import AudioDataStamped, AudioInfo
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from brake_squeal.sim.cdr import pack_audio_data_stamped
+        self.rate, self.sent, self._pack = rate_hz, 0, pack_audio_data_stamped
+        info = node.create_publisher(AudioInfo, TOPICS["audio_info"].name,
+                                     QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        info.publish(AudioInfo(channels=1, sample_rate=int(rate_hz), sample_format="S16LE",
+                               bitrate=int(rate_hz) * 16, coding_format="wave"))
+        self._info = info
+        self.pub = node.create_publisher(AudioDataStamped, TOPICS["microphone"].name, 10)
+        n = int(rate_hz)                 # one second of signal, played in a loop
+        t = np.arange(n) / rate_hz
+        x = 0.1 * np.sin(2 * np.pi * 2000.0 * t) + 0.003 * np.random.default_rng(1).standard_normal(n)
+        pcm = np.round(x * 32767).astype("<i2").tobytes()
+        self.pcm = pcm + pcm             # a chunk may wrap around the end of the second
+
+    def poll(self, t):
+        """Publish the chunks due at ``t`` [s] since the start."""
+        while (self.sent + MIC_CHUNK) / self.rate <= t:
+            k = (self.sent % int(self.rate)) * 2
+            chunk = self.pcm[k:k + 2 * MIC_CHUNK]
+            self.sent += MIC_CHUNK
+            ns = time.time_ns()
+            self.pub.publish(self._pack(ns // 1_000_000_000, ns % 1_000_000_000, chunk))
 
 
 class _Recorder:
@@ -98,6 +135,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     duration, rate, step = float(argv[0]), float(argv[1]), float(argv[2])
     low, high = (float(argv[3]), float(argv[4])) if len(argv) >= 5 else (2.5, 3.5)
+    mic_rate = float(argv[5]) if len(argv) >= 6 else 0.0
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import FluidPressure, JointState
@@ -112,6 +150,7 @@ def main(argv=None):
     wait_for_subscribers((pp, pw), 1, 10.0)
     while node.count_publishers(TOPICS["risk"].name) == 0 and time.monotonic() < t_end:
         time.sleep(0.05)
+    mic = _Microphone(node, mic_rate) if mic_rate > 0 else None
     period = 1.0 / rate
     t0 = rec.t0 = time.monotonic()
     k = 0
@@ -130,12 +169,15 @@ def main(argv=None):
         pw.publish(pack_joint_state(sec, nsec, "wheel", speed / 0.1))
         pp.publish(pack_fluid_pressure(sec, nsec, 1.0e6))
         k += 1
+        if mic is not None:
+            mic.poll(t)
         rec.poll()
     time.sleep(0.2)
     rec.poll()
     print(json.dumps(dict(latency_ms=rec.latency_ms, flag_latency_ms=rec.flag_latency_ms,
                           diagnostics=rec.diagnostics,
-                          risks=rec.risks, samples=k, wall_s=time.monotonic() - t0)))
+                          risks=rec.risks, samples=k, wall_s=time.monotonic() - t0,
+                          mic_chunks=0 if mic is None else mic.sent // MIC_CHUNK)))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
