@@ -23,7 +23,7 @@ import rostools  # noqa: E402
 
 DOMAIN_LIVE, DOMAIN_DIAG = 187, 188
 #: IEC 61672-1 Table 3: A-weighting [dB] at nominal frequencies [Hz].
-A_TABLE = {1000.0: 0.0, 2000.0: 1.2, 4000.0: 1.0, 8000.0: -1.1, 12500.0: -4.3}
+A_TABLE = {1000.0: 0.0, 1250.0: 0.6, 2000.0: 1.2, 4000.0: 1.0, 8000.0: -1.1, 12500.0: -4.3}
 P_REF = 20e-6
 PA_PER_FS = 20.0
 #: The default (paper) model squeals below this sliding speed at 100 N [m/s].
@@ -59,7 +59,7 @@ def _status(diag, suffix):
 #: Applications (pressure on) with gaps between: (speed, tone_hz, level_dba or None, noise_pa,
 #: expected outcome). The noise is white at 0.02 Pa (~60 dB unweighted): 20 dB below the
 #: 80 dB(A) tone, never squeal alone.
-APPLICATIONS = ((FAST, 1000.0, 80.0, 0.02, "miss"),
+APPLICATIONS = ((FAST, 1250.0, 80.0, 0.02, "miss"),
                 (SLOW, 4000.0, 75.0, 0.0, "hit"),
                 (SLOW, None, None, 0.02, "false_alarm"),
                 (FAST, 12500.0, 72.0, 0.0, "miss"),
@@ -113,7 +113,9 @@ def test_tone_levels_frequencies_prediction_and_scorecard_over_dds(tmp_path):
         expected[o] = expected.get(o, 0) + 1
     assert {k: int(card[k]) for k in ("hit", "miss", "false_alarm", "silent")} == \
         {k: expected.get(k, 0) for k in ("hit", "miss", "false_alarm", "silent")}, card
-    mic = _status(out["diag"], "microphone")[-1]
+    end = out["phases"][-1][1]
+    mic = [s for d in out["diag"] if d["stamp"] <= end - 0.2e9
+           for name, s in d["status"].items() if name.endswith("microphone")][-1]
     assert mic["level"] == 0, mic
     assert mic["values"]["calibrated"] == "True" and int(mic["values"]["dropped"]) == 0
 
@@ -122,7 +124,8 @@ def test_tone_at_the_modes_frequency_matches_the_mode(tmp_path):
     from brake_squeal import stability
     from brake_squeal.params import ModelParams
     f_pred = stability.operating_point(ModelParams(), FAST, 100.0).freq_hz
-    params = _params(tmp_path, "mic.yaml", mic_pa_per_full_scale=PA_PER_FS)
+    # the tone on the second of two interleaved channels, the first silent
+    params = _params(tmp_path, "mic.yaml", mic_pa_per_full_scale=PA_PER_FS, mic_channel=1)
     # a tone at the mode's predicted frequency (A-weighting there: -1.8 dB within 0.5 dB
     # between 6.3 and 8 kHz; the level check is not the point here)
     amp = P_REF * 10.0 ** (80.0 / 20.0)

@@ -117,7 +117,7 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop, MeasuredSide):
         self.topics = {k: self.resolve_topic_name(t.name) for k, t in TOPICS.items()}
         self._pubs = {k: self._create_output(MSG_TYPES[k], t.name, to_qos_profile(t.qos))
                       for k, t in TOPICS.items()
-                      if t.direction == "out" and k not in MEASURED_MSG_TYPES}
+                      if t.direction == "out" and k in MSG_TYPES and k not in MEASURED_MSG_TYPES}
         self._inputs = [(key, raw_subscription(self, MSG_TYPES[key], TOPICS[key].name,
                                                to_qos_profile(input_qos(key))))
                         for key in INPUTS]
