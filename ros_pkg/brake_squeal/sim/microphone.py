@@ -205,7 +205,7 @@ class MicrophoneInput:
             stamp, data = parse_audio_data_stamped(raw)
             x, clipped = pcm.decode(data, info["sample_format"], info["channels"],
                                     self.config.mic_channel)
-        except (CdrError, pcm.AudioFormatError):
+        except (*CdrError, pcm.AudioFormatError):
             self.bad += 1
             return []
         n = len(x)
