@@ -120,6 +120,13 @@ def rows(b):
                         f"{_f(wk.get('node_cpu_percent_one_core'), '.1f')} % / "
                         f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "opt-in: it costs CPU",
                         f"overruns {wk.get('overruns', '-')}"))
+        mic = nd.get("microphone_48k")
+        if mic:
+            out.append(("node CPU with a 48 kHz S16 microphone (J2521 detector) / without",
+                        f"{_f(mic.get('node_cpu_percent_one_core'), '.1f')} % / "
+                        f"{_f(nd.get('node_cpu_percent_one_core'), '.1f')} %", "",
+                        f"same run, {mic.get('microphone_chunks', '-')} chunks of 1024; "
+                        f"latency p50 / p99 {_p50_p99(mic.get('latency_ms', {}), '.1f')}"))
         fl = nd.get("latency_floor")
         if fl:
             flat = fl.get("latency_ms", {})
@@ -133,6 +140,12 @@ def rows(b):
                         f"{_f(jit.get('p50'), '.2f')} / {_f(jit.get('p99'), '.2f')} / {_f(jit.get('max'), '.1f')} ms",
                         "", f"idle probe process during the load; {jit.get('over_10ms', '-')} of "
                             f"{jit.get('n', '-')} wakeups > 10 ms late"))
+    dt = b.get("detector", {})
+    if dt and "detect_audio_s_per_s" in dt:
+        out.append(("J2521 detector, 48 kHz mono, one core: whole recording / node's chunked path",
+                    f"{_f(dt['detect_audio_s_per_s'], '.0f')} / {_f(dt.get('stream_audio_s_per_s'), '.0f')}"
+                    " audio-s per s", "",
+                    f"{_f(dt.get('stream_cpu_percent_at_real_time'), '.2f')} % of a core at real time"))
     mx = b.get("matrix", {})
     if mx and "wall_s" in mx:
         out.append(("noise matrix: shipped J2521-style schedule, transient (`brake-squeal matrix`)",

@@ -30,7 +30,8 @@ DOMAIN_QUICK = 163
 NODE_RUN_KEYS = {"node_cpu_percent_one_core", "cpu_target_percent", "latency_ms", "flag_latency_ms",
                  "latency_target_ms", "machine_wakeup_lateness_ms", "lag_ms", "overruns",
                  "risk_rate_hz", "inputs_hz_each", "params_file", "node_args", "process",
-                 "step_speeds_m_s", "duration_s", "placement", "method"}
+                 "step_speeds_m_s", "duration_s", "placement", "microphone_hz", "microphone_chunks",
+                 "method"}
 SECTION_KEYS = {
     "fit": {"fit_fe_csv_4_modes_71_mu_s", "fit_fe_csv_target_s", "fit_direct_s", "fit_direct_target_s",
             "fit_rsm_pipeline_s", "fit_rsm_target_s", "cea_evaluations_per_s",
@@ -46,7 +47,10 @@ SECTION_KEYS = {
     "replay_resimulate": {"resimulate_x_realtime", "resimulate_recording_s", "replay_max_x_realtime",
                           "replay_messages_per_s", "method"},
     "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "wake_on_input",
-                             "wake_on_input_cpu_ratio", "latency_floor"},
+                             "wake_on_input_cpu_ratio", "latency_floor", "microphone_48k",
+                             "microphone_cpu_delta_percent"},
+    "detector": {"audio_s", "sample_rate_hz", "detect_audio_s_per_s", "stream_audio_s_per_s",
+                 "stream_cpu_percent_at_real_time", "method"},
     "matrix": {"schedule", "applications", "simulated_s", "squealing", "occurrence_percent", "workers",
                "wall_s", "wall_target_s", "cpu_s", "applications_per_s", "applications_per_s_per_core",
                "applications_per_cpu_s", "realtime_factor", "method"},
@@ -76,7 +80,8 @@ NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | {"frequencies_hz"},
                     ("kernel", "bank_8_modes_signed_law"): _BANK_RUN,
                     ("simulate_end_to_end", "30s"): NESTED_KEYS[("simulate_end_to_end", "10s")]})
 NESTED_KEYS.update({("recording", c): {"messages_per_s", "MB_per_s", "file_MB"} for c in ("zstd", "lz4", "none")})
-NESTED_KEYS.update({("node", k): NODE_RUN_KEYS for k in ("bank8", "wake_on_input", "latency_floor")})
+NESTED_KEYS.update({("node", k): NODE_RUN_KEYS
+                    for k in ("bank8", "wake_on_input", "latency_floor", "microphone_48k")})
 #: The only values that may be null: the echo in the node's place has no diagnostics.
 MAY_BE_NULL = {"node.latency_floor.lag_ms.first", "node.latency_floor.lag_ms.last",
                "node.latency_floor.lag_ms.max", "node.latency_floor.overruns"}
@@ -187,12 +192,14 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
     nd = out["node"]
     runs = {"node": nd, "bank8": nd["bank8"], "wake_on_input": nd["wake_on_input"],
-            "latency_floor": nd["latency_floor"]}
+            "latency_floor": nd["latency_floor"], "microphone_48k": nd["microphone_48k"]}
     for key, run in runs.items():
         assert run["duration_s"] == bench.NODE_RUN_QUICK_S, key
         assert run["latency_ms"]["n"] >= 1 and run["flag_latency_ms"]["n"] >= 1, (key, run["latency_ms"])
         assert 0.0 < run["node_cpu_percent_one_core"] < 200.0 and run["risk_rate_hz"] > 0, key
     assert nd["wake_on_input"]["node_args"] == ["--wake-on-input"]
+    assert nd["microphone_48k"]["microphone_hz"] == 48000.0 and nd["microphone_48k"]["microphone_chunks"] > 0
+    assert out["detector"]["detect_audio_s_per_s"] > 0 and out["detector"]["stream_audio_s_per_s"] > 0
     assert nd["bank8"]["params_file"].endswith("bank_example.yaml")
     assert nd["latency_floor"]["process"].endswith("echo_floor") and nd["overruns"] is not None
 
@@ -203,7 +210,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
-              "replay_resimulate": 2, "node": 9, "matrix": 2, "study": 3}
+              "replay_resimulate": 2, "node": 10, "detector": 1, "matrix": 2, "study": 3}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)
     (tmp_path / "bench.json").write_text(r.stdout)

@@ -3,7 +3,7 @@
 Owns: the benchmark sections and their runner. It measures the whole stack (core,
 bag and the node over DDS), so it lives in the top runtime layer.
 May import: ``assessment``, ``bank``, ``cea``, ``fe_cea``, ``fitting``, ``model``,
-``noise_report``, ``params``, ``schedule``, ``stability`` (the LAPACK reference beside the
+``noise_report``, ``params``, ``pcm``, ``schedule``, ``squeal_detector``, ``stability`` (the LAPACK reference beside the
 compiled assessment), ``transient``, ``sim.cdr``, ``sim.config``, ``sim.topics``,
 ``bag.reader``, ``bag.resimulate``, ``bag.writer``, ``batch.dyno``, ``batch.executor``,
 ``batch.study``, ``ros.node_latency``, ``ros.replay``, ``ros.util``; rclpy inside the DDS
@@ -342,6 +342,42 @@ def _bench_replay_resim(quick=False, domain_id=None):
 NODE_RUN_S, NODE_RUN_QUICK_S = 60.0, 3.0
 
 
+#: Audio the detector benchmark analyses [s] (48 kHz mono).
+DETECTOR_AUDIO_S, DETECTOR_AUDIO_QUICK_S = 60.0, 4.0
+
+
+def _bench_detector(quick=False):
+    """The J2521 detector's throughput on one core at 48 kHz mono: whole arrays (``detect``,
+    what ``analyze --measured`` runs) and the node's path (``pcm.decode`` then
+    ``Detector.feed`` in audio_capture-like chunks of 1024 S16LE samples)."""
+    import numpy as np
+    from brake_squeal import pcm
+    from brake_squeal.squeal_detector import Detector, DetectorConfig, detect
+    rate, seconds = 48000.0, DETECTOR_AUDIO_QUICK_S if quick else DETECTOR_AUDIO_S
+    n = int(rate * seconds)
+    t = np.arange(n) / rate
+    x = 0.05 * np.sin(2 * np.pi * 2500.0 * t) + 0.005 * np.random.default_rng(1).standard_normal(n)
+    data, _ = pcm.encode(x, "S16LE")
+    config = DetectorConfig(sample_rate_hz=rate, pa_per_full_scale=20.0,
+                            clip_limits_fs=pcm.clip_limits_fs("S16LE"))
+    repeats = 1 if quick else 3
+    whole = median_time(lambda: detect(x, config), repeats=repeats)
+    chunk = 2 * 1024
+
+    def stream():
+        det = Detector(config)
+        for a in range(0, len(data), chunk):
+            det.feed(pcm.decode(data[a:a + chunk], "S16LE")[0])
+    streamed = median_time(stream, repeats=repeats)
+    return {"audio_s": seconds, "sample_rate_hz": rate,
+            "detect_audio_s_per_s": seconds / whole,
+            "stream_audio_s_per_s": seconds / streamed,
+            "stream_cpu_percent_at_real_time": 100.0 * streamed / seconds,
+            "method": f"median of {repeats} runs on one core: {seconds:g} s of a 2.5 kHz tone in "
+                      "white noise at 48 kHz; detect over the whole array (blocks), and the node's "
+                      "path: decode + Detector.feed per 1024-sample S16LE chunk"}
+
+
 def _bench_node(quick=False, domain_id=None):
     """The node with the paper's mode and with the 8-mode example bank, the paper's mode
     with ``--wake-on-input`` (latency against CPU) and with a 48 kHz microphone (its CPU
@@ -622,7 +658,7 @@ def _one_worker_cluster():
 #: Benchmark sections by name, in run order: ``fn(quick=False)``; those in
 #: :data:`DDS_SECTIONS` also take ``domain_id`` (the ROS_DOMAIN_ID of their DDS traffic).
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
-            "recording": _bench_recording,
+            "recording": _bench_recording, "detector": _bench_detector,
             "replay_resimulate": _bench_replay_resim, "node": _bench_node,
             "matrix": _bench_matrix, "study": _bench_study,
             "simulate_end_to_end": _bench_simulate_end_to_end}
