@@ -201,8 +201,8 @@ def test_resimulated_with_params_and_schedule(cli, tmp_path):
     re-simulated with --params; the schedule gives sections and temperatures."""
     from pathlib import Path
     f = tmp_path / "rig1.mcap"
-    rig_recording(f, [App(2.0, 1.0e6, tone=(7200.0, 80.0)), App(4.5, 1.0e6), App(2.0, 1.0e6, duration=0.8)],
-                  risk=False, namespace="/rig1", mic_topic="/rig1/mic/audio",
+    apps = [App(2.0, 1.0e6, tone=(7200.0, 80.0)), App(4.5, 1.0e6), App(2.0, 1.0e6, duration=0.8)]
+    rig_recording(f, apps, risk=False, namespace="/rig1", mic_topic="/rig1/mic/audio",
                   params={"mode_names": None, "mic_channel": 1})
     sched = tmp_path / "s.yaml"
     sched.write_text("name: s\nsections:\n"

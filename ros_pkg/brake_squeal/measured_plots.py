@@ -123,7 +123,8 @@ def plot_spectrogram(runs, pa_per_full_scale, prediction, frames, applications, 
     for k, name in enumerate(prediction.mode_names or []):
         fm = prediction.risk_modes.get(name, {}).get("freq_hz")
         if fm is not None and np.isfinite(fm).any():
-            ax.plot(risk["t"], fm / 1e3, lw=1.0, ls="--", color=f"C{k % 10}", label=f"{name}: predicted frequency")
+            ax.plot(risk["t"], fm / 1e3, lw=1.0, ls="--", color=f"C{k % 10}",
+                    label=f"{name}: predicted frequency")
     ax.set_ylim(0.0, (f_top or 24000.0) / 1e3)
     ends = [run.time_at(run.samples.size) for run in runs] + list(risk["t"][-1:])
     ax.set_xlim(min([0.0] + [run.start_s for run in runs]), max(ends + [1e-3]))

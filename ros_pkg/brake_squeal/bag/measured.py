@@ -25,8 +25,9 @@ The rules (README "The measured brake"):
   The samples of consecutive chunks (in stamp order) are one contiguous run while
   each chunk starts within half its own length (:data:`GAP_FRACTION`) of where the
   previous ended, as the node counts gaps; a larger jump (lost chunks, a restart, a
-  repeated chunk) starts a new run, so no detector frame spans a gap. Within a run the sample clock counts, anchored to
-  the chunk stamps (no drift over long recordings).
+  repeated chunk) starts a new run, so no detector frame spans a gap. Within a run
+  the sample clock counts, anchored to the chunk stamps (no drift over long
+  recordings).
 * **measured squeal** of an application: the detector's frames whose centre lies
   within the application; squeal when frames flagged ``squeal`` cover at least the
   detector's ``min_squeal_s`` (one hop per flagged frame). Its level is the highest
