@@ -9,8 +9,8 @@ exposing ``register(subparsers)``; see :class:`~brake_squeal.cli.common.CommandG
 and :func:`main` runs the chosen one. The groups:
 
 ``model`` (cea, fit), ``transient`` (simulate, sweep, stability), ``noise``
-(matrix, study), ``bag`` (info, analyze, resimulate), ``ros`` (record, replay, node,
-bench, monitor).
+(matrix, study), ``bag`` (info, analyze, resimulate), ``rig`` (the virtual rig: recorded
+offline, or live through ``ros``), ``ros`` (record, replay, node, bench, monitor).
 
 Shared arguments and the command-group type: ``common``.
 
@@ -26,7 +26,7 @@ from brake_squeal.cli.common import EXIT_BAD_INPUT, dispatch, make_parser, parse
 __all__ = ["main", "parse_range", "build_parser", "EXIT_BAD_INPUT", "GROUPS", "group_modules"]
 
 #: The command groups (modules of this package), in the order of ``brake-squeal --help``.
-GROUPS = ("model", "transient", "noise", "bag", "ros")
+GROUPS = ("model", "transient", "noise", "bag", "rig", "ros")
 
 
 def group_modules():

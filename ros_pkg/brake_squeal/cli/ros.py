@@ -4,7 +4,8 @@
 Owns: their arguments, argument checks, rclpy start-up and shutdown (Ctrl-C,
 SIGTERM) and terminal output; the work is done by :mod:`brake_squeal.ros`
 (topic_recorder, replay, node, bench_publisher, output_monitor, foxglove_bridge). These are the commands that talk
-DDS. ``python -m brake_squeal.cli.ros ...`` runs them standalone (:func:`main`).
+DDS. Also the DDS side of ``rig --live`` (:func:`live_rig`: the rclpy start-up and shutdown
+around :mod:`brake_squeal.ros.virtual_rig`), called by :mod:`brake_squeal.cli.rig`. ``python -m brake_squeal.cli.ros ...`` runs them standalone (:func:`main`).
 
 May import: the core, :mod:`brake_squeal.sim`, :mod:`brake_squeal.bag` and
 :mod:`brake_squeal.cli.common`; ROS (rclpy, message packages,
@@ -356,6 +357,46 @@ def _cmd_foxglove(args):
               f"topics in {stats.wall_s:.1f} s" + (f"; outbox-full events {stats.outbox_full}"
                                                    if stats.outbox_full else ""))
     return 0
+
+
+# ------------------------------------------------------------- rig --live
+def live_rig(make_rig, ros_args=None, loop=False, wait_s=0.0, min_subscribers=1, on_pass=None,
+             say=None):
+    """The DDS side of ``brake-squeal rig --live`` (:mod:`brake_squeal.cli.rig` checks the
+    arguments and prints): a node ``brake_squeal_rig`` whose
+    :class:`~brake_squeal.ros.virtual_rig.RigPublisher` plays the rigs of ``make_rig`` on its
+    clock; Ctrl-C and SIGTERM end it cleanly.
+
+    Parameters
+    ----------
+    make_rig : callable
+        ``make_rig(start_ns)`` -> VirtualRig.
+    ros_args : list of str, optional
+    loop : bool
+    wait_s : float
+        Wait up to this long for ``min_subscribers`` on the microphone and input topics [s].
+    min_subscribers : int
+    on_pass : callable, optional
+        ``on_pass(rig)`` at the start of each pass.
+    say : callable, optional
+        ``say(line)`` for progress lines.
+
+    Returns
+    -------
+    LiveRigStats or None
+        None when stopped before the first pass.
+    """
+    stats = None
+    with _ros_node("brake_squeal_rig", ros_args) as node:
+        from brake_squeal.ros.virtual_rig import RigPublisher
+        pub = RigPublisher(node)
+        should_stop = _stop_flag()
+        if wait_s > 0 and min_subscribers > 0:
+            pub.wait_for_subscribers(min_subscribers, wait_s, should_stop)
+        if say is not None:
+            say("rig: live on " + ", ".join(pub.topics.values()))
+        stats = pub.run(make_rig, loop, should_stop, on_pass)
+    return stats
 
 
 # -------------------------------------------------------------- standalone
