@@ -57,3 +57,18 @@ def test_squeal_risk_with_modes_decodes_independently():
         assert list(msg.mode_names) == ["low", "m7nd"] and list(msg.mode_level) == [2, 1]
         assert [bool(b) for b in msg.mode_squeal] == [True, False]
         assert list(msg.mode_critical_speed) == [4.7, 2.7] and msg.reason == "mode low: ..."
+
+
+@pytest.mark.parametrize("name", ["wheel", "", "wheel_joint", "héllo µ"])
+def test_one_joint_fast_path_is_the_general_packing(name):
+    """pack_joint_state's one-joint fast path (a template, stamp and velocity patched in) gives
+    the general packer's bytes, and rclpy reads them."""
+    from sensor_msgs.msg import JointState
+    from brake_squeal.sim import cdr
+    for sec, nsec, v in ((0, 0, 0.0), (1_700_000_000, 999_999_999, -31.25), (-3, 5, 1e300)):
+        raw = cdr.pack_joint_state(sec, nsec, name, v)
+        assert raw == cdr._pack_joint_state(sec, nsec, name, v)
+        m = deserialize_message(raw, JointState)
+        assert (m.header.stamp.sec, m.header.stamp.nanosec, list(m.name), list(m.velocity)) == \
+            (sec, nsec, [name], [v])
+        assert list(m.position) == [] and list(m.effort) == []

@@ -124,8 +124,31 @@ def pack_joint_state(sec, nanosec, name, velocity):
     """Serialized sensor_msgs/JointState with empty position and effort, empty frame_id.
 
     ``name`` and ``velocity`` [rad/s] are one joint (str, float) or sequences of
-    any lengths (the engine must cope with mismatched arrays too).
+    any lengths (the engine must cope with mismatched arrays too). One joint takes a
+    fast path: the message of that name, packed once, with the stamp and velocity patched
+    in (the same bytes).
     """
+    if isinstance(name, str) and isinstance(velocity, float):
+        template, off = _joint_state_template(name)
+        out = bytearray(template)
+        _STAMP.pack_into(out, 4, sec, nanosec)
+        _F64.pack_into(out, off, velocity)
+        return bytes(out)
+    return _pack_joint_state(sec, nanosec, name, velocity)
+
+
+_STAMP = struct.Struct("<iI")
+
+
+@functools.lru_cache(maxsize=64)
+def _joint_state_template(name):
+    """(bytes of a one-joint JointState named ``name`` at stamp 0 and velocity 0, offset of
+    the velocity: the last float64, before effort's count)."""
+    template = _pack_joint_state(0, 0, name, 0.0)
+    return template, len(template) - 12
+
+
+def _pack_joint_state(sec, nanosec, name, velocity):
     names = [name] if isinstance(name, str) else list(name)
     vel = [velocity] if isinstance(velocity, (int, float)) else list(velocity)
     out = bytearray(_CDR_LE + _HDR.pack(sec, nanosec, 1) + b"\x00")
