@@ -104,6 +104,7 @@ class RigPublisher:
         """
         stats = LiveRigStats(published={p.topic_name: 0 for p in self.publishers.values()})
         names = self.topics
+        make_rig(0).next_ns        # a throw-away rig's first block loads the compiled kernels
         t0 = time.monotonic()
         rig = make_rig(time_ns(self.node))
         stats.passes = 1
