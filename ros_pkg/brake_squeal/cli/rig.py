@@ -172,7 +172,8 @@ def _summary(rig, args):
 
 def _live(args, make_rig, wait, subs):
     from brake_squeal.cli.ros import live_rig
-    say = (lambda msg: None) if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    def say(msg):                  # progress on stderr (stdout: the one JSON object)
+        print(msg, file=sys.stderr, flush=True)
     box = {"passes": 0}
 
     def on_pass(rig):
