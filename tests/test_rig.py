@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from brake_squeal import assessment
+from brake_squeal import assessment, signals, transient
 from brake_squeal.bank import save_bank
 from brake_squeal.params import ModelParams
 from brake_squeal.schedule import parse_schedule
@@ -212,10 +212,20 @@ def _detector_frames(path):
     return frames, frame_times_s(frames.end_index, config), config
 
 
+def _limit_cycle_hz(bank, v):
+    """The dominant frequency of the truth's own pad velocity at ``v`` (1 s from rest, the last
+    0.5 s: the limit cycle), without the rig: transient.simulate_bank."""
+    r = transient.simulate_bank(bank, v, 100.0, duration=1.0)
+    fs = 1.0 / r.sample_dt
+    return signals.dominant_frequency_hz(r.y_dot[int(0.5 * fs):], fs)
+
+
 def test_squeals_exactly_below_the_critical_speed_at_the_truths_frequency(recording):
     """Applications below the bank's critical speed squeal (>= 0.05 s of frames at >= 70 dB(A)),
-    at the linearised frequency of an unstable mode within 0.5 % (the limit cycle sits
-    0.1-0.3 % below it); the others stay at the noise floor."""
+    the others stay at the noise floor. The measured frequency is the limit cycle's (the
+    truth's own Y' simulated without the rig) within 0.1 % (seen: 0.003 %), and the
+    linearised frequency of an unstable mode -- what the node predicts -- within 0.5 %: for this
+    damped truth the limit cycle sits 0.15-0.35 % below it."""
     bank, speeds = recording["bank"], recording["speeds"]
     v_crit = max(_critical(bank))
     frames, t, config = _detector_frames(recording["path"])
@@ -229,6 +239,7 @@ def test_squeals_exactly_below_the_critical_speed_at_the_truths_frequency(record
             late = inside & (t > app["start_s"] + 0.5)               # the limit cycle
             assert frames.squeal[late].all()
             f = float(np.median(frames.peak_freq_hz[late]))
+            assert abs(f / _limit_cycle_hz(bank, v) - 1.0) < 0.001, (v, f)
             unstable = [assessment.operating_point(p, v, 100.0) for p in bank.modes]
             predicted = [op.freq_hz for op in unstable if op.max_real_part > 0]
             assert min(abs(f / fp - 1.0) for fp in predicted) < 0.005, (v, f, predicted)

@@ -2,7 +2,8 @@
 
 Owns: the writer (``writer``), the damage-tolerant reader (``reader``), the node run
 recording (``recorder``), offline re-simulation (``resimulate``), the
-analysis report (``report``) and a run cut into brake applications (``applications``).
+analysis report (``report``), a run cut into brake applications (``applications``) and
+the virtual rig recorded offline (``rig``).
 
 May import: the core, ``sim``, ``mcap``; never rclpy, ``ros`` or ``cli``.
 """

@@ -8,8 +8,8 @@ temperature table), the schedule by :mod:`brake_squeal.schedule`, the rig is
 :func:`brake_squeal.bag.rig.record_rig`, ``--live`` publishes it through the ros command
 group (:func:`brake_squeal.cli.ros.live_rig`, the one place of the CLI that talks DDS).
 
-May import: the core (errors, params, schedule), ``batch.dyno`` (load_inputs),
-``sim.rig``, ``bag.rig``, ``bag.writer``, :mod:`brake_squeal.cli.common` and
+May import: the core (errors, params, schedule, validation), ``batch.dyno`` (load_inputs),
+``sim.rig``, ``sim.profiles`` (the default gap), ``bag.rig``, ``bag.writer``, :mod:`brake_squeal.cli.common` and
 :mod:`brake_squeal.cli.ros` (inside the handler, for ``--live``); no ROS module.
 """
 

@@ -7,7 +7,8 @@ lock (``parameter_lock``), its real-time thread (``tick_loop``: wait, take, step
 and the one wrapper of rclpy's private API (``rcl_adapter``); its message objects
 (``msg_objects``), ``/diagnostics``
 (``diagnostics``), the topic recorder (``topic_recorder``), replay (``replay``), the
-bench publisher (``bench_publisher``), the output monitor (``output_monitor``), the
+bench publisher (``bench_publisher``), the virtual rig live (``virtual_rig``), the output
+monitor (``output_monitor``), the
 node latency benchmark and the programs it runs (``node_latency``,
 ``bench_programs``), rclpy helpers (``util``), the benchmark runner behind
 ``scripts/bench`` (``benchmarks``) and the Foxglove bridge (``foxglove_bridge``, its

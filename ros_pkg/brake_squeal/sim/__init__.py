@@ -5,7 +5,9 @@ one output path (``outputs``: a step's outputs encoded in one order, for every d
 its settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
 inputs and their gating (``inputs``), the Ydot window (``window``), the risk classifier
 and monitor (``risk``, ``monitor``), the content of the output messages (``messages``),
-health statuses as pure functions (``health``) and the bench profiles (``profiles``).
+health statuses as pure functions (``health``), the bench profiles (``profiles``) and the
+virtual rig (``rig``: a truth bank played through a schedule as the rig's sensors and
+microphone report it).
 Batch work that uses the engine's classifier is :mod:`brake_squeal.batch`.
 
 May import: the core; never ROS, MCAP, ``bag``, ``ros`` or ``cli``.

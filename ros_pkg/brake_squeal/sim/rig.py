@@ -9,7 +9,7 @@ integrated through each application from rest, on the microphone's oversampled g
 :class:`Microphone` (that pad velocity radiated, anti-aliased to the audio rate, with seeded
 noise, quantised to S16LE) and :func:`noise_rms_pa` (white noise of an A-weighted level).
 
-May import: the core (bank, errors, integrators, schedule, temperature, validation),
+May import: the core (acoustics, bank, errors, integrators, pcm, schedule, temperature, validation),
 ``sim.cdr``, ``sim.config``, ``sim.profiles``, ``sim.topics``; numpy, scipy.signal; no
 ROS, no MCAP.
 
@@ -56,9 +56,10 @@ linear-phase Kaiser FIR at ``K * audio_rate_hz``, -6 dB at the audio Nyquist fre
 >= 80 dB down from ``0.6 * audio_rate_hz``: what would alias into the J2521 band is gone)
 and taken every ``K``-th sample; its group delay, about 0.25 ms, is the sound's way to the
 microphone. Seeded white Gaussian noise of ``noise_dba`` dB(A) (the A-weighted level over
-0 .. rate / 2: :func:`noise_rms_pa`) is added, the sum is divided by
-``mic_pa_per_full_scale`` (the pressure of a full-scale sample) and quantised to S16LE;
-clipped samples are counted. The synthesis runs in blocks of :data:`CHUNKS_PER_BLOCK`
+0 .. rate / 2, :func:`brake_squeal.acoustics.a_weighting_db`: :func:`noise_rms_pa`) is
+added, the sum is divided by ``mic_pa_per_full_scale`` (the pressure of a full-scale sample)
+and quantised to S16LE (:func:`brake_squeal.pcm.encode`: rounded, saturated; samples at full
+scale are counted as clipped). The synthesis runs in blocks of :data:`CHUNKS_PER_BLOCK`
 chunks at fixed sample positions, so the bytes depend on the seed and the settings only,
 not on how the rig is stepped.
 """
@@ -70,9 +71,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from brake_squeal.acoustics import P_REF_PA, a_weighting_db
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.integrators import BankIntegrator, bank_default_dt
+from brake_squeal.pcm import CODING_FORMAT, encode
 from brake_squeal.sim.cdr import (pack_audio_data_stamped, pack_audio_info, pack_fluid_pressure,
                                   pack_joint_state, pack_temperature)
 from brake_squeal.sim.config import NodeConfig
@@ -81,18 +84,15 @@ from brake_squeal.temperature import TemperatureTable
 from brake_squeal.validation import check_range
 
 __all__ = ["RigSettings", "VirtualRig", "TruthPad", "Microphone", "noise_rms_pa", "RIG_TOPICS",
-           "SAMPLE_FORMAT", "CODING_FORMAT", "CHUNKS_PER_BLOCK", "P_REF_PA"]
+           "SAMPLE_FORMAT", "CHUNKS_PER_BLOCK", "oversampling"]
 
 #: The rig's topic keys (:data:`brake_squeal.sim.topics.TOPICS`), in the order of equal stamps.
 RIG_TOPICS = ("audio_info", "temperature", "pressure", "wheel", "microphone")
 _ORDER = {k: i for i, k in enumerate(RIG_TOPICS)}
-#: The microphone's sample format and coding (AudioInfo).
+#: The microphone's sample format (AudioInfo; the coding is :data:`brake_squeal.pcm.CODING_FORMAT`).
 SAMPLE_FORMAT = "S16LE"
-CODING_FORMAT = "wave"
 #: Audio chunks synthesised together (fixed positions: the bytes do not depend on stepping).
 CHUNKS_PER_BLOCK = 8
-#: Reference sound pressure [Pa].
-P_REF_PA = 2e-5
 #: FIR taps per oversampling factor (24 K + 1 taps; 145 at K = 6).
 _TAPS_PER_K = 24
 _KAISER_BETA = 8.0
@@ -169,16 +169,6 @@ class RigSettings:
 
 
 # ----------------------------------------------------------------------------- noise
-def _a_weight_power(freq_hz):
-    """|A(f)|^2 of IEC 61672 (1 at 1 kHz), shape of ``freq_hz``.
-
-    TEMPORARY: replaced by the acoustics module of the detector branch when it is merged."""
-    f2 = np.asarray(freq_hz, dtype=float) ** 2
-    ra = (12194.0 ** 2 * f2 ** 2) / ((f2 + 20.6 ** 2) * np.sqrt((f2 + 107.7 ** 2) * (f2 + 737.9 ** 2))
-                                     * (f2 + 12194.0 ** 2))
-    return (ra * 10 ** (2.0 / 20.0)) ** 2
-
-
 def noise_rms_pa(level_dba, sample_rate_hz):
     """RMS [Pa] of white noise, flat over 0 .. ``sample_rate_hz / 2``, whose A-weighted level
     is ``level_dba`` [dB(A) re 20 uPa].
@@ -194,17 +184,8 @@ def noise_rms_pa(level_dba, sample_rate_hz):
         ``p_A / sqrt(mean |A(f)|^2)``, the mean over the band (``p_A = 20 uPa * 10^(L/20)``).
     """
     f = np.linspace(0.0, 0.5 * sample_rate_hz, 8193)
-    gain = float(np.trapezoid(_a_weight_power(f), f) / f[-1])
+    gain = float(np.trapezoid(10.0 ** (a_weighting_db(f) / 10.0), f) / f[-1])
     return P_REF_PA * 10.0 ** (level_dba / 20.0) / math.sqrt(gain)
-
-
-def _encode_s16(samples_fs):
-    """S16LE bytes of samples in full-scale units, and how many were clipped.
-
-    TEMPORARY: replaced by the pcm module of the detector branch when it is merged."""
-    q = np.rint(np.asarray(samples_fs) * 32768.0)
-    clipped = int(np.count_nonzero((q > 32767) | (q < -32768)))
-    return np.clip(q, -32768, 32767).astype("<i2").tobytes(), clipped
 
 
 # ----------------------------------------------------------------------------- the truth
@@ -410,7 +391,7 @@ class Microphone:
         else:
             pa = np.zeros(n)
         pa += self._rng.standard_normal(n) * self.noise_rms_pa
-        data, clipped = _encode_s16(pa / self.settings.mic_pa_per_full_scale)
+        data, clipped = encode(pa / self.settings.mic_pa_per_full_scale, SAMPLE_FORMAT)
         self.clipped += clipped
         return data
 
