@@ -52,9 +52,9 @@ each application is faded out (a raised cosine: the pad released); between appli
 the pad is silent.
 
 The microphone hears ``radiation_pa_per_mps * Y'`` [Pa], low-pass filtered (a
-linear-phase Kaiser FIR at ``K * audio_rate_hz``, -6 dB at the audio Nyquist frequency,
->= 80 dB down from ``0.6 * audio_rate_hz``: what would alias into the J2521 band is gone)
-and taken every ``K``-th sample; its group delay, about 0.25 ms, is the sound's way to the
+linear-phase Kaiser FIR of ``24 K + 1`` taps at ``K * audio_rate_hz``; at 48 kHz: flat to
+18 kHz within 0.001 dB, -6 dB at 24 kHz, >= 80 dB down above 30 kHz and >= 83 dB above
+32 kHz, so nothing aliases into the J2521 band) and taken every ``K``-th sample; its group delay, about 0.25 ms, is the sound's way to the
 microphone. Seeded white Gaussian noise of ``noise_dba`` dB(A) (the A-weighted level over
 0 .. rate / 2, :func:`brake_squeal.acoustics.a_weighting_db`: :func:`noise_rms_pa`) is
 added, the sum is divided by ``mic_pa_per_full_scale`` (the pressure of a full-scale sample)
