@@ -5,8 +5,9 @@ speed at 3.63 m/s, 7.17 kHz at 2.44 m/s; c1 = c2 = 50 N s/m, so the growth rate 
 > +60 1/s to < -15 1/s across each boundary), played over drags both sides of the bank's
 critical speed (the highest mode's). The recording is read back with the ``mcap`` library
 and ``rosbags`` (types from the schemas in the file) and its microphone put through the
-J2521 detector (``squeal_detector``). The live test runs the rig over DDS on loopback
-(ROS_DOMAIN_ID 227) against tests/drivers/rig_listener.py.
+J2521 detector (``squeal_detector``). The live tests run the rig over DDS on loopback:
+against tests/drivers/rig_listener.py (ROS_DOMAIN_ID 227), and beside the node, whose
+recording ``analyze --measured`` scores (228).
 """
 
 import json
@@ -333,3 +334,28 @@ def test_live_loop_stops_cleanly_on_sigterm(tmp_path):
     finally:
         rostools.stop_proc(rig)
     assert summary["stopped"] and summary["passes"] >= 3
+
+
+@pytest.mark.ros
+def test_the_node_scores_the_live_rig(tmp_path):
+    """End to end over DDS (ROS_DOMAIN_ID 228): the node (calibrated to the rig's 20 Pa full
+    scale, recording) beside ``rig --live`` with a damped truth at 2.0 m/s (squeal) and 4.5 m/s
+    (quiet); ``analyze --measured`` of the node's recording: one hit, one silent."""
+    sched = tmp_path / "e2e.yaml"
+    sched.write_text(json.dumps({"sections": [{"name": "d", "kind": "drag", "speed": [2.0, 4.5],
+                                               "pressure": 1e6, "temperature": 60.0,
+                                               "duration": 2.0}]}))
+    run = tmp_path / "node_run.mcap"
+    node = rostools.node(228, ("--record", str(run), "--ros-args", "-p", "mic_pa_per_full_scale:=20.0"))
+    try:
+        rig = rostools.Proc([sys.executable, "-m", "brake_squeal.cli", "rig", "--live", "--set",
+                             "c1=50", "--set", "c2=50", "--schedule", str(sched), "--wait", "15",
+                             "--json"], rostools.ros_env(228), stdout=subprocess.PIPE)
+        rostools.result(rig, timeout=60)
+    finally:
+        assert node.stop() == 0, node.text()
+    r = subprocess.run([sys.executable, "-m", "brake_squeal.cli", "analyze", str(run), "--measured",
+                        "--json"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["confusion"] == {"hit": 1, "miss": 0, "false_alarm": 0, "silent": 1}, doc["confusion"]
