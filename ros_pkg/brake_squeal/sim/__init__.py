@@ -6,8 +6,9 @@ its settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``
 inputs and their gating (``inputs``), the Ydot window (``window``), the risk classifier
 and monitor (``risk``, ``monitor``), the content of the output messages (``messages``),
 health statuses as pure functions (``health``), the bench profiles (``profiles``), the
-rig microphone (``microphone``) and the live scorecard of predicted against measured
-(``scorecard``).
+rig microphone (``microphone``), the live scorecard of predicted against measured
+(``scorecard``) and the virtual rig (``rig``: a truth bank played through a schedule as the
+rig's sensors and microphone report it).
 Batch work that uses the engine's classifier is :mod:`brake_squeal.batch`.
 
 May import: the core; never ROS, MCAP, ``bag``, ``ros`` or ``cli``.
