@@ -232,6 +232,8 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop, MeasuredSide):
                "inputs_accepted": {i.topic: i.accepted for i in s.inputs},
                "states_published": self.published["vibration"],
                "risks_published": self.published["risk"],
+               "measured_published": self.published.get("measured", 0),
+               "scorecard": dict(self.scorecard.counts) if self.scorecard is not None else {},
                "overruns": s.overruns, "sim_s": s.sim_time_s,
                "integrated_s": s.integrated_s, "skipped_s": s.skipped_s}
         rec = self.recorder or getattr(self, "_closed_recorder", None)
