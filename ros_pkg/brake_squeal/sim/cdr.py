@@ -171,13 +171,19 @@ def _parse_header(b):
     return sec * 1_000_000_000 + nsec, 16 + slen
 
 
-def parse_fluid_pressure(b):
-    """(stamp [ns], fluid_pressure [Pa]) from serialized sensor_msgs/FluidPressure."""
+def _parse_stamped_f64(b, what):
+    """(stamp [ns], the first float64) of a header + two float64 message (FluidPressure,
+    Temperature: value, variance)."""
     stamp, off = _parse_header(b)
     off = _align(off, 8)
     if off + 16 > len(b):
-        raise ValueError("truncated FluidPressure")
+        raise ValueError(f"truncated {what}")
     return stamp, _F64.unpack_from(b, off)[0]
+
+
+def parse_fluid_pressure(b):
+    """(stamp [ns], fluid_pressure [Pa]) from serialized sensor_msgs/FluidPressure."""
+    return _parse_stamped_f64(b, "FluidPressure")
 
 
 def _f64_seq(b, off):
@@ -240,12 +246,9 @@ def pack_temperature(sec, nanosec, temperature_c, variance=0.0):
 
 
 def parse_temperature(b):
-    """(stamp [ns], temperature [degC]) from serialized sensor_msgs/Temperature."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 8)
-    if off + 16 > len(b):
-        raise ValueError("truncated Temperature")
-    return stamp, _F64.unpack_from(b, off)[0]
+    """(stamp [ns], temperature [degC]) from serialized sensor_msgs/Temperature (the layout of
+    FluidPressure)."""
+    return _parse_stamped_f64(b, "Temperature")
 
 
 def pack_audio_data_stamped(sec, nanosec, data, frame_id=""):
