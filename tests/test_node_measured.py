@@ -119,6 +119,20 @@ def test_tone_levels_frequencies_prediction_and_scorecard_over_dds(tmp_path):
            for name, s in d["status"].items() if name.endswith("microphone")][-1]
     assert mic["level"] == 0, mic
     assert mic["values"]["calibrated"] == "True" and int(mic["values"]["dropped"]) == 0
+    # the node's recording holds the microphone (and its calibration, as a parameter):
+    # analyze --measured scores it offline with the recorded risk, to the same outcomes
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-m", "brake_squeal.cli", "analyze", str(rec), "--measured",
+                        "--json"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert res["calibrated"] and res["mic_pa_per_full_scale"] == PA_PER_FS
+    assert [a["outcome"] for a in res["applications"]] == [o for *_x, o in APPLICATIONS], res["applications"]
+    for a, (_v, f, level, _n, _o) in zip(res["applications"], APPLICATIONS):
+        if level is not None and level >= 70.0:
+            assert a["measured_level_dba"] == pytest.approx(level, abs=1.0)
+            assert a["measured_freq_hz"] == pytest.approx(f, rel=0.005)
 
 
 def test_tone_at_the_modes_frequency_matches_the_mode(tmp_path):
@@ -186,17 +200,3 @@ def test_diagnostics_bad_format_low_rate_uncalibrated_and_stale(tmp_path):
     late = temp_during(3, settle=1.0e9)
     assert late and all(s["level"] == 1 and "STALE" in s["message"] for s in late), late[:1]
     assert float(late[-1]["values"]["mu_s [-]"]) == pytest.approx(0.50)
-    # the node's recording holds the microphone (and its calibration, as a parameter):
-    # analyze --measured scores it offline with the recorded risk, to the same outcomes
-    import subprocess
-    import sys
-    r = subprocess.run([sys.executable, "-m", "brake_squeal.cli", "analyze", str(rec), "--measured",
-                        "--json"], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    res = json.loads(r.stdout)
-    assert res["calibrated"] and res["mic_pa_per_full_scale"] == PA_PER_FS
-    assert [a["outcome"] for a in res["applications"]] == [o for *_x, o in APPLICATIONS], res["applications"]
-    for a, (_v, f, level, _n, _o) in zip(res["applications"], APPLICATIONS):
-        if level is not None and level >= 70.0:
-            assert a["measured_level_dba"] == pytest.approx(level, abs=1.0)
-            assert a["measured_freq_hz"] == pytest.approx(f, rel=0.005)

@@ -223,6 +223,8 @@ def test_record_has_expected_topics_types_and_counts(recording):
                      "/brake_squeal/vibration": "brake_squeal_msgs/msg/VibrationState",
                      "/brake_squeal/risk": "brake_squeal_msgs/msg/SquealRisk",
                      "/brake_squeal/squeal": "std_msgs/msg/Bool",
+                     # advertised by the node, silent without a microphone
+                     "/brake_squeal/measured": "brake_squeal_msgs/msg/MeasuredNoise",
                      "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
     counts = {t.name: t.count for t in info.topics}
     assert counts == recording["stats"]["counts"] and info.has_summary and info.damage is None
@@ -256,7 +258,7 @@ def test_record_has_expected_topics_types_and_counts(recording):
             last[conn.topic] = (conn.msgtype, raw)
             if conn.topic == "/brake_squeal/risk":
                 risks.append(reader.deserialize(raw, conn.msgtype))
-        assert seen == counts
+        assert seen == {t: n for t, n in counts.items() if n}
         assert {c.topic: c.msgtype for c in reader.connections} == types
         p = reader.deserialize(last["/brake/pressure"][1], last["/brake/pressure"][0])
         assert p.fluid_pressure == 1.0e6
