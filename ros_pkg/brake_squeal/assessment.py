@@ -522,7 +522,19 @@ def _assess_grid(pv, speeds, forces, growth, freq):
             freq[i, j] = f
 
 
-def assess_grid(pv, speeds, forces):
+@numba.njit(cache=True)
+def _assess_grid_mu(pv, speeds, forces, mu_s, growth, freq):
+    row = np.empty(pv.shape[1])
+    for i in range(pv.shape[0]):
+        row[:] = pv[i]
+        for j in range(speeds.shape[0]):
+            row[8] = mu_s[i, j]
+            g, f, ok = _assess_one(row, speeds[j], forces[j])
+            growth[i, j] = g
+            freq[i, j] = f
+
+
+def assess_grid(pv, speeds, forces, mu_s=None):
     """Growth rate and frequency of the least stable mode for every row at every operating point.
 
     The batched form of :func:`brake_squeal.stability.operating_point`'s
@@ -537,6 +549,9 @@ def assess_grid(pv, speeds, forces):
         Disc sliding speeds [m/s].
     forces : array_like, shape (m,)
         Brake forces [N], paired with ``speeds``.
+    mu_s : ndarray, shape (n, m), optional
+        Static friction coefficient of every (row, operating point) pair, in place of
+        the rows' ``mu_s`` (a temperature table: each operating point at its temperature).
 
     Returns
     -------
@@ -550,7 +565,11 @@ def assess_grid(pv, speeds, forces):
     forces = np.ascontiguousarray(np.broadcast_to(np.asarray(forces, dtype=float), speeds.shape))
     growth = np.empty((pv.shape[0], speeds.size))
     freq = np.empty_like(growth)
-    _assess_grid(pv, speeds, forces, growth, freq)
+    if mu_s is None:
+        _assess_grid(pv, speeds, forces, growth, freq)
+    else:
+        mu_s = np.ascontiguousarray(np.broadcast_to(np.asarray(mu_s, dtype=float), growth.shape))
+        _assess_grid_mu(pv, speeds, forces, mu_s, growth, freq)
     return growth, freq
 
 

@@ -4,7 +4,8 @@ Owns: finding a recording's microphone, input, risk and temperature topics by ty
 (:func:`find_topics`), the time of an audio chunk (:data:`CHUNK_STAMP`), reading the
 microphone into gap-free runs (:func:`read_measured`), the offline detection over a
 whole recording (:func:`detect_recording`), the measured and predicted verdict of
-one application, the temperature of an application and the result of
+one application, the measured side alone of every application (:func:`measured_applications`,
+what ``calibrate`` learns from), the temperature of an application and the result of
 ``brake-squeal analyze --measured`` (:func:`analyze`).
 May import: ``bag.reader``, ``bag.report``, ``bag.applications``, ``bag.resimulate``,
 ``sim.cdr``, ``sim.config``, ``sim.topics``, the core (``agreement``, ``pcm``,
@@ -70,7 +71,8 @@ from brake_squeal.sim.topics import TOPICS, key_of, namespace_of, resolve
 
 __all__ = ["MIC_TYPE", "INFO_TYPE", "GAP_FRACTION", "CHUNK_STAMP", "SETTINGS", "RecordingTopics",
            "AudioRun", "AudioTrack", "FrameSeries", "MeasuredAnalysis", "find_topics",
-           "measurement_settings", "read_measured", "detect_recording", "analyze"]
+           "measurement_settings", "read_measured", "detect_recording", "analyze",
+           "measured_applications"]
 
 MIC_TYPE = TOPICS["microphone"].type_name
 INFO_TYPE = TOPICS["audio_info"].type_name
@@ -627,6 +629,68 @@ def _describe(track, frames, config):
             "chunk_stamp": CHUNK_STAMP}
 
 
+def _prepare(path, params_file, pa_per_full_scale, threshold_pa):
+    """The recording opened and cut into applications (no application: BagReadError)."""
+    bag = Bag(path)
+    info = bag.info()
+    topics = find_topics(info, str(path))
+    settings = measurement_settings(info, params_file)
+    warnings = []
+    scale = _calibration(settings, pa_per_full_scale, warnings)
+    run = A.time_sorted(report.load_run(path, topics.run_topics()))
+    segments, thr = A.find_segments(run, threshold_pa)
+    if not segments:
+        raise BagReadError(f"{path}: no brake application: the pressure on {topics.pressure} is "
+                           f"never above {thr:g} Pa for {A.MIN_BLIP_S:g} s or longer")
+    return bag, info, topics, settings, warnings, scale, run, segments, thr
+
+
+def measured_applications(path, params_file=None, pa_per_full_scale=None, schedule=None,
+                          channel=None, threshold_pa=None, progress=None):
+    """The measured side of every application of a recording, without a prediction (what
+    ``brake-squeal calibrate`` learns from).
+
+    Parameters
+    ----------
+    path, params_file, pa_per_full_scale, schedule, channel, threshold_pa, progress
+        As :func:`analyze`.
+
+    Returns
+    -------
+    applications : list of dict
+        ``recording, index, start_s, end_s, duration_s, kind, speed_from, speed_to``
+        [m/s], ``pressure_pa``, ``temperature_c`` (NaN: none), ``measured_squeal``,
+        ``measured_freq_hz``, ``measured_level_dba`` (None: none).
+    warnings : list of str
+    damage : object
+        The recording's damage report (``BagInfo.damage``).
+
+    Raises
+    ------
+    BagReadError
+        No microphone, AudioInfo, pressure input or wheel speed, or no brake application.
+    """
+    bag, info, topics, settings, warnings, scale, run, segments, thr = _prepare(
+        path, params_file, pa_per_full_scale, threshold_pa)
+    if topics.wheel is None:
+        raise BagReadError(f"{path}: no inputs: no wheel speed ({TOPICS['wheel'].type_name}) is "
+                           "recorded (an application's sliding speed comes from it)")
+    _track, frames, config, temps = _measure(bag, topics, run, settings, channel, scale, str(path),
+                                             progress or (lambda f: None), warnings)
+    labels = _schedule_labels(segments, schedule, thr, warnings)
+    apps = []
+    for seg in segments:
+        meas = _measured_verdict(frames, seg.start_s, seg.end_s, config.min_squeal_s)
+        apps.append({"recording": str(path), "index": seg.index, "start_s": seg.start_s,
+                     "end_s": seg.end_s, "duration_s": seg.duration_s, "kind": seg.kind,
+                     "speed_from": seg.speed_from, "speed_to": seg.speed_to,
+                     "pressure_pa": seg.pressure,
+                     "temperature_c": _temperature(temps, seg, labels.get(seg.index)),
+                     "measured_squeal": bool(meas["squeal"]), "measured_freq_hz": meas["freq_hz"],
+                     "measured_level_dba": meas["level_dba"]})
+    return apps, warnings, info.damage
+
+
 def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, channel=None,
             threshold_pa=None, tolerance_pct=None, progress=None):
     """Score a rig recording's measured squeal against the model, application by application.
@@ -674,18 +738,9 @@ def analyze(path, params_file=None, pa_per_full_scale=None, schedule=None, chann
         No microphone, AudioInfo or pressure input, or no brake application.
     """
     report_progress = progress or (lambda f: None)
-    bag = Bag(path)
-    info = bag.info()
-    topics = find_topics(info, str(path))
-    settings = measurement_settings(info, params_file)
+    bag, info, topics, settings, warnings, scale, run, segments, thr = _prepare(
+        path, params_file, pa_per_full_scale, threshold_pa)
     tolerance_pct = settings["match_tolerance_pct"] if tolerance_pct is None else tolerance_pct
-    warnings = []
-    scale = _calibration(settings, pa_per_full_scale, warnings)
-    run = A.time_sorted(report.load_run(path, topics.run_topics()))
-    segments, thr = A.find_segments(run, threshold_pa)
-    if not segments:
-        raise BagReadError(f"{path}: no brake application: the pressure on {topics.pressure} is "
-                           f"never above {thr:g} Pa for {A.MIN_BLIP_S:g} s or longer")
     resim = params_file is not None or topics.risk is None
     share = 0.5 if resim else 0.9
     track, frames, config, temps = _measure(bag, topics, run, settings, channel, scale, str(path),
