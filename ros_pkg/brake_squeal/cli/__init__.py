@@ -11,7 +11,8 @@ and :func:`main` runs the chosen one. The groups:
 ``model`` (cea, fit), ``transient`` (simulate, sweep, stability), ``noise``
 (matrix, study), ``bag`` (info, analyze, resimulate), ``measured`` (mic-calibrate, and
 the work of analyze --measured), ``rig`` (the virtual rig: recorded offline, or live through
-``ros``), ``ros`` (record, replay, node, bench, monitor).
+``ros``), ``calibrate`` (model updating from rig recordings), ``ros`` (record, replay, node, bench,
+monitor).
 
 Shared arguments and the command-group type: ``common``.
 
@@ -27,7 +28,7 @@ from brake_squeal.cli.common import EXIT_BAD_INPUT, dispatch, make_parser, parse
 __all__ = ["main", "parse_range", "build_parser", "EXIT_BAD_INPUT", "GROUPS", "group_modules"]
 
 #: The command groups (modules of this package), in the order of ``brake-squeal --help``.
-GROUPS = ("model", "transient", "noise", "bag", "measured", "rig", "ros")
+GROUPS = ("model", "transient", "noise", "bag", "measured", "rig", "calibrate", "ros")
 
 
 def group_modules():
