@@ -113,6 +113,14 @@ def write_calibrated(path, params_file, changes, header):
     write_ros_parameters(path, values, header=header)
 
 
+def _factors(problem):
+    """min, median, max of the limit-cycle factors of the applications measured squealing."""
+    f = problem.lc_factor[np.isfinite(problem.freq_hz)]
+    if not f.size:
+        return {"min": None, "median": None, "max": None}
+    return {"min": float(f.min()), "median": float(np.median(f)), "max": float(f.max())}
+
+
 def _read(args, schedule, scale):
     from brake_squeal.bag import measured as MS
     apps, warnings, damages = [], [], []
@@ -164,8 +172,7 @@ def _cmd_calibrate(args):
            "before": {**_summary(before), "objective": res.before["objective"]},
            "after": {**_summary(after), "objective": res.after["objective"]},
            "parameters": params, "correlation": corr, "notes": notes,
-           "limit_cycle_factor": {"min": float(res.problem.lc_factor.min()),
-                                  "max": float(res.problem.lc_factor.max())},
+           "limit_cycle_factor": _factors(res.problem),
            "applications": after, "applications_before": before,
            "changes": C.changes_of(res.problem, res.best, bank, table),
            "engine": res.engine, "samples": res.samples, "seed": args.seed,
