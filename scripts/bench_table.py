@@ -183,6 +183,16 @@ def rows(b):
                     f"{sd.get('transient_study', '')}; cluster start 1 / 2 workers "
                     f"{_f(sd.get('cluster_start_1_worker_s'), '.2f')} / "
                     f"{_f(sd.get('cluster_start_2_workers_s'), '.2f')} s (not included)"))
+    cb = b.get("calibrate", {})
+    if cb and "assessments_per_s" in cb:
+        out.append((f"calibrate: {cb['parameter_sets']:,} parameter sets x {cb['applications']:,} "
+                    f"applications ({cb['assessments']:,} assessments), 2 Dask workers",
+                    f"{_f(cb['wall_s'], '.2f')} s ({_f(cb['assessments_per_s'], ',.0f')} /s)",
+                    f"< {_f(cb.get('wall_target_s', 10.0), '.0f')} s",
+                    f"batched objective (assess_grid + margins + frequency errors); one core "
+                    f"{_f(cb.get('one_core_assessments_per_s'), ',.0f')} /s; cluster start "
+                    f"{_f(cb.get('cluster_start_s'), '.2f')} s (not included); same results as in "
+                    f"process: {'yes' if cb.get('same_as_in_process') else 'NO'}"))
     return out
 
 

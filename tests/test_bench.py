@@ -61,6 +61,9 @@ SECTION_KEYS = {
               "study_5000x10_in_process_s", "study_5000x10_same_as_in_process", "transient_study",
               "transient_1_worker_s", "transient_2_workers_s", "speedup_2_over_1", "speedup_target",
               "cluster_start_1_worker_s", "cluster_start_2_workers_s", "method"},
+    "calibrate": {"parameter_sets", "applications", "assessments", "wall_s", "wall_target_s",
+                  "assessments_per_s", "workers", "cluster_start_s", "one_core_assessments_per_s",
+                  "same_as_in_process", "method"},
     "simulate_end_to_end": {"10s", "30s", "ratio_target", "method"},
 }
 #: Keys of the objects inside the sections.
@@ -184,6 +187,10 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     # batched assessment against LAPACK eigvals on the same matrices in the same run: growth
     # rates of 1-1000 1/s agree to ~1e-9 1/s (full run 4.8e-9); 1e-6 leaves room for other CPUs
     assert sd["max_abs_growth_difference_per_s"] < 1e-6
+    cb = out["calibrate"]
+    assert (cb["parameter_sets"], cb["applications"]) == bench.CALIBRATE_SIZES_QUICK
+    assert cb["assessments"] == cb["parameter_sets"] * cb["applications"]
+    assert cb["same_as_in_process"] is True                       # cluster == in process, bit for bit
     assert sd["transient_study"].startswith(f"{bench.STUDY_SIZES_QUICK['transient']} samples x 10 points")
     assert out["transient"]["dop853_equal_accuracy"]["rtol"] in (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6,
                                                                  1e-7, 1e-8, 1e-9)
@@ -210,7 +217,8 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
-              "replay_resimulate": 2, "node": 10, "detector": 1, "matrix": 2, "study": 3}
+              "replay_resimulate": 2, "node": 10, "detector": 1, "matrix": 2, "study": 3,
+              "calibrate": 1}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)
     (tmp_path / "bench.json").write_text(r.stdout)

@@ -383,6 +383,12 @@ def _per_application(problem, values):
     point, validity (n,)."""
     g, f, valid = _grid(problem, values)
     idx = problem.index
+    if idx.shape[1] == 1:                      # drags only: one point each, no order statistic
+        i0 = idx[:, 0]
+        if not np.array_equal(i0, np.arange(g.shape[2])):
+            g, f = g[:, :, i0], f[:, :, i0]
+        growth = g[:, 0] if g.shape[1] == 1 else np.fmax.reduce(g, axis=1)
+        return growth, f * problem.lc_factor, valid & np.isfinite(growth).all(axis=1)
     pad = idx < 0
     safe = np.where(pad, 0, idx)
     top = np.where(np.isnan(g), -np.inf, g).max(axis=1)                     # (n, P)
@@ -400,12 +406,17 @@ def _match(problem, fm):
     """Matched mode (n, A) and clipped frequency errors (n, A) [%] (NaN: no measured freq)."""
     with np.errstate(invalid="ignore", divide="ignore"):
         err = 100.0 * (problem.freq_hz[None, None, :] - fm) / fm                    # (n, M, A)
-    a = np.where(np.isfinite(err), np.abs(err), np.inf)
-    mode = np.argmin(a, axis=1)
-    e = np.take_along_axis(err, mode[:, None, :], axis=1)[:, 0, :]
+    if err.shape[1] == 1:
+        mode, e = np.zeros((err.shape[0], err.shape[2]), dtype=np.int64), err[:, 0, :]
+    else:
+        a = np.where(np.isfinite(err), np.abs(err), np.inf)
+        mode = np.argmin(a, axis=1)
+        e = np.take_along_axis(err, mode[:, None, :], axis=1)[:, 0, :]
     tol = problem.tolerance_pct
-    e = np.where(np.isfinite(problem.freq_hz)[None], np.clip(np.nan_to_num(e, nan=tol), -tol, tol),
-                 np.nan)
+    has = np.isfinite(problem.freq_hz)
+    e = np.clip(e, -tol, tol, out=e if err.shape[1] == 1 else None)
+    e[:, has] = np.where(np.isnan(e[:, has]), tol, e[:, has])
+    e[:, ~has] = np.nan
     return mode, e
 
 

@@ -6,7 +6,8 @@ May import: ``assessment``, ``bank``, ``cea``, ``fe_cea``, ``fitting``, ``model`
 ``noise_report``, ``params``, ``pcm``, ``schedule``, ``squeal_detector``, ``stability`` (the LAPACK reference beside the
 compiled assessment), ``transient``, ``sim.cdr``, ``sim.config``, ``sim.topics``,
 ``bag.reader``, ``bag.resimulate``, ``bag.writer``, ``batch.dyno``, ``batch.executor``,
-``batch.study``, ``ros.node_latency``, ``ros.replay``, ``ros.util``; rclpy inside the DDS
+``batch.study``, ``batch.calibrate``, ``batch.calibrate_search``, ``temperature``,
+``ros.node_latency``, ``ros.replay``, ``ros.util``; rclpy inside the DDS
 sections.
 
 Each figure records how it was measured (repeats, statistic) and the machine.
@@ -655,12 +656,61 @@ def _one_worker_cluster():
         ex.close()
 
 
+#: Sizes of the ``calibrate`` section (full / ``--quick``): parameter sets x applications.
+CALIBRATE_SIZES, CALIBRATE_SIZES_QUICK = (10_000, 2000), (1000, 200)
+
+
+def _bench_calibrate(quick=False):
+    """The objective of ``calibrate`` (free mu_s and a k1,k2 scale) over N Sobol sets x A drags
+    (synthetic: measured squeal and frequency of a truth), on an embedded cluster of 2 workers
+    (a warm-up task each first), and in process on one core."""
+    import numpy as np
+    from brake_squeal import assessment
+    from brake_squeal.bank import Bank
+    from brake_squeal.batch import calibrate as C
+    from brake_squeal.batch import calibrate_search as S
+    from brake_squeal.batch.executor import Executor, open_executor
+    from brake_squeal.params import ModelParams
+    from brake_squeal.sim.config import NodeConfig
+    from brake_squeal.temperature import TemperatureTable
+    n, a = CALIBRATE_SIZES_QUICK if quick else CALIBRATE_SIZES
+    bank, config = Bank.of(ModelParams(c1=20.0, c2=20.0)), NodeConfig()
+    truth = ModelParams(c1=20.0, c2=20.0, mu_s=0.4425, k1=2.436774e9, k2=2.148374e9)
+    rng = np.random.default_rng(1)
+    v, p = rng.uniform(1.5, 3.5, a), rng.uniform(0.5e6, 1.5e6, a)
+    g, f = assessment.assess_grid(assessment.param_matrix([truth]), v, p * config.force_per_pascal)
+    apps = [{"kind": "drag", "speed_from": v[j], "speed_to": v[j], "duration_s": 1.0,
+             "pressure_pa": p[j], "temperature_c": float("nan"), "measured_squeal": g[0, j] >= 6.0,
+             "measured_freq_hz": f[0, j]} for j in range(a)]
+    free = C.parse_free(["mu_s"], ["k1,k2"], bank, TemperatureTable())
+    prob = C.build_problem(apps, bank, config, TemperatureTable(), free, 3.0)
+    values = S._scaled(S._sobol(2, n, 0, 0), np.array([0.41625, 0.95]), np.array([0.50875, 1.05]))
+    t0 = time.perf_counter()
+    ref = C.evaluate_chunk(prob, values[:S.CHUNK_SAMPLES])
+    one = time.perf_counter() - t0
+    with _all_cpus(), open_executor(2) as ex:
+        ex.map(C.evaluate_chunk, (prob,), [values[:2], values[2:4]])      # load the kernels
+        t0 = time.perf_counter()
+        out = S._evaluate(ex, prob, values)
+        wall, start = time.perf_counter() - t0, ex.start_s
+    same = all(np.array_equal(out[k][:S.CHUNK_SAMPLES], ref[k], equal_nan=True) for k in ref)
+    return {"parameter_sets": n, "applications": a, "assessments": n * a, "wall_s": wall,
+            "wall_target_s": 10.0, "assessments_per_s": n * a / wall, "workers": 2,
+            "cluster_start_s": start, "one_core_assessments_per_s": ref["errors"].size * a / one,
+            "same_as_in_process": same,
+            "method": f"calibrate's objective (evaluate_chunk: assess_grid of every set at every "
+                      f"application, then the margins and frequency errors) over {n:,} Sobol sets "
+                      f"x {a:,} drags in chunks of {S.CHUNK_SAMPLES} on an embedded cluster of 2 "
+                      "worker processes (a warm-up task each, cluster start excluded, stated "
+                      f"apart); one core: one chunk in process, one run"}
+
+
 #: Benchmark sections by name, in run order: ``fn(quick=False)``; those in
 #: :data:`DDS_SECTIONS` also take ``domain_id`` (the ROS_DOMAIN_ID of their DDS traffic).
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
             "recording": _bench_recording, "detector": _bench_detector,
             "replay_resimulate": _bench_replay_resim, "node": _bench_node,
-            "matrix": _bench_matrix, "study": _bench_study,
+            "matrix": _bench_matrix, "study": _bench_study, "calibrate": _bench_calibrate,
             "simulate_end_to_end": _bench_simulate_end_to_end}
 #: The sections that talk over DDS (the replay, the node runs).
 DDS_SECTIONS = ("replay_resimulate", "node")
