@@ -4,12 +4,12 @@ batch.calibrate_search, bag.measured.measured_applications, cli.calibrate).
 The known truth: the virtual rig plays ros_pkg/params/schedules/rig_calibrate.yaml (drags across
 the boundary at two pressures, three stops) with the brake ros_pkg/params/truth_example.yaml
 (paper.yaml with mu_s 0.02 lower, k1 and k2 x 1.03, c1 = c2 = 20 N s/m). The model under test is
-paper.yaml with the same damping (c1 = c2 = 20), so only mu_s and the stiffness scale differ.
+ros_pkg/params/paper_damped.yaml, paper.yaml with the same damping (c1 = c2 = 20), so only mu_s
+and the stiffness scale differ.
 """
 
 import json
 import math
-import re
 
 import numpy as np
 import pytest
@@ -39,10 +39,9 @@ def rig(tmp_path_factory):
     rec = d / "truth.mcap"
     assert main(["rig", "--truth", str(TRUTH_FILE), "--schedule", str(SCHEDULE), "--record",
                  str(rec), "--seed", "1"]) == 0
-    text = PAPER_PARAMS_FILE.read_text()
-    model = d / "damped.yaml"
-    model.write_text(re.sub(r"(c[12]):\s*0\.0", r"\1: 20.0", text))
-    assert load_bank(model).modes[0].c1 == 20.0
+    model = PAPER_PARAMS_FILE.parent / "paper_damped.yaml"
+    p = load_bank(model).modes[0]
+    assert p == PAPER.replace(c1=20.0, c2=20.0) and p.c1 == TRUTH.c1 and p.c2 == TRUTH.c2
     return rec, model
 
 
