@@ -136,12 +136,6 @@ def test_free_parameters_scales_bank_modes_and_table_entries():
     assert free[0].low == pytest.approx(0.0225) and free[0].high == pytest.approx(0.0275)
     assert (free[1].low, free[1].high) == (0.001, 0.003) and free[2].scale
     assert C.parse_free(["mu_s_table[1]"], [], bank, table)[0].start == 0.48
-    two = load_bank(SCHEDULES_DIR.parent / "bank_two_modes.yaml") if (
-        SCHEDULES_DIR.parent / "bank_two_modes.yaml").exists() else None
-    if two is not None:
-        name = two.names[0]
-        f = C.parse_free([f"modes.{name}.k1"], [], two, TemperatureTable())[0]
-        assert f.targets == (("k1", name, None),)
     cases = [(["nope"], [], "unknown model parameter"), (["F_brake"], [], "fixed by the recordings"),
              (["mu_s=0.5:0.4"], [], "LOW must be below HIGH"),
              (["mu_s=0.5:0.6"], [], "outside its bounds"), (["c1"], [], "give bounds"),
@@ -221,3 +215,37 @@ def test_one_sided_data_still_calibrates_and_says_what_it_cannot_learn(cli, tmp_
     side = "every application squealed" if squeals else "no application squealed"
     assert any(side in n for n in d["notes"]), d["notes"]
     assert math.isfinite(d["after"]["agreement_percent"])
+
+
+def test_a_bank_mode_is_calibrated_and_written_back_into_the_bank_file(tmp_path):
+    """Synthetic drags measured against a bank whose second mode's k2 is 0.3 % higher:
+    modes.<name>.k2 is recovered and the file written keeps the bank's nested groups."""
+    from brake_squeal import assessment
+    from brake_squeal.cli.calibrate import write_calibrated
+    path = PAPER_PARAMS_FILE.parent / "bank_example.yaml"
+    bank, config, table = load_inputs(path)
+    name = bank.names[1]
+    truth = bank.replace_mode(name, k2=bank.mode(name).k2 * 1.003)
+    speeds = np.linspace(0.5, 6.0, 40)
+    g, f = assessment.assess_grid(assessment.param_matrix(truth.modes), speeds, 100.0)
+    g = g.reshape(bank.n_modes, -1)
+    apps = [{"recording": "synthetic", "index": j, "kind": "drag", "speed_from": v, "speed_to": v,
+             "duration_s": 1.0, "pressure_pa": 1e6, "temperature_c": math.nan,
+             "measured_squeal": bool(g[:, j].max() >= config.squeal_on),
+             "measured_freq_hz": float(f[int(np.argmax(g[:, j])), j])
+             if g[:, j].max() >= config.squeal_on else None} for j, v in enumerate(speeds)]
+    key = f"modes.{name}.k2"
+    k2 = bank.mode(name).k2
+    free = C.parse_free([f"{key}={k2 * 0.99}:{k2 * 1.01}"], [], bank, table)
+    prob = C.build_problem(apps, bank, config, table, free, 3.0)
+    with open_executor(1) as ex:
+        res = S.run_calibration(prob, apps, bank, table, ex, samples=256, seed=2)
+    params, _c, _n = S.identifiability(res)
+    iv = params[key]["interval"]
+    assert iv[0] <= k2 * 1.003 <= iv[1], (iv, k2 * 1.003)
+    out = tmp_path / "CAL.yaml"
+    write_calibrated(out, path, C.changes_of(prob, res.best, bank, table), "calibrated\nbank")
+    cal, _cfg, _t = load_inputs(out)
+    assert cal.names == bank.names and cal.mode(name).k2 == pytest.approx(res.best[0], rel=1e-12)
+    assert cal.mode(bank.names[0]) == bank.mode(bank.names[0])
+    assert "modes:" in out.read_text() and out.read_text().startswith("# calibrated")

@@ -476,9 +476,7 @@ def predict(problem, row):
     """
     values = values_matrix(problem, [row])
     growth, fm, _valid = _per_application(problem, values)
-    mode, e = _match(problem, fm)
-    if not np.isfinite(problem.freq_hz).any():          # no measured frequency: the least stable
-        mode = np.argmax(np.nan_to_num(fm * 0.0), axis=1)
+    mode, e = _match(problem, fm)                # no measured frequency: the first mode
     f = np.take_along_axis(fm, mode[:, None, :], axis=1)[0, 0]
     return {"growth": growth[0], "squeal": growth[0] >= problem.squeal_on, "mode": mode[0],
             "freq_hz": f, "freq_error_pct": e[0], "mode_freq_hz": fm[0]}
