@@ -101,8 +101,9 @@ def test_an_unidentifiable_pair_is_flagged(cli, rig):
     assert d["after"]["agreement_percent"] >= 95.0
 
 
-def test_the_same_on_any_cluster(measured, rig, tmp_path):
-    """In process, on an embedded cluster and on an external one: bit for bit."""
+def test_the_same_on_any_cluster(measured, rig, tmp_path, cli):
+    """In process, on an embedded cluster and on an external one (``dask scheduler`` and two
+    ``dask worker`` processes on 127.0.0.1): bit for bit, through the API and the command."""
     from test_study import Cluster
     bank, config, table = load_inputs(rig[1])
     free = C.parse_free(["mu_s"], ["k1,k2"], bank, table)
@@ -123,6 +124,16 @@ def test_the_same_on_any_cluster(measured, rig, tmp_path):
             assert np.array_equal(got[0], ref[0]) and np.array_equal(got[2], ref[2])
             for k in ref[1]:
                 assert np.array_equal(got[1][k], ref[1][k], equal_nan=True), k
+        argv = ["--free", "mu_s", "--free-scale", "k1,k2", "--samples", "256"]
+        here = calibrate_json(cli, rig, *argv)
+        code, out, err = cli("calibrate", str(rig[0]), "--params", str(rig[1]),
+                             "--mic-pa-per-full-scale", "20", "--seed", "3", "--scheduler",
+                             cluster.address, "--json", *argv)
+        assert code == 0, err
+        there = json.loads(out)
+        assert there["engine"]["kind"] == "scheduler" and there["engine"]["workers"] == 2
+        assert there["parameters"] == here["parameters"] and there["after"] == here["after"]
+        assert there["applications"] == here["applications"]
     finally:
         cluster.stop()
 

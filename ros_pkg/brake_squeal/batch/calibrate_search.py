@@ -51,7 +51,7 @@ import numpy as np
 
 from brake_squeal.batch import calibrate as C
 
-__all__ = ["CalibrationResult", "run_calibration", "limit_cycle_factors", "identifiability",
+__all__ = ["CalibrationResult", "run_calibration", "evaluate", "sobol_points", "limit_cycle_factors", "identifiability",
            "LOCAL_ROUNDS", "PROFILE_POINTS", "FREQ_FLOOR_PCT", "IDENTIFIABLE_FRACTION",
            "LC_MAX_APPS", "CHUNK_SAMPLES"]
 
@@ -116,12 +116,20 @@ class CalibrationResult:
     engine: dict = field(default_factory=dict)
 
 
-def _evaluate(executor, problem, values, on_progress=None):
+def evaluate(executor, problem, values, on_progress=None):
+    """:func:`brake_squeal.batch.calibrate.evaluate_chunk` of ``values`` (n, F) in chunks of
+    :data:`CHUNK_SAMPLES` on ``executor``; ``on_progress(sets)`` as each chunk finishes."""
     spans = [values[a:a + CHUNK_SAMPLES] for a in range(0, values.shape[0], CHUNK_SAMPLES)]
     parts = executor.map(C.evaluate_chunk, (problem,), spans,
                          on_progress=(lambda i, r: on_progress(spans[i].shape[0]))
                          if on_progress else None)
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def sobol_points(n, seed, key, lo, hi):
+    """``n`` points of a scrambled Sobol sequence in the box ``[lo, hi]`` (arrays of shape (F,)),
+    from the stream ``SeedSequence(seed, spawn_key=(key,))``: shape (n, F)."""
+    return _scaled(_sobol(len(lo), n, seed, key), np.asarray(lo, float), np.asarray(hi, float))
 
 
 def _sobol(d, n, seed, key):
@@ -281,27 +289,27 @@ def run_calibration(problem, applications, bank, table, executor, samples=2048, 
             on_progress(done[0], total)
 
     gv = np.vstack([start[None], _scaled(_sobol(len(free), samples, seed, 0), lo, hi)])
-    gs = _evaluate(executor, problem, gv, tick)
+    gs = evaluate(executor, problem, gv, tick)
     g_best = gv[_argbest(gs)]
     start_factors = limit_cycle_factors(problem, applications, bank, table, start, steps_per_period)
     factors = limit_cycle_factors(problem, applications, bank, table, g_best, steps_per_period)
     before = _one(C.evaluate_chunk(dataclasses.replace(problem, lc_factor=start_factors), start), 0)
     prob = dataclasses.replace(problem, lc_factor=factors)
     values = np.vstack([start[None], g_best[None]])
-    scores = _evaluate(executor, prob, values, tick)
+    scores = evaluate(executor, prob, values, tick)
     near = _near(gs, _argbest(gs), _freq_band(problem, g_best))
     box_src, box_near = gv, near
     for r in range(1, LOCAL_ROUNDS + 1):
         a, b = _box(box_src, box_near, lo, hi)
         lv = _scaled(_sobol(len(free), n_local, seed, r), a, b)
-        ls = _evaluate(executor, prob, lv, tick)
+        ls = evaluate(executor, prob, lv, tick)
         values = np.vstack([values, lv])
         scores = {k: np.concatenate([scores[k], ls[k]]) for k in scores}
         i = _argbest(scores)
         box_src, box_near = values, _near(scores, i, _freq_band(prob, values[i]))
     best = values[_argbest(scores)]
     pv = _profiles(best, lo, hi)
-    ps = _evaluate(executor, prob, pv, tick)
+    ps = evaluate(executor, prob, pv, tick)
     values = np.vstack([values, pv])
     scores = {k: np.concatenate([scores[k], ps[k]]) for k in scores}
     i = _argbest(scores)

@@ -684,14 +684,14 @@ def _bench_calibrate(quick=False):
              "measured_freq_hz": f[0, j]} for j in range(a)]
     free = C.parse_free(["mu_s"], ["k1,k2"], bank, TemperatureTable())
     prob = C.build_problem(apps, bank, config, TemperatureTable(), free, 3.0)
-    values = S._scaled(S._sobol(2, n, 0, 0), np.array([0.41625, 0.95]), np.array([0.50875, 1.05]))
+    values = S.sobol_points(n, 0, 0, [0.41625, 0.95], [0.50875, 1.05])
     t0 = time.perf_counter()
     ref = C.evaluate_chunk(prob, values[:S.CHUNK_SAMPLES])
     one = time.perf_counter() - t0
     with _all_cpus(), open_executor(2) as ex:
         ex.map(C.evaluate_chunk, (prob,), [values[:2], values[2:4]])      # load the kernels
         t0 = time.perf_counter()
-        out = S._evaluate(ex, prob, values)
+        out = S.evaluate(ex, prob, values)
         wall, start = time.perf_counter() - t0, ex.start_s
     same = all(np.array_equal(out[k][:S.CHUNK_SAMPLES], ref[k], equal_nan=True) for k in ref)
     return {"parameter_sets": n, "applications": a, "assessments": n * a, "wall_s": wall,
