@@ -1,8 +1,11 @@
 """The node's measured side: the rig's microphone and brake temperature in, MeasuredNoise out.
 
 Owns: the mixin :class:`MeasuredSide` of :class:`~brake_squeal.ros.node_core.NodeCore`: the
-subscriptions of the ``microphone``, ``audio_info`` and ``temperature`` topics (executor
-callbacks on serialized CDR, never the real-time thread), the ``measured`` publisher, the
+subscriptions of the ``microphone``, ``audio_info`` and ``temperature`` topics and their own
+thread (``brake_squeal_measured``: it waits in an rcl wait set on the three and takes their
+serialized CDR by hand, as the real-time thread takes the inputs: no executor callback, whose
+Python costs more per chunk than the detector; never the real-time thread), the ``measured``
+publisher, the
 MeasuredNoise of each detector frame beside the prediction in force at its stamp, the live
 scorecard fed with the engine's risk reports and the frames, the temperature applied to
 the engine as ``mu_s(T)`` (between steps, by the real-time thread), the recording of the
@@ -10,18 +13,22 @@ microphone topics, and the "microphone", temperature and "prediction vs measurem
 diagnostics tasks. All logic is in ``sim.microphone``, ``sim.inputs``, ``sim.scorecard``
 and ``sim.health``.
 
-May import: rclpy, the generated messages, the core (``agreement``), ``ros.util``, ``sim.cdr``, ``sim.health``,
+May import: rclpy, the generated messages, the core (``agreement``), ``ros.rcl_adapter``,
+``ros.util``, ``sim.cdr``, ``sim.health``,
 ``sim.inputs``, ``sim.microphone``, ``sim.scorecard``, ``sim.topics``.
 """
 
+import contextlib
 import math
+import threading
 
 from audio_common_msgs.msg import AudioDataStamped, AudioInfo
 from sensor_msgs.msg import Temperature
 
 from brake_squeal_msgs.msg import MeasuredNoise
 from brake_squeal.agreement import match_mode
-from brake_squeal.ros.util import to_qos_profile
+from brake_squeal.ros import rcl_adapter
+from brake_squeal.ros.util import raw_subscription, to_qos_profile
 from brake_squeal.sim import health
 from brake_squeal.sim.cdr import pack_measured_noise
 from brake_squeal.sim.inputs import TemperatureInput
@@ -36,6 +43,10 @@ MEASURED_MSG_TYPES = {"temperature": Temperature, "microphone": AudioDataStamped
                       "audio_info": AudioInfo, "measured": MeasuredNoise}
 #: Topics not recorded with ``record_microphone`` false.
 _MIC_KEYS = ("microphone", "audio_info")
+#: The measured thread wakes at least this often when nothing arrives (scorecard expiry) [s].
+_IDLE_WAKE_S = 0.25
+#: Messages taken per subscription per wake, at most (a full queue drains over a few wakes).
+_TAKE_MAX = 400
 
 
 class MeasuredSide:
@@ -50,6 +61,10 @@ class MeasuredSide:
         self._measured_subs, self._measured_pub = [], None
         self._track = None
         self._mic_prev = None
+        self._measured_thread, self._measured_running, self._measured_wake = None, False, None
+        #: Guards the scorecard and the prediction track (the thread and the diagnostics).
+        self._measured_lock = threading.Lock()
+        self.measured_errors, self.last_measured_error = 0, ""
 
     def _setup_measured(self):
         """Subscriptions, the publisher and the ROS-free parts (after the engine exists)."""
@@ -63,14 +78,18 @@ class MeasuredSide:
         subs = (("microphone", self._on_audio), ("audio_info", self._on_audio_info),
                 ("temperature", self._on_temperature))
         self._measured_subs = [
-            self.create_subscription(MEASURED_MSG_TYPES[key], TOPICS[key].name, cb,
-                                     to_qos_profile(input_qos(key) if key != "audio_info"
-                                                    else TOPICS[key].qos), raw=True)
+            (raw_subscription(self, MEASURED_MSG_TYPES[key], TOPICS[key].name,
+                              to_qos_profile(input_qos(key) if key != "audio_info"
+                                             else TOPICS[key].qos)), MEASURED_MSG_TYPES[key], cb)
             for key, cb in subs]
 
     def _teardown_measured(self):
-        for sub in self._measured_subs:
-            self.destroy_subscription(sub)
+        self._stop_measured()
+        for handle, _typ, _cb in self._measured_subs:
+            try:
+                handle.destroy_when_not_in_use()
+            except Exception:  # pragma: no cover - best effort at shutdown
+                pass
         self._measured_subs = []
         if self._measured_pub is not None:
             self._destroy_output(self._measured_pub)
@@ -86,7 +105,64 @@ class MeasuredSide:
         if rec is not None and (self.config.record_microphone or key not in _MIC_KEYS):
             rec.write(self.topics[key], raw, now)
 
-    # ------------------------------------------------------------ callbacks (executor thread)
+    # ------------------------------------------------------------ the measured thread
+    def _start_measured(self):
+        """Start the measured thread (with the real-time thread)."""
+        if self._measured_thread is None and self._measured_subs:
+            self._measured_running = True
+            if self._measured_wake is None:
+                self._measured_wake = rcl_adapter.guard_condition(self.context)
+            self._measured_thread = threading.Thread(target=self._measured_run,
+                                                     name="brake_squeal_measured", daemon=True)
+            self._measured_thread.start()
+
+    def _stop_measured(self):
+        """Stop and join the measured thread."""
+        self._measured_running = False
+        gc = self._measured_wake
+        if gc is not None:
+            try:
+                with gc:
+                    gc.trigger_guard_condition()
+            except Exception:  # noqa: BLE001 - the context is going away under it
+                pass
+        if self._measured_thread is not None:
+            self._measured_thread.join(timeout=2.0)
+            self._measured_thread = None
+
+    def _measured_run(self):
+        """Wait on the three subscriptions (and the stop guard), take what arrived, handle it;
+        survives any error (counted)."""
+        subs = list(self._measured_subs)
+        ws = rcl_adapter.wait_set(len(subs), 1, self.context)
+        with contextlib.ExitStack() as keep:
+            for h in (*(s[0] for s in subs), self._measured_wake, self.context.handle):
+                keep.enter_context(h)
+            while self._measured_running and self.context.ok():
+                try:
+                    ws.clear_entities()
+                    for handle, _typ, _cb in subs:
+                        ws.add_subscription(handle)
+                    ws.add_guard_condition(self._measured_wake)
+                    ws.wait(int(_IDLE_WAKE_S * 1e9))
+                    if not self._measured_running:
+                        break
+                    for handle, typ, cb in subs:
+                        for _ in range(_TAKE_MAX):
+                            with handle:
+                                r = handle.take_message(typ, True)
+                            if r is None:
+                                break
+                            cb(r[0])
+                except Exception as exc:  # the thread must survive anything
+                    if not (self._measured_running and self.context.ok()):
+                        break
+                    self.measured_errors += 1
+                    self.last_measured_error = f"{type(exc).__name__}: {exc}"
+                    if self.measured_errors < 5:
+                        self.get_logger().error(f"measured side: {self.last_measured_error}")
+
+    # ------------------------------------------------------------ taking (the measured thread)
     def _now(self):
         return self._clock_handle.get_now().nanoseconds
 
@@ -100,7 +176,8 @@ class MeasuredSide:
         self.temperature.take(raw, now, self.config)
 
     def _take_reports(self):
-        """The engine's new risk reports into the prediction track and the scorecard."""
+        """The engine's new risk reports into the prediction track and the scorecard (with
+        :attr:`_measured_lock` held)."""
         reports, config = self.engine.reports, self.config
         while reports:
             rep = reports.popleft()
@@ -112,10 +189,15 @@ class MeasuredSide:
         if self.mic.config is not self.config:
             self.mic.configure(self.config)       # a parameter change (applied between steps)
         self._record_raw("microphone", raw, now)
-        self._take_reports()
         frames = self.mic.take_chunk(raw, now)
-        if not frames:
-            return
+        with self._measured_lock:
+            self._take_reports()
+            if frames:
+                self._measure(frames, now)
+
+    def _measure(self, frames, now):
+        """Publish (and record) the MeasuredNoise of each frame beside the prediction in force
+        at its stamp; score them."""
         config = self.config
         hop_s = self.mic.detector.config.hop_s
         for mf in frames:
@@ -167,8 +249,9 @@ class MeasuredSide:
         return st
 
     def _agreement_status(self):
-        self._take_reports()
         now = self._now()
         fresh = self.mic.age_s(now) <= self.config.input_timeout
-        self.scorecard.expire(now, self.config.min_squeal_s)
-        return health.agreement_status(self.scorecard, fresh)
+        with self._measured_lock:
+            self._take_reports()
+            self.scorecard.expire(now, self.config.min_squeal_s)
+            return health.agreement_status(self.scorecard, fresh)

@@ -167,6 +167,20 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop, MeasuredSide):
                 pass
         self._inputs = []
 
+    def start(self):
+        """Start the real-time thread, then the measured side's."""
+        TickLoop.start(self)
+        self._start_measured()
+
+    def stop(self):
+        """Stop the measured side's thread, then the real-time thread."""
+        self._stop_measured()
+        TickLoop.stop(self)
+
+    def _on_context_shutdown(self):
+        TickLoop._on_context_shutdown(self)
+        self._measured_running = False
+
     def _apply_pending(self):
         """The queued parameter change, then the brake temperature's ``mu_s`` (between steps)."""
         NodeParameters._apply_pending(self)
