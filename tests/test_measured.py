@@ -275,3 +275,20 @@ def test_mic_calibrate_recovers_the_calibration(cli, tmp_path):
     assert code == 0 and d["mic_pa_per_full_scale"] == pytest.approx(75.0, rel=0.01)
     assert d["parameter_line"] == f"mic_pa_per_full_scale: {d['mic_pa_per_full_scale']:.6g}"
     assert Bag(f).info().topics[0].type_name == "audio_common_msgs/msg/AudioInfo"
+
+
+def test_a_virtual_rigs_recording_carries_its_microphone_calibration():
+    """The rig knows its microphone's full scale (its metadata); a node run's parameters and a
+    file still come after it, and a bad value is one error."""
+    from types import SimpleNamespace
+    from brake_squeal.bag.measured import measurement_settings
+    from brake_squeal.bag.reader import BagReadError
+    from brake_squeal.bag.rig import RIG_METADATA
+    rig = SimpleNamespace(metadata={RIG_METADATA: {"mic_pa_per_full_scale": "20.0"}})
+    assert measurement_settings(rig)["mic_pa_per_full_scale"] == 20.0
+    both = SimpleNamespace(metadata={RIG_METADATA: {"mic_pa_per_full_scale": "20.0"},
+                                     "brake_squeal_params": {"mic_pa_per_full_scale": "7.5"}})
+    assert measurement_settings(both)["mic_pa_per_full_scale"] == 7.5
+    assert measurement_settings(SimpleNamespace(metadata={}))["mic_pa_per_full_scale"] == 0.0
+    with pytest.raises(BagReadError, match="mic_pa_per_full_scale"):
+        measurement_settings(SimpleNamespace(metadata={RIG_METADATA: {"mic_pa_per_full_scale": "x"}}))

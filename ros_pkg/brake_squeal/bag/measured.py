@@ -7,7 +7,7 @@ whole recording (:func:`detect_recording`), the measured and predicted verdict o
 one application, the measured side alone of every application (:func:`measured_applications`,
 what ``calibrate`` learns from), the temperature of an application and the result of
 ``brake-squeal analyze --measured`` (:func:`analyze`).
-May import: ``bag.reader``, ``bag.report``, ``bag.applications``, ``bag.resimulate``,
+May import: ``bag.reader``, ``bag.report``, ``bag.applications``, ``bag.resimulate``, ``bag.rig``,
 ``sim.cdr``, ``sim.config``, ``sim.topics``, the core (``agreement``, ``pcm``,
 ``squeal_detector``, ``noise_report``, ``params``, ``errors``); never rclpy, ``cli`` or ``ros``.
 
@@ -63,6 +63,7 @@ from brake_squeal import squeal_detector as D
 from brake_squeal.bag import applications as A
 from brake_squeal.bag import report
 from brake_squeal.bag.reader import Bag, BagReadError
+from brake_squeal.bag.rig import RIG_METADATA
 from brake_squeal.errors import ParameterError
 from brake_squeal.params import read_ros_parameters
 from brake_squeal.sim import cdr
@@ -178,7 +179,9 @@ def measurement_settings(info, params_file=None):
     dict
         :data:`SETTINGS` (``mic_channel``, ``mic_pa_per_full_scale``, ``squeal_band_hz``,
         ``squeal_threshold_dba``, ``min_squeal_s``, ``match_tolerance_pct``): the node's
-        defaults, then the recording's ``brake_squeal_params``, then the file's.
+        defaults, then a virtual rig's microphone calibration (its metadata
+        :data:`~brake_squeal.bag.rig.RIG_METADATA`), then the recording's
+        ``brake_squeal_params``, then the file's.
 
     Raises
     ------
@@ -186,6 +189,13 @@ def measurement_settings(info, params_file=None):
         A recorded value that is not a number.
     """
     values = {k: getattr(NodeConfig(), k) for k in SETTINGS}
+    rig = info.metadata.get(RIG_METADATA, {})
+    if "mic_pa_per_full_scale" in rig:       # a virtual rig knows its microphone's full scale
+        try:
+            values["mic_pa_per_full_scale"] = float(rig["mic_pa_per_full_scale"])
+        except ValueError:
+            raise BagReadError(f"{RIG_METADATA}: mic_pa_per_full_scale is not a number: "
+                               f"{rig['mic_pa_per_full_scale']!r}") from None
     try:
         recorded = parameters_from_record(info.metadata.get("brake_squeal_params", {}))
     except ParameterError as exc:
