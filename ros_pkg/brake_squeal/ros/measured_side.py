@@ -119,13 +119,7 @@ class MeasuredSide:
     def _stop_measured(self):
         """Stop and join the measured thread."""
         self._measured_running = False
-        gc = self._measured_wake
-        if gc is not None:
-            try:
-                with gc:
-                    gc.trigger_guard_condition()
-            except Exception:  # noqa: BLE001 - the context is going away under it
-                pass
+        rcl_adapter.trigger(self._measured_wake)
         if self._measured_thread is not None:
             self._measured_thread.join(timeout=2.0)
             self._measured_thread = None

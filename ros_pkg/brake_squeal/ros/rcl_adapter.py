@@ -1,6 +1,6 @@
 """The one place that uses rclpy's private C extension (``_rclpy``).
 
-Owns: :func:`guard_condition`, :func:`wait_set` and :func:`subscription` (rcl objects
+Owns: :func:`guard_condition` (and :func:`trigger`), :func:`wait_set` and :func:`subscription` (rcl objects
 the real-time loops use directly, without an executor: a wait set that waits on input
 subscriptions and a guard condition, and subscriptions taken by hand as serialized
 CDR), the check that this rclpy has them (:data:`SUPPORTED_MAJOR`, :func:`check`) and
@@ -19,7 +19,7 @@ import importlib.metadata
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-__all__ = ["RclpyApiError", "SUPPORTED_MAJOR", "check", "guard_condition", "wait_set",
+__all__ = ["RclpyApiError", "SUPPORTED_MAJOR", "check", "guard_condition", "trigger", "wait_set",
            "subscription"]
 
 #: The rclpy major version whose private API this module was written against (Jazzy).
@@ -88,6 +88,18 @@ def guard_condition(context):
     """
     with context.handle:
         return _rclpy.GuardCondition(context.handle)
+
+
+def trigger(gc):
+    """Trigger the guard condition ``gc`` (wake the wait set holding it); None, or a context
+    going away under it, does nothing."""
+    if gc is None:
+        return
+    try:
+        with gc:
+            gc.trigger_guard_condition()
+    except Exception:  # noqa: BLE001 - the context is going away under it
+        pass
 
 
 def wait_set(n_subscriptions, n_guard_conditions, context):

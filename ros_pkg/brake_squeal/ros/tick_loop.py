@@ -102,13 +102,7 @@ class TickLoop:
 
     def _wake_thread(self):
         """Wake the real-time thread from its wait (to stop)."""
-        gc = self._wake
-        if gc is not None:
-            try:
-                with gc:
-                    gc.trigger_guard_condition()
-            except Exception:  # noqa: BLE001 - the context is going away under it
-                pass
+        rcl_adapter.trigger(self._wake)
 
     def stop(self):
         """Stop and join the real-time thread."""
