@@ -135,3 +135,26 @@ def test_flush_period_bounds_loss(tmp_path):
     info = Bag(copy).info()
     assert info.message_count == 200 and not info.has_summary
     w.close()
+
+
+def test_run_recorder_registers_a_topic_at_its_first_message(tmp_path):
+    """A topic the run never carries (no microphone) leaves no empty channel; an unknown type
+    fails at start."""
+    from brake_squeal.bag.recorder import RunRecorder
+    from brake_squeal.sim.cdr import pack_fluid_pressure
+    from brake_squeal.sim.topics import TOPICS
+    f = tmp_path / "run.mcap"
+    topics = {"/brake/pressure": (TOPICS["pressure"].type_name, TOPICS["pressure"].qos),
+              "/brake/microphone/audio_stamped": (TOPICS["microphone"].type_name,
+                                                  TOPICS["microphone"].qos)}
+    rec = RunRecorder(f, topics, {})
+    for k in range(3):
+        rec.write("/brake/pressure", pack_fluid_pressure(1, k, 1e6), 1_000_000_000 + k)
+    rec.close()
+    assert rec.error is None and rec.writer.message_counts == {"/brake/pressure": 3}
+    with open(f, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert [c.topic for c in summary.channels.values()] == ["/brake/pressure"]
+    with pytest.raises(Exception, match="no_such_msgs|NoSuch"):
+        RunRecorder(tmp_path / "bad.mcap", {"/x": ("no_such_msgs/msg/NoSuch", TOPICS["pressure"].qos)}, {})
+    assert not (tmp_path / "bad.mcap").exists()

@@ -8,7 +8,7 @@ May import: ``bag.writer``; no ROS (callers hand over serialized bytes).
 
 import threading
 
-from brake_squeal.bag.writer import BagWriter, Compression
+from brake_squeal.bag.writer import BagWriter, Compression, message_definition
 
 __all__ = ["RunRecorder"]
 
@@ -25,7 +25,9 @@ class RunRecorder:
     path : str or os.PathLike
         ``*.mcap`` or a bag directory (never overwritten).
     topics : dict of str to (str, QosSpec)
-        Topic name to (type name, offered QoS).
+        Topic name to (type name, offered QoS). Each is registered (its channel written) at
+        its first message, so a topic the run never carries (a microphone that is not there)
+        leaves no empty channel; every type's definition is checked at start.
     metadata : dict of str to dict
         Metadata records (parameters, software version).
     compression : Compression or str
@@ -40,10 +42,11 @@ class RunRecorder:
     def __init__(self, path, topics, metadata, compression=Compression.ZSTD, flush_period_s=1.0):
         self.path = str(path)
         self._lock = threading.Lock()
+        for type_name, _qos in topics.values():
+            message_definition(type_name)       # an unknown type fails here, not in the run
         self.writer = BagWriter(path, compression=compression, flush_period_s=flush_period_s,
                                 metadata=metadata)
-        for topic, (type_name, qos) in topics.items():
-            self.writer.add_topic(topic, type_name, qos)
+        self._unregistered = dict(topics)
         self.error = None
         self.written = 0
         #: While True, :meth:`write` records nothing (a managed node's inactive state).
@@ -60,6 +63,8 @@ class RunRecorder:
             return
         with self._lock:
             try:
+                if topic in self._unregistered:
+                    self.writer.add_topic(topic, *self._unregistered.pop(topic))
                 self.writer.write(topic, data, log_time_ns, publish_time_ns)
                 self.written += 1
             except OSError as exc:
