@@ -252,7 +252,7 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop, MeasuredSide):
                "integrated_s": s.integrated_s, "skipped_s": s.skipped_s}
         rec = self.recorder or getattr(self, "_closed_recorder", None)
         if rec is not None:
-            out["recorded"] = {t: n for t, n in rec.writer.message_counts.items() if n}
+            out["recorded"] = dict(rec.writer.message_counts)
             out["record_error"] = rec.error
         return out
 

@@ -242,7 +242,7 @@ def pack_risk(report):
 def pack_temperature(sec, nanosec, temperature_c, variance=0.0):
     """Serialized sensor_msgs/Temperature with an empty frame_id (the layout of FluidPressure:
     header, ``temperature`` [degC], ``variance``)."""
-    return _FP.pack(_CDR_LE, sec, nanosec, 1, b"\x00", temperature_c, variance)
+    return pack_fluid_pressure(sec, nanosec, temperature_c, variance)
 
 
 def parse_temperature(b):

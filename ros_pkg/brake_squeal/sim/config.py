@@ -13,6 +13,7 @@ May import: the core (``params``, ``bank``, ``temperature``, ``noise_report``, `
 """
 
 import dataclasses
+import functools
 from dataclasses import dataclass, fields
 
 from brake_squeal.bank import (BANK_KEYS, MODE_FIELDS, bank_from_values, flat_values, flatten,
@@ -160,9 +161,10 @@ class NodeConfig(Specified):
         if unknown:
             raise ParameterError(f"unlocked_parameters: no such parameter(s): {', '.join(unknown)}")
 
-    @property
+    @functools.cached_property
     def temperature_table(self):
-        """TemperatureTable: ``mu_s(T)`` of :attr:`mu_s_temperature_c` and :attr:`mu_s_table`."""
+        """TemperatureTable: ``mu_s(T)`` of :attr:`mu_s_temperature_c` and :attr:`mu_s_table`
+        (built once per settings object: the real-time thread reads it every step)."""
         return table_from_values({TEMPERATURE_KEYS[0]: self.mu_s_temperature_c,
                                   TEMPERATURE_KEYS[1]: self.mu_s_table})
 

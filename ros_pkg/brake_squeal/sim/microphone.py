@@ -119,7 +119,6 @@ class MicrophoneInput:
         self.last_chunk_ns = None
         self.last_frame = None
         self._end_ns = None          # end of the last analysed chunk [ns]
-        self._fed = 0                # samples fed to the detector since it (re)started
         self.config = config
         self._settings = None
 
@@ -165,7 +164,6 @@ class MicrophoneInput:
     def _restart(self):
         if self.detector is not None:
             self.detector.reset()
-        self._fed = 0
         self._end_ns = None
 
     # ------------------------------------------------------------ taking
@@ -228,10 +226,10 @@ class MicrophoneInput:
                 self._restart()
         self._end_ns = stamp
         frames = self.detector.feed(x)
-        self._fed += n
+        fed = self.detector.n_samples            # since the detector (re)started
         out = []
         for f in frames:
-            ns = stamp - int(round((self._fed - f.end_index) * 1e9 / rate))
+            ns = stamp - int(round((fed - f.end_index) * 1e9 / rate))
             out.append(MicFrame(ns, f))
             self.frames += 1
             self.squeal_frames += bool(f.squeal)
@@ -247,10 +245,11 @@ class MicrophoneInput:
     def stats(self):
         """MicrophoneStats: the counts now."""
         f = self.last_frame
-        pa = self.config.mic_pa_per_full_scale
+        calibrated = self.calibrated
         return MicrophoneStats(
             self.topic, self.info_topic, None if self.info is None else dict(self.info),
-            self.format_error, self.rate_warning, pa > 0.0, pa if pa > 0.0 else 1.0,
+            self.format_error, self.rate_warning, calibrated,
+            self.config.mic_pa_per_full_scale if calibrated else 1.0,
             self.chunks, self.samples, self.dropped, self.late, self.bad, self.clipped,
             self.frames, self.squeal_frames, self.last_chunk_ns,
             np.nan if f is None else float(f.level_dba), np.nan if f is None else float(f.peak_freq_hz))

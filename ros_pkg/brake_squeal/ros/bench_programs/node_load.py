@@ -16,7 +16,8 @@ seconds at 1 MPa, and records
 * the number of SquealRisk messages received.
 
 Owns: the benchmark's input load and its latency, lag and risk-count measurement.
-May import: rclpy and the messages (it runs in its own interpreter), ``sim.cdr``, ``sim.topics``, ``ros.util``.
+May import: rclpy and the messages (it runs in its own interpreter), the core (``pcm``),
+``sim.cdr``, ``sim.topics``, ``ros.util``.
 
 Command line::
 
@@ -50,6 +51,7 @@ class _Microphone:
         import numpy as np
         from audio_common_msgs.msg import AudioDataStamped, AudioInfo
         from rclpy.qos import DurabilityPolicy, QoSProfile
+        from brake_squeal.pcm import encode
         from brake_squeal.sim.cdr import pack_audio_data_stamped
         self.rate, self.sent, self._pack = rate_hz, 0, pack_audio_data_stamped
         info = node.create_publisher(AudioInfo, TOPICS["audio_info"].name,
@@ -61,8 +63,8 @@ class _Microphone:
         n = int(rate_hz)                 # one second of signal, played in a loop
         t = np.arange(n) / rate_hz
         x = 0.1 * np.sin(2 * np.pi * 2000.0 * t) + 0.003 * np.random.default_rng(1).standard_normal(n)
-        pcm = np.round(x * 32767).astype("<i2").tobytes()
-        self.pcm = pcm + pcm             # a chunk may wrap around the end of the second
+        data, _clipped = encode(x, "S16LE")
+        self.pcm = data + data           # a chunk may wrap around the end of the second
 
     def poll(self, t):
         """Publish the chunks due at ``t`` [s] since the start."""
