@@ -121,7 +121,7 @@ TOPICS = {t.key: t for t in (
 )}
 #: Input keys of the engine (taken by the real-time thread), in the order it takes them.
 INPUTS = ("pressure", "wheel")
-#: Input keys of the measured side (taken by executor callbacks, never the real-time thread).
+#: Input keys of the measured side (taken by its own thread, never the real-time thread).
 MEASURED_INPUTS = tuple(k for k, t in TOPICS.items() if t.direction == "in" and k not in INPUTS)
 #: Output keys.
 OUTPUTS = tuple(k for k, t in TOPICS.items() if t.direction == "out")
