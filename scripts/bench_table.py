@@ -193,6 +193,39 @@ def rows(b):
                     f"{_f(cb.get('one_core_assessments_per_s'), ',.0f')} /s; cluster start "
                     f"{_f(cb.get('cluster_start_s'), '.2f')} s (not included); same results as in "
                     f"process: {'yes' if cb.get('same_as_in_process') else 'NO'}"))
+    out += _scaling_rows(b.get("scaling", {}))
+    return out
+
+
+#: The scaling section's rows: (key, what grows against what, the cost's format, the unit of
+#: size, the method).
+_SCALING = (("node_cpu_vs_modes", "node CPU at defaults against bank modes", ".1f", "mode",
+             "CPU over the load window, one run per size"),
+            ("matrix_wall_vs_applications", "`matrix` wall against J2521 applications", ".1f",
+             "application", "cluster up, one run per size"),
+            ("resimulate_wall_vs_recording_s", "`resimulate` wall against recorded seconds", ".2f",
+             "recorded s", "one core, kernels loaded"),
+            ("study_wall_vs_samples", "linear study (10 points) against samples, embedded Dask",
+             ".2f", "sample", "cluster start + study + close"))
+
+
+def _scaling_rows(sc):
+    """One row per row of the scaling section: the costs at the sizes and both fits."""
+    out = []
+    for key, what, fmt, per, how in _SCALING:
+        r = sc.get(key)
+        if not r:
+            continue
+        unit = "%" if r["cost_unit"].startswith("%") else f" {r['cost_unit']}"
+        sizes = " / ".join(f"{n:g}" for n in r["sizes"])
+        costs = " / ".join(f"{_f(c, fmt)}" for c in r["cost"])
+        out.append((f"how it grows: {what} ({sizes})",
+                    f"{costs}{unit}; exponent {_f(r['exponent_b'], '.2f')} (local "
+                    + ", ".join(_f(x, ".2f") for x in r["local_exponents"])
+                    + f"); c0 + c1 n: {_f(r['startup_c0'], fmt)}{unit} + "
+                      f"{_f(r['per_unit_c1'], '.3g')}{unit} per {per}",
+                    "", f"{how}; fits: log-log least squares, and least-squares line (max "
+                        f"residual {_f(100 * r['linear_residual_max_relative'], '.0f')} %)"))
     return out
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 import rostools
+from brake_squeal.ros import bench_scaling
 from brake_squeal.ros import benchmarks as bench
 from brake_squeal.ros.node_latency import _percentile, bench_node
 
@@ -65,6 +66,8 @@ SECTION_KEYS = {
                   "assessments_per_s", "workers", "cluster_start_s", "one_core_assessments_per_s",
                   "same_as_in_process", "method"},
     "simulate_end_to_end": {"10s", "30s", "ratio_target", "method"},
+    "scaling": {"node_cpu_vs_modes", "matrix_wall_vs_applications", "resimulate_wall_vs_recording_s",
+                "study_wall_vs_samples", "section_wall_s", "method"},
 }
 #: Keys of the objects inside the sections.
 NESTED_KEYS = {
@@ -85,6 +88,20 @@ NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | {"frequencies_hz"},
 NESTED_KEYS.update({("recording", c): {"messages_per_s", "MB_per_s", "file_MB"} for c in ("zstd", "lz4", "none")})
 NESTED_KEYS.update({("node", k): NODE_RUN_KEYS
                     for k in ("bank8", "wake_on_input", "latency_floor", "microphone_48k")})
+#: Every row of the scaling section: sizes, costs and the fits (bench_scaling.fit_growth).
+_SCALING_ROW = {"size_unit", "sizes", "cost_unit", "cost", "cost_per_unit", "exponent_b", "power_law_a",
+                "local_exponents", "startup_c0", "per_unit_c1", "linear_residual_rms",
+                "linear_residual_max_relative", "method"}
+NESTED_KEYS.update({
+    ("scaling", "node_cpu_vs_modes"): _SCALING_ROW | {"latency_p50_ms", "latency_p99_ms", "latency_n",
+                                                     "overruns", "coalescence_hz_mean", "duration_s",
+                                                     "step_speeds_m_s", "node_args"},
+    ("scaling", "matrix_wall_vs_applications"): _SCALING_ROW | {"braked_s", "cluster_start_s", "workers",
+                                                               "reused_matrix_section", "warmup_s"},
+    ("scaling", "resimulate_wall_vs_recording_s"): _SCALING_ROW | {"x_realtime", "warmup_s"},
+    ("scaling", "study_wall_vs_samples"): _SCALING_ROW | {"cluster_start_s", "study_s", "workers",
+                                                         "operating_points", "warmup_s"},
+})
 #: The only values that may be null: the echo in the node's place has no diagnostics.
 MAY_BE_NULL = {"node.latency_floor.lag_ms.first", "node.latency_floor.lag_ms.last",
                "node.latency_floor.lag_ms.max", "node.latency_floor.overruns"}
@@ -209,6 +226,23 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     assert out["detector"]["detect_audio_s_per_s"] > 0 and out["detector"]["stream_audio_s_per_s"] > 0
     assert nd["bank8"]["params_file"].endswith("bank_example.yaml")
     assert nd["latency_floor"]["process"].endswith("echo_floor") and nd["overruns"] is not None
+    # the scaling table: its quick sizes, a cost per size, the node at its defaults, the
+    # matrix section (13 applications, the first of each section) not taken for a point
+    sc, sizes = out["scaling"], bench_scaling.SCALING_SIZES_QUICK
+    for key, size_key in (("node_cpu_vs_modes", "node_modes"),
+                          ("matrix_wall_vs_applications", "matrix_applications"),
+                          ("resimulate_wall_vs_recording_s", "resimulate_recording_s"),
+                          ("study_wall_vs_samples", "study_samples")):
+        row = sc[key]
+        assert row["sizes"] == list(sizes[size_key]), key
+        assert len(row["cost"]) == len(row["sizes"]) == len(row["local_exponents"]) + 1, key
+        assert all(c > 0 for c in row["cost"]), (key, row["cost"])
+    sn = sc["node_cpu_vs_modes"]
+    assert sn["node_args"] == [] and sn["duration_s"] == bench.NODE_RUN_QUICK_S
+    assert all(n >= 1 for n in sn["latency_n"]), sn["latency_n"]          # the flag flips at every size
+    sm = sc["matrix_wall_vs_applications"]
+    assert sm["reused_matrix_section"] is False and sm["braked_s"] == sorted(sm["braked_s"])
+    assert sc["study_wall_vs_samples"]["operating_points"] == 10
 
     # the README's table: every row, no figure missing; a quick run is said so and not written
     table = _bench_table()
@@ -218,7 +252,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
               "replay_resimulate": 2, "node": 10, "detector": 1, "matrix": 2, "study": 3,
-              "calibrate": 1}
+              "calibrate": 1, "scaling": 4}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)
     (tmp_path / "bench.json").write_text(r.stdout)
@@ -276,3 +310,93 @@ def test_latency_floor_is_the_echo_in_the_nodes_place():
         assert 0.0 < lat["p50"] <= lat["p99"] <= lat["max"] <= lat_max, (key, lat, lat_max,
                                                                         probe.summary(t0, t1))
     assert res["lag_ms"] == {"first": None, "last": None, "max": None} and res["overruns"] is None
+
+
+# ------------------------------------------------------------------------------ scaling table
+def test_fit_growth_recovers_an_exact_power_law_and_line():
+    """The fits of every scaling row on costs with a known shape: a power law gives its
+    exponent (globally and between each pair of sizes) and a line its start-up and slope,
+    to rounding (1e-12: a few ulps of log and of the normal equations at these sizes)."""
+    n = [1.0, 8.0, 16.0, 32.0]
+    fit = bench_scaling.fit_growth(n, [3.0 * x ** 1.5 for x in n])
+    assert fit["exponent_b"] == pytest.approx(1.5, abs=1e-12)
+    assert fit["power_law_a"] == pytest.approx(3.0, rel=1e-12)
+    assert fit["local_exponents"] == pytest.approx([1.5] * 3, abs=1e-12)
+    line = bench_scaling.fit_growth(n, [2.0 + 0.5 * x for x in n])
+    assert line["startup_c0"] == pytest.approx(2.0, abs=1e-12)
+    assert line["per_unit_c1"] == pytest.approx(0.5, abs=1e-12)
+    assert line["linear_residual_rms"] < 1e-12 and line["linear_residual_max_relative"] < 1e-12
+    # a start-up the sizes have not outgrown: exponent below 1, local exponents rising to 1
+    loc = line["local_exponents"]
+    assert 0.0 < line["exponent_b"] < 1.0 and loc == sorted(loc) and loc[-1] < 1.0
+    # a cost that is not a line shows in the residuals; a power law with NaN where a cost <= 0
+    assert fit["linear_residual_max_relative"] > 0.1
+    zero = bench_scaling.fit_growth([1.0, 2.0, 3.0], [0.0, 1.0, 2.0])
+    assert math.isnan(zero["exponent_b"]) and zero["per_unit_c1"] == pytest.approx(1.0, abs=1e-12)
+    two = bench_scaling.fit_growth([10.0, 300.0], [1.0, 20.0])           # two sizes: exact line
+    assert two["linear_residual_rms"] < 1e-12
+    assert two["exponent_b"] == pytest.approx(math.log(20.0) / math.log(30.0), abs=1e-12)
+    for sizes, costs in (([1.0], [1.0]), ([1.0, 2.0], [1.0]), ([1.0, 1.0], [1.0, 2.0]),
+                         ([0.0, 2.0], [1.0, 2.0])):
+        with pytest.raises(ValueError):
+            bench_scaling.fit_growth(sizes, costs)
+
+
+def test_spread_schedule_keeps_the_mix_of_the_schedule():
+    """The matrix row's sizes: n applications evenly through the schedule, in order, with
+    about its braked seconds per application (within 10 % at 100 of 1909)."""
+    from brake_squeal.schedule import load_schedule
+    full = load_schedule("j2521")
+    apps = list(full.applications)
+    for n in (4, 13, 100, 500):
+        cut = bench_scaling.spread_schedule(full, n)
+        idx = [apps.index(a) for a in cut.applications]
+        assert len(cut) == n and idx[0] == 0 and idx == sorted(set(idx)), n
+    cut = bench_scaling.spread_schedule(full, 100)
+    assert cut.simulated_s / 100 == pytest.approx(full.simulated_s / len(full), rel=0.1)
+    assert bench_scaling.spread_schedule(full, len(full)) is full
+    with pytest.raises(ValueError):
+        bench_scaling.spread_schedule(full, 0)
+
+
+def test_the_matrix_sections_run_is_the_whole_schedules_point_only():
+    """The scaling row takes the matrix section's run for its last point when that section
+    ran the whole schedule in this invocation, not a --quick cut, not another size."""
+    from brake_squeal.schedule import load_schedule
+    full = load_schedule("j2521")
+    section = {"schedule": full.name, "applications": len(full), "simulated_s": full.simulated_s,
+               "wall_s": 12.5}
+    assert bench_scaling.matrix_point_of_section(section, full, len(full)) == (12.5, full.simulated_s)
+    assert bench_scaling.matrix_point_of_section(section, full, 500) is None
+    assert bench_scaling.matrix_point_of_section(None, full, len(full)) is None
+    quick = bench._first_of_each_section(full)
+    cut = {**section, "applications": len(quick), "simulated_s": quick.simulated_s}
+    assert bench_scaling.matrix_point_of_section(cut, full, len(full)) is None
+
+
+def test_the_node_rows_banks_have_the_mix_and_hopf_point_of_the_kernel_bank():
+    """8 modes: the kernel section's bank; 16 and 32: copies of its frequencies, every mode
+    at the paper's Hopf point (mu0), so that one speed step flips the flag at every size:
+    the bank's largest growth rate at 2.5 m/s above the node's squeal_on, at 3.5 below
+    squeal_off (F = 1 MPa at the node's force per pascal)."""
+    import numpy as np
+    from brake_squeal import assessment, cea
+    from brake_squeal.params import ModelParams
+    from brake_squeal.sim.config import NodeConfig
+    from brake_squeal.sim.risk import RiskThresholds
+    assert bench_scaling.scaled_frequencies_hz(8) == bench.BANK8_FREQUENCIES_HZ
+    with pytest.raises(ValueError):
+        bench_scaling.scaled_frequencies_hz(12)
+    mu0 = cea.hopf_point(ModelParams()).mu
+    thresholds, force = RiskThresholds(), 1e6 * NodeConfig().force_per_pascal
+    for n in (16, 32):
+        f = bench_scaling.scaled_frequencies_hz(n)
+        assert len(set(f)) == n and np.mean(f) == pytest.approx(np.mean(bench.BANK8_FREQUENCIES_HZ),
+                                                                 rel=0.02)
+        bank = bench.synthetic_bank(f)
+        hopf = [cea.hopf_point(p) for p in bank.modes]
+        assert [h.mu for h in hopf] == pytest.approx([mu0] * n, abs=1e-9)
+        assert [h.freq_hz for h in hopf] == pytest.approx(f, rel=2e-3)
+        lo, hi = bench_scaling.NODE_SPEEDS_M_S
+        growth, _ = assessment.assess_grid(assessment.param_matrix(bank.modes), [lo, hi], [force, force])
+        assert growth[:, 0].max() > thresholds.squeal_on and growth[:, 1].max() < thresholds.squeal_off

@@ -7,8 +7,8 @@ May import: ``assessment``, ``bank``, ``cea``, ``fe_cea``, ``fitting``, ``model`
 compiled assessment), ``transient``, ``sim.cdr``, ``sim.config``, ``sim.topics``,
 ``bag.reader``, ``bag.resimulate``, ``bag.writer``, ``batch.dyno``, ``batch.executor``,
 ``batch.study``, ``batch.calibrate``, ``batch.calibrate_search``, ``temperature``,
-``ros.node_latency``, ``ros.replay``, ``ros.util``; rclpy inside the DDS
-sections.
+``ros.bench_scaling`` (the ``scaling`` section), ``ros.node_latency``, ``ros.replay``,
+``ros.util``; rclpy inside the DDS sections.
 
 Each figure records how it was measured (repeats, statistic) and the machine.
 Timings are medians of several runs on one core (the process is pinned to one
@@ -705,15 +705,28 @@ def _bench_calibrate(quick=False):
                       f"apart); one core: one chunk in process, one run"}
 
 
+def _bench_scaling(quick=False, domain_id=None, earlier=None):
+    """How each cost grows with its size (:mod:`brake_squeal.ros.bench_scaling`): the node's
+    CPU against modes, the matrix against applications, resimulate against the recording's
+    length, a study against samples; the matrix section's run of this invocation (in
+    ``earlier``, the sections run so far) is the whole schedule's point."""
+    from brake_squeal.ros.bench_scaling import bench_scaling
+    return bench_scaling(quick=quick, domain_id=domain_id,
+                         matrix_section=(earlier or {}).get("matrix"))
+
+
 #: Benchmark sections by name, in run order: ``fn(quick=False)``; those in
-#: :data:`DDS_SECTIONS` also take ``domain_id`` (the ROS_DOMAIN_ID of their DDS traffic).
+#: :data:`DDS_SECTIONS` also take ``domain_id`` (the ROS_DOMAIN_ID of their DDS traffic),
+#: those in :data:`READING_SECTIONS` ``earlier`` (the sections already run in this invocation).
 SECTIONS = {"fit": _bench_fit, "transient": _bench_transient, "kernel": _bench_kernel,
             "recording": _bench_recording, "detector": _bench_detector,
             "replay_resimulate": _bench_replay_resim, "node": _bench_node,
             "matrix": _bench_matrix, "study": _bench_study, "calibrate": _bench_calibrate,
-            "simulate_end_to_end": _bench_simulate_end_to_end}
+            "simulate_end_to_end": _bench_simulate_end_to_end, "scaling": _bench_scaling}
 #: The sections that talk over DDS (the replay, the node runs).
-DDS_SECTIONS = ("replay_resimulate", "node")
+DDS_SECTIONS = ("replay_resimulate", "node", "scaling")
+#: The sections that read the figures of the sections run before them in the same invocation.
+READING_SECTIONS = ("scaling",)
 
 
 def _domain_id(text):
@@ -768,6 +781,8 @@ def main(argv=None):
         print(f"bench: {name} ...", file=sys.stderr)
         t0 = time.perf_counter()
         kw = {"domain_id": args.domain_id} if name in DDS_SECTIONS else {}
+        if name in READING_SECTIONS:
+            kw["earlier"] = {k: v for k, v in out.items() if k in SECTIONS}
         out[name] = SECTIONS[name](quick=args.quick, **kw)
         print(f"bench: {name} done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     print(f"bench: all done in {time.perf_counter() - t_all:.1f} s", file=sys.stderr)
