@@ -86,40 +86,43 @@ def rows(b):
     if nd and "node_cpu_percent_one_core" in nd:
         lat = nd.get("latency_ms", {})
         lag = nd.get("lag_ms", {})
-        out.append(("node CPU at 1 kHz inputs each, default rates",
-                    f"{_f(nd['node_cpu_percent_one_core'], '.1f')} % of one core", "< 30 %",
+        tg, met = nd.get("targets", {}), nd.get("met", {})
+
+        def _met(key):
+            return "" if key not in met else (" (met)" if met[key] else " (NOT met)")
+        out.append(("node CPU at 1 kHz inputs each, defaults (wake on input)",
+                    f"{_f(nd['node_cpu_percent_one_core'], '.1f')} % of one core{_met('cpu_percent_one_core')}",
+                    f"<= {_f(tg.get('cpu_percent_one_core'), '.0f')} %, <= `--periodic`",
                     f"{nd.get('duration_s', '-')} s run, {nd.get('placement', '')}"))
         out.append(("real-time lag first / last / max", f"{_f(lag.get('first'), '.1f')} / {_f(lag.get('last'), '.1f')} / "
                     f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
         flat = nd.get("flag_latency_ms", {})
-        out.append(("input-to-risk latency p50 / p99", _p50_p99(lat, '.1f'),
-                    "p99 < 5 ms", f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"
-                    + (f"; to the Bool flag {_p50_p99(flat, '.1f')}"
+        out.append(("input-to-risk latency p50 / p99", _p50_p99(lat, '.2f')
+                    + _met("latency_p50_ms") + _met("latency_p99_ms"),
+                    f"floor + 0.25 / floor p99 + 0.5 = {_f(tg.get('latency_p50_ms'), '.2f')} / "
+                    f"{_f(tg.get('latency_p99_ms'), '.2f')} ms",
+                    f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"
+                    + (f"; to the Bool flag {_p50_p99(flat, '.2f')}"
                        if flat else "")))
         bk = nd.get("bank8")
         if bk:
             blat = bk.get("latency_ms", {})
             out.append(("node CPU with the 8-mode example bank / ratio to one mode",
                         f"{_f(bk['node_cpu_percent_one_core'], '.1f')} % / "
-                        f"{_f(nd.get('bank8_cpu_ratio'), '.2f')}x", "<= 1.5x",
+                        f"{_f(nd.get('bank8_cpu_ratio'), '.2f')}x{_met('bank8_cpu_ratio')}",
+                        f"<= {_f(nd.get('bank8_cpu_ratio_target'), '.1f')}x",
                         f"same run; overruns {bk.get('overruns', '-')}"))
             out.append(("8-mode bank: input-to-risk latency p50 / p99",
-                        _p50_p99(blat, '.1f'), "as one mode",
+                        _p50_p99(blat, '.2f'), "as one mode",
                         f"steps {bk.get('step_speeds_m_s')} m/s, n = {blat.get('n', '-')}, "
                         f"max {_f(blat.get('max'), '.1f')} ms"))
-        wk = nd.get("wake_on_input")
-        if wk:
-            wlat = wk.get("latency_ms", {})
-            wflat = wk.get("flag_latency_ms", {})
-            out.append(("`--wake-on-input`: input-to-risk latency p50 / p99",
-                        _p50_p99(wlat, '.2f'),
-                        "p50 <= 0.5 ms, p99 <= 1 ms (issue 13: below this machine's floor)",
-                        f"same run, n = {wlat.get('n', '-')}, max {_f(wlat.get('max'), '.1f')} ms"
-                        + (f"; to the Bool flag {_p50_p99(wflat, '.2f')}" if wflat else "")))
-            out.append(("`--wake-on-input`: node CPU / ratio to the default",
-                        f"{_f(wk.get('node_cpu_percent_one_core'), '.1f')} % / "
-                        f"{_f(nd.get('wake_on_input_cpu_ratio'), '.2f')}x", "opt-in: it costs CPU",
-                        f"overruns {wk.get('overruns', '-')}"))
+        pr = nd.get("periodic")
+        if pr:
+            out.append(("`--periodic` (a step per block_period only): CPU / input-to-risk p50 / p99",
+                        f"{_f(pr.get('node_cpu_percent_one_core'), '.1f')} % / "
+                        f"{_p50_p99(pr.get('latency_ms', {}), '.2f')}", "the option",
+                        f"same run; the default's CPU is {_f(1 / nd['periodic_cpu_ratio'], '.2f')}x its"
+                        if nd.get("periodic_cpu_ratio") else "same run"))
         mic = nd.get("microphone_48k")
         if mic:
             out.append(("node CPU with a 48 kHz S16 microphone (J2521 detector) / without",

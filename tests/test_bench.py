@@ -47,9 +47,9 @@ SECTION_KEYS = {
     "recording": {"zstd", "lz4", "none", "read_messages_per_s", "method"},
     "replay_resimulate": {"resimulate_x_realtime", "resimulate_recording_s", "replay_max_x_realtime",
                           "replay_messages_per_s", "method"},
-    "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "wake_on_input",
-                             "wake_on_input_cpu_ratio", "latency_floor", "microphone_48k",
-                             "microphone_cpu_delta_percent"},
+    "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "periodic",
+                             "periodic_cpu_ratio", "latency_floor", "microphone_48k",
+                             "microphone_cpu_delta_percent", "targets", "met"},
     "detector": {"audio_s", "sample_rate_hz", "detect_audio_s_per_s", "stream_audio_s_per_s",
                  "stream_cpu_percent_at_real_time", "method"},
     "matrix": {"schedule", "applications", "simulated_s", "squealing", "occurrence_percent", "workers",
@@ -87,7 +87,12 @@ NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | {"frequencies_hz"},
                     ("simulate_end_to_end", "30s"): NESTED_KEYS[("simulate_end_to_end", "10s")]})
 NESTED_KEYS.update({("recording", c): {"messages_per_s", "MB_per_s", "file_MB"} for c in ("zstd", "lz4", "none")})
 NESTED_KEYS.update({("node", k): NODE_RUN_KEYS
-                    for k in ("bank8", "wake_on_input", "latency_floor", "microphone_48k")})
+                    for k in ("bank8", "periodic", "latency_floor", "microphone_48k")})
+NESTED_KEYS.update({("node", "targets"): {"cpu_percent_one_core", "latency_p50_ms", "latency_p99_ms",
+                                          "bank8_cpu_ratio"},
+                    ("node", "met"): {"cpu_percent_one_core", "cpu_not_above_periodic", "latency_p50_ms",
+                                      "latency_p99_ms", "bank8_cpu_ratio", "bank8_cpu_percent_one_core",
+                                      "bank8_latency_p50_ms", "bank8_latency_p99_ms"}})
 #: Every row of the scaling section: sizes, costs and the fits (bench_scaling.fit_growth).
 _SCALING_ROW = {"size_unit", "sizes", "cost_unit", "cost", "cost_per_unit", "exponent_b", "power_law_a",
                 "local_exponents", "startup_c0", "per_unit_c1", "linear_residual_rms",
@@ -215,13 +220,14 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
                                                                    ["steps_per_sample"]) == 8
     assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
     nd = out["node"]
-    runs = {"node": nd, "bank8": nd["bank8"], "wake_on_input": nd["wake_on_input"],
+    runs = {"node": nd, "bank8": nd["bank8"], "periodic": nd["periodic"],
             "latency_floor": nd["latency_floor"], "microphone_48k": nd["microphone_48k"]}
     for key, run in runs.items():
         assert run["duration_s"] == bench.NODE_RUN_QUICK_S, key
         assert run["latency_ms"]["n"] >= 1 and run["flag_latency_ms"]["n"] >= 1, (key, run["latency_ms"])
         assert 0.0 < run["node_cpu_percent_one_core"] < 200.0 and run["risk_rate_hz"] > 0, key
-    assert nd["wake_on_input"]["node_args"] == ["--wake-on-input"]
+    assert nd["periodic"]["node_args"] == ["--periodic"] and nd["node_args"] == []
+    assert set(nd["met"].values()) <= {True, False}
     assert nd["microphone_48k"]["microphone_hz"] == 48000.0 and nd["microphone_48k"]["microphone_chunks"] > 0
     assert out["detector"]["detect_audio_s_per_s"] > 0 and out["detector"]["stream_audio_s_per_s"] > 0
     assert nd["bank8"]["params_file"].endswith("bank_example.yaml")
@@ -251,7 +257,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
-              "replay_resimulate": 2, "node": 10, "detector": 1, "matrix": 2, "study": 3,
+              "replay_resimulate": 2, "node": 9, "detector": 1, "matrix": 2, "study": 3,
               "calibrate": 1, "scaling": 4}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)

@@ -484,7 +484,7 @@ def test_disk_full_under_the_recorder_keeps_publishing_and_reports_error(tmp_pat
     assert rate >= 0.98 * 1000 * (1 - held / span), (rate, held, span)
     risk_after = [r for r in out["risk"] if r["t"] > t_full + 0.5]
     assert len(risk_after) >= 0.9 * 50 * (span - held), (len(risk_after), held, span)
-    assert all(r["level"] == 2 for r in risk_after)
+    assert all(r["level"] == 2 for r in risk_after), [r for r in risk_after if r["level"] != 2][:3]
     assert out["vib_nonfinite"] == 0
     assert all(d["status"]["brake_squeal_node: integrator"]["level"] == 0 for d in diag)
     counts = ft.final_counts(node.log)

@@ -164,9 +164,13 @@ def _node_arguments(p):
     p.add_argument("--managed", action="store_true",
                    help="a lifecycle (managed) node: starts unconfigured; configure, activate, "
                         "deactivate, cleanup, shutdown through ~/change_state")
-    p.add_argument("--wake-on-input", action="store_true",
-                   help="wake per input arrival and assess at once when it moves the risk: "
-                        "lower input-to-risk latency, more CPU (default: a tick per block_period)")
+    tick = p.add_mutually_exclusive_group()
+    tick.add_argument("--periodic", action="store_false", dest="wake_on_input",
+                      help="step only every block_period (2 ms): the risk of a new input waits "
+                           "for the next step (default: wake on each input arrival and step at "
+                           "once when it moves the risk)")
+    tick.add_argument("--wake-on-input", action="store_true", dest="wake_on_input", default=True,
+                      help="wake on each input arrival (the default)")
     p.add_argument("--lock-parameters", action="store_true",
                    help="once the node is configured (the managed node: at configure) refuse "
                         "every parameter set with 'parameters are locked', except the names in "

@@ -341,6 +341,8 @@ def _bench_replay_resim(quick=False, domain_id=None):
 
 #: Measured load of each node run of the ``node`` section [s] (full / ``--quick``).
 NODE_RUN_S, NODE_RUN_QUICK_S = 60.0, 3.0
+#: Issue 23: the node at its defaults (wake on input) within this share of one core [%].
+NODE_CPU_TARGET_PERCENT = 20.0
 
 
 #: Audio the detector benchmark analyses [s] (48 kHz mono).
@@ -380,11 +382,14 @@ def _bench_detector(quick=False):
 
 
 def _bench_node(quick=False, domain_id=None):
-    """The node with the paper's mode and with the 8-mode example bank, the paper's mode
-    with ``--wake-on-input`` (latency against CPU) and with a 48 kHz microphone (its CPU
-    with the J2521 detector at work), and the latency floor (an rclpy echo in
-    the node's place, :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one
-    after the other, on ``domain_id`` if given)."""
+    """The node at its defaults (wake on input) with the paper's mode and with the 8-mode
+    example bank, the paper's mode with ``--periodic`` (a step per block_period only, the
+    default before issue 23) and with a 48 kHz microphone (its CPU with the J2521 detector
+    at work), and the latency floor (an rclpy echo in the node's place,
+    :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one after the
+    other, on ``domain_id`` if given). ``targets`` are issue 23's at defaults: CPU, p50 and
+    p99 latency against the floor of the same run, and the bank's CPU ratio; ``met`` says
+    which hold in this run."""
     from brake_squeal.params import PAPER_PARAMS_FILE
     from brake_squeal.ros.node_latency import bench_node
     kw = {"duration": NODE_RUN_QUICK_S if quick else NODE_RUN_S, "domain_id": domain_id}
@@ -392,19 +397,31 @@ def _bench_node(quick=False, domain_id=None):
     # the bank squeals below 6.66 m/s (its highest mode, mode_35): step across that
     bank = bench_node(params_file=PAPER_PARAMS_FILE.parent / "bank_example.yaml",
                       speeds=(6.0, 7.5), **kw)
-    wake = bench_node(node_args=["--wake-on-input"], **kw)
+    periodic = bench_node(node_args=["--periodic"], **kw)
     mic = bench_node(mic_rate_hz=48000.0, **kw)
     floor = bench_node(floor=True, **kw)
-    return {**single, "bank8": bank,
-            "bank8_cpu_ratio": bank["node_cpu_percent_one_core"] / single["node_cpu_percent_one_core"],
-            "bank8_cpu_ratio_target": 1.5,
-            "wake_on_input": wake,
-            "wake_on_input_cpu_ratio": wake["node_cpu_percent_one_core"]
-            / single["node_cpu_percent_one_core"],
+    cpu = single["node_cpu_percent_one_core"]
+    targets = {"cpu_percent_one_core": NODE_CPU_TARGET_PERCENT,
+               "latency_p50_ms": floor["latency_ms"]["p50"] + 0.25,
+               "latency_p99_ms": floor["latency_ms"]["p99"] + 0.5,
+               "bank8_cpu_ratio": 1.3}
+    ratio = bank["node_cpu_percent_one_core"] / cpu
+    met = {"cpu_percent_one_core": cpu <= targets["cpu_percent_one_core"],
+           "cpu_not_above_periodic": cpu <= periodic["node_cpu_percent_one_core"],
+           "latency_p50_ms": single["latency_ms"]["p50"] <= targets["latency_p50_ms"],
+           "latency_p99_ms": single["latency_ms"]["p99"] <= targets["latency_p99_ms"],
+           "bank8_cpu_ratio": ratio <= targets["bank8_cpu_ratio"],
+           "bank8_cpu_percent_one_core": bank["node_cpu_percent_one_core"] <= 1.3 * targets[
+               "cpu_percent_one_core"],
+           "bank8_latency_p50_ms": bank["latency_ms"]["p50"] <= targets["latency_p50_ms"],
+           "bank8_latency_p99_ms": bank["latency_ms"]["p99"] <= targets["latency_p99_ms"]}
+    return {**single, "bank8": bank, "bank8_cpu_ratio": ratio,
+            "bank8_cpu_ratio_target": targets["bank8_cpu_ratio"],
+            "periodic": periodic,
+            "periodic_cpu_ratio": periodic["node_cpu_percent_one_core"] / cpu,
             "microphone_48k": mic,
-            "microphone_cpu_delta_percent": mic["node_cpu_percent_one_core"]
-            - single["node_cpu_percent_one_core"],
-            "latency_floor": floor}
+            "microphone_cpu_delta_percent": mic["node_cpu_percent_one_core"] - cpu,
+            "latency_floor": floor, "targets": targets, "met": met}
 
 
 @contextlib.contextmanager

@@ -72,7 +72,7 @@ class BrakeSquealLifecycleNode(NodeCore, LifecycleNode):
 
     _LENIENT_DECLARE = True
 
-    def __init__(self, overrides=None, param_errors=None, wake_on_input=False, **kwargs):
+    def __init__(self, overrides=None, param_errors=None, wake_on_input=True, **kwargs):
         over = []
         errors = dict(param_errors or {})
         for k, v in (overrides or {}).items():

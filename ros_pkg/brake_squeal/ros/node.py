@@ -90,7 +90,7 @@ def _values_from_file(path):
         return known, {str(path): str(exc)}
 
 
-def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_input=False,
+def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_input=True,
         lock_parameters=False):
     """Run the node until shutdown (Ctrl-C, SIGTERM).
 
@@ -107,7 +107,8 @@ def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_inp
         unconfigured and waits for transitions; Ctrl-C / SIGTERM runs the shutdown
         transition (recording closed) before it exits.
     wake_on_input : bool
-        Wake the real-time thread per input arrival (see :class:`BrakeSquealNode`).
+        Wake the real-time thread per input arrival (the default; False: ``--periodic``,
+        see :class:`BrakeSquealNode`).
     lock_parameters : bool
         Lock the parameters once configured (parameter ``lock_parameters``; true here wins
         over a file or ``-p lock_parameters:=false``).
@@ -137,7 +138,7 @@ def run(params_file=None, ros_args=None, record=None, managed=False, wake_on_inp
     return _run_plain(args, overrides, wake_on_input)
 
 
-def _run_plain(args, overrides, wake_on_input=False):
+def _run_plain(args, overrides, wake_on_input=True):
     """:func:`run` of the plain node: spin until Ctrl-C / SIGTERM, then destroy the node
     (its teardown: the recording closed, the final counts logged)."""
     rclpy.init(args=args)
@@ -167,7 +168,7 @@ def _run_plain(args, overrides, wake_on_input=False):
     return 0
 
 
-def _run_managed(args, overrides, errors, wake_on_input=False):
+def _run_managed(args, overrides, errors, wake_on_input=True):
     """:func:`run` of the managed node: spin until SIGINT/SIGTERM, then the shutdown
     transition (rclpy's own signal handlers are off, so the context is still up for it and
     its transition event)."""
@@ -211,8 +212,11 @@ def _build_parser(managed=False):
     if not managed:
         ap.add_argument("--managed", action="store_true",
                         help="a lifecycle node: starts unconfigured, driven by ~/change_state")
-    ap.add_argument("--wake-on-input", action="store_true",
-                    help="wake per input arrival: lower input-to-risk latency, more CPU")
+    tick = ap.add_mutually_exclusive_group()
+    tick.add_argument("--periodic", action="store_false", dest="wake_on_input",
+                      help="step only every block_period (default: wake on each input arrival)")
+    tick.add_argument("--wake-on-input", action="store_true", dest="wake_on_input", default=True,
+                      help="wake on each input arrival (the default)")
     ap.add_argument("--lock-parameters", action="store_true",
                     help="once configured, refuse every parameter set ('parameters are locked') "
                          "except the names in the parameter unlocked_parameters")

@@ -30,7 +30,8 @@ class BrakeSquealNode(NodeCore, Node):
         Start the real-time thread.
     wake_on_input : bool
         Wake the real-time thread per input arrival and step at once when an input moves
-        the risk (lower input-to-risk latency, more CPU); default: a step per block_period.
+        the risk (the default: input-to-risk latency without the wait for the next step);
+        False (``--periodic``): a step per block_period only.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``context``, ``namespace``, ...).
 
@@ -40,7 +41,7 @@ class BrakeSquealNode(NodeCore, Node):
         Invalid initial parameters.
     """
 
-    def __init__(self, overrides=None, start=True, wake_on_input=False, **kwargs):
+    def __init__(self, overrides=None, start=True, wake_on_input=True, **kwargs):
         over = [Parameter(k, value=coerce_value(k, v)) for k, v in (overrides or {}).items()]
         Node.__init__(self, NODE_NAME, parameter_overrides=over, **kwargs)
         self._init_core()

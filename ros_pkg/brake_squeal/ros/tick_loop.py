@@ -16,23 +16,30 @@ use_sim_time). The engine assesses the new inputs before it integrates
 (``Engine.assess``, then ``Engine.advance``): the thread publishes the risk and a
 squeal-flag change as soon as they are known, then the states (raw CDR from the same
 packers ``resimulate`` uses, when they match this RMW), and records the step's inputs and
-then its messages in the file order ``resimulate`` writes. With ``--wake-on-input`` the
-thread also waits on the two subscriptions: it takes each input as it arrives and steps
-at once when it moves the risk (``Engine.moves``), so the latency loses the wait for the
-next step, for a wake-up per sample (more CPU; a periodic step due within half a period
-is taken at such a wake-up). The regular executor (main thread) keeps the parameter
+then its messages in the file order ``resimulate`` writes. By default (wake on input) the
+thread also waits on the two subscriptions: it takes each input as it arrives (only from
+the subscriptions the wait set found ready) and steps at once when it moves the risk
+(``Engine.moves``), so the latency loses the wait for the next step; a periodic step due
+within half a period is taken at such a wake-up, so input wake-ups replace timer
+wake-ups. ``--periodic`` waits on the timer only (a step per ``block_period``). The
+thread holds the rcl handles it uses for its lifetime and publishes on the rcl
+publishers directly (no per-message handle context or type check). The regular executor (main thread) keeps the parameter
 services, /clock and the diagnostics timer, so neither side blocks the other.
 
-May import: ``ros.rcl_adapter``, ``sim.outputs``, ``sim.topics``.
+May import: ``ros.rcl_adapter``, ``sim.outputs``, ``sim.topics``; the standard library
+(``ctypes`` for the thread's OS name).
 """
 
 import contextlib
+import ctypes
+import ctypes.util
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
 
 from brake_squeal.ros import rcl_adapter
-from brake_squeal.sim.outputs import step
+from brake_squeal.sim.outputs import RAW_PACKERS, step
 from brake_squeal.sim.topics import INPUT_DEPTH
 
 __all__ = ["TickLoop"]
@@ -57,6 +64,17 @@ class _Schedule:
     waiting: list = field(default_factory=list)
 
 
+def _name_os_thread(name):
+    """Give the calling thread ``name`` in the OS too (Linux ``prctl(PR_SET_NAME)``; Python
+    names only its own thread object), so per-thread tools show the real-time thread."""
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+            libc.prctl(15, name.encode()[:15], 0, 0, 0)      # PR_SET_NAME
+        except (OSError, AttributeError):
+            pass
+
+
 class TickLoop:
     """Mixin: the real-time thread (see the module docstring).
 
@@ -65,8 +83,10 @@ class TickLoop:
     with ``_msg_types[key]`` their classes), and :meth:`_apply_pending`.
     """
 
-    #: Wake the real-time thread per input arrival (``--wake-on-input``); default: periodic.
-    wake_on_input = False
+    #: Wake the real-time thread per input arrival (the default); False: ``--periodic``.
+    wake_on_input = True
+    #: The thread's name, also the OS's (``top -H``, ``/proc/<pid>/task/*/comm``; 15 bytes).
+    _thread_name = "brake_squeal_rt"
 
     def _init_loop(self):
         """The thread's state before any set-up."""
@@ -93,7 +113,7 @@ class TickLoop:
             self._running = True
             if self._wake is None:
                 self._wake = rcl_adapter.guard_condition(self.context)
-            self._thread = threading.Thread(target=self._run, name="brake_squeal_rt", daemon=True)
+            self._thread = threading.Thread(target=self._run, name=self._thread_name, daemon=True)
             self._thread.start()
 
     def _on_context_shutdown(self):
@@ -123,13 +143,21 @@ class TickLoop:
         started: the inputs are not waited on (they wait for it, as steps do; checked at
         each periodic step). The loop survives any error (counted, logged).
         """
-        handles = [h for _key, h in self._inputs] if self.wake_on_input else []
+        _name_os_thread(self._thread_name)
+        inputs = [h for _key, h in self._inputs]
+        handles = inputs if self.wake_on_input else []
         ws = rcl_adapter.wait_set(len(handles), 1, self.context)
         schedule = _Schedule(next_tick=time.monotonic(),
                              live=self._clock_handle.get_now().nanoseconds > 0)
-        with contextlib.ExitStack() as keep:     # the handles stay valid while waited on
-            for h in (*handles, self._wake, self.context.handle):
+        raw = self._packers is RAW_PACKERS
+        with contextlib.ExitStack() as keep:     # the handles stay valid while the thread uses them
+            for h in (*inputs, *(p.handle for p in self._pubs.values()), self._wake,
+                      self.context.handle):
                 keep.enter_context(h)
+            # publish straight on the rcl publishers (rclpy's Publisher.publish: a type check
+            # and a handle context per message): raw CDR or message objects, per _packers
+            self._publish = {key: (p.handle.publish_raw if raw else p.handle.publish)
+                             for key, p in self._pubs.items()}
             while self._running:      # cleared by stop() and on context shutdown
                 try:
                     if not self._pass(ws, handles, schedule):
@@ -158,8 +186,7 @@ class TickLoop:
             ws.wait(int((schedule.next_tick - mono) * 1e9))
             if not self._running:
                 return False
-            # (no get_ready_entities: taking costs less than asking which is ready)
-            new = self._take() if handles and schedule.live else None
+            new = self._take(ws) if handles and schedule.live else None
             if not new:
                 return True           # the timeout: the periodic step
             schedule.waiting.extend(new)
@@ -192,17 +219,22 @@ class TickLoop:
         return True
 
     # ------------------------------------------------------------ one step
-    def _take(self):
-        """The input payloads queued since the last take, as ``(key, raw)`` (the loop of
-        :func:`~brake_squeal.ros.util.take_all`, inlined: it runs per input arrival); a
-        queue found full is counted by the engine."""
+    def _take(self, ws=None):
+        """The input payloads queued since the last take, as ``(key, raw)``; with the wait set
+        ``ws`` just waited on, only from the subscriptions it found ready (one ``is_ready``
+        instead of an empty take per idle input). The loop of
+        :func:`~brake_squeal.ros.util.take_all`, inlined: it runs per input arrival; the handles
+        are held by :meth:`_run`. A queue found full is counted by the engine."""
         samples = []
         append = samples.append
-        for key, handle in self._inputs:
-            typ, k = self._msg_types[key], 0
+        types = self._msg_types
+        for i, (key, handle) in enumerate(self._inputs):
+            if ws is not None and not ws.is_ready("subscription", i):
+                continue
+            typ, k = types[key], 0
+            take = handle.take_message
             while k < 4 * INPUT_DEPTH:
-                with handle:
-                    r = handle.take_message(typ, True)
+                r = take(typ, True)
                 if r is None:
                     break
                 append((key, r[0]))
@@ -241,7 +273,7 @@ class TickLoop:
         """Publish one :class:`~brake_squeal.sim.outputs.OutputMessage` of a step (its CDR:
         from the raw packers when they match this RMW, else rclpy's serialisation of a
         message object: ``_packers``)."""
-        self._pubs[message.key].publish(message.data)
+        self._publish[message.key](message.data)
         self.published[message.key] += 1
 
     def _record(self, messages):
