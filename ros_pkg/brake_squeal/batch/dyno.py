@@ -402,9 +402,9 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
             mask[:, 1:, :length] = fm[:, :, tick_of] & valid[:, None, :]
         hot = np.flatnonzero(mask[:, 0, :length].any(axis=1) if rows == 1
                              else mask[:, :, :length].any(axis=(1, 2)))
-        for j in hot:
-            seg = (y[j] * mask[j]).reshape(rows, _SEGS, NFFT) * _HANN
-            psd[j] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=1)
+        if hot.size:         # the flagged applications' spectra, all in one transform
+            seg = (y[hot] * mask[hot]).reshape(hot.size, rows, _SEGS, NFFT) * _HANN
+            psd[hot] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=2)
     return _records(apps, banks, flags, fb, bp, (peak, mode_peak, psd, diverged), fs, min_squeal_s)
 
 
@@ -446,15 +446,54 @@ def _records(apps, banks, flags, fb, bp, sums, fs, min_squeal_s):
                           "peak_y_dot": float(mode_peak[j, i])})
         lv = level_db(peak[j])
         records.append({
-            "section": a.section, "index": int(a.index), "kind": a.kind,
-            "speed": float(a.speed_from), "speed_to": float(a.speed_to),
-            "pressure": float(a.pressure),
-            "temperature": None if math.isnan(a.temperature) else float(a.temperature),
-            "squeal": bool(squeal), "squeal_s": float(bank_s),
+            **_labels(a), "squeal": bool(squeal), "squeal_s": float(bank_s),
             "freq_hz": dominant_frequency(psd[j, 0], fs, NFFT) if squeal else None,
             "peak_y_dot": float(peak[j]), "level_db": lv if math.isfinite(lv) else None,
             "modes": modes, "diverged": bool(diverged[j])})
     return records
+
+
+def _labels(a):
+    """The fields of a record that name its application (the rest are its results)."""
+    return {"section": a.section, "index": int(a.index), "kind": a.kind,
+            "speed": float(a.speed_from), "speed_to": float(a.speed_to),
+            "pressure": float(a.pressure),
+            "temperature": None if math.isnan(a.temperature) else float(a.temperature)}
+
+
+def _distinct(apps, banks):
+    """The distinct applications of ``apps`` (``banks``: each one's bank at its temperature).
+
+    Every application runs alone from rest, so two with the same bank and the same inputs
+    (kind, speeds, pressure, duration) have the same results: a schedule's repeats (the same
+    application at another temperature of a flat table, in another section) are simulated
+    once.
+
+    Returns
+    -------
+    (list of int, list of int)
+        The index of the first of each distinct application, and for every application
+        the position of its distinct one in that list.
+    """
+    first, where, of = [], {}, []
+    for j, (a, b) in enumerate(zip(apps, banks)):
+        key = (b, a.kind, a.speed_from, a.speed_to, a.pressure, a.duration)
+        k = where.get(key)
+        if k is None:
+            k = where[key] = len(first)
+            first.append(j)
+        of.append(k)
+    return first, of
+
+
+def _expand(records, apps, first, of):
+    """Every application's record from its distinct one's (:func:`_distinct`), named after it."""
+    out = []
+    for j, (a, k) in enumerate(zip(apps, of)):
+        r = records[k]
+        out.append(r if first[k] == j else
+                   {**r, **_labels(a), "modes": [dict(m) for m in r["modes"]]})
+    return out
 
 
 def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S):
@@ -481,16 +520,19 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
     -------
     list of dict
         One record per application, in order (:mod:`brake_squeal.noise_report`), plus
-        ``diverged`` (a mode's state blew up; it was stopped there).
+        ``diverged`` (a mode's state blew up; it was stopped there). Repeats of an
+        application are simulated once (:func:`_distinct`).
     """
     bank = Bank.of(bank)
     config = NodeConfig() if config is None else config
     table = TemperatureTable() if table is None else table
-    apps = list(applications)
-    if not apps:
+    every = list(applications)
+    if not every:
         return []
-    check_applications(apps, config)
-    banks = [table.bank_at(bank, a.temperature) for a in apps]
+    check_applications(every, config)
+    every_bank = [table.bank_at(bank, a.temperature) for a in every]
+    first, of = _distinct(every, every_bank)
+    apps, banks = [every[j] for j in first], [every_bank[j] for j in first]
     plans = [_cache(b).plan(config.steps_per_period) for b in banks]
     flags = [flag_timeline(b, config, a) for b, a in zip(banks, apps)]
     out = [None] * len(apps)
@@ -500,7 +542,7 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
                          [flags[j] for j in idx], config, min_squeal_s)
         for j, r in zip(idx, recs):
             out[j] = r
-    return out
+    return _expand(out, every, first, of)
 
 
 # --------------------------------------------------------------------------- the runner
@@ -551,20 +593,29 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
                                   min_squeal_s=min_squeal_s, on_progress=on_progress, executor=ex)
         executor = Executor("in-process", 1)
     t0 = time.perf_counter()
+    tbl = TemperatureTable() if table is None else table
+    first, of = _distinct(apps, [tbl.bank_at(bank, a.temperature) for a in apps])
+    # the distinct applications, longest first: chunks of similar lengths, the long ones
+    # started first (results do not depend on the order)
+    order = sorted(range(len(first)), key=lambda k: -apps[first[k]].duration)
+    repeats = np.bincount(np.asarray(of, dtype=np.int64), minlength=len(first))
     n_workers = executor.workers
     if chunk_size is None:
         chunk_size = 64 if executor.kind == "in-process" else \
-            max(8, min(64, -(-len(apps) // (4 * n_workers))))
+            max(8, min(64, -(-len(order) // (4 * n_workers))))
     chunk_size = max(1, int(chunk_size))
-    chunks = [apps[i:i + chunk_size] for i in range(0, len(apps), chunk_size)]
+    chunks = [order[i:i + chunk_size] for i in range(0, len(order), chunk_size)]
     done = [0]
 
     def progress(i, _records):
-        done[0] += len(chunks[i])
+        done[0] += int(repeats[chunks[i]].sum())
         if on_progress:
             on_progress(done[0])
 
-    parts = executor.map(_matrix_task, (bank, config, table, min_squeal_s), chunks,
-                         on_progress=progress)
-    results = [r for p in parts for r in p]
-    return results, time.perf_counter() - t0
+    parts = executor.map(_matrix_task, (bank, config, table, min_squeal_s),
+                         [[apps[first[k]] for k in c] for c in chunks], on_progress=progress)
+    distinct = [None] * len(first)
+    for c, part in zip(chunks, parts):
+        for k, r in zip(c, part):
+            distinct[k] = r
+    return _expand(distinct, apps, first, of), time.perf_counter() - t0
