@@ -4,7 +4,7 @@ Owns: the drivers :func:`simulate` (constant inputs), :func:`simulate_series` (z
 hold input series), :func:`simulate_ensemble` (independent members in parallel) and
 :func:`simulate_bank` (every mode of a bank in one kernel call), the run guards
 (:data:`MAX_STEPS`, :data:`MAX_SAMPLES`, :func:`steps_for`) and :func:`run_ensemble_block`
-(one block of ensemble members, for callers that step an ensemble themselves). The public
+(one block of ensemble members as SIMD lanes, for callers that step an ensemble themselves). The public
 drivers module: it re-exports the integrator objects and results
 (:mod:`brake_squeal.integrators`) and the kernels' public names
 (:mod:`brake_squeal.transient_kernels`), so ``transient.simulate``,
@@ -36,7 +36,7 @@ from brake_squeal.integrators import (DEFAULT_STEPS_PER_PERIOD, BankIntegrator, 
                                       bank_default_dt, default_dt, initial_state,
                                       reference_frequency_hz, reference_mode)
 from brake_squeal.transient_kernels import (PARAM_VECTOR_COLUMNS, param_vector, rhs, rk4_ensemble,
-                                            rk4_segments, warm_up, warm_up_bank)
+                                            rk4_lanes, rk4_segments, warm_up, warm_up_bank)
 from brake_squeal.validation import check_nonnegative, check_positive
 
 __all__ = [  # the drivers, then what they re-export
@@ -87,33 +87,35 @@ def _decimation_for(n_steps, decimation, max_samples):
     return decimation
 
 
-def run_ensemble_block(states, pvs, dts, seg_v, seg_f, seg_steps, decimation, out, out_mu, status):
-    """Advance independent single-mode members in parallel (numba's threads), in place.
+def run_ensemble_block(states, pvs, dts, seg_v, seg_f, seg_samples, decimation, out_y, status):
+    """Advance independent single-mode members as SIMD lanes (groups of
+    :data:`~brake_squeal.transient_kernels.ENSEMBLE_LANES`, the groups over numba's threads), in
+    place: :func:`~brake_squeal.transient_kernels.rk4_lanes`.
 
-    Each member starts a new decimation phase (its first sample after ``decimation`` steps).
+    Every member samples on the same grid (the segments' samples follow each other) until
+    its end: a member's segment has the common number of samples or fewer (its last), then 0.
 
     Parameters
     ----------
     states : ndarray, shape (n, 4)
         Members' states (X, Y, X', Y') [m, m, m/s, m/s], advanced in place.
     pvs : ndarray, shape (n, 14)
-        Parameter vectors (:func:`param_vector`).
+        Parameter vectors (:func:`param_vector`), one friction law.
     dts : ndarray, shape (n,)
         Steps [s].
     seg_v, seg_f : ndarray, shape (n, n_seg)
         Disc speed [m/s] and brake force [N] of each segment of constant inputs.
-    seg_steps : ndarray of int64, shape (n, n_seg)
-        Steps of each segment.
+    seg_samples : ndarray of int64, shape (n, n_seg)
+        Output samples of each segment.
     decimation : int
-        A sample after every ``decimation``-th step.
-    out : ndarray, shape (n, m, 4)
-    out_mu : ndarray, shape (n, m)
-        Samples and their friction coefficient (at most ``m`` a member).
+        Steps per output sample.
+    out_y : ndarray, shape (n, m)
+        Y' [m/s] at each sample from column 0 (columns a member does not reach: untouched).
     status : ndarray of int64, shape (n,)
-        Set to 1 for a member that stopped at a non-finite or blown-up state (left at its
-        last good step), else 0.
+        In: 1 for a member already stopped (it takes no step). Out: also 1 for a member that
+        reached a non-finite or blown-up state in this call (its later samples: not written).
     """
-    rk4_ensemble(states, pvs, dts, seg_v, seg_f, seg_steps, decimation, out, out_mu, status)
+    rk4_lanes(states, pvs, dts, seg_v, seg_f, seg_samples, decimation, out_y, status)
 
 
 def simulate_series(p, t_knots, speed, force, duration, dt=None,

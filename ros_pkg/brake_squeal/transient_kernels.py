@@ -157,6 +157,117 @@ def rk4_ensemble(states, pvs, dts, seg_v, seg_f, seg_steps, decim, out, out_mu, 
         status[i] = st
 
 
+#: Members of :func:`rk4_lanes` per group of SIMD lanes (a compile-time constant: every member,
+#: padded or not, runs in the loop's vector body; a multiple of the widest vector, 8 doubles).
+ENSEMBLE_LANES = 16
+__all__ += ["rk4_lanes", "ENSEMBLE_LANES"]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _lanes_run(g0, members, seg, out_y, status, signed):
+    """Members ``g0 .. g0 + ENSEMBLE_LANES - 1`` of :func:`rk4_lanes` (those past ``n``: padding
+    lanes with ``h = 0``), advanced together, each lane one member. ``members`` = (states,
+    pvs, dts), ``seg`` = (seg_v, seg_f, seg_samples, decim); ``signed`` a constant in each
+    caller (the lane loop then has no branch on the law and vectorises)."""
+    states, pvs, dts = members
+    seg_v, seg_f, seg_samples, decim = seg
+    n, n_seg = states.shape[0], seg_v.shape[1]
+    L = ENSEMBLE_LANES
+    s = np.zeros((4, L))
+    lane_k = np.empty((LANE_CONSTANTS, L))
+    hs = np.zeros(L)
+    bad = np.zeros(L)
+    cnt = np.zeros(L, dtype=np.int64)
+    for i in range(L):
+        m = g0 + i
+        if m < n:
+            s[0, i], s[1, i], s[2, i], s[3, i] = states[m, 0], states[m, 1], states[m, 2], states[m, 3]
+    pos = 0
+    for sg in range(n_seg):
+        m_max = 0
+        for i in range(L):
+            m = min(g0 + i, n - 1)       # padding lanes: the last member's constants, no steps
+            _bank_lane_constants(pvs[m:m + 1], seg_v[m, sg], seg_f[m, sg], lane_k[:, i:i + 1])
+            cnt[i] = seg_samples[g0 + i, sg] if g0 + i < n and status[g0 + i] == 0 else 0
+            m_max = max(m_max, cnt[i])
+        for smp in range(m_max):
+            for i in range(L):
+                hs[i] = dts[min(g0 + i, n - 1)] if smp < cnt[i] else 0.0
+            for _j in range(decim):
+                for i in range(L):
+                    nx, ny, nxd, nyd = _rk4_step(_lane(lane_k, i, signed), hs[i],
+                                                 s[0, i], s[1, i], s[2, i], s[3, i])
+                    s[0, i], s[1, i], s[2, i], s[3, i] = nx, ny, nxd, nyd
+                    ok = ((abs(nx) < _BLOWUP) & (abs(ny) < _BLOWUP) & (abs(nxd) < _BLOWUP)
+                          & (abs(nyd) < _BLOWUP))
+                    bad[i] += 0.0 if ok else 1.0
+            for i in range(L):
+                m = g0 + i
+                if m < n and smp < cnt[i]:
+                    out_y[m, pos + smp] = s[3, i]
+                    if bad[i] != 0.0:
+                        status[m] = 1     # stopped: its samples from here on are not written
+                        cnt[i] = 0
+        pos += m_max
+    for i in range(L):
+        m = g0 + i
+        if m < n:
+            states[m, 0], states[m, 1], states[m, 2], states[m, 3] = s[0, i], s[1, i], s[2, i], s[3, i]
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _lanes_paper(g0, states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
+    """A group of :func:`rk4_lanes` with the 'paper' friction law."""
+    _lanes_run(g0, (states, pvs, dts), (seg_v, seg_f, seg_samples, decim), out_y, status, False)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _lanes_signed(g0, states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
+    """A group of :func:`rk4_lanes` with the 'signed' friction law (libm tanh per lane)."""
+    _lanes_run(g0, (states, pvs, dts), (seg_v, seg_f, seg_samples, decim), out_y, status, True)
+
+
+@numba.njit(cache=True, parallel=True)
+def rk4_lanes(states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
+    """Independent single-mode members as SIMD lanes: groups of :data:`ENSEMBLE_LANES` members
+    advance together (one vectorised RK4 step of every lane at a time), the groups in parallel
+    over numba's threads. The block form of :func:`rk4_ensemble` for the noise matrix: every
+    member samples on the same grid and has the same decimation.
+
+    Parameters
+    ----------
+    states : ndarray, shape (n, 4)
+        Members' states (X, Y, X', Y') [m, m, m/s, m/s], advanced in place.
+    pvs : ndarray, shape (n, 14)
+        Parameter vectors (:func:`param_vector`), all of one friction law.
+    dts : ndarray, shape (n,)
+        Steps [s].
+    seg_v, seg_f : ndarray, shape (n, n_seg)
+        Disc speed [m/s] and brake force [N] of each segment of constant inputs.
+    seg_samples : ndarray of int64, shape (n, n_seg)
+        Output samples of each segment (``decim`` steps each); a member's samples are
+        the same as every other's up to its end (then 0).
+    decim : int
+        Steps per output sample.
+    out_y : ndarray, shape (n, m)
+        Y' [m/s] at each output sample, from column 0 (the segments' samples follow each
+        other); columns a member does not reach are left as they were.
+    status : ndarray of int64, shape (n,)
+        Members with status 1 (in: already stopped; out: a step of this call gave a
+        non-finite state or one with a component >= 1e6) take no further steps and
+        write no samples after the one where that happened.
+    """
+    n_groups = (states.shape[0] + ENSEMBLE_LANES - 1) // ENSEMBLE_LANES
+    if n_groups and pvs[0, 13] == 1.0:
+        for g in numba.prange(n_groups):
+            _lanes_signed(g * ENSEMBLE_LANES, states, pvs, dts, seg_v, seg_f, seg_samples, decim,
+                          out_y, status)
+    else:
+        for g in numba.prange(n_groups):
+            _lanes_paper(g * ENSEMBLE_LANES, states, pvs, dts, seg_v, seg_f, seg_samples, decim,
+                         out_y, status)
+
+
 def warm_up():
     """Load (or compile) the single-mode kernel so that timings exclude it (~0.3-2 s once per
     process)."""

@@ -286,21 +286,19 @@ def _flag_seconds(flags, bp, duration):
     return full * bp + max(0.0, last)
 
 
-def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, length, out,
-                    out_mu, status, diverged, y):
-    """One block of single-mode applications: one parallel kernel call, Y' into ``y[:, 0]``."""
-    steps = np.ascontiguousarray(counts * decim, dtype=np.int64)
-    steps[~alive] = 0
-    status.fill(0)
-    transient.run_ensemble_block(state, pv, dt, seg_v, seg_f, steps, decim, out, out_mu, status)
-    bad = status != 0
+def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, length, status,
+                    diverged, y):
+    """One block of single-mode applications: one kernel call (SIMD lanes), Y' into ``y[:, 0]``."""
+    yb = y[:, 0, :]
+    status[:] = ~alive
+    transient.run_ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, yb, status)
+    bad = (status != 0) & alive
     if bad.any():            # stopped at a blown-up state: its samples from this block on are dropped
         alive &= ~bad
         diverged |= bad
-    # rows the kernel did not fill (ended, stopped) hold old samples: zero them
-    for j in np.flatnonzero((samples < length) | ~alive):
-        out[j, 0 if not alive[j] else samples[j]:length, 3] = 0.0
-    y[:, 0, :length] = out[:, :length, 3]
+    # columns the kernel did not fill (ended, stopped) hold old samples: zero them
+    filled = np.arange(length)[None, :] < np.where(alive, samples, 0)[:, None]
+    yb[:, :length] = np.where(filled, yb[:, :length], 0.0)
 
 
 def _bank_block(integs, banks, config, seg_v, seg_f, counts, decim, alive, samples, length, buf,
@@ -357,8 +355,6 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         pvs = [np.ascontiguousarray(np.stack([_cache(b).pvs[0] for b in banks]))]
         dts = [np.full(n_apps, plan.hs[0])]
         states = [np.zeros((n_apps, 4))]
-        out = np.zeros((n_apps, BLOCK_SAMPLES, 4))
-        out_mu = np.zeros((n_apps, BLOCK_SAMPLES))
         status = np.zeros(n_apps, dtype=np.int64)
     else:                # a bank: the node's vectorised bank kernel, every mode in one call
         integs = [transient.BankIntegrator(b, config.steps_per_period) for b in banks]
@@ -384,7 +380,7 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         samples = counts.sum(axis=1)            # samples each application has in this block
         if n_modes == 1:
             _ensemble_block(states[0], pvs[0], dts[0], seg_v, seg_f, counts, plan.ns[0], alive[0],
-                            samples, length, out, out_mu, status, diverged, y)
+                            samples, length, status, diverged, y)
         else:
             _bank_block(integs, banks, config, seg_v, seg_f, counts, plan.ns[plan.reference],
                         alive[0], samples, length, buf, buf_mu, diverged, y)
