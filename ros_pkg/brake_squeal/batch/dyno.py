@@ -229,7 +229,8 @@ def _timeline(cache, config, app):
     """Each mode's squeal flag (n_modes, K) at every tick of ``app``: the node's monitor's
     schedule (:meth:`AssessmentSchedule.due <brake_squeal.sim.monitor.AssessmentSchedule.due>`;
     samples arrive every tick: 1 kHz inputs, 2 ms ticks) and classification
-    (:func:`~brake_squeal.sim.monitor.classify_mode`)."""
+    (:func:`~brake_squeal.sim.monitor.classify_mode`). Ticks that make no assessment hold
+    the flags; only the ticks that do are visited (:func:`_next_due`)."""
     _bp, tick_ns, n_ticks, speeds = _ticks(app, config)
     n = cache.bank.n_modes
     force = app.pressure * config.force_per_pascal
@@ -237,14 +238,44 @@ def _timeline(cache, config, app):
     schedule = AssessmentSchedule(config, cache.bank.shared.f_contact)
     flags = np.zeros((n, n_ticks), dtype=bool)
     cur = [False] * n
-    for k, v in enumerate(speeds.tolist()):
+    vs = speeds.tolist()
+    d = np.diff(speeds)
+    monotone = bool(np.all(d >= 0.0) or np.all(d <= 0.0))
+    k = 0
+    while k < n_ticks:
+        v = vs[k]
         for _periodic in schedule.due((k + 1) * tick_ns, v, force):
             ops = cache.operating_points(v, force) or (None,) * n
             cur = [classify_mode(c, op).squeal for c, op in zip(classifiers, ops)]
             schedule.evaluated(v, force)
-        flags[:, k] = cur
+        k_next = _next_due(schedule, vs, force, k, tick_ns, monotone)
+        flags[:, k:k_next] = np.array(cur)[:, None]
+        k = k_next
     flags.setflags(write=False)
     return flags
+
+
+def _next_due(schedule, vs, force, k, tick_ns, monotone):
+    """The first tick after ``k`` (or ``len(vs)``) at which ``schedule`` assesses: its periodic
+    time (:attr:`~brake_squeal.sim.monitor.AssessmentSchedule.next_periodic_ns`) or the first
+    tick whose speed ``vs`` [m/s] :meth:`~brake_squeal.sim.monitor.AssessmentSchedule.moved`
+    (bisection when the speeds are ``monotone``: |v - v_eval| then only grows). The ticks
+    before it would make none (``due`` returns [] without a change of state)."""
+    n_ticks = len(vs)
+    nxt = schedule.next_periodic_ns
+    hi = n_ticks if nxt is None else min(n_ticks, max(k + 1, -(-nxt // tick_ns) - 1))
+    lo = k + 1
+    if not monotone:
+        while lo < hi and not schedule.moved(vs[lo], force):
+            lo += 1
+        return lo
+    while lo < hi:               # the first tick in [lo, hi) that moved, else hi
+        mid = (lo + hi) // 2
+        if schedule.moved(vs[mid], force):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
 def flag_timeline(bank, config, app):

@@ -86,6 +86,13 @@ class AssessmentSchedule:
         """An assessment of these inputs was made."""
         self._v_eval, self._f_eval = speed, force
 
+    @property
+    def next_periodic_ns(self):
+        """int or None: the time [ns] from which :meth:`periodic_due` returns True (None before
+        its first call). Until then a tick with inputs that did not :meth:`moved` makes no
+        assessment: a replay may skip it (:mod:`brake_squeal.batch.dyno`)."""
+        return self._next_ns
+
     def periodic_due(self, now):
         """bool: the periodic assessment is due at ``now`` [ns] (call once per tick; a clock
         that jumps back by more than 10 periods restarts the schedule)."""
