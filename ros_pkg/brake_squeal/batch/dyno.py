@@ -81,7 +81,7 @@ from brake_squeal.sim.risk import RiskClassifier
 from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
 
 __all__ = ["run_chunk", "run_matrix", "flag_timeline", "load_inputs", "check_applications",
-           "NFFT", "BLOCK_SAMPLES"]
+           "matrix_workers", "simulated_work", "NFFT", "BLOCK_SAMPLES", "CLUSTER_MIN_S"]
 
 #: Samples per spectrum segment (Hann) of the squeal-frequency estimate.
 NFFT = 1024
@@ -95,6 +95,13 @@ _OPS_CACHE_MAX = 200_000
 _FLAGS_CACHE_MAX = 4096
 #: Banks whose caches are kept.
 _BANKS_MAX = 64
+#: Braking to simulate [s] (repeats once, :func:`simulated_work`) from which a matrix without
+#: ``--workers`` runs on an embedded cluster (:func:`matrix_workers`). Measured on 2 cores: the
+#: cluster's fixed cost is ~4 s of wall and ~6 s of CPU (start 1.2 s; each worker imports the
+#: package, 1.8 s, and loads the kernels, 0.7 s), while in process only the flag timelines and
+#: the spectra (~2 ms a braked second) are not parallel (the kernel runs on numba's threads):
+#: the two break even near 3000 s on 2 cores.
+CLUSTER_MIN_S = 3000.0
 
 
 # --------------------------------------------------------------------------- inputs
@@ -573,6 +580,60 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
 
 
 # --------------------------------------------------------------------------- the runner
+def simulated_work(applications, bank, config=None, table=None):
+    """What a matrix run integrates: repeats of an application once (:func:`_distinct`).
+
+    Parameters
+    ----------
+    applications, bank, config, table
+        As :func:`run_matrix`.
+
+    Returns
+    -------
+    dict
+        ``distinct_applications``, ``distinct_simulated_s`` [s], and the RK4 steps of each
+        mode (lane-steps of the kernels) of the whole schedule (``schedule_lane_steps``: the
+        floor without repeats taken once) and of what is integrated (``lane_steps``).
+    """
+    apps = list(applications.applications if isinstance(applications, Schedule) else applications)
+    bank = Bank.of(bank)
+    config = NodeConfig() if config is None else config
+    table = TemperatureTable() if table is None else table
+    banks = [table.bank_at(bank, a.temperature) for a in apps]
+    first, _of = _distinct(apps, banks)
+
+    def steps(j):
+        plan = _cache(banks[j]).plan(config.steps_per_period)
+        return int(round(apps[j].duration / plan.sample_dt)) * sum(plan.ns)
+
+    per = [steps(j) for j in range(len(apps))]
+    return {"distinct_applications": len(first),
+            "distinct_simulated_s": float(sum(apps[j].duration for j in first)),
+            "schedule_lane_steps": int(sum(per)), "lane_steps": int(sum(per[j] for j in first))}
+
+
+def matrix_workers(applications, bank, config=None, table=None, workers=None):
+    """Worker processes for a matrix run: in process (1; the kernel on numba's threads) below
+    :data:`CLUSTER_MIN_S` of braking to simulate, else ``workers``.
+
+    Parameters
+    ----------
+    applications, bank, config, table
+        As :func:`run_matrix`.
+    workers : int, optional
+        The cluster's size (default :func:`~brake_squeal.batch.executor.default_workers`).
+
+    Returns
+    -------
+    int
+    """
+    from brake_squeal.batch.executor import default_workers
+    work = simulated_work(applications, bank, config, table)
+    if work["distinct_simulated_s"] < CLUSTER_MIN_S:
+        return 1
+    return default_workers() if workers is None else check_workers(workers)
+
+
 def _matrix_task(bank, config, table, min_squeal_s, applications):
     """One chunk on an executor: :func:`run_chunk` with the shared arguments first."""
     return run_chunk(bank, config, applications, table, min_squeal_s)

@@ -32,10 +32,6 @@ COMMANDS = CommandGroup()
 #: ``register(subparsers)`` adds ``matrix``.
 register = COMMANDS.register
 
-#: Without ``--workers``, schedules with less braking time than this [s] run in process.
-_POOL_MIN_S = 30.0
-
-
 def _cluster_options(p, what):
     """``--workers``, ``--scheduler``, ``--connect-timeout`` (the matrix and the study)."""
     p.add_argument("--workers", default=None, metavar="N",
@@ -63,7 +59,8 @@ def _matrix_arguments(p):
     p.add_argument("--out", metavar="DIR",
                    help="write matrix.json, applications.csv and the plots into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    _cluster_options(p, "; in process below 30 s of braking")
+    _cluster_options(p, "; in process when the braking to simulate, repeats once, is below "
+                        "batch.dyno.CLUSTER_MIN_S")
     p.add_argument("--chunk-size", default=None, type=int, metavar="N",
                    help="applications per parallel task (results do not depend on it)")
     p.add_argument("--min-squeal-s", default=MIN_SQUEAL_S, metavar="S",
@@ -73,14 +70,14 @@ def _matrix_arguments(p):
 @COMMANDS.command("matrix", _matrix_arguments, help="virtual noise dynamometer: every application "
                   "of a (J2521-style) schedule simulated, squeal occurrence matrix and report")
 def _cmd_matrix(args):
-    from brake_squeal.batch.executor import check_workers, default_workers, open_executor
-    from brake_squeal.batch.dyno import load_inputs, run_matrix
+    from brake_squeal.batch.executor import check_workers, open_executor
+    from brake_squeal.batch.dyno import load_inputs, matrix_workers, run_matrix
     schedule = load_schedule(args.schedule)
     bank, config, table = load_inputs(args.params, parse_assignments(args.set))
     if args.workers is not None:
         workers = check_workers(args.workers)
-    elif args.scheduler is None:   # a cluster pays ~1-2 s of start-up: small schedules run here
-        workers = default_workers() if schedule.simulated_s > _POOL_MIN_S else 1
+    elif args.scheduler is None:   # a cluster pays ~4 s of start-up: small work runs here
+        workers = matrix_workers(schedule, bank, config, table)
     else:
         workers = None
     min_s = check_range("--min-squeal-s", args.min_squeal_s, 0.0, None)

@@ -409,18 +409,34 @@ def _bench_node(quick=False, domain_id=None):
 
 @contextlib.contextmanager
 def _all_cpus():
-    """Widen this process's CPU affinity to every CPU (the bench pins to one) while inside."""
-    pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    if pinned is not None:
+    """Widen the CPU affinity of every thread of this process (the bench pins to one; threads
+    started since, such as numba's, inherit that) to every CPU, and numba's thread count to
+    its pool's, while inside; restored after."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    every = set(range(os.cpu_count() or 1))
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    pinned = {}
+    for tid in tids:
         try:
-            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+            pinned[tid] = os.sched_getaffinity(tid)
+            os.sched_setaffinity(tid, every)
         except OSError:
             pass
+    import numba
+    threads = numba.get_num_threads()
+    numba.set_num_threads(min(len(every), numba.config.NUMBA_NUM_THREADS))
     try:
         yield
     finally:
-        if pinned is not None:
-            os.sched_setaffinity(0, pinned)
+        numba.set_num_threads(threads)
+        for tid, cpus in pinned.items():
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(tid, cpus)
 
 
 def _first_of_each_section(schedule):
@@ -432,29 +448,64 @@ def _first_of_each_section(schedule):
     return dataclasses.replace(schedule, applications=tuple(firsts.values()))
 
 
+def _lanes_ns_per_step(members=64, segments=36, samples=115):
+    """The single-mode SIMD-lane kernel (:func:`brake_squeal.transient.run_ensemble_block`) on
+    numba's threads: ns per lane-step per thread (median of 5) and the thread count."""
+    import numba
+    import numpy as np
+    from brake_squeal import transient
+    from brake_squeal.params import ModelParams
+    p = ModelParams()
+    dt = transient.default_dt(p)
+    pvs = np.tile(transient.param_vector(p), (members, 1))
+    dts = np.full(members, dt)
+    seg_v = np.full((members, segments), 2.5)
+    seg_f = np.full((members, segments), 100.0)
+    counts = np.full((members, segments), samples, dtype=np.int64)
+    out = np.zeros((members, segments * samples))
+    status = np.zeros(members, dtype=np.int64)
+
+    def run():
+        transient.run_ensemble_block(np.zeros((members, 4)), pvs, dts, seg_v, seg_f, counts, 5, out,
+                                     status)
+    t = median_time(run, repeats=5)
+    threads = numba.get_num_threads()
+    return t * threads / (members * segments * samples * 5) * 1e9, threads
+
+
 def _bench_matrix(quick=False):
     """The shipped J2521-style matrix (`brake-squeal matrix`), on every CPU of the machine.
 
-    The one section that is not pinned to one core: the run uses a pool of one
-    process per CPU (the default of the command); the affinity is widened for it
-    and restored after. Per-core throughput from the wall time and from the CPU
-    time the workers report (``RUSAGE_CHILDREN``). ``quick``: the first application
-    of each section of the schedule (every kind of application, the same cluster).
+    The one section that is not pinned to one core: the run goes where the command sends it
+    (:func:`brake_squeal.batch.dyno.matrix_workers`: in process with numba's threads on every
+    CPU for small work, else an embedded Dask cluster of one worker process per CPU); the
+    affinity is widened for it and restored after. Per-core throughput from the wall time
+    and from the CPU time (this process and its workers, ``RUSAGE_CHILDREN``). The kernel's
+    floor: the schedule's RK4 lane-steps (every application, repeats too) at the lane
+    kernel's own ns per lane-step, over the CPUs. ``quick``: the first application
+    of each section of the schedule (every kind of application).
     """
     import resource
     from brake_squeal.noise_report import summarize
     from brake_squeal.schedule import load_schedule
-    from brake_squeal.batch.executor import default_workers
-    from brake_squeal.batch.dyno import load_inputs, run_matrix
+    from brake_squeal.batch.executor import default_workers, open_executor
+    from brake_squeal.batch.dyno import load_inputs, matrix_workers, run_matrix, simulated_work
     with _all_cpus():
         schedule = load_schedule("j2521")
         if quick:
             schedule = _first_of_each_section(schedule)
         bank, config, table = load_inputs()
-        workers = default_workers()
+        cores = default_workers()
+        kernel_ns, threads = _lanes_ns_per_step(members=16 if quick else 64)
+        work = simulated_work(schedule, bank, config, table)
         c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         s0 = resource.getrusage(resource.RUSAGE_SELF)
-        results, wall = run_matrix(schedule, bank, config, table, workers=workers)
+        t0 = time.perf_counter()
+        workers = matrix_workers(schedule, bank, config, table)
+        with open_executor(workers) as ex:
+            results, wall = run_matrix(schedule, bank, config, table, executor=ex)
+            engine = ex.describe()
+        outside = time.perf_counter() - t0
         c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         s1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu = (c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
@@ -464,17 +515,28 @@ def _bench_matrix(quick=False):
     return {
         "schedule": schedule.name, "applications": n, "simulated_s": schedule.simulated_s,
         "squealing": summary["squealing"], "occurrence_percent": summary["occurrence_percent"],
-        "workers": workers, "wall_s": wall, "wall_target_s": 120.0, "cpu_s": cpu,
+        "workers": workers, "engine": engine["kind"], "numba_threads": threads, "cores": cores,
+        "wall_s": wall, "outside_wall_s": outside, "wall_target_s": 10.0, "cpu_s": cpu,
         "applications_per_s": n / wall,
-        "applications_per_s_per_core": n / wall / workers,
+        "applications_per_s_per_core": n / wall / cores,
         "applications_per_cpu_s": n / cpu if cpu > 0 else None,
         "realtime_factor": schedule.simulated_s / wall,
+        **work,
+        "kernel_ns_per_lane_step": kernel_ns,
+        "kernel_floor_s": work["schedule_lane_steps"] * kernel_ns * 1e-9 / cores,
+        "kernel_floor_integrated_s": work["lane_steps"] * kernel_ns * 1e-9 / cores,
+        "ns_per_lane_step_end_to_end": wall * cores / work["lane_steps"] * 1e9,
         "method": ("one run of the shipped schedule" + (" cut to the first application of each "
                                                           "section" if quick else "")
-                   + " with the paper's parameters, transient from "
-                  "rest, an embedded Dask cluster of one worker process per CPU (its start-up "
-                  "not included: wall_s is the run's); cpu_s = CPU time of this process and its "
-                  "workers"),
+                   + " with the paper's parameters, transient from rest, where "
+                   "`brake-squeal matrix` runs it (engine: in process on numba's threads or an "
+                   "embedded Dask cluster of one worker per CPU); repeats of an application "
+                   "(same bank, same inputs) simulated once (distinct_*); wall_s is the run's, "
+                   "outside_wall_s adds choosing and starting the engine; cpu_s = CPU time of "
+                   "this process and its workers; kernel_ns_per_lane_step: the SIMD-lane kernel "
+                   "alone (64 members, 2.5 m/s, median of 5), per thread; kernel_floor_s: the "
+                   "schedule's lane-steps (repeats too) at that speed over the cores; "
+                   "kernel_floor_integrated_s: the distinct applications' lane-steps"),
     }
 
 
@@ -757,11 +819,16 @@ def main(argv=None):
                     help="ROS_DOMAIN_ID of the DDS sections (default: the node runs on a random id "
                          "in 140-160, the replay on $ROS_DOMAIN_ID)")
     args = ap.parse_args(argv)
+    # numba's pool is sized when it is imported: every CPU (the matrix section runs on them),
+    # one thread while pinned (_all_cpus widens both)
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(os.cpu_count() or 1))
     if hasattr(os, "sched_setaffinity"):
         try:
             os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
         except OSError:
             pass
+    import numba
+    numba.set_num_threads(1)
     out = {"machine": _machine(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "quick": args.quick}
     t_all = time.perf_counter()
     for name in args.only or SECTIONS:
