@@ -450,7 +450,7 @@ def _first_of_each_section(schedule):
 
 def _lanes_ns_per_step(members=64, segments=36, samples=115):
     """The single-mode SIMD-lane kernel (:func:`brake_squeal.transient.run_ensemble_block`) on
-    numba's threads: ns per lane-step per thread (median of 5) and the thread count."""
+    numba's threads: CPU ns per lane-step (median of 5 runs) and the thread count."""
     import numba
     import numpy as np
     from brake_squeal import transient
@@ -468,9 +468,13 @@ def _lanes_ns_per_step(members=64, segments=36, samples=115):
     def run():
         transient.run_ensemble_block(np.zeros((members, 4)), pvs, dts, seg_v, seg_f, counts, 5, out,
                                      status)
-    t = median_time(run, repeats=5)
-    threads = numba.get_num_threads()
-    return t * threads / (members * segments * samples * 5) * 1e9, threads
+    run()
+    cpu = []
+    for _ in range(5):          # CPU time of every thread: what others on the machine take is not in it
+        c0 = time.process_time()
+        run()
+        cpu.append(time.process_time() - c0)
+    return statistics.median(cpu) / (members * segments * samples * 5) * 1e9, numba.get_num_threads()
 
 
 def _bench_matrix(quick=False):
@@ -534,7 +538,7 @@ def _bench_matrix(quick=False):
                    "(same bank, same inputs) simulated once (distinct_*); wall_s is the run's, "
                    "outside_wall_s adds choosing and starting the engine; cpu_s = CPU time of "
                    "this process and its workers; kernel_ns_per_lane_step: the SIMD-lane kernel "
-                   "alone (64 members, 2.5 m/s, median of 5), per thread; kernel_floor_s: the "
+                   "alone (64 members, 2.5 m/s, median of 5), CPU time of its threads; kernel_floor_s: the "
                    "schedule's lane-steps (repeats too) at that speed over the cores; "
                    "kernel_floor_integrated_s: the distinct applications' lane-steps"),
     }
