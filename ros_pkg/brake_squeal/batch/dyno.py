@@ -248,13 +248,24 @@ def _timeline(cache, config, app):
     vs = speeds.tolist()
     d = np.diff(speeds)
     monotone = bool(np.all(d >= 0.0) or np.all(d <= 0.0))
-    k = 0
+    moves = np.flatnonzero(d)
+    constant_from = int(moves[-1]) + 1 if moves.size else 0     # the inputs' last change
+    k, last_ops = 0, None
     while k < n_ticks:
         v = vs[k]
         for _periodic in schedule.due((k + 1) * tick_ns, v, force):
             ops = cache.operating_points(v, force) or (None,) * n
+            levels = [c.level for c in classifiers]
             cur = [classify_mode(c, op).squeal for c, op in zip(classifiers, ops)]
             schedule.evaluated(v, force)
+            if k >= constant_from and ops is last_ops and \
+                    levels == [c.level for c in classifiers]:
+                # a second assessment of the same operating point that left every classifier
+                # where it was: so will every later one (the inputs no longer change)
+                flags[:, k:] = np.array(cur)[:, None]
+                flags.setflags(write=False)
+                return flags
+            last_ops = ops
         k_next = _next_due(schedule, vs, force, k, tick_ns, monotone)
         flags[:, k:k_next] = np.array(cur)[:, None]
         k = k_next
