@@ -35,8 +35,9 @@ from brake_squeal.integrators import (DEFAULT_STEPS_PER_PERIOD, BankIntegrator, 
                                       InitialState, Integrator, Method, SimResult,
                                       bank_default_dt, default_dt, initial_state,
                                       reference_frequency_hz, reference_mode)
-from brake_squeal.transient_kernels import (PARAM_VECTOR_COLUMNS, param_vector, rhs, rk4_ensemble,
-                                            rk4_lanes, rk4_segments, warm_up, warm_up_bank)
+from brake_squeal.transient_kernels import (ENSEMBLE_LANES, PARAM_VECTOR_COLUMNS, param_vector, rhs,
+                                            rk4_ensemble, rk4_lanes, rk4_segments, warm_up,
+                                            warm_up_bank)
 from brake_squeal.validation import check_nonnegative, check_positive
 
 __all__ = [  # the drivers, then what they re-export
@@ -45,6 +46,7 @@ __all__ = [  # the drivers, then what they re-export
     "Method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "SimResult", "Integrator", "BankResult",
     "BankIntegrator", "reference_frequency_hz", "default_dt", "initial_state", "reference_mode",
     "bank_default_dt", "rhs", "warm_up", "warm_up_bank", "param_vector", "PARAM_VECTOR_COLUMNS",
+    "ENSEMBLE_LANES",
 ]
 
 #: Upper bound on the steps of one run (memory and time guard).

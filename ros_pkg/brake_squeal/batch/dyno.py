@@ -665,8 +665,8 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
         N > 1 an embedded Dask cluster of N worker processes, one numba thread each
         (:func:`brake_squeal.batch.executor.open_executor`).
     chunk_size : int, optional
-        Applications per :func:`run_chunk` task (default 64 in process; on a
-        cluster about a quarter of each worker's share, 8-64).
+        Distinct applications per :func:`run_chunk` task (default 64 in process; on a
+        cluster about a quarter of each worker's share in whole groups of SIMD lanes, 16-64).
     min_squeal_s : float
     on_progress : callable, optional
         ``on_progress(done)`` after each chunk (applications done so far).
@@ -699,9 +699,10 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
     order = sorted(range(len(first)), key=lambda k: -apps[first[k]].duration)
     repeats = np.bincount(np.asarray(of, dtype=np.int64), minlength=len(first))
     n_workers = executor.workers
-    if chunk_size is None:
+    if chunk_size is None:   # whole groups of SIMD lanes (a chunk's last group is padded)
+        lanes = transient.ENSEMBLE_LANES
         chunk_size = 64 if executor.kind == "in-process" else \
-            max(8, min(64, -(-len(order) // (4 * n_workers))))
+            lanes * max(1, min(64 // lanes, -(-len(order) // (4 * n_workers)) // lanes))
     chunk_size = max(1, int(chunk_size))
     chunks = [order[i:i + chunk_size] for i in range(0, len(order), chunk_size)]
     done = [0]
