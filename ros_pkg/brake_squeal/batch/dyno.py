@@ -346,8 +346,10 @@ def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, 
         alive &= ~bad
         diverged |= bad
     # columns the kernel did not fill (ended, stopped) hold old samples: zero them
-    filled = np.arange(length)[None, :] < np.where(alive, samples, 0)[:, None]
-    yb[:, :length] = np.where(filled, yb[:, :length], 0.0)
+    cut = np.flatnonzero((samples < length) | ~alive)
+    if cut.size:
+        filled = np.arange(length)[None, :] < np.where(alive[cut], samples[cut], 0)[:, None]
+        yb[cut, :length] = np.where(filled, yb[cut, :length], 0.0)
 
 
 def _bank_block(integs, banks, config, seg_v, seg_f, counts, decim, alive, samples, length, buf,
@@ -433,22 +435,23 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         else:
             _bank_block(integs, banks, config, seg_v, seg_f, counts, plan.ns[plan.reference],
                         alive[0], samples, length, buf, buf_mu, diverged, y)
-        for i in range(n_modes):
-            yi = y[:, 0 if rows == 1 else 1 + i, :length]
-            np.maximum(mode_peak[:, i], np.abs(yi).max(axis=1), out=mode_peak[:, i])
         np.maximum(peak, np.abs(y[:, 0, :length]).max(axis=1), out=peak)
-        # flags per sample of the block (samples past an application's end: not flagged)
-        idx = np.arange(b0, b1)
-        tick_of = np.searchsorted(edges, idx, side="right") - 1
-        valid = idx[None, :] < n_samp[:, None]
-        mask = np.zeros((n_apps, rows, BLOCK_SAMPLES), dtype=bool)
-        mask[:, 0, :length] = fb[:, tick_of] & valid
-        if rows > 1:
-            mask[:, 1:, :length] = fm[:, :, tick_of] & valid[:, None, :]
-        hot = np.flatnonzero(mask[:, 0, :length].any(axis=1) if rows == 1
-                             else mask[:, :, :length].any(axis=(1, 2)))
+        if rows == 1:
+            np.maximum(mode_peak[:, 0], peak, out=mode_peak[:, 0])
+        else:
+            np.maximum(mode_peak, np.abs(y[:, 1:, :length]).max(axis=2), out=mode_peak)
+        # the applications with a flagged tick here (the bank's flag: any mode's) and samples;
+        # their flags per sample (past an application's end: not flagged) mask the spectra
+        hot = np.flatnonzero(fb[:, ticks].any(axis=1) & (samples > 0))
         if hot.size:         # the flagged applications' spectra, all in one transform
-            seg = (y[hot] * mask[hot]).reshape(hot.size, rows, _SEGS, NFFT) * _HANN
+            idx = np.arange(b0, b1)
+            tick_of = np.searchsorted(edges, idx, side="right") - 1
+            valid = idx[None, :] < n_samp[hot, None]
+            mask = np.zeros((hot.size, rows, BLOCK_SAMPLES), dtype=bool)
+            mask[:, 0, :length] = fb[hot][:, tick_of] & valid
+            if rows > 1:
+                mask[:, 1:, :length] = fm[hot][:, :, tick_of] & valid[:, None, :]
+            seg = (y[hot] * mask).reshape(hot.size, rows, _SEGS, NFFT) * _HANN
             psd[hot] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=2)
     return _records(apps, banks, flags, fb, bp, (peak, mode_peak, psd, diverged), fs, min_squeal_s)
 
