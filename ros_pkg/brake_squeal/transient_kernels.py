@@ -215,24 +215,28 @@ def _lanes_run(g0, members, seg, out_y, status, signed):
             states[m, 0], states[m, 1], states[m, 2], states[m, 3] = s[0, i], s[1, i], s[2, i], s[3, i]
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
-def _lanes_paper(g0, states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
-    """A group of :func:`rk4_lanes` with the 'paper' friction law."""
-    _lanes_run(g0, (states, pvs, dts), (seg_v, seg_f, seg_samples, decim), out_y, status, False)
-
-
-@numba.njit(cache=True, fastmath=_FASTMATH)
-def _lanes_signed(g0, states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
-    """A group of :func:`rk4_lanes` with the 'signed' friction law (libm tanh per lane)."""
-    _lanes_run(g0, (states, pvs, dts), (seg_v, seg_f, seg_samples, decim), out_y, status, True)
+@numba.njit(cache=True, parallel=True)
+def _rk4_lanes_paper(states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
+    """:func:`rk4_lanes` for the 'paper' friction law: the groups over numba's threads."""
+    for g in numba.prange((states.shape[0] + ENSEMBLE_LANES - 1) // ENSEMBLE_LANES):
+        _lanes_run(g * ENSEMBLE_LANES, (states, pvs, dts), (seg_v, seg_f, seg_samples, decim),
+                   out_y, status, False)
 
 
 @numba.njit(cache=True, parallel=True)
+def _rk4_lanes_signed(states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
+    """:func:`rk4_lanes` for the 'signed' friction law (libm tanh per lane)."""
+    for g in numba.prange((states.shape[0] + ENSEMBLE_LANES - 1) // ENSEMBLE_LANES):
+        _lanes_run(g * ENSEMBLE_LANES, (states, pvs, dts), (seg_v, seg_f, seg_samples, decim),
+                   out_y, status, True)
+
+
 def rk4_lanes(states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status):
     """Independent single-mode members as SIMD lanes: groups of :data:`ENSEMBLE_LANES` members
     advance together (one vectorised RK4 step of every lane at a time), the groups in parallel
-    over numba's threads. The block form of :func:`rk4_ensemble` for the noise matrix: every
-    member samples on the same grid and has the same decimation.
+    over numba's threads; one compiled kernel per friction law (each compiled at its first use).
+    The block form of :func:`rk4_ensemble` for the noise matrix: every member samples on the
+    same grid and has the same decimation.
 
     Parameters
     ----------
@@ -257,15 +261,10 @@ def rk4_lanes(states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status)
         non-finite state or one with a component >= 1e6) take no further steps and
         write no samples after the one where that happened.
     """
-    n_groups = (states.shape[0] + ENSEMBLE_LANES - 1) // ENSEMBLE_LANES
-    if n_groups and pvs[0, 13] == 1.0:
-        for g in numba.prange(n_groups):
-            _lanes_signed(g * ENSEMBLE_LANES, states, pvs, dts, seg_v, seg_f, seg_samples, decim,
-                          out_y, status)
-    else:
-        for g in numba.prange(n_groups):
-            _lanes_paper(g * ENSEMBLE_LANES, states, pvs, dts, seg_v, seg_f, seg_samples, decim,
-                         out_y, status)
+    if states.shape[0] == 0:
+        return
+    kernel = _rk4_lanes_signed if pvs[0, 13] == FrictionLaw.SIGNED.code else _rk4_lanes_paper
+    kernel(states, pvs, dts, seg_v, seg_f, seg_samples, decim, out_y, status)
 
 
 def warm_up():
