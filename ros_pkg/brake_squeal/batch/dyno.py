@@ -81,7 +81,7 @@ from brake_squeal.sim.risk import RiskClassifier
 from brake_squeal.temperature import TEMPERATURE_KEYS, TemperatureTable, table_from_values
 
 __all__ = ["run_chunk", "run_matrix", "flag_timeline", "load_inputs", "check_applications",
-           "NFFT", "BLOCK_SAMPLES"]
+           "matrix_workers", "simulated_work", "NFFT", "BLOCK_SAMPLES", "CLUSTER_MIN_S"]
 
 #: Samples per spectrum segment (Hann) of the squeal-frequency estimate.
 NFFT = 1024
@@ -95,6 +95,13 @@ _OPS_CACHE_MAX = 200_000
 _FLAGS_CACHE_MAX = 4096
 #: Banks whose caches are kept.
 _BANKS_MAX = 64
+#: Braking to simulate [s] (repeats once, :func:`simulated_work`) from which a matrix without
+#: ``--workers`` runs on an embedded cluster (:func:`matrix_workers`). Measured on 2 cores: the
+#: cluster's fixed cost is ~4 s of wall and ~6 s of CPU (start 1.2 s; each worker imports the
+#: package, 1.8 s, and loads the kernels, 0.7 s), while in process only the flag timelines and
+#: the spectra (~2 ms a braked second) are not parallel (the kernel runs on numba's threads):
+#: the two break even near 3000 s on 2 cores.
+CLUSTER_MIN_S = 3000.0
 
 
 # --------------------------------------------------------------------------- inputs
@@ -229,7 +236,8 @@ def _timeline(cache, config, app):
     """Each mode's squeal flag (n_modes, K) at every tick of ``app``: the node's monitor's
     schedule (:meth:`AssessmentSchedule.due <brake_squeal.sim.monitor.AssessmentSchedule.due>`;
     samples arrive every tick: 1 kHz inputs, 2 ms ticks) and classification
-    (:func:`~brake_squeal.sim.monitor.classify_mode`)."""
+    (:func:`~brake_squeal.sim.monitor.classify_mode`). Ticks that make no assessment hold
+    the flags; only the ticks that do are visited (:func:`_next_due`)."""
     _bp, tick_ns, n_ticks, speeds = _ticks(app, config)
     n = cache.bank.n_modes
     force = app.pressure * config.force_per_pascal
@@ -237,14 +245,55 @@ def _timeline(cache, config, app):
     schedule = AssessmentSchedule(config, cache.bank.shared.f_contact)
     flags = np.zeros((n, n_ticks), dtype=bool)
     cur = [False] * n
-    for k, v in enumerate(speeds.tolist()):
+    vs = speeds.tolist()
+    d = np.diff(speeds)
+    monotone = bool(np.all(d >= 0.0) or np.all(d <= 0.0))
+    moves = np.flatnonzero(d)
+    constant_from = int(moves[-1]) + 1 if moves.size else 0     # the inputs' last change
+    k, last_ops = 0, None
+    while k < n_ticks:
+        v = vs[k]
         for _periodic in schedule.due((k + 1) * tick_ns, v, force):
             ops = cache.operating_points(v, force) or (None,) * n
+            levels = [c.level for c in classifiers]
             cur = [classify_mode(c, op).squeal for c, op in zip(classifiers, ops)]
             schedule.evaluated(v, force)
-        flags[:, k] = cur
+            if k >= constant_from and ops is last_ops and \
+                    levels == [c.level for c in classifiers]:
+                # a second assessment of the same operating point that left every classifier
+                # where it was: so will every later one (the inputs no longer change)
+                flags[:, k:] = np.array(cur)[:, None]
+                flags.setflags(write=False)
+                return flags
+            last_ops = ops
+        k_next = _next_due(schedule, vs, force, k, tick_ns, monotone)
+        flags[:, k:k_next] = np.array(cur)[:, None]
+        k = k_next
     flags.setflags(write=False)
     return flags
+
+
+def _next_due(schedule, vs, force, k, tick_ns, monotone):
+    """The first tick after ``k`` (or ``len(vs)``) at which ``schedule`` assesses: its periodic
+    time (:attr:`~brake_squeal.sim.monitor.AssessmentSchedule.next_periodic_ns`) or the first
+    tick whose speed ``vs`` [m/s] :meth:`~brake_squeal.sim.monitor.AssessmentSchedule.moved`
+    (bisection when the speeds are ``monotone``: |v - v_eval| then only grows). The ticks
+    before it would make none (``due`` returns [] without a change of state)."""
+    n_ticks = len(vs)
+    nxt = schedule.next_periodic_ns
+    hi = n_ticks if nxt is None else min(n_ticks, max(k + 1, -(-nxt // tick_ns) - 1))
+    lo = k + 1
+    if not monotone:
+        while lo < hi and not schedule.moved(vs[lo], force):
+            lo += 1
+        return lo
+    while lo < hi:               # the first tick in [lo, hi) that moved, else hi
+        mid = (lo + hi) // 2
+        if schedule.moved(vs[mid], force):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
 def flag_timeline(bank, config, app):
@@ -286,21 +335,21 @@ def _flag_seconds(flags, bp, duration):
     return full * bp + max(0.0, last)
 
 
-def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, length, out,
-                    out_mu, status, diverged, y):
-    """One block of single-mode applications: one parallel kernel call, Y' into ``y[:, 0]``."""
-    steps = np.ascontiguousarray(counts * decim, dtype=np.int64)
-    steps[~alive] = 0
-    status.fill(0)
-    transient.run_ensemble_block(state, pv, dt, seg_v, seg_f, steps, decim, out, out_mu, status)
-    bad = status != 0
+def _ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, alive, samples, length, status,
+                    diverged, y):
+    """One block of single-mode applications: one kernel call (SIMD lanes), Y' into ``y[:, 0]``."""
+    yb = y[:, 0, :]
+    status[:] = ~alive
+    transient.run_ensemble_block(state, pv, dt, seg_v, seg_f, counts, decim, yb, status)
+    bad = (status != 0) & alive
     if bad.any():            # stopped at a blown-up state: its samples from this block on are dropped
         alive &= ~bad
         diverged |= bad
-    # rows the kernel did not fill (ended, stopped) hold old samples: zero them
-    for j in np.flatnonzero((samples < length) | ~alive):
-        out[j, 0 if not alive[j] else samples[j]:length, 3] = 0.0
-    y[:, 0, :length] = out[:, :length, 3]
+    # columns the kernel did not fill (ended, stopped) hold old samples: zero them
+    cut = np.flatnonzero((samples < length) | ~alive)
+    if cut.size:
+        filled = np.arange(length)[None, :] < np.where(alive[cut], samples[cut], 0)[:, None]
+        yb[cut, :length] = np.where(filled, yb[cut, :length], 0.0)
 
 
 def _bank_block(integs, banks, config, seg_v, seg_f, counts, decim, alive, samples, length, buf,
@@ -357,8 +406,6 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         pvs = [np.ascontiguousarray(np.stack([_cache(b).pvs[0] for b in banks]))]
         dts = [np.full(n_apps, plan.hs[0])]
         states = [np.zeros((n_apps, 4))]
-        out = np.zeros((n_apps, BLOCK_SAMPLES, 4))
-        out_mu = np.zeros((n_apps, BLOCK_SAMPLES))
         status = np.zeros(n_apps, dtype=np.int64)
     else:                # a bank: the node's vectorised bank kernel, every mode in one call
         integs = [transient.BankIntegrator(b, config.steps_per_period) for b in banks]
@@ -384,27 +431,28 @@ def _simulate(plan, apps, banks, flags, config, min_squeal_s):
         samples = counts.sum(axis=1)            # samples each application has in this block
         if n_modes == 1:
             _ensemble_block(states[0], pvs[0], dts[0], seg_v, seg_f, counts, plan.ns[0], alive[0],
-                            samples, length, out, out_mu, status, diverged, y)
+                            samples, length, status, diverged, y)
         else:
             _bank_block(integs, banks, config, seg_v, seg_f, counts, plan.ns[plan.reference],
                         alive[0], samples, length, buf, buf_mu, diverged, y)
-        for i in range(n_modes):
-            yi = y[:, 0 if rows == 1 else 1 + i, :length]
-            np.maximum(mode_peak[:, i], np.abs(yi).max(axis=1), out=mode_peak[:, i])
         np.maximum(peak, np.abs(y[:, 0, :length]).max(axis=1), out=peak)
-        # flags per sample of the block (samples past an application's end: not flagged)
-        idx = np.arange(b0, b1)
-        tick_of = np.searchsorted(edges, idx, side="right") - 1
-        valid = idx[None, :] < n_samp[:, None]
-        mask = np.zeros((n_apps, rows, BLOCK_SAMPLES), dtype=bool)
-        mask[:, 0, :length] = fb[:, tick_of] & valid
-        if rows > 1:
-            mask[:, 1:, :length] = fm[:, :, tick_of] & valid[:, None, :]
-        hot = np.flatnonzero(mask[:, 0, :length].any(axis=1) if rows == 1
-                             else mask[:, :, :length].any(axis=(1, 2)))
-        for j in hot:
-            seg = (y[j] * mask[j]).reshape(rows, _SEGS, NFFT) * _HANN
-            psd[j] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=1)
+        if rows == 1:
+            np.maximum(mode_peak[:, 0], peak, out=mode_peak[:, 0])
+        else:
+            np.maximum(mode_peak, np.abs(y[:, 1:, :length]).max(axis=2), out=mode_peak)
+        # the applications with a flagged tick here (the bank's flag: any mode's) and samples;
+        # their flags per sample (past an application's end: not flagged) mask the spectra
+        hot = np.flatnonzero(fb[:, ticks].any(axis=1) & (samples > 0))
+        if hot.size:         # the flagged applications' spectra, all in one transform
+            idx = np.arange(b0, b1)
+            tick_of = np.searchsorted(edges, idx, side="right") - 1
+            valid = idx[None, :] < n_samp[hot, None]
+            mask = np.zeros((hot.size, rows, BLOCK_SAMPLES), dtype=bool)
+            mask[:, 0, :length] = fb[hot][:, tick_of] & valid
+            if rows > 1:
+                mask[:, 1:, :length] = fm[hot][:, :, tick_of] & valid[:, None, :]
+            seg = (y[hot] * mask).reshape(hot.size, rows, _SEGS, NFFT) * _HANN
+            psd[hot] += (np.abs(np.fft.rfft(seg, axis=-1)) ** 2).sum(axis=2)
     return _records(apps, banks, flags, fb, bp, (peak, mode_peak, psd, diverged), fs, min_squeal_s)
 
 
@@ -446,15 +494,54 @@ def _records(apps, banks, flags, fb, bp, sums, fs, min_squeal_s):
                           "peak_y_dot": float(mode_peak[j, i])})
         lv = level_db(peak[j])
         records.append({
-            "section": a.section, "index": int(a.index), "kind": a.kind,
-            "speed": float(a.speed_from), "speed_to": float(a.speed_to),
-            "pressure": float(a.pressure),
-            "temperature": None if math.isnan(a.temperature) else float(a.temperature),
-            "squeal": bool(squeal), "squeal_s": float(bank_s),
+            **_labels(a), "squeal": bool(squeal), "squeal_s": float(bank_s),
             "freq_hz": dominant_frequency(psd[j, 0], fs, NFFT) if squeal else None,
             "peak_y_dot": float(peak[j]), "level_db": lv if math.isfinite(lv) else None,
             "modes": modes, "diverged": bool(diverged[j])})
     return records
+
+
+def _labels(a):
+    """The fields of a record that name its application (the rest are its results)."""
+    return {"section": a.section, "index": int(a.index), "kind": a.kind,
+            "speed": float(a.speed_from), "speed_to": float(a.speed_to),
+            "pressure": float(a.pressure),
+            "temperature": None if math.isnan(a.temperature) else float(a.temperature)}
+
+
+def _distinct(apps, banks):
+    """The distinct applications of ``apps`` (``banks``: each one's bank at its temperature).
+
+    Every application runs alone from rest, so two with the same bank and the same inputs
+    (kind, speeds, pressure, duration) have the same results: a schedule's repeats (the same
+    application at another temperature of a flat table, in another section) are simulated
+    once.
+
+    Returns
+    -------
+    (list of int, list of int)
+        The index of the first of each distinct application, and for every application
+        the position of its distinct one in that list.
+    """
+    first, where, of = [], {}, []
+    for j, (a, b) in enumerate(zip(apps, banks)):
+        key = (b, a.kind, a.speed_from, a.speed_to, a.pressure, a.duration)
+        k = where.get(key)
+        if k is None:
+            k = where[key] = len(first)
+            first.append(j)
+        of.append(k)
+    return first, of
+
+
+def _expand(records, apps, first, of):
+    """Every application's record from its distinct one's (:func:`_distinct`), named after it."""
+    out = []
+    for j, (a, k) in enumerate(zip(apps, of)):
+        r = records[k]
+        out.append(r if first[k] == j else
+                   {**r, **_labels(a), "modes": [dict(m) for m in r["modes"]]})
+    return out
 
 
 def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S):
@@ -481,16 +568,19 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
     -------
     list of dict
         One record per application, in order (:mod:`brake_squeal.noise_report`), plus
-        ``diverged`` (a mode's state blew up; it was stopped there).
+        ``diverged`` (a mode's state blew up; it was stopped there). Repeats of an
+        application are simulated once (:func:`_distinct`).
     """
     bank = Bank.of(bank)
     config = NodeConfig() if config is None else config
     table = TemperatureTable() if table is None else table
-    apps = list(applications)
-    if not apps:
+    every = list(applications)
+    if not every:
         return []
-    check_applications(apps, config)
-    banks = [table.bank_at(bank, a.temperature) for a in apps]
+    check_applications(every, config)
+    every_bank = [table.bank_at(bank, a.temperature) for a in every]
+    first, of = _distinct(every, every_bank)
+    apps, banks = [every[j] for j in first], [every_bank[j] for j in first]
     plans = [_cache(b).plan(config.steps_per_period) for b in banks]
     flags = [flag_timeline(b, config, a) for b, a in zip(banks, apps)]
     out = [None] * len(apps)
@@ -500,10 +590,64 @@ def run_chunk(bank, config, applications, table=None, min_squeal_s=MIN_SQUEAL_S)
                          [flags[j] for j in idx], config, min_squeal_s)
         for j, r in zip(idx, recs):
             out[j] = r
-    return out
+    return _expand(out, every, first, of)
 
 
 # --------------------------------------------------------------------------- the runner
+def simulated_work(applications, bank, config=None, table=None):
+    """What a matrix run integrates: repeats of an application once (:func:`_distinct`).
+
+    Parameters
+    ----------
+    applications, bank, config, table
+        As :func:`run_matrix`.
+
+    Returns
+    -------
+    dict
+        ``distinct_applications``, ``distinct_simulated_s`` [s], and the RK4 steps of each
+        mode (lane-steps of the kernels) of the whole schedule (``schedule_lane_steps``: the
+        floor without repeats taken once) and of what is integrated (``lane_steps``).
+    """
+    apps = list(applications.applications if isinstance(applications, Schedule) else applications)
+    bank = Bank.of(bank)
+    config = NodeConfig() if config is None else config
+    table = TemperatureTable() if table is None else table
+    banks = [table.bank_at(bank, a.temperature) for a in apps]
+    first, _of = _distinct(apps, banks)
+
+    def steps(j):
+        plan = _cache(banks[j]).plan(config.steps_per_period)
+        return int(round(apps[j].duration / plan.sample_dt)) * sum(plan.ns)
+
+    per = [steps(j) for j in range(len(apps))]
+    return {"distinct_applications": len(first),
+            "distinct_simulated_s": float(sum(apps[j].duration for j in first)),
+            "schedule_lane_steps": int(sum(per)), "lane_steps": int(sum(per[j] for j in first))}
+
+
+def matrix_workers(applications, bank, config=None, table=None, workers=None):
+    """Worker processes for a matrix run: in process (1; the kernel on numba's threads) below
+    :data:`CLUSTER_MIN_S` of braking to simulate, else ``workers``.
+
+    Parameters
+    ----------
+    applications, bank, config, table
+        As :func:`run_matrix`.
+    workers : int, optional
+        The cluster's size (default :func:`~brake_squeal.batch.executor.default_workers`).
+
+    Returns
+    -------
+    int
+    """
+    from brake_squeal.batch.executor import default_workers
+    work = simulated_work(applications, bank, config, table)
+    if work["distinct_simulated_s"] < CLUSTER_MIN_S:
+        return 1
+    return default_workers() if workers is None else check_workers(workers)
+
+
 def _matrix_task(bank, config, table, min_squeal_s, applications):
     """One chunk on an executor: :func:`run_chunk` with the shared arguments first."""
     return run_chunk(bank, config, applications, table, min_squeal_s)
@@ -524,8 +668,8 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
         N > 1 an embedded Dask cluster of N worker processes, one numba thread each
         (:func:`brake_squeal.batch.executor.open_executor`).
     chunk_size : int, optional
-        Applications per :func:`run_chunk` task (default 64 in process; on a
-        cluster about a quarter of each worker's share, 8-64).
+        Distinct applications per :func:`run_chunk` task (default 64 in process; on a
+        cluster about a quarter of each worker's share in whole groups of SIMD lanes, 16-64).
     min_squeal_s : float
     on_progress : callable, optional
         ``on_progress(done)`` after each chunk (applications done so far).
@@ -551,20 +695,30 @@ def run_matrix(applications, bank, config=None, table=None, workers=1, chunk_siz
                                   min_squeal_s=min_squeal_s, on_progress=on_progress, executor=ex)
         executor = Executor("in-process", 1)
     t0 = time.perf_counter()
+    tbl = TemperatureTable() if table is None else table
+    first, of = _distinct(apps, [tbl.bank_at(bank, a.temperature) for a in apps])
+    # the distinct applications, longest first: chunks of similar lengths, the long ones
+    # started first (results do not depend on the order)
+    order = sorted(range(len(first)), key=lambda k: -apps[first[k]].duration)
+    repeats = np.bincount(np.asarray(of, dtype=np.int64), minlength=len(first))
     n_workers = executor.workers
-    if chunk_size is None:
+    if chunk_size is None:   # whole groups of SIMD lanes (a chunk's last group is padded)
+        lanes = transient.ENSEMBLE_LANES
         chunk_size = 64 if executor.kind == "in-process" else \
-            max(8, min(64, -(-len(apps) // (4 * n_workers))))
+            lanes * max(1, min(64 // lanes, -(-len(order) // (4 * n_workers)) // lanes))
     chunk_size = max(1, int(chunk_size))
-    chunks = [apps[i:i + chunk_size] for i in range(0, len(apps), chunk_size)]
+    chunks = [order[i:i + chunk_size] for i in range(0, len(order), chunk_size)]
     done = [0]
 
     def progress(i, _records):
-        done[0] += len(chunks[i])
+        done[0] += int(repeats[chunks[i]].sum())
         if on_progress:
             on_progress(done[0])
 
-    parts = executor.map(_matrix_task, (bank, config, table, min_squeal_s), chunks,
-                         on_progress=progress)
-    results = [r for p in parts for r in p]
-    return results, time.perf_counter() - t0
+    parts = executor.map(_matrix_task, (bank, config, table, min_squeal_s),
+                         [[apps[first[k]] for k in c] for c in chunks], on_progress=progress)
+    distinct = [None] * len(first)
+    for c, part in zip(chunks, parts):
+        for k, r in zip(c, part):
+            distinct[k] = r
+    return _expand(distinct, apps, first, of), time.perf_counter() - t0
