@@ -59,8 +59,9 @@ ROW_KEYS = ("size_unit", "sizes", "cost_unit", "cost", "cost_per_unit", "exponen
 ROW_EXTRA_KEYS = {
     "node_cpu_vs_modes": ("latency_p50_ms", "latency_p99_ms", "latency_n", "overruns",
                           "coalescence_hz_mean", "duration_s", "step_speeds_m_s", "node_args"),
-    "matrix_wall_vs_applications": ("braked_s", "cluster_start_s", "workers",
-                                    "reused_matrix_section", "warmup_s"),
+    "matrix_wall_vs_applications": ("braked_s", "distinct_simulated_s", "engine",
+                                    "cluster_start_s", "workers", "reused_matrix_section",
+                                    "warmup_s"),
     "resimulate_wall_vs_recording_s": ("x_realtime", "warmup_s"),
     "study_wall_vs_samples": ("cluster_start_s", "study_s", "workers", "operating_points",
                               "warmup_s"),
@@ -246,43 +247,52 @@ def matrix_point_of_section(section, schedule, n):
 
 
 def _matrix_row(sizes, matrix_section=None):
-    """``brake-squeal matrix``'s run wall time (cluster up) against applications."""
-    from brake_squeal.batch.dyno import load_inputs, run_matrix
-    from brake_squeal.batch.executor import default_workers, open_executor
+    """``brake-squeal matrix``'s run wall time (its engine up) against applications."""
+    from brake_squeal.batch.dyno import load_inputs, matrix_workers, run_matrix, simulated_work
+    from brake_squeal.batch.executor import open_executor
     from brake_squeal.schedule import load_schedule
     full = load_schedule("j2521")
     bank, config, table = load_inputs()
     t0 = time.perf_counter()
     run_matrix(spread_schedule(full, 1), bank, config, table)   # the kernels compiled, cached
     warmup_s = time.perf_counter() - t0
-    walls, starts, braked, reused = [], [], [], False
+    walls, starts, braked, distinct, engines, n_workers = [], [], [], [], [], []
+    reused = False
     with _all_cpus():
-        workers = default_workers()
         for n in sizes:
+            schedule = spread_schedule(full, n)
+            workers = matrix_workers(schedule, bank, config, table)   # as the CLI chooses
+            n_workers.append(workers)
+            distinct.append(simulated_work(schedule, bank, config, table)["distinct_simulated_s"])
             point = matrix_point_of_section(matrix_section, full, n)
-            if point is not None:
+            if point is not None and matrix_section.get("workers") == workers:
                 walls.append(point[0])
                 braked.append(point[1])
+                engines.append(matrix_section.get("engine", "-"))
                 reused = True
                 continue
-            schedule = spread_schedule(full, n)
             with open_executor(workers) as ex:
                 starts.append(ex.start_s)
+                engines.append(ex.kind)
                 _results, wall = run_matrix(schedule, bank, config, table, executor=ex)
             walls.append(wall)
             braked.append(schedule.simulated_s)
     return _row("applications", sizes, "s", walls,
                 f"the shipped {full.name} schedule ({len(full)} applications) cut to n evenly "
                 "spaced applications (every N/n-th: each section keeps its share), the paper's "
-                f"parameters, each size on a fresh embedded Dask cluster of {workers} worker "
-                "processes (every CPU), one run each; cost = run_matrix's wall time, the matrix "
-                "section's wall_s (cluster up: its start-up is not in it, cluster_start_s is the "
-                "median over this row's clusters; the first task on each worker loads the "
-                "kernels from numba's cache and is in it; warmup_s: one application in this "
-                "process first, which fills that cache)"
+                "parameters, each size on the engine `brake-squeal matrix` chooses for it "
+                "(batch.dyno.matrix_workers: in process on numba's threads below CLUSTER_MIN_S "
+                "of distinct braking, else a fresh embedded Dask cluster; engine per size), one "
+                "run each; cost = run_matrix's wall time, the matrix section's wall_s (engine "
+                "up: a cluster's start-up is not in it, cluster_start_s is the median over this "
+                "row's clusters, 0 without one; repeats of an application are simulated once, "
+                "distinct_simulated_s per size; warmup_s: one application in this process "
+                "first, which loads the kernels)"
                 + ("; the whole schedule's point is the matrix section's run of this invocation"
                    if reused else ""),
-                braked_s=braked, cluster_start_s=statistics.median(starts), workers=workers,
+                braked_s=braked, distinct_simulated_s=distinct, engine=engines,
+                cluster_start_s=statistics.median(starts) if starts else 0.0,
+                workers=n_workers,
                 reused_matrix_section=reused, warmup_s=warmup_s)
 
 
