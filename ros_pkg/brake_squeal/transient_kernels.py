@@ -36,11 +36,10 @@ _BLOWUP = 1e6
 #: Lanes of the bank kernel are padded to a multiple of this (the vectorised loop body
 #: handles 8 lanes per iteration; fewer lanes would run its scalar remainder).
 BANK_LANES = 8
-#: Number of per-lane constants of the bank kernel (``_coeffs`` without the law flag).
-LANE_CONSTANTS = 18
-#: LLVM fast-math flags for the kernel: contraction (FMA) and reassociation, no
-#: finite-math assumptions (the blow-up check must still see inf and NaN).
-_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
+#: LLVM fast-math flags for the kernel: contraction (FMA), no reassociation (it would turn the
+#: step's balanced sums back into serial chains, a longer critical path), no finite-math
+#: assumptions (the blow-up check must still see inf and NaN).
+_FASTMATH = {"contract", "arcp", "nsz"}
 
 #: Columns of the kernels' parameter vector (:func:`param_vector`) by model parameter
 #: (``theta``: its tangent and its cosine; ``friction_law``: its code).
@@ -114,22 +113,143 @@ def _rk4_step(k, h, x, y, xd, yd):
             yd + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y))
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
-def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
-    """Advance ``state`` (4,) in place over segments of constant inputs.
+# ---------------------------------------------------------------- the flattened RK4 step
+# Between the friction law's kinks the model is s' = A s + b - q e_u with one scalar
+# nonlinearity q = mu(v_rel) N(s) (N: the mu-coupling force per unit mu, e_u: the X''
+# row). One classic RK4 step of size h is then exactly affine in the state s = (x, y, u, w)
+# and the stages' q_1..q_4: every stage's v_rel and N, and the new state, are dot products
+# with constants that depend only on (A, b, h), computed once per segment
+# (:func:`_step_table`). The step (:func:`_flat_step`) is the same arithmetic as
+# :func:`_rk4_step` regrouped (results equal to rounding), with a short dependency chain:
+# each stage's mu is one FMA after the previous stage's (v_rel = P + mu_prev * (e N_prev)),
+# and the next step's stage-1/2 forms are carried across steps instead of recomputed from
+# the new state. The v_rel forms are pre-scaled by fade*mu_k (paper law: k15 |v_rel| =
+# |k15 v_rel|, k15 >= 0), by 1 for the signed law (its tanh needs v_rel).
+#: Table rows (forms over (x, y, u, w), then the constant, then q_1, q_2, ...): V1 (u, 1);
+#: N1 (x, y, u, w); V2, N2 (+ 1, q1); V3, N3 (+ 1, q1, q2); V4, N4 (+ 1, q1..q3);
+#: the new state's increment, 4 rows of (x, y, u, w, 1, q1..q4); mu's constants (k14, k15, k16);
+#: the q4 coefficients of the carried forms V1, N1, V2, N2.
+_V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32, 40, 48, 84, 87
+#: Rows of the step table (:func:`_step_table`).
+STEP_TABLE_ROWS = 91
 
-    Returns (samples written, steps done, new phase, status); status 0 ok,
-    1 non-finite or blown-up state (the state is left at the last good step).
-    A sample is written after every ``decim``-th step (global count, ``phase``
-    carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
-    """
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def _step_table(k, h, c, i):
+    """Fill column ``i`` of the step table ``c`` (:data:`STEP_TABLE_ROWS`, L) for the
+    :func:`_coeffs` constants ``k`` and the step ``h`` [s] (``h = 0``: the identity)."""
+    sc = 1.0 if k[17] else k[15]
+    a = np.zeros((4, 4))
+    a[0, 2], a[1, 3] = 1.0, 1.0
+    a[2, 0], a[2, 1], a[2, 2], a[2, 3] = -k[2], -k[3], -k[0], -k[1]
+    a[3, 0], a[3, 1], a[3, 2], a[3, 3] = k[9] * k[10], -k[9], k[8] * k[10], -k[8]
+    # stage states and slopes as affine forms over (x, y, u, w, 1, q1, q2, q3, q4)
+    st, f = np.zeros((4, 4, 9)), np.zeros((4, 4, 9))
+    for r in range(4):
+        st[0, r, r] = 1.0
+    for j in range(4):
+        f[j] = a @ st[j]
+        f[j, 3, 4] += k[11]
+        f[j, 2, 5 + j] -= 1.0
+        if j < 3:
+            st[j + 1] = st[0] + (h if j == 2 else 0.5 * h) * f[j]
+    inc = (h / 6.0) * (f[0] + 2.0 * f[1] + 2.0 * f[2] + f[3])     # new state - state
+    v, n = np.zeros((4, 9)), np.zeros((4, 9))
+    for j in range(4):
+        v[j] = -sc * k[13] * st[j, 2]
+        v[j, 4] += sc * k[12]
+        n[j] = k[6] * st[j, 0] + k[7] * st[j, 1] + k[4] * st[j, 2] + k[5] * st[j, 3]
+    c[_V1, i], c[_V1 + 1, i] = v[0, 2], v[0, 4]
+    for j in range(4):
+        c[_N1 + j, i] = n[0, j]
+    for j, ov, on in ((1, _V2, _N2), (2, _V3, _N3), (3, _V4, _N4)):
+        for m in range(5 + j):
+            c[ov + m, i], c[on + m, i] = v[j, m], n[j, m]
+    for r in range(4):
+        for m in range(9):
+            c[_SN + 9 * r + m, i] = inc[r, m]
+    c[_MU, i], c[_MU + 1, i], c[_MU + 2, i] = k[14], k[15], k[16]
+    g4 = inc[:, 8]
+    c[_D4, i] = v[0, 2] * g4[2]
+    for j, form in ((1, n[0]), (2, v[1]), (3, n[1])):
+        c[_D4 + j, i] = form[0] * g4[0] + form[1] * g4[1] + form[2] * g4[2] + form[3] * g4[3]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _mag(c, i, v, signed):
+    """mu of a stage from its (scaled) v_rel form ``v`` (the signed law: times its tanh)."""
+    if signed:
+        return max(c[_MU, i] - c[_MU + 1, i] * abs(v), 0.0) * math.tanh(v * c[_MU + 2, i])
+    return max(c[_MU, i] - abs(v), 0.0)
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _form(c, o, i, x, y, u, w):
+    """The state part of the table form at row ``o``, summed as a balanced tree."""
+    return (c[o, i] * x + c[o + 1, i] * y) + (c[o + 2, i] * u + c[o + 3, i] * w)
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _carried(c, i, x, y, u, w):
+    """The forms a step carries to the next: V1, N1 and V2, N2 without their q1 terms."""
+    return (c[_V1, i] * u + c[_V1 + 1, i], _form(c, _N1, i, x, y, u, w),
+            _form(c, _V2, i, x, y, u, w) + c[_V2 + 4, i],
+            _form(c, _N2, i, x, y, u, w) + c[_N2 + 4, i])
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _flat_step(c, i, x, y, u, w, f1, f2, f3, f4, signed):
+    """One RK4 step with the table column ``i`` (:func:`_step_table`) from the state and
+    its carried forms (:func:`_carried`); returns the new state and its carried forms."""
+    m1 = _mag(c, i, f1, signed)
+    q1 = m1 * f2
+    v2 = f3 + m1 * (c[_V2 + 5, i] * f2)
+    n2 = f4 + m1 * (c[_N2 + 5, i] * f2)
+    m2 = _mag(c, i, v2, signed)
+    q2 = m2 * n2
+    v3 = (_form(c, _V3, i, x, y, u, w) + c[_V3 + 4, i] + c[_V3 + 5, i] * q1) + m2 * (c[_V3 + 6, i] * n2)
+    n3 = (_form(c, _N3, i, x, y, u, w) + c[_N3 + 4, i] + c[_N3 + 5, i] * q1) + m2 * (c[_N3 + 6, i] * n2)
+    m3 = _mag(c, i, v3, signed)
+    q3 = m3 * n3
+    v4 = ((_form(c, _V4, i, x, y, u, w) + c[_V4 + 4, i] + c[_V4 + 5, i] * q1 + c[_V4 + 6, i] * q2)
+          + m3 * (c[_V4 + 7, i] * n3))
+    n4 = ((_form(c, _N4, i, x, y, u, w) + c[_N4 + 4, i] + c[_N4 + 5, i] * q1 + c[_N4 + 6, i] * q2)
+          + m3 * (c[_N4 + 7, i] * n3))
+    m4 = _mag(c, i, v4, signed)
+    # the new state: the state plus its increment (rounded once against the state, as RK4)
+    o = _SN
+    px = x + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
+              + c[o + 7, i] * q3)
+    o = _SN + 9
+    py = y + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
+              + c[o + 7, i] * q3)
+    o = _SN + 18
+    pu = u + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
+              + c[o + 7, i] * q3)
+    o = _SN + 27
+    pw = w + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
+              + c[o + 7, i] * q3)
+    a1, b1, a2, b2 = _carried(c, i, px, py, pu, pw)
+    q4 = m4 * n4
+    return (px + c[_SN + 8, i] * q4, py + c[_SN + 17, i] * q4, pu + c[_SN + 26, i] * q4,
+            pw + c[_SN + 35, i] * q4,
+            a1 + m4 * (c[_D4, i] * n4), b1 + m4 * (c[_D4 + 1, i] * n4),
+            a2 + m4 * (c[_D4 + 2, i] * n4), b2 + m4 * (c[_D4 + 3, i] * n4))
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, signed):
+    """Body of :func:`rk4_segments` (``signed``: a constant, the friction law)."""
     x, y, xd, yd = state[0], state[1], state[2], state[3]
     n_out, done = 0, 0
     cap = out.shape[0]
+    c = np.empty((STEP_TABLE_ROWS, 1))
     for s in range(seg_v.shape[0]):
         k = _coeffs(pv, seg_v[s], seg_f[s])
+        _step_table(k, dt, c, 0)
+        f1, f2, f3, f4 = _carried(c, 0, x, y, xd, yd)
         for _ in range(seg_steps[s]):
-            nx, ny, nxd, nyd = _rk4_step(k, dt, x, y, xd, yd)
+            nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(c, 0, x, y, xd, yd, f1, f2, f3, f4, signed)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 state[0], state[1], state[2], state[3] = x, y, xd, yd
@@ -145,6 +265,20 @@ def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_
                     n_out += 1
     state[0], state[1], state[2], state[3] = x, y, xd, yd
     return n_out, done, phase, 0
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
+    """Advance ``state`` (4,) in place over segments of constant inputs.
+
+    Returns (samples written, steps done, new phase, status); status 0 ok,
+    1 non-finite or blown-up state (the state is left at the last good step).
+    A sample is written after every ``decim``-th step (global count, ``phase``
+    carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
+    """
+    if pv[13] == 1.0:
+        return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, True)
+    return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, False)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -186,13 +320,31 @@ def rhs(p, s, v, force=None):
     return np.array([s[2], s[3], xdd, ydd])
 
 # ---------------------------------------------------------------- banks of modes
+#: Rows of a bank's per-lane table (``lane_k``): the step table (:func:`_step_table`), then
+#: the :func:`_coeffs` constants without the law flag (from ``_LK``), then the carried forms
+#: of each lane's state (from ``_LF``).
+_LK = STEP_TABLE_ROWS
+_LF = _LK + 18
+#: Rows of the bank kernel's per-lane scratch table (``lane_k``).
+LANE_CONSTANTS = _LF + 4
+
+
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _lane(lane_k, i, signed):
-    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``lane_k`` (18, L)."""
-    return (lane_k[0, i], lane_k[1, i], lane_k[2, i], lane_k[3, i], lane_k[4, i], lane_k[5, i],
-            lane_k[6, i], lane_k[7, i], lane_k[8, i], lane_k[9, i], lane_k[10, i], lane_k[11, i],
-            lane_k[12, i], lane_k[13, i], lane_k[14, i], lane_k[15, i], lane_k[16, i], signed,
-            lane_k[17, i])
+    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane table ``lane_k``."""
+    o = _LK
+    return (lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i], lane_k[o + 4, i],
+            lane_k[o + 5, i], lane_k[o + 6, i], lane_k[o + 7, i], lane_k[o + 8, i],
+            lane_k[o + 9, i], lane_k[o + 10, i], lane_k[o + 11, i], lane_k[o + 12, i],
+            lane_k[o + 13, i], lane_k[o + 14, i], lane_k[o + 15, i], lane_k[o + 16, i], signed,
+            lane_k[o + 17, i])
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _carry_lane(lane_k, i, x, y, xd, yd):
+    """Store lane ``i``'s carried forms (:func:`_carried`) of the state (x, y, xd, yd)."""
+    f1, f2, f3, f4 = _carried(lane_k, i, x, y, xd, yd)
+    lane_k[_LF, i], lane_k[_LF + 1, i], lane_k[_LF + 2, i], lane_k[_LF + 3, i] = f1, f2, f3, f4
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -201,17 +353,18 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
 
     From the sample-start states ``s0``. Returns the diverged mode whose first bad
     step ends earliest (ties: the lowest index), or -1 if none diverged (then ``s``
-    holds the end of the sample). Diverged modes are left at their last good step,
-    the others at the sample start.
+    holds the end of the sample and the lanes' carried forms are those of ``s``).
+    Diverged modes are left at their last good step, the others at the sample start.
     """
     bad = np.zeros(n_modes, dtype=np.bool_)
     first, first_t = -1, math.inf
     for i in range(n_modes):
-        k = _lane(lane_k, i, signed)
         x, y, xd, yd = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
+        f1, f2, f3, f4 = _carried(lane_k, i, x, y, xd, yd)
         h = hs[i]
         for j in range(ns[i]):
-            nx, ny, nxd, nyd = _rk4_step(k, h, x, y, xd, yd)
+            nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(lane_k, i, x, y, xd, yd, f1, f2, f3, f4,
+                                                          signed)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 bad[i] = True
@@ -224,20 +377,26 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
         for i in range(n_modes):
             if not bad[i]:
                 s[0, i], s[1, i], s[2, i], s[3, i] = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
+    else:
+        for i in range(n_modes):
+            _carry_lane(lane_k, i, s[0, i], s[1, i], s[2, i], s[3, i])
     return first
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _bank_lane_constants(pvs, v, force, lane_k):
-    """Fill ``lane_k`` (18, L) with every lane's :func:`_coeffs` at (v [m/s], F [N])."""
+def _bank_lane_constants(pvs, v, force, hs, lane_k):
+    """Fill ``lane_k`` (:data:`LANE_CONSTANTS`, L) with every lane's step table at its step
+    ``hs[i]`` and its :func:`_coeffs` at (v [m/s], F [N])."""
+    o = _LK
     for i in range(lane_k.shape[1]):
         k = _coeffs(pvs[i], v, force)
-        lane_k[0, i], lane_k[1, i], lane_k[2, i], lane_k[3, i] = k[0], k[1], k[2], k[3]
-        lane_k[4, i], lane_k[5, i], lane_k[6, i], lane_k[7, i] = k[4], k[5], k[6], k[7]
-        lane_k[8, i], lane_k[9, i], lane_k[10, i], lane_k[11, i] = k[8], k[9], k[10], k[11]
-        lane_k[12, i], lane_k[13, i], lane_k[14, i] = k[12], k[13], k[14]
-        lane_k[15, i], lane_k[16, i] = k[15], k[16]
-        lane_k[17, i] = k[18]             # direction factor of the paper law (k[17]: the law flag)
+        _step_table(k, hs[i], lane_k, i)
+        lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i] = k[0], k[1], k[2], k[3]
+        lane_k[o + 4, i], lane_k[o + 5, i], lane_k[o + 6, i], lane_k[o + 7, i] = k[4], k[5], k[6], k[7]
+        lane_k[o + 8, i], lane_k[o + 9, i], lane_k[o + 10, i], lane_k[o + 11, i] = k[8], k[9], k[10], k[11]
+        lane_k[o + 12, i], lane_k[o + 13, i], lane_k[o + 14, i] = k[12], k[13], k[14]
+        lane_k[o + 15, i], lane_k[o + 16, i] = k[15], k[16]
+        lane_k[o + 17, i] = k[18]         # direction factor of the paper law (k[17]: the law flag)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
@@ -247,13 +406,13 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     ``lanes`` = (s, s0, lane_k, pvs, hs, ns), ``inputs`` = (v [m/s], force [N], n_samples)
     (tuples between compiled functions: unpacked at compile time). Lanes i < L (``s``
     (4, L) structure of arrays, L a multiple of 8; ``s0`` (4, L) the sample-start states,
-    ``lane_k`` (18, L) the lanes' constants: scratch): lane i takes
-    ``ns[i]`` steps of ``hs[i]`` per output sample and zero-length steps up to ``max(ns)``;
-    padding lanes (i >= n_modes = ``out.shape[1]``) have ``ns = 0``. The loop over lanes
-    is branch-free (selects only) so that it vectorises; the blow-up test is
-    accumulated into one flag per sample (sum of |state| >= _BLOWUP or NaN, a
-    superset of the exact rule) and a flagged sample is redone by
-    :func:`_bank_replay`. Returns (samples written, samples done, status, mode).
+    ``lane_k`` (:data:`LANE_CONSTANTS`, L) the lanes' tables: scratch): lane i takes
+    ``ns[i]`` steps of ``hs[i]`` per output sample (:func:`_flat_step`) and keeps its state
+    through the steps up to ``max(ns)``; padding lanes (i >= n_modes = ``out.shape[1]``)
+    have ``ns = 0``. The loop over lanes is branch-free (selects only) so that it
+    vectorises; the blow-up test is counted per sample (sum of |state| >= _BLOWUP or NaN,
+    a superset of the exact rule) and a flagged sample is redone by :func:`_bank_replay`.
+    Returns (samples written, samples done, status, mode).
     """
     s, s0, lane_k, pvs, hs, ns = lanes
     v, force, n_samples = inputs
@@ -261,21 +420,30 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     max_n = 0
     for i in range(n_lanes):
         max_n = max(max_n, ns[i])
-    _bank_lane_constants(pvs, v, force, lane_k)
+    _bank_lane_constants(pvs, v, force, hs, lane_k)
+    for i in range(n_lanes):
+        _carry_lane(lane_k, i, s[0, i], s[1, i], s[2, i], s[3, i])
     cap = out.shape[0]
     n_out = 0
+    o = _LF
     for smp in range(n_samples):
         for i in range(n_lanes):
             s0[0, i], s0[1, i], s0[2, i], s0[3, i] = s[0, i], s[1, i], s[2, i], s[3, i]
-        flag = 0.0
+        n_bad = 0
         for j in range(max_n):
             for i in range(n_lanes):
-                h = hs[i] if j < ns[i] else 0.0
-                nx, ny, nxd, nyd = _rk4_step(_lane(lane_k, i, signed), h,
-                                             s[0, i], s[1, i], s[2, i], s[3, i])
+                x, y, xd, yd = s[0, i], s[1, i], s[2, i], s[3, i]
+                f1, f2, f3, f4 = lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i]
+                nx, ny, nxd, nyd, g1, g2, g3, g4 = _flat_step(lane_k, i, x, y, xd, yd,
+                                                              f1, f2, f3, f4, signed)
+                live = j < ns[i]
+                nx, ny, nxd, nyd = (nx if live else x), (ny if live else y), (nxd if live else xd), \
+                    (nyd if live else yd)
                 s[0, i], s[1, i], s[2, i], s[3, i] = nx, ny, nxd, nyd
-                flag += 0.0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1.0
-        if flag != 0.0:
+                lane_k[o, i], lane_k[o + 1, i] = (g1 if live else f1), (g2 if live else f2)
+                lane_k[o + 2, i], lane_k[o + 3, i] = (g3 if live else f3), (g4 if live else f4)
+                n_bad += 0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1
+        if n_bad:
             mode = _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed)
             if mode >= 0:
                 return n_out, smp, 1, mode
