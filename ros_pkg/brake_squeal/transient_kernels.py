@@ -134,45 +134,118 @@ _V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32,
 STEP_TABLE_ROWS = 91
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+# Double-double arithmetic (a value is hi + lo, |lo| <= ulp(hi)/2) for the step table: its
+# entries are products and sums of the model's constants and h, and a table entry off by an
+# ulp perturbs every step the same way (a drift ~N eps over N steps; the per-step rounding of
+# the step itself is not systematic). Computed to ~1e-32 and rounded once, each entry is the
+# double nearest to the exact RK4 coefficient. Compiled without fast-math (no contraction:
+# the error-free transformations need exactly rounded products and sums).
+@numba.njit(cache=True, inline="always")
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+@numba.njit(cache=True, inline="always")
+def _split(a):
+    t = 134217729.0 * a            # 2^27 + 1 (Dekker)
+    hi = t - (t - a)
+    return hi, a - hi
+
+
+@numba.njit(cache=True, inline="always")
+def _dd_mul(ah, al, bh, bl):
+    """(ah + al) (bh + bl) as a double-double."""
+    p = ah * bh
+    a1, a2 = _split(ah)
+    b1, b2 = _split(bh)
+    e = ((a1 * b1 - p) + a1 * b2 + a2 * b1) + a2 * b2
+    e += ah * bl + al * bh
+    hi = p + e
+    return hi, e - (hi - p)
+
+
+@numba.njit(cache=True, inline="always")
+def _dd_add(ah, al, bh, bl):
+    """(ah + al) + (bh + bl) as a double-double."""
+    s, e = _two_sum(ah, bh)
+    e += al + bl
+    hi = s + e
+    return hi, e - (hi - s)
+
+
+@numba.njit(cache=True)
+def _dd_axpy(ch, cl, xh, xl, yh, yl):
+    """y += c x in place for double-double arrays of forms (..., 9); c a double-double."""
+    xh, xl, yh, yl = xh.ravel(), xl.ravel(), yh.ravel(), yl.ravel()
+    for m in range(xh.size):
+        ph, pl = _dd_mul(ch, cl, xh[m], xl[m])
+        yh[m], yl[m] = _dd_add(yh[m], yl[m], ph, pl)
+
+
+@numba.njit(cache=True)
 def _step_table(k, h, c, i):
     """Fill column ``i`` of the step table ``c`` (:data:`STEP_TABLE_ROWS`, L) for the
-    :func:`_coeffs` constants ``k`` and the step ``h`` [s] (``h = 0``: the identity)."""
-    sc = 1.0 if k[17] else k[15]
-    a = np.zeros((4, 4))
-    a[0, 2], a[1, 3] = 1.0, 1.0
-    a[2, 0], a[2, 1], a[2, 2], a[2, 3] = -k[2], -k[3], -k[0], -k[1]
-    a[3, 0], a[3, 1], a[3, 2], a[3, 3] = k[9] * k[10], -k[9], k[8] * k[10], -k[8]
+    :func:`_coeffs` constants ``k`` and the step ``h`` [s] (``h = 0``: the identity):
+    the classic RK4 step carried out on affine forms, in double-double."""
+    sch = 1.0 if k[17] else k[15]
+    # A (4x4, double-double; its products k9 k10, k8 k10 are the only inexact entries)
+    ah, al = np.zeros((4, 4)), np.zeros((4, 4))
+    ah[0, 2], ah[1, 3] = 1.0, 1.0
+    ah[2, 0], ah[2, 1], ah[2, 2], ah[2, 3] = -k[2], -k[3], -k[0], -k[1]
+    ah[3, 0], al[3, 0] = _dd_mul(k[9], 0.0, k[10], 0.0)
+    ah[3, 1] = -k[9]
+    ah[3, 2], al[3, 2] = _dd_mul(k[8], 0.0, k[10], 0.0)
+    ah[3, 3] = -k[8]
     # stage states and slopes as affine forms over (x, y, u, w, 1, q1, q2, q3, q4)
-    st, f = np.zeros((4, 4, 9)), np.zeros((4, 4, 9))
+    sh, sl = np.zeros((4, 4, 9)), np.zeros((4, 4, 9))
+    fh, fl = np.zeros((4, 4, 9)), np.zeros((4, 4, 9))
     for r in range(4):
-        st[0, r, r] = 1.0
+        sh[0, r, r] = 1.0
     for j in range(4):
-        f[j] = a @ st[j]
-        f[j, 3, 4] += k[11]
-        f[j, 2, 5 + j] -= 1.0
+        for r in range(4):
+            for col in range(4):
+                _dd_axpy(ah[r, col], al[r, col], sh[j, col], sl[j, col], fh[j, r], fl[j, r])
+        fh[j, 3, 4], fl[j, 3, 4] = _dd_add(fh[j, 3, 4], fl[j, 3, 4], k[11], 0.0)
+        fh[j, 2, 5 + j], fl[j, 2, 5 + j] = _dd_add(fh[j, 2, 5 + j], fl[j, 2, 5 + j], -1.0, 0.0)
         if j < 3:
-            st[j + 1] = st[0] + (h if j == 2 else 0.5 * h) * f[j]
-    inc = (h / 6.0) * (f[0] + 2.0 * f[1] + 2.0 * f[2] + f[3])     # new state - state
-    v, n = np.zeros((4, 9)), np.zeros((4, 9))
+            sh[j + 1], sl[j + 1] = sh[0], sl[0]
+            _dd_axpy(h if j == 2 else 0.5 * h, 0.0, fh[j], fl[j], sh[j + 1], sl[j + 1])
+    # the increment of the state, h/6 (f1 + 2 f2 + 2 f3 + f4)
+    h6h = h / 6.0
+    p, e = _dd_mul(h6h, 0.0, 6.0, 0.0)
+    h6l = ((h - p) - e) / 6.0
+    inch, incl = np.zeros((4, 9)), np.zeros((4, 9))
+    for j, wgt in ((0, 1.0), (1, 2.0), (2, 2.0), (3, 1.0)):
+        _dd_axpy(wgt * h6h, wgt * h6l, fh[j], fl[j], inch, incl)
+    # the stages' v_rel forms (scaled) and N forms
+    vh, vl = np.zeros((4, 9)), np.zeros((4, 9))
+    nh, nl = np.zeros((4, 9)), np.zeros((4, 9))
+    svh, svl = _dd_mul(-sch, 0.0, k[13], 0.0)
     for j in range(4):
-        v[j] = -sc * k[13] * st[j, 2]
-        v[j, 4] += sc * k[12]
-        n[j] = k[6] * st[j, 0] + k[7] * st[j, 1] + k[4] * st[j, 2] + k[5] * st[j, 3]
-    c[_V1, i], c[_V1 + 1, i] = v[0, 2], v[0, 4]
+        _dd_axpy(svh, svl, sh[j, 2], sl[j, 2], vh[j], vl[j])
+        ph, pl = _dd_mul(sch, 0.0, k[12], 0.0)
+        vh[j, 4], vl[j, 4] = _dd_add(vh[j, 4], vl[j, 4], ph, pl)
+        for comp, kk in ((0, k[6]), (1, k[7]), (2, k[4]), (3, k[5])):
+            _dd_axpy(kk, 0.0, sh[j, comp], sl[j, comp], nh[j], nl[j])
+    c[_V1, i], c[_V1 + 1, i] = vh[0, 2], vh[0, 4]
     for j in range(4):
-        c[_N1 + j, i] = n[0, j]
+        c[_N1 + j, i] = nh[0, j]
     for j, ov, on in ((1, _V2, _N2), (2, _V3, _N3), (3, _V4, _N4)):
         for m in range(5 + j):
-            c[ov + m, i], c[on + m, i] = v[j, m], n[j, m]
+            c[ov + m, i], c[on + m, i] = vh[j, m], nh[j, m]
     for r in range(4):
         for m in range(9):
-            c[_SN + 9 * r + m, i] = inc[r, m]
+            c[_SN + 9 * r + m, i] = inch[r, m]
     c[_MU, i], c[_MU + 1, i], c[_MU + 2, i] = k[14], k[15], k[16]
-    g4 = inc[:, 8]
-    c[_D4, i] = v[0, 2] * g4[2]
-    for j, form in ((1, n[0]), (2, v[1]), (3, n[1])):
-        c[_D4 + j, i] = form[0] * g4[0] + form[1] * g4[1] + form[2] * g4[2] + form[3] * g4[3]
+    # the q4 terms of the carried forms: form . (the increment's q4 column)
+    for j, fh_, fl_ in ((0, vh[0], vl[0]), (1, nh[0], nl[0]), (2, vh[1], vl[1]), (3, nh[1], nl[1])):
+        th, tl = 0.0, 0.0
+        for r in range(4):
+            ph, pl = _dd_mul(fh_[r], fl_[r], inch[r, 8], incl[r, 8])
+            th, tl = _dd_add(th, tl, ph, pl)
+        c[_D4 + j, i] = th
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
@@ -216,7 +289,8 @@ def _flat_step(c, i, x, y, u, w, f1, f2, f3, f4, signed):
     n4 = ((_form(c, _N4, i, x, y, u, w) + c[_N4 + 4, i] + c[_N4 + 5, i] * q1 + c[_N4 + 6, i] * q2)
           + m3 * (c[_N4 + 7, i] * n3))
     m4 = _mag(c, i, v4, signed)
-    # the new state: the state plus its increment (rounded once against the state, as RK4)
+    # the new state without its q4 terms: the state plus its increment (the increment's
+    # rounding is relative to the increment, as in RK4: ~10x less drift than one affine map)
     o = _SN
     px = x + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
               + c[o + 7, i] * q3)
