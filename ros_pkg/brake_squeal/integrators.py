@@ -18,7 +18,7 @@ more steps per period cut that as the 6th power (80 steps/period: ~0.05 %/s).
 
 A bank steps every mode at its own step on a common output-sample grid in one
 compiled call (:func:`~brake_squeal.transient_kernels.bank_kernel`); a bank of one mode
-runs the single-mode kernel (:func:`~brake_squeal.transient_kernels.rk4_segments`), the same
+runs the single-mode kernel (:func:`~brake_squeal.transient_kernels.rk4_blocks`), the same
 block step as :class:`Integrator` (:class:`_SingleStepper`).
 """
 
@@ -31,8 +31,8 @@ import numpy as np
 from brake_squeal import cea, model
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError, ParameterError
-from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, bank_kernel, param_vector,
-                                            rk4_segments)
+from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, TABLE_ROWS, bank_kernel,
+                                            param_vector, rk4_blocks)
 from brake_squeal.validation import check_positive, check_range
 
 __all__ = ["Method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "reference_frequency_hz",
@@ -160,22 +160,24 @@ def bank_default_dt(bank, steps_per_period=DEFAULT_STEPS_PER_PERIOD):
 
 class _SingleStepper:
     """The single-mode block step shared by :class:`Integrator` and a bank of one: one
-    segment of constant inputs through :func:`~brake_squeal.transient_kernels.rk4_segments`,
-    its input buffers reused (no array allocations in the real-time loop), the decimation
-    phase carried across calls."""
+    segment of constant inputs through :func:`~brake_squeal.transient_kernels.rk4_blocks`,
+    its input buffers and step table reused (no array allocations in the real-time loop;
+    the table's costly part rebuilt only when the parameters or the step change), the
+    decimation phase carried across calls."""
 
-    __slots__ = ("_v", "_f", "_n", "phase")
+    __slots__ = ("_v", "_f", "_n", "_table", "phase")
 
     def __init__(self):
         self._v, self._f = np.empty(1), np.empty(1)
         self._n = np.empty(1, dtype=np.int64)
+        self._table = np.full((TABLE_ROWS, 1), np.nan)
         self.phase = 0
 
     def run(self, state, pv, dt, n_steps, v, force, decimation, out, out_mu):
         """(samples written, steps done, status) of ``n_steps`` steps at (v [m/s], F [N])."""
         self._v[0], self._f[0], self._n[0] = v, force, n_steps
-        n, done, self.phase, status = rk4_segments(state, pv, dt, self._v, self._f, self._n,
-                                                   decimation, self.phase, out, out_mu)
+        n, done, self.phase, status = rk4_blocks(state, pv, dt, self._v, self._f, self._n,
+                                                 decimation, self.phase, out, out_mu, self._table)
         return n, done, status
 
 
@@ -383,7 +385,7 @@ class BankIntegrator:
         self._state_view = self._s[:, :n].T      # (n, 4) view of the lanes
         self._s_single = self._s[:, 0]           # (4,) contiguous when lanes == 1
         self._s0 = np.empty((4, lanes))
-        self._lane_k = np.empty((LANE_CONSTANTS, lanes))
+        self._lane_k = np.full((LANE_CONSTANTS, lanes), np.nan)   # the lanes' tables (kept)
         self._pvs = np.empty((lanes, 14))
         self._hs = np.zeros(lanes)
         self._ns = np.zeros(lanes, dtype=np.int64)

@@ -28,8 +28,8 @@ import numpy as np
 
 from brake_squeal.friction import FrictionLaw
 
-__all__ = ["PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_ensemble",
-           "bank_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS"]
+__all__ = ["PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_blocks", "rk4_ensemble",
+           "bank_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS", "TABLE_ROWS"]
 
 #: |state| above this counts as diverged [m or m/s].
 _BLOWUP = 1e6
@@ -130,8 +130,12 @@ def _rk4_step(k, h, x, y, xd, yd):
 #: the new state's increment, 4 rows of (x, y, u, w, 1, q1..q4); mu's constants (k14, k15, k16);
 #: the q4 coefficients of the carried forms V1, N1, V2, N2.
 _V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32, 40, 48, 84, 87
-#: Rows of the step table (:func:`_step_table`).
-STEP_TABLE_ROWS = 91
+#: Rows of the step table; below it the unit table (:func:`_step_base`) from ``_BASE``,
+#: then its key (the parameter vector and h) from ``_KEY``.
+_BASE = 91
+_KEY = 2 * _BASE
+#: Rows of a table column (:func:`_step_table`): the step table, the unit table, its key.
+TABLE_ROWS = _KEY + 15
 
 
 # Double-double arithmetic (a value is hi + lo, |lo| <= ulp(hi)/2) for the step table: its
@@ -185,11 +189,17 @@ def _dd_axpy(ch, cl, xh, xl, yh, yl):
 
 
 @numba.njit(cache=True)
-def _step_table(k, h, c, i):
-    """Fill column ``i`` of the step table ``c`` (:data:`STEP_TABLE_ROWS`, L) for the
-    :func:`_coeffs` constants ``k`` and the step ``h`` [s] (``h = 0``: the identity):
-    the classic RK4 step carried out on affine forms, in double-double."""
-    sch = 1.0 if k[17] else k[15]
+def _step_base(pv, h, c, i):
+    """Fill rows ``_BASE`` onwards of column ``i`` of ``c`` with the unit step table of the
+    parameter vector ``pv`` and the step ``h`` [s] (``h = 0``: the identity): the classic RK4
+    step carried out on affine forms in double-double, for forward sliding, a unit constant
+    force term (k11 = 1), v = 0 and unscaled v_rel forms. :func:`_step_combine` makes the
+    step table of any (v, F) from it: the inputs enter only through k11 (the constant
+    column, linearly), v (the v_rel forms' constant), the fade (mu's constants, the scale of
+    the v_rel forms) and the direction (the sign of the N forms)."""
+    k = _coeffs(pv, 1.0, 1.0)
+    sch = 1.0
+    c = c[_BASE:]
     # A (4x4, double-double; its products k9 k10, k8 k10 are the only inexact entries)
     ah, al = np.zeros((4, 4)), np.zeros((4, 4))
     ah[0, 2], ah[1, 3] = 1.0, 1.0
@@ -207,7 +217,7 @@ def _step_table(k, h, c, i):
         for r in range(4):
             for col in range(4):
                 _dd_axpy(ah[r, col], al[r, col], sh[j, col], sl[j, col], fh[j, r], fl[j, r])
-        fh[j, 3, 4], fl[j, 3, 4] = _dd_add(fh[j, 3, 4], fl[j, 3, 4], k[11], 0.0)
+        fh[j, 3, 4], fl[j, 3, 4] = _dd_add(fh[j, 3, 4], fl[j, 3, 4], 1.0, 0.0)
         fh[j, 2, 5 + j], fl[j, 2, 5 + j] = _dd_add(fh[j, 2, 5 + j], fl[j, 2, 5 + j], -1.0, 0.0)
         if j < 3:
             sh[j + 1], sl[j + 1] = sh[0], sl[0]
@@ -225,8 +235,6 @@ def _step_table(k, h, c, i):
     svh, svl = _dd_mul(-sch, 0.0, k[13], 0.0)
     for j in range(4):
         _dd_axpy(svh, svl, sh[j, 2], sl[j, 2], vh[j], vl[j])
-        ph, pl = _dd_mul(sch, 0.0, k[12], 0.0)
-        vh[j, 4], vl[j, 4] = _dd_add(vh[j, 4], vl[j, 4], ph, pl)
         for comp, kk in ((0, k[6]), (1, k[7]), (2, k[4]), (3, k[5])):
             _dd_axpy(kk, 0.0, sh[j, comp], sl[j, comp], nh[j], nl[j])
     c[_V1, i], c[_V1 + 1, i] = vh[0, 2], vh[0, 4]
@@ -238,7 +246,6 @@ def _step_table(k, h, c, i):
     for r in range(4):
         for m in range(9):
             c[_SN + 9 * r + m, i] = inch[r, m]
-    c[_MU, i], c[_MU + 1, i], c[_MU + 2, i] = k[14], k[15], k[16]
     # the q4 terms of the carried forms: form . (the increment's q4 column)
     for j, fh_, fl_ in ((0, vh[0], vl[0]), (1, nh[0], nl[0]), (2, vh[1], vl[1]), (3, nh[1], nl[1])):
         th, tl = 0.0, 0.0
@@ -246,6 +253,49 @@ def _step_table(k, h, c, i):
             ph, pl = _dd_mul(fh_[r], fl_[r], inch[r, 8], incl[r, 8])
             th, tl = _dd_add(th, tl, ph, pl)
         c[_D4 + j, i] = th
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _step_combine(c, i, k):
+    """Rows 0.._BASE of column ``i`` of ``c``: the step table at the :func:`_coeffs`
+    constants ``k`` from the unit table (:func:`_step_base`) below them."""
+    sv = 1.0 if k[17] else k[15]          # the v_rel forms' scale
+    sn = k[18]                            # the N forms' sign (the paper law backwards: -1)
+    b = _BASE
+    svk, snk, sv12 = sv * k[11], sn * k[11], sv * k[12]
+    c[_V1, i], c[_V1 + 1, i] = sv * c[b + _V1, i], sv12 + svk * c[b + _V1 + 1, i]
+    for j in range(4):
+        c[_N1 + j, i] = sn * c[b + _N1 + j, i]
+    for ov, on, n in ((_V2, _N2, 6), (_V3, _N3, 7), (_V4, _N4, 8)):
+        for m in range(n):
+            c[ov + m, i] = sv * c[b + ov + m, i]
+            c[on + m, i] = sn * c[b + on + m, i]
+        c[ov + 4, i] = sv12 + svk * c[b + ov + 4, i]
+        c[on + 4, i] = snk * c[b + on + 4, i]
+    for m in range(36):
+        c[_SN + m, i] = c[b + _SN + m, i]
+    for r in range(4):
+        c[_SN + 9 * r + 4, i] = k[11] * c[b + _SN + 9 * r + 4, i]
+    c[_MU, i], c[_MU + 1, i], c[_MU + 2, i] = k[14], k[15], k[16]
+    c[_D4, i], c[_D4 + 1, i] = sv * c[b + _D4, i], sn * c[b + _D4 + 1, i]
+    c[_D4 + 2, i], c[_D4 + 3, i] = sv * c[b + _D4 + 2, i], sn * c[b + _D4 + 3, i]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _step_table(c, i, pv, h, k):
+    """Column ``i`` of ``c`` (:data:`TABLE_ROWS`, L): the step table for the parameter vector
+    ``pv``, the step ``h`` [s] and the :func:`_coeffs` constants ``k``; the unit table below
+    it is rebuilt only when (pv, h), stored after it, changed."""
+    o = _KEY
+    same = c[o + 14, i] == h
+    for j in range(14):
+        same = same and c[o + j, i] == pv[j]
+    if not same:
+        _step_base(pv, h, c, i)
+        for j in range(14):
+            c[o + j, i] = pv[j]
+        c[o + 14, i] = h
+    _step_combine(c, i, k)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
@@ -312,15 +362,15 @@ def _flat_step(c, i, x, y, u, w, f1, f2, f3, f4, signed):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, signed):
-    """Body of :func:`rk4_segments` (``signed``: a constant, the friction law)."""
+def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, c, signed):
+    """Body of :func:`rk4_segments` (``signed``: a constant, the friction law; ``c`` the
+    table column (:data:`TABLE_ROWS`, 1), kept between calls by :func:`rk4_blocks`)."""
     x, y, xd, yd = state[0], state[1], state[2], state[3]
     n_out, done = 0, 0
     cap = out.shape[0]
-    c = np.empty((STEP_TABLE_ROWS, 1))
     for s in range(seg_v.shape[0]):
         k = _coeffs(pv, seg_v[s], seg_f[s])
-        _step_table(k, dt, c, 0)
+        _step_table(c, 0, pv, dt, k)
         f1, f2, f3, f4 = _carried(c, 0, x, y, xd, yd)
         for _ in range(seg_steps[s]):
             nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(c, 0, x, y, xd, yd, f1, f2, f3, f4, signed)
@@ -350,9 +400,20 @@ def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_
     A sample is written after every ``decim``-th step (global count, ``phase``
     carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
     """
+    return rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
+                      np.full((TABLE_ROWS, 1), np.nan))
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, table):
+    """:func:`rk4_segments` with its step table kept in ``table`` (:data:`TABLE_ROWS`, 1)
+    between calls (initially NaN): a caller that steps in blocks builds it once per
+    (parameters, step), not once per call (~20 us)."""
     if pv[13] == 1.0:
-        return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, True)
-    return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, False)
+        return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
+                             table, True)
+    return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
+                         table, False)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -394,13 +455,11 @@ def rhs(p, s, v, force=None):
     return np.array([s[2], s[3], xdd, ydd])
 
 # ---------------------------------------------------------------- banks of modes
-#: Rows of a bank's per-lane table (``lane_k``): the step table (:func:`_step_table`), then
-#: the :func:`_coeffs` constants without the law flag (from ``_LK``), then the carried forms
-#: of each lane's state (from ``_LF``).
-_LK = STEP_TABLE_ROWS
-_LF = _LK + 18
-#: Rows of the bank kernel's per-lane scratch table (``lane_k``).
-LANE_CONSTANTS = _LF + 4
+#: Rows of a bank's per-lane table (``lane_k``): the table column (:func:`_step_table`),
+#: then the :func:`_coeffs` constants without the law flag (from ``_LK``).
+_LK = TABLE_ROWS
+#: Rows of the bank kernel's per-lane table (``lane_k``; NaN before the first call).
+LANE_CONSTANTS = _LK + 18
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
@@ -415,10 +474,11 @@ def _lane(lane_k, i, signed):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _carry_lane(lane_k, i, x, y, xd, yd):
-    """Store lane ``i``'s carried forms (:func:`_carried`) of the state (x, y, xd, yd)."""
-    f1, f2, f3, f4 = _carried(lane_k, i, x, y, xd, yd)
-    lane_k[_LF, i], lane_k[_LF + 1, i], lane_k[_LF + 2, i], lane_k[_LF + 3, i] = f1, f2, f3, f4
+def _carry_lanes(lane_k, s, cf, n):
+    """``cf`` (4, L): the carried forms (:func:`_carried`) of lanes < ``n`` of the states ``s``."""
+    for i in range(n):
+        cf[0, i], cf[1, i], cf[2, i], cf[3, i] = _carried(lane_k, i, s[0, i], s[1, i], s[2, i],
+                                                          s[3, i])
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
@@ -427,7 +487,7 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
 
     From the sample-start states ``s0``. Returns the diverged mode whose first bad
     step ends earliest (ties: the lowest index), or -1 if none diverged (then ``s``
-    holds the end of the sample and the lanes' carried forms are those of ``s``).
+    holds the end of the sample).
     Diverged modes are left at their last good step, the others at the sample start.
     """
     bad = np.zeros(n_modes, dtype=np.bool_)
@@ -451,20 +511,17 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
         for i in range(n_modes):
             if not bad[i]:
                 s[0, i], s[1, i], s[2, i], s[3, i] = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
-    else:
-        for i in range(n_modes):
-            _carry_lane(lane_k, i, s[0, i], s[1, i], s[2, i], s[3, i])
     return first
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _bank_lane_constants(pvs, v, force, hs, lane_k):
     """Fill ``lane_k`` (:data:`LANE_CONSTANTS`, L) with every lane's step table at its step
-    ``hs[i]`` and its :func:`_coeffs` at (v [m/s], F [N])."""
+    ``hs[i]`` (:func:`_step_table`) and its :func:`_coeffs` at (v [m/s], F [N])."""
     o = _LK
     for i in range(lane_k.shape[1]):
         k = _coeffs(pvs[i], v, force)
-        _step_table(k, hs[i], lane_k, i)
+        _step_table(lane_k, i, pvs[i], hs[i], k)
         lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i] = k[0], k[1], k[2], k[3]
         lane_k[o + 4, i], lane_k[o + 5, i], lane_k[o + 6, i], lane_k[o + 7, i] = k[4], k[5], k[6], k[7]
         lane_k[o + 8, i], lane_k[o + 9, i], lane_k[o + 10, i], lane_k[o + 11, i] = k[8], k[9], k[10], k[11]
@@ -480,7 +537,7 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     ``lanes`` = (s, s0, lane_k, pvs, hs, ns), ``inputs`` = (v [m/s], force [N], n_samples)
     (tuples between compiled functions: unpacked at compile time). Lanes i < L (``s``
     (4, L) structure of arrays, L a multiple of 8; ``s0`` (4, L) the sample-start states,
-    ``lane_k`` (:data:`LANE_CONSTANTS`, L) the lanes' tables: scratch): lane i takes
+    ``lane_k`` (:data:`LANE_CONSTANTS`, L) the lanes' tables, kept between calls): lane i takes
     ``ns[i]`` steps of ``hs[i]`` per output sample (:func:`_flat_step`) and keeps its state
     through the steps up to ``max(ns)``; padding lanes (i >= n_modes = ``out.shape[1]``)
     have ``ns = 0``. The loop over lanes is branch-free (selects only) so that it
@@ -495,11 +552,10 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     for i in range(n_lanes):
         max_n = max(max_n, ns[i])
     _bank_lane_constants(pvs, v, force, hs, lane_k)
-    for i in range(n_lanes):
-        _carry_lane(lane_k, i, s[0, i], s[1, i], s[2, i], s[3, i])
+    cf = np.empty((4, n_lanes))          # the carried forms (an array of their own: no aliasing)
+    _carry_lanes(lane_k, s, cf, n_lanes)
     cap = out.shape[0]
     n_out = 0
-    o = _LF
     for smp in range(n_samples):
         for i in range(n_lanes):
             s0[0, i], s0[1, i], s0[2, i], s0[3, i] = s[0, i], s[1, i], s[2, i], s[3, i]
@@ -507,20 +563,21 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
         for j in range(max_n):
             for i in range(n_lanes):
                 x, y, xd, yd = s[0, i], s[1, i], s[2, i], s[3, i]
-                f1, f2, f3, f4 = lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i]
+                f1, f2, f3, f4 = cf[0, i], cf[1, i], cf[2, i], cf[3, i]
                 nx, ny, nxd, nyd, g1, g2, g3, g4 = _flat_step(lane_k, i, x, y, xd, yd,
                                                               f1, f2, f3, f4, signed)
                 live = j < ns[i]
                 nx, ny, nxd, nyd = (nx if live else x), (ny if live else y), (nxd if live else xd), \
                     (nyd if live else yd)
                 s[0, i], s[1, i], s[2, i], s[3, i] = nx, ny, nxd, nyd
-                lane_k[o, i], lane_k[o + 1, i] = (g1 if live else f1), (g2 if live else f2)
-                lane_k[o + 2, i], lane_k[o + 3, i] = (g3 if live else f3), (g4 if live else f4)
+                cf[0, i], cf[1, i] = (g1 if live else f1), (g2 if live else f2)
+                cf[2, i], cf[3, i] = (g3 if live else f3), (g4 if live else f4)
                 n_bad += 0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1
         if n_bad:
             mode = _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed)
             if mode >= 0:
                 return n_out, smp, 1, mode
+            _carry_lanes(lane_k, s, cf, n_modes)
         if n_out < cap:
             for i in range(n_modes):
                 x, y, xd, yd = s[0, i], s[1, i], s[2, i], s[3, i]
@@ -554,7 +611,8 @@ def bank_kernel(law):
     callable
         ``kernel(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu)
         -> (samples written, samples done, status, mode)``: lanes' states ``s`` (4, L)
-        advanced in place, scratch ``s0`` (4, L) and ``lane_k`` (:data:`LANE_CONSTANTS`, L),
+        advanced in place, scratch ``s0`` (4, L), the lanes' tables ``lane_k``
+        (:data:`LANE_CONSTANTS`, L; NaN at first, then kept between calls),
         parameter vectors ``pvs`` (L, 14), per lane ``hs`` (L,) steps [s] and ``ns`` (L,)
         steps per output sample (0: a padding lane), inputs v [m/s] and F [N],
         ``n_samples`` output samples into ``out`` (m, n_modes, 4) and ``out_mu``
@@ -577,6 +635,6 @@ def warm_up_bank(friction_law=None):
     n = BANK_LANES
     for law in laws:
         ns = np.zeros(n, dtype=np.int64)
-        bank_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)),
+        bank_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.full((LANE_CONSTANTS, n), np.nan),
                          np.ones((n, 14)), np.zeros(n), ns, 0.0, 0.0, 0,
                          np.empty((1, 2, 4)), np.empty((1, 2)))
