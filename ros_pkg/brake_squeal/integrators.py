@@ -170,7 +170,7 @@ class _SingleStepper:
     def __init__(self):
         self._v, self._f = np.empty(1), np.empty(1)
         self._n = np.empty(1, dtype=np.int64)
-        self._table = np.full((TABLE_ROWS, 1), np.nan)
+        self._table = np.full(TABLE_ROWS, np.nan)
         self.phase = 0
 
     def run(self, state, pv, dt, n_steps, v, force, decimation, out, out_mu):
@@ -385,7 +385,7 @@ class BankIntegrator:
         self._state_view = self._s[:, :n].T      # (n, 4) view of the lanes
         self._s_single = self._s[:, 0]           # (4,) contiguous when lanes == 1
         self._s0 = np.empty((4, lanes))
-        self._lane_k = np.full((LANE_CONSTANTS, lanes), np.nan)   # the lanes' tables (kept)
+        self._lane_k = np.empty((LANE_CONSTANTS, lanes))
         self._pvs = np.empty((lanes, 14))
         self._hs = np.zeros(lanes)
         self._ns = np.zeros(lanes, dtype=np.int64)

@@ -95,8 +95,9 @@ def _accel(k, x, y, xd, yd):
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _rk4_step(k, h, x, y, xd, yd):
-    """One classic RK4 step of size ``h`` (the step of every kernel; compiled into the bank's
-    vector loop the results agree with :func:`rk4_segments`'s to rounding, not bit for bit).
+    """One classic RK4 step of size ``h``: the bank kernels' step, and the reference of the
+    single-mode kernel's :func:`_flat_step` (the same arithmetic regrouped; the two agree to
+    rounding, not bit for bit).
 
     ``h = 0`` leaves a finite state unchanged (the padding steps of a bank)."""
     h2, h6 = 0.5 * h, h / 6.0
@@ -134,7 +135,7 @@ _V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32,
 #: then its key (the parameter vector and h) from ``_KEY``.
 _BASE = 91
 _KEY = 2 * _BASE
-#: Rows of a table column (:func:`_step_table`): the step table, the unit table, its key.
+#: Rows of a table (:func:`_step_table`): the step table, the unit table, its key.
 TABLE_ROWS = _KEY + 15
 
 
@@ -189,8 +190,8 @@ def _dd_axpy(ch, cl, xh, xl, yh, yl):
 
 
 @numba.njit(cache=True)
-def _step_base(pv, h, c, i):
-    """Fill rows ``_BASE`` onwards of column ``i`` of ``c`` with the unit step table of the
+def _step_base(pv, h, c, b, st):
+    """Fill rows ``_BASE`` onwards of the table at ``c[b + row * st]`` with the unit step table of the
     parameter vector ``pv`` and the step ``h`` [s] (``h = 0``: the identity): the classic RK4
     step carried out on affine forms in double-double, for forward sliding, a unit constant
     force term (k11 = 1), v = 0 and unscaled v_rel forms. :func:`_step_combine` makes the
@@ -199,7 +200,7 @@ def _step_base(pv, h, c, i):
     the v_rel forms) and the direction (the sign of the N forms)."""
     k = _coeffs(pv, 1.0, 1.0)
     sch = 1.0
-    c = c[_BASE:]
+    b = b + _BASE * st
     # A (4x4, double-double; its products k9 k10, k8 k10 are the only inexact entries)
     ah, al = np.zeros((4, 4)), np.zeros((4, 4))
     ah[0, 2], ah[1, 3] = 1.0, 1.0
@@ -237,143 +238,147 @@ def _step_base(pv, h, c, i):
         _dd_axpy(svh, svl, sh[j, 2], sl[j, 2], vh[j], vl[j])
         for comp, kk in ((0, k[6]), (1, k[7]), (2, k[4]), (3, k[5])):
             _dd_axpy(kk, 0.0, sh[j, comp], sl[j, comp], nh[j], nl[j])
-    c[_V1, i], c[_V1 + 1, i] = vh[0, 2], vh[0, 4]
+    c[b + (_V1) * st], c[b + (_V1 + 1) * st] = vh[0, 2], vh[0, 4]
     for j in range(4):
-        c[_N1 + j, i] = nh[0, j]
+        c[b + (_N1 + j) * st] = nh[0, j]
     for j, ov, on in ((1, _V2, _N2), (2, _V3, _N3), (3, _V4, _N4)):
         for m in range(5 + j):
-            c[ov + m, i], c[on + m, i] = vh[j, m], nh[j, m]
+            c[b + (ov + m) * st], c[b + (on + m) * st] = vh[j, m], nh[j, m]
     for r in range(4):
         for m in range(9):
-            c[_SN + 9 * r + m, i] = inch[r, m]
+            c[b + (_SN + 9 * r + m) * st] = inch[r, m]
     # the q4 terms of the carried forms: form . (the increment's q4 column)
     for j, fh_, fl_ in ((0, vh[0], vl[0]), (1, nh[0], nl[0]), (2, vh[1], vl[1]), (3, nh[1], nl[1])):
         th, tl = 0.0, 0.0
         for r in range(4):
             ph, pl = _dd_mul(fh_[r], fl_[r], inch[r, 8], incl[r, 8])
             th, tl = _dd_add(th, tl, ph, pl)
-        c[_D4 + j, i] = th
+        c[b + (_D4 + j) * st] = th
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _step_combine(c, i, k):
-    """Rows 0.._BASE of column ``i`` of ``c``: the step table at the :func:`_coeffs`
+def _step_combine(c, b, st, k):
+    """Rows 0.._BASE of the table at (b, st): the step table at the :func:`_coeffs`
     constants ``k`` from the unit table (:func:`_step_base`) below them."""
     sv = 1.0 if k[17] else k[15]          # the v_rel forms' scale
     sn = k[18]                            # the N forms' sign (the paper law backwards: -1)
-    b = _BASE
+    bs = _BASE
     svk, snk, sv12 = sv * k[11], sn * k[11], sv * k[12]
-    c[_V1, i], c[_V1 + 1, i] = sv * c[b + _V1, i], sv12 + svk * c[b + _V1 + 1, i]
+    c[b + (_V1) * st], c[b + (_V1 + 1) * st] = sv * c[b + (bs + _V1) * st], sv12 + svk * c[b + (bs + _V1 + 1) * st]
     for j in range(4):
-        c[_N1 + j, i] = sn * c[b + _N1 + j, i]
+        c[b + (_N1 + j) * st] = sn * c[b + (bs + _N1 + j) * st]
     for ov, on, n in ((_V2, _N2, 6), (_V3, _N3, 7), (_V4, _N4, 8)):
         for m in range(n):
-            c[ov + m, i] = sv * c[b + ov + m, i]
-            c[on + m, i] = sn * c[b + on + m, i]
-        c[ov + 4, i] = sv12 + svk * c[b + ov + 4, i]
-        c[on + 4, i] = snk * c[b + on + 4, i]
+            c[b + (ov + m) * st] = sv * c[b + (bs + ov + m) * st]
+            c[b + (on + m) * st] = sn * c[b + (bs + on + m) * st]
+        c[b + (ov + 4) * st] = sv12 + svk * c[b + (bs + ov + 4) * st]
+        c[b + (on + 4) * st] = snk * c[b + (bs + on + 4) * st]
     for m in range(36):
-        c[_SN + m, i] = c[b + _SN + m, i]
+        c[b + (_SN + m) * st] = c[b + (bs + _SN + m) * st]
     for r in range(4):
-        c[_SN + 9 * r + 4, i] = k[11] * c[b + _SN + 9 * r + 4, i]
-    c[_MU, i], c[_MU + 1, i], c[_MU + 2, i] = k[14], k[15], k[16]
-    c[_D4, i], c[_D4 + 1, i] = sv * c[b + _D4, i], sn * c[b + _D4 + 1, i]
-    c[_D4 + 2, i], c[_D4 + 3, i] = sv * c[b + _D4 + 2, i], sn * c[b + _D4 + 3, i]
+        c[b + (_SN + 9 * r + 4) * st] = k[11] * c[b + (bs + _SN + 9 * r + 4) * st]
+    c[b + (_MU) * st], c[b + (_MU + 1) * st], c[b + (_MU + 2) * st] = k[14], k[15], k[16]
+    c[b + (_D4) * st], c[b + (_D4 + 1) * st] = sv * c[b + (bs + _D4) * st], sn * c[b + (bs + _D4 + 1) * st]
+    c[b + (_D4 + 2) * st], c[b + (_D4 + 3) * st] = sv * c[b + (bs + _D4 + 2) * st], sn * c[b + (bs + _D4 + 3) * st]
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _step_table(c, i, pv, h, k):
-    """Column ``i`` of ``c`` (:data:`TABLE_ROWS`, L): the step table for the parameter vector
-    ``pv``, the step ``h`` [s] and the :func:`_coeffs` constants ``k``; the unit table below
-    it is rebuilt only when (pv, h), stored after it, changed."""
+def _step_table(c, b, st, pv, h, k):
+    """The table at ``c[b + row * st]`` (:data:`TABLE_ROWS` rows): the step table for the
+    parameter vector ``pv``, the step ``h`` [s] and the :func:`_coeffs` constants ``k``; the
+    unit table below it is rebuilt only when (pv, h), stored after it, changed."""
     o = _KEY
-    same = c[o + 14, i] == h
+    same = c[b + (o + 14) * st] == h
     for j in range(14):
-        same = same and c[o + j, i] == pv[j]
+        same = same and c[b + (o + j) * st] == pv[j]
     if not same:
-        _step_base(pv, h, c, i)
+        _step_base(pv, h, c, b, st)
         for j in range(14):
-            c[o + j, i] = pv[j]
-        c[o + 14, i] = h
-    _step_combine(c, i, k)
+            c[b + (o + j) * st] = pv[j]
+        c[b + (o + 14) * st] = h
+    _step_combine(c, b, st, k)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _mag(c, i, v, signed):
-    """mu of a stage from its (scaled) v_rel form ``v`` (the signed law: times its tanh)."""
+def _mag(c, b, st, v, signed):
+    """mu of a stage from its (scaled) v_rel form ``v`` (the signed law: times its tanh).
+
+    Tables are addressed as ``c[b + row * st]`` (a single mode: b = 0, st = 1; a bank's
+    lane: its block's offset and ``st`` = :data:`BANK_LANES`, a compile-time stride)."""
     if signed:
-        return max(c[_MU, i] - c[_MU + 1, i] * abs(v), 0.0) * math.tanh(v * c[_MU + 2, i])
-    return max(c[_MU, i] - abs(v), 0.0)
+        return max(c[b + (_MU) * st] - c[b + (_MU + 1) * st] * abs(v), 0.0) * math.tanh(v * c[b + (_MU + 2) * st])
+    return max(c[b + (_MU) * st] - abs(v), 0.0)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _form(c, o, i, x, y, u, w):
+def _form(c, b, st, o, x, y, u, w):
     """The state part of the table form at row ``o``, summed as a balanced tree."""
-    return (c[o, i] * x + c[o + 1, i] * y) + (c[o + 2, i] * u + c[o + 3, i] * w)
+    return (c[b + (o) * st] * x + c[b + (o + 1) * st] * y) + (c[b + (o + 2) * st] * u + c[b + (o + 3) * st] * w)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _carried(c, i, x, y, u, w):
+def _carried(c, b, st, x, y, u, w):
     """The forms a step carries to the next: V1, N1 and V2, N2 without their q1 terms."""
-    return (c[_V1, i] * u + c[_V1 + 1, i], _form(c, _N1, i, x, y, u, w),
-            _form(c, _V2, i, x, y, u, w) + c[_V2 + 4, i],
-            _form(c, _N2, i, x, y, u, w) + c[_N2 + 4, i])
+    return (c[b + (_V1) * st] * u + c[b + (_V1 + 1) * st], _form(c, b, st, _N1, x, y, u, w),
+            _form(c, b, st, _V2, x, y, u, w) + c[b + (_V2 + 4) * st],
+            _form(c, b, st, _N2, x, y, u, w) + c[b + (_N2 + 4) * st])
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _flat_step(c, i, x, y, u, w, f1, f2, f3, f4, signed):
-    """One RK4 step with the table column ``i`` (:func:`_step_table`) from the state and
+def _flat_step(c, b, st, x, y, u, w, f1, f2, f3, f4, signed):
+    """One RK4 step with the table at (b, st) (:func:`_step_table`) from the state and
     its carried forms (:func:`_carried`); returns the new state and its carried forms."""
-    m1 = _mag(c, i, f1, signed)
+    m1 = _mag(c, b, st, f1, signed)
     q1 = m1 * f2
-    v2 = f3 + m1 * (c[_V2 + 5, i] * f2)
-    n2 = f4 + m1 * (c[_N2 + 5, i] * f2)
-    m2 = _mag(c, i, v2, signed)
+    v2 = f3 + m1 * (c[b + (_V2 + 5) * st] * f2)
+    n2 = f4 + m1 * (c[b + (_N2 + 5) * st] * f2)
+    m2 = _mag(c, b, st, v2, signed)
     q2 = m2 * n2
-    v3 = (_form(c, _V3, i, x, y, u, w) + c[_V3 + 4, i] + c[_V3 + 5, i] * q1) + m2 * (c[_V3 + 6, i] * n2)
-    n3 = (_form(c, _N3, i, x, y, u, w) + c[_N3 + 4, i] + c[_N3 + 5, i] * q1) + m2 * (c[_N3 + 6, i] * n2)
-    m3 = _mag(c, i, v3, signed)
+    v3 = (_form(c, b, st, _V3, x, y, u, w) + c[b + (_V3 + 4) * st] + c[b + (_V3 + 5) * st] * q1) + m2 * (c[b + (_V3 + 6) * st] * n2)
+    n3 = (_form(c, b, st, _N3, x, y, u, w) + c[b + (_N3 + 4) * st] + c[b + (_N3 + 5) * st] * q1) + m2 * (c[b + (_N3 + 6) * st] * n2)
+    m3 = _mag(c, b, st, v3, signed)
     q3 = m3 * n3
-    v4 = ((_form(c, _V4, i, x, y, u, w) + c[_V4 + 4, i] + c[_V4 + 5, i] * q1 + c[_V4 + 6, i] * q2)
-          + m3 * (c[_V4 + 7, i] * n3))
-    n4 = ((_form(c, _N4, i, x, y, u, w) + c[_N4 + 4, i] + c[_N4 + 5, i] * q1 + c[_N4 + 6, i] * q2)
-          + m3 * (c[_N4 + 7, i] * n3))
-    m4 = _mag(c, i, v4, signed)
+    v4 = ((_form(c, b, st, _V4, x, y, u, w) + c[b + (_V4 + 4) * st] + c[b + (_V4 + 5) * st] * q1 + c[b + (_V4 + 6) * st] * q2)
+          + m3 * (c[b + (_V4 + 7) * st] * n3))
+    n4 = ((_form(c, b, st, _N4, x, y, u, w) + c[b + (_N4 + 4) * st] + c[b + (_N4 + 5) * st] * q1 + c[b + (_N4 + 6) * st] * q2)
+          + m3 * (c[b + (_N4 + 7) * st] * n3))
+    m4 = _mag(c, b, st, v4, signed)
     # the new state without its q4 terms: the state plus its increment (the increment's
     # rounding is relative to the increment, as in RK4: ~10x less drift than one affine map)
     o = _SN
-    px = x + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
-              + c[o + 7, i] * q3)
+    px = x + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
     o = _SN + 9
-    py = y + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
-              + c[o + 7, i] * q3)
+    py = y + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
     o = _SN + 18
-    pu = u + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
-              + c[o + 7, i] * q3)
+    pu = u + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
     o = _SN + 27
-    pw = w + (_form(c, o, i, x, y, u, w) + c[o + 4, i] + c[o + 5, i] * q1 + c[o + 6, i] * q2
-              + c[o + 7, i] * q3)
-    a1, b1, a2, b2 = _carried(c, i, px, py, pu, pw)
+    pw = w + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
+    a1, b1, a2, b2 = _carried(c, b, st, px, py, pu, pw)
     q4 = m4 * n4
-    return (px + c[_SN + 8, i] * q4, py + c[_SN + 17, i] * q4, pu + c[_SN + 26, i] * q4,
-            pw + c[_SN + 35, i] * q4,
-            a1 + m4 * (c[_D4, i] * n4), b1 + m4 * (c[_D4 + 1, i] * n4),
-            a2 + m4 * (c[_D4 + 2, i] * n4), b2 + m4 * (c[_D4 + 3, i] * n4))
+    return (px + c[b + (_SN + 8) * st] * q4, py + c[b + (_SN + 17) * st] * q4, pu + c[b + (_SN + 26) * st] * q4,
+            pw + c[b + (_SN + 35) * st] * q4,
+            a1 + m4 * (c[b + (_D4) * st] * n4), b1 + m4 * (c[b + (_D4 + 1) * st] * n4),
+            a2 + m4 * (c[b + (_D4 + 2) * st] * n4), b2 + m4 * (c[b + (_D4 + 3) * st] * n4))
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, c, signed):
     """Body of :func:`rk4_segments` (``signed``: a constant, the friction law; ``c`` the
-    table column (:data:`TABLE_ROWS`, 1), kept between calls by :func:`rk4_blocks`)."""
+    table (:data:`TABLE_ROWS`,), kept between calls by :func:`rk4_blocks`)."""
     x, y, xd, yd = state[0], state[1], state[2], state[3]
     n_out, done = 0, 0
     cap = out.shape[0]
     for s in range(seg_v.shape[0]):
         k = _coeffs(pv, seg_v[s], seg_f[s])
-        _step_table(c, 0, pv, dt, k)
-        f1, f2, f3, f4 = _carried(c, 0, x, y, xd, yd)
+        _step_table(c, 0, 1, pv, dt, k)
+        f1, f2, f3, f4 = _carried(c, 0, 1, x, y, xd, yd)
         for _ in range(seg_steps[s]):
-            nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(c, 0, x, y, xd, yd, f1, f2, f3, f4, signed)
+            nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(c, 0, 1, x, y, xd, yd, f1, f2, f3, f4,
+                                                          signed)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 state[0], state[1], state[2], state[3] = x, y, xd, yd
@@ -401,12 +406,12 @@ def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_
     carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
     """
     return rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
-                      np.full((TABLE_ROWS, 1), np.nan))
+                      np.full(TABLE_ROWS, np.nan))
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
 def rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, table):
-    """:func:`rk4_segments` with its step table kept in ``table`` (:data:`TABLE_ROWS`, 1)
+    """:func:`rk4_segments` with its step table kept in ``table`` (:data:`TABLE_ROWS`,)
     between calls (initially NaN): a caller that steps in blocks builds it once per
     (parameters, step), not once per call (~20 us)."""
     if pv[13] == 1.0:
@@ -455,50 +460,39 @@ def rhs(p, s, v, force=None):
     return np.array([s[2], s[3], xdd, ydd])
 
 # ---------------------------------------------------------------- banks of modes
-#: Rows of a bank's per-lane table (``lane_k``): the table column (:func:`_step_table`),
-#: then the :func:`_coeffs` constants without the law flag (from ``_LK``).
-_LK = TABLE_ROWS
-#: Rows of the bank kernel's per-lane table (``lane_k``; NaN before the first call).
-LANE_CONSTANTS = _LK + 18
-
-
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+#: Number of per-lane constants of the bank kernel (``_coeffs`` without the law flag).
+LANE_CONSTANTS = 18
+#: Fast-math flags of the bank kernels: also reassociation (their lane loop is vectorised
+#: across modes, and its blow-up flag is a floating-point sum). The bank steps with
+#: :func:`_rk4_step` (the flattened step's lane loop, ~90 table rows and 8 stored rows per
+#: lane, is not vectorised by LLVM; see NOTES_helper-kernel.md).
+_FASTMATH_BANK = {"contract", "reassoc", "arcp", "nsz"}
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
 def _lane(lane_k, i, signed):
-    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane table ``lane_k``."""
-    o = _LK
-    return (lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i], lane_k[o + 4, i],
-            lane_k[o + 5, i], lane_k[o + 6, i], lane_k[o + 7, i], lane_k[o + 8, i],
-            lane_k[o + 9, i], lane_k[o + 10, i], lane_k[o + 11, i], lane_k[o + 12, i],
-            lane_k[o + 13, i], lane_k[o + 14, i], lane_k[o + 15, i], lane_k[o + 16, i], signed,
-            lane_k[o + 17, i])
+    """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``lane_k`` (18, L)."""
+    return (lane_k[0, i], lane_k[1, i], lane_k[2, i], lane_k[3, i], lane_k[4, i], lane_k[5, i],
+            lane_k[6, i], lane_k[7, i], lane_k[8, i], lane_k[9, i], lane_k[10, i], lane_k[11, i],
+            lane_k[12, i], lane_k[13, i], lane_k[14, i], lane_k[15, i], lane_k[16, i], signed,
+            lane_k[17, i])
 
 
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _carry_lanes(lane_k, s, cf, n):
-    """``cf`` (4, L): the carried forms (:func:`_carried`) of lanes < ``n`` of the states ``s``."""
-    for i in range(n):
-        cf[0, i], cf[1, i], cf[2, i], cf[3, i] = _carried(lane_k, i, s[0, i], s[1, i], s[2, i],
-                                                          s[3, i])
-
-
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
     """Redo a flagged sample lane by lane with the exact blow-up rule of :func:`rk4_segments`.
 
     From the sample-start states ``s0``. Returns the diverged mode whose first bad
     step ends earliest (ties: the lowest index), or -1 if none diverged (then ``s``
-    holds the end of the sample).
-    Diverged modes are left at their last good step, the others at the sample start.
+    holds the end of the sample). Diverged modes are left at their last good step,
+    the others at the sample start.
     """
     bad = np.zeros(n_modes, dtype=np.bool_)
     first, first_t = -1, math.inf
     for i in range(n_modes):
+        k = _lane(lane_k, i, signed)
         x, y, xd, yd = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
-        f1, f2, f3, f4 = _carried(lane_k, i, x, y, xd, yd)
         h = hs[i]
         for j in range(ns[i]):
-            nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(lane_k, i, x, y, xd, yd, f1, f2, f3, f4,
-                                                          signed)
+            nx, ny, nxd, nyd = _rk4_step(k, h, x, y, xd, yd)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 bad[i] = True
@@ -514,36 +508,33 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
     return first
 
 
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _bank_lane_constants(pvs, v, force, hs, lane_k):
-    """Fill ``lane_k`` (:data:`LANE_CONSTANTS`, L) with every lane's step table at its step
-    ``hs[i]`` (:func:`_step_table`) and its :func:`_coeffs` at (v [m/s], F [N])."""
-    o = _LK
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _bank_lane_constants(pvs, v, force, lane_k):
+    """Fill ``lane_k`` (18, L) with every lane's :func:`_coeffs` at (v [m/s], F [N])."""
     for i in range(lane_k.shape[1]):
         k = _coeffs(pvs[i], v, force)
-        _step_table(lane_k, i, pvs[i], hs[i], k)
-        lane_k[o, i], lane_k[o + 1, i], lane_k[o + 2, i], lane_k[o + 3, i] = k[0], k[1], k[2], k[3]
-        lane_k[o + 4, i], lane_k[o + 5, i], lane_k[o + 6, i], lane_k[o + 7, i] = k[4], k[5], k[6], k[7]
-        lane_k[o + 8, i], lane_k[o + 9, i], lane_k[o + 10, i], lane_k[o + 11, i] = k[8], k[9], k[10], k[11]
-        lane_k[o + 12, i], lane_k[o + 13, i], lane_k[o + 14, i] = k[12], k[13], k[14]
-        lane_k[o + 15, i], lane_k[o + 16, i] = k[15], k[16]
-        lane_k[o + 17, i] = k[18]         # direction factor of the paper law (k[17]: the law flag)
+        lane_k[0, i], lane_k[1, i], lane_k[2, i], lane_k[3, i] = k[0], k[1], k[2], k[3]
+        lane_k[4, i], lane_k[5, i], lane_k[6, i], lane_k[7, i] = k[4], k[5], k[6], k[7]
+        lane_k[8, i], lane_k[9, i], lane_k[10, i], lane_k[11, i] = k[8], k[9], k[10], k[11]
+        lane_k[12, i], lane_k[13, i], lane_k[14, i] = k[12], k[13], k[14]
+        lane_k[15, i], lane_k[16, i] = k[15], k[16]
+        lane_k[17, i] = k[18]             # direction factor of the paper law (k[17]: the law flag)
 
 
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
 def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     """Body of the bank kernels (``signed`` is a constant in each of them).
 
     ``lanes`` = (s, s0, lane_k, pvs, hs, ns), ``inputs`` = (v [m/s], force [N], n_samples)
     (tuples between compiled functions: unpacked at compile time). Lanes i < L (``s``
     (4, L) structure of arrays, L a multiple of 8; ``s0`` (4, L) the sample-start states,
-    ``lane_k`` (:data:`LANE_CONSTANTS`, L) the lanes' tables, kept between calls): lane i takes
-    ``ns[i]`` steps of ``hs[i]`` per output sample (:func:`_flat_step`) and keeps its state
-    through the steps up to ``max(ns)``; padding lanes (i >= n_modes = ``out.shape[1]``)
-    have ``ns = 0``. The loop over lanes is branch-free (selects only) so that it
-    vectorises; the blow-up test is counted per sample (sum of |state| >= _BLOWUP or NaN,
-    a superset of the exact rule) and a flagged sample is redone by :func:`_bank_replay`.
-    Returns (samples written, samples done, status, mode).
+    ``lane_k`` (18, L) the lanes' constants: scratch): lane i takes
+    ``ns[i]`` steps of ``hs[i]`` per output sample and zero-length steps up to ``max(ns)``;
+    padding lanes (i >= n_modes = ``out.shape[1]``) have ``ns = 0``. The loop over lanes
+    is branch-free (selects only) so that it vectorises; the blow-up test is
+    accumulated into one flag per sample (sum of |state| >= _BLOWUP or NaN, a
+    superset of the exact rule) and a flagged sample is redone by
+    :func:`_bank_replay`. Returns (samples written, samples done, status, mode).
     """
     s, s0, lane_k, pvs, hs, ns = lanes
     v, force, n_samples = inputs
@@ -551,33 +542,24 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     max_n = 0
     for i in range(n_lanes):
         max_n = max(max_n, ns[i])
-    _bank_lane_constants(pvs, v, force, hs, lane_k)
-    cf = np.empty((4, n_lanes))          # the carried forms (an array of their own: no aliasing)
-    _carry_lanes(lane_k, s, cf, n_lanes)
+    _bank_lane_constants(pvs, v, force, lane_k)
     cap = out.shape[0]
     n_out = 0
     for smp in range(n_samples):
         for i in range(n_lanes):
             s0[0, i], s0[1, i], s0[2, i], s0[3, i] = s[0, i], s[1, i], s[2, i], s[3, i]
-        n_bad = 0
+        flag = 0.0
         for j in range(max_n):
             for i in range(n_lanes):
-                x, y, xd, yd = s[0, i], s[1, i], s[2, i], s[3, i]
-                f1, f2, f3, f4 = cf[0, i], cf[1, i], cf[2, i], cf[3, i]
-                nx, ny, nxd, nyd, g1, g2, g3, g4 = _flat_step(lane_k, i, x, y, xd, yd,
-                                                              f1, f2, f3, f4, signed)
-                live = j < ns[i]
-                nx, ny, nxd, nyd = (nx if live else x), (ny if live else y), (nxd if live else xd), \
-                    (nyd if live else yd)
+                h = hs[i] if j < ns[i] else 0.0
+                nx, ny, nxd, nyd = _rk4_step(_lane(lane_k, i, signed), h,
+                                             s[0, i], s[1, i], s[2, i], s[3, i])
                 s[0, i], s[1, i], s[2, i], s[3, i] = nx, ny, nxd, nyd
-                cf[0, i], cf[1, i] = (g1 if live else f1), (g2 if live else f2)
-                cf[2, i], cf[3, i] = (g3 if live else f3), (g4 if live else f4)
-                n_bad += 0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1
-        if n_bad:
+                flag += 0.0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1.0
+        if flag != 0.0:
             mode = _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed)
             if mode >= 0:
                 return n_out, smp, 1, mode
-            _carry_lanes(lane_k, s, cf, n_modes)
         if n_out < cap:
             for i in range(n_modes):
                 x, y, xd, yd = s[0, i], s[1, i], s[2, i], s[3, i]
@@ -587,13 +569,13 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     return n_out, n_samples, 0, -1
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _rk4_bank_paper(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
     """Bank kernel for the 'paper' friction law (no tanh: the lane loop vectorises)."""
     return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, False)
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _rk4_bank_signed(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
     """Bank kernel for the 'signed' friction law (libm tanh per lane: not vectorised)."""
     return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, True)
@@ -611,8 +593,7 @@ def bank_kernel(law):
     callable
         ``kernel(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu)
         -> (samples written, samples done, status, mode)``: lanes' states ``s`` (4, L)
-        advanced in place, scratch ``s0`` (4, L), the lanes' tables ``lane_k``
-        (:data:`LANE_CONSTANTS`, L; NaN at first, then kept between calls),
+        advanced in place, scratch ``s0`` (4, L) and ``lane_k`` (:data:`LANE_CONSTANTS`, L),
         parameter vectors ``pvs`` (L, 14), per lane ``hs`` (L,) steps [s] and ``ns`` (L,)
         steps per output sample (0: a padding lane), inputs v [m/s] and F [N],
         ``n_samples`` output samples into ``out`` (m, n_modes, 4) and ``out_mu``
@@ -635,6 +616,6 @@ def warm_up_bank(friction_law=None):
     n = BANK_LANES
     for law in laws:
         ns = np.zeros(n, dtype=np.int64)
-        bank_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.full((LANE_CONSTANTS, n), np.nan),
+        bank_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)),
                          np.ones((n, 14)), np.zeros(n), ns, 0.0, 0.0, 0,
                          np.empty((1, 2, 4)), np.empty((1, 2)))

@@ -106,6 +106,26 @@ def _fe_fit_time(repeats=5):
         return median_time(lambda: fe_cea.fit_fe_modes(path), repeats=repeats)
 
 
+#: The reference of every accuracy figure: DOP853 at these tolerances, from rest.
+DOP853_REFERENCE = {"rtol": 1e-10, "atol": 1e-14}
+
+
+def dop853_ydot(p, v, t_eval):
+    """Y' of the mode ``p`` at disc speed ``v`` [m/s] and F_brake, from rest, at ``t_eval``
+    [s] by DOP853 at :data:`DOP853_REFERENCE` (Python right-hand side: slow)."""
+    import numpy as np
+    from scipy.integrate import solve_ivp
+    from brake_squeal import transient as T
+    return solve_ivp(lambda t, s: T.rhs(p, s, v), (0, t_eval[-1]), np.zeros(4), method="DOP853",
+                     t_eval=t_eval, **DOP853_REFERENCE).y[3]
+
+
+def rel_error(ydot, ref):
+    """max |Y' - ref| / max |ref| (the accuracy figure of the benchmarks)."""
+    import numpy as np
+    return float(np.abs(ydot - ref).max() / np.abs(ref).max())
+
+
 def _bench_transient(quick=False):
     import numpy as np
     from scipy.integrate import solve_ivp
@@ -127,19 +147,17 @@ def _bench_transient(quick=False):
     r40 = T.simulate(p, v, duration=t_acc)
     t_eval = r40.t[::25]
     f = lambda t, s: T.rhs(p, s, v)  # noqa: E731
-    ref = solve_ivp(f, (0, t_eval[-1]), np.zeros(4), method="DOP853", rtol=1e-10, atol=1e-14,
-                    t_eval=t_eval).y[3]
-    scale = np.abs(ref).max()
-    err40 = float(np.abs(r40.states[::25, 3] - ref).max() / scale)
+    ref = dop853_ydot(p, v, t_eval)
+    err40 = rel_error(r40.states[::25, 3], ref)
     r80 = T.simulate(p, v, duration=t_acc, steps_per_period=80)
-    err80 = float(np.abs(r80.states[1::50, 3] - ref).max() / scale)   # same times: 2x steps
+    err80 = rel_error(r80.states[1::50, 3], ref)   # same times: 2x steps
     chosen = None
     for rtol in (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
         t0 = time.perf_counter()
         sol = solve_ivp(f, (0, t_eval[-1]), np.zeros(4), method="DOP853", rtol=rtol,
                         atol=rtol * 1e-4, t_eval=t_eval)
         wall = time.perf_counter() - t0
-        err = float(np.abs(sol.y[3] - ref).max() / scale)
+        err = rel_error(sol.y[3], ref)
         if err <= err40:
             chosen = {"rtol": rtol, "error": err, "wall_s": wall, "nfev": int(sol.nfev)}
             break
@@ -221,12 +239,28 @@ def _bench_kernel(quick=False):
                     "lane_utilisation": float(per_sample.sum()) / (integ.lanes * int(per_sample.max()))})
         return res
 
+    t_acc = 0.01 if quick else 0.02
+
+    def accuracy(res, modes, run):
+        """Y' error of the kernel's samples vs DOP853 (:data:`DOP853_REFERENCE`) over
+        ``t_acc``, the worst mode's, into the row beside the speed."""
+        ydot = run.states[1:, :, 3] if run.states.ndim == 3 else run.states[1:, None, 3]
+        errs = [rel_error(ydot[:, i], dop853_ydot(m, 2.5, run.t[1:])) for i, m in enumerate(modes)]
+        res.update({"rel_error_ydot_vs_dop853": max(errs), "accuracy_window_s": t_acc,
+                    "accuracy_reference": f"DOP853 rtol {DOP853_REFERENCE['rtol']:g}, "
+                                          f"atol {DOP853_REFERENCE['atol']:g}"})
+        if len(errs) > 1:
+            res["rel_error_ydot_vs_dop853_per_mode"] = errs
+        return res
+
     p = ModelParams()
     dec = 5          # the node's: 8 samples per period at 40 steps per period
-    single = measure(T.Integrator(p), dec)
+    single = accuracy(measure(T.Integrator(p), dec), [p],
+                      T.simulate(p, 2.5, duration=t_acc, decimation=dec))
     single["coalescence_hz"] = T.reference_frequency_hz(p)
     bank = synthetic_bank()
-    b8 = measure(T.BankIntegrator(bank), dec)
+    b8 = accuracy(measure(T.BankIntegrator(bank), dec), bank.modes,
+                  T.simulate_bank(bank, 2.5, duration=t_acc, decimation=dec))
     b8["frequencies_hz"] = [float(f) for f in T.BankIntegrator(bank).frequencies_hz]
     b8_d1 = measure(T.BankIntegrator(bank), 1)
     b8_signed = measure(T.BankIntegrator(synthetic_bank(friction_law="signed")), dec)
@@ -248,7 +282,9 @@ def _bench_kernel(quick=False):
                    f"pinned core; bank: the paper's mode with k1, k2 scaled by (f/7168 Hz)^2 to the "
                    f"listed frequencies, one BankIntegrator (SIMD across modes); ns_per_mode_step = "
                    f"wall / steps summed over the modes; simulate_bank: one call, median of "
-                   f"{len(one_call)}"),
+                   f"{len(one_call)}; rel_error_ydot_vs_dop853 = max |Ydot - ref| / max |ref| "
+                   f"over the first {t_acc:g} s at the output samples (the worst mode for the "
+                   f"bank), ref = DOP853 at rtol {DOP853_REFERENCE['rtol']:g}"),
     }
 
 
