@@ -20,6 +20,11 @@ def _f(x, fmt):
     return "-" if x is None else format(x, fmt)
 
 
+def _scaled(x, factor):
+    """``x * factor``, None for None (a figure the run does not have)."""
+    return None if x is None else x * factor
+
+
 def _p50_p99(d, fmt):
     """``"p50 / p99 ms"`` of a latency summary ``{p50, p99, ...}``."""
     return f"{_f(d.get('p50'), fmt)} / {_f(d.get('p99'), fmt)} ms"
@@ -46,7 +51,10 @@ def rows(b):
         s1, b8 = kn["single_mode"], kn["bank_8_modes"]
         out.append(("kernel real-time factor: 1 mode / 8-mode bank, 40 steps/period",
                     f"{_f(s1['realtime_factor'], '.0f')}x / {_f(b8['realtime_factor'], '.0f')}x "
-                    f"({_f(b8['ns_per_mode_step'], '.1f')} ns per mode-step)", ">= 20x (8 modes)",
+                    f"({_f(b8['ns_per_mode_step'], '.1f')} ns per mode-step; Y' error vs DOP853 "
+                    f"{_f(_scaled(s1.get('rel_error_ydot_vs_dop853'), 100), '.2f')} % / "
+                    f"{_f(_scaled(b8.get('rel_error_ydot_vs_dop853'), 100), '.2f')} % over "
+                    f"{_f(_scaled(s1.get('accuracy_window_s'), 1e3), '.0f')} ms)", ">= 20x (8 modes)",
                     "one core, blocks as the node calls them, same run"))
     tr = b.get("transient", {})
     if tr:

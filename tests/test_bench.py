@@ -66,10 +66,12 @@ SECTION_KEYS = {
                   "same_as_in_process", "method"},
     "simulate_end_to_end": {"10s", "30s", "ratio_target", "method"},
 }
+#: The accuracy beside the speed in a kernel row (its Y' error vs DOP853).
+ACCURACY_KEYS = {"rel_error_ydot_vs_dop853", "accuracy_window_s", "accuracy_reference"}
 #: Keys of the objects inside the sections.
 NESTED_KEYS = {
     ("kernel", "single_mode"): {"realtime_factor", "decimation", "simulated_s", "wall_s", "ns_per_step",
-                                "coalescence_hz"},
+                                "coalescence_hz", *ACCURACY_KEYS},
     ("kernel", "single_mode_signed_law"): {"realtime_factor", "decimation", "simulated_s", "wall_s",
                                            "ns_per_step"},
     ("transient", "dop853_equal_accuracy"): {"rtol", "error", "wall_s", "nfev", "wall_s_0_2s"},
@@ -78,7 +80,8 @@ NESTED_KEYS = {
 }
 _BANK_RUN = {"realtime_factor", "decimation", "simulated_s", "wall_s", "ns_per_mode_step",
              "ns_per_reference_step", "mode_steps_per_simulated_s", "steps_per_sample", "lane_utilisation"}
-NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | {"frequencies_hz"},
+NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | ACCURACY_KEYS
+                    | {"frequencies_hz", "rel_error_ydot_vs_dop853_per_mode"},
                     ("kernel", "bank_8_modes_decimation_1"): _BANK_RUN,
                     ("kernel", "bank_8_modes_signed_law"): _BANK_RUN,
                     ("simulate_end_to_end", "30s"): NESTED_KEYS[("simulate_end_to_end", "10s")]})
@@ -196,6 +199,8 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
                                                                  1e-7, 1e-8, 1e-9)
     assert out["kernel"]["bank_8_modes"]["frequencies_hz"] and len(out["kernel"]["bank_8_modes"]
                                                                    ["steps_per_sample"]) == 8
+    for row in ("single_mode", "bank_8_modes"):       # accuracy beside the speed: RK4 40/period
+        assert 0.0 < out["kernel"][row]["rel_error_ydot_vs_dop853"] < 0.05, row
     assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
     nd = out["node"]
     runs = {"node": nd, "bank8": nd["bank8"], "wake_on_input": nd["wake_on_input"],
