@@ -1,5 +1,7 @@
 """Compiled RK4 kernel: accuracy against DOP853, reference amplitudes, v = 0, steps, ensemble."""
 
+import functools
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -124,3 +126,73 @@ def test_bad_series_and_initial(paper):
         T.simulate_series(paper, [0.1, 0.2], [1, 1], [1, 1], 0.01)
     with pytest.raises(ParameterError, match="initial must be"):
         T.simulate(paper, 1.0, duration=0.001, initial="moving")
+
+
+# ------------------------------------------------------------------ the flattened step
+@functools.cache
+def _both_steps():
+    """A compiled function: (classic RK4 step, flattened step, its carried forms, the carried
+    forms of its new state) of one state (compiled once per session)."""
+    import numba
+    from brake_squeal import transient_kernels as K
+
+    @numba.njit
+    def both(pv, v, force, h, s, table, signed):
+        k = K._coeffs(pv, v, force)
+        K._step_table(table, 0, 1, pv, h, k)
+        f1, f2, f3, f4 = K._carried(table, 0, 1, s[0], s[1], s[2], s[3])
+        a = K._rk4_step(k, h, s[0], s[1], s[2], s[3])
+        if signed:
+            b = K._flat_step(table, 0, 1, s[0], s[1], s[2], s[3], f1, f2, f3, f4, True)
+        else:
+            b = K._flat_step(table, 0, 1, s[0], s[1], s[2], s[3], f1, f2, f3, f4, False)
+        c = K._carried(table, 0, 1, b[0], b[1], b[2], b[3])
+        return (np.array([a[0], a[1], a[2], a[3]]), np.array([b[0], b[1], b[2], b[3]]),
+                np.array([b[4], b[5], b[6], b[7]]), np.array([c[0], c[1], c[2], c[3]]))
+    return both
+
+
+def _one_step_both(p, v, force, h, s):
+    from brake_squeal import transient_kernels as K
+    return _both_steps()(K.param_vector(p), float(v), float(force), float(h),
+                         np.asarray(s, dtype=float), np.full(K.TABLE_ROWS, np.nan),
+                         p.friction_law == "signed")
+
+
+@pytest.mark.parametrize("law", ["paper", "signed"])
+@pytest.mark.parametrize("v,force", [(2.5, 100.0), (-2.0, 100.0), (0.004, 100.0), (25.0, 100.0),
+                                     (3.0, 0.3), (0.0, 100.0)])
+def test_flattened_step_is_rk4_to_rounding(paper, law, v, force):
+    """The single-mode kernel's step (affine in the state and the stages' friction terms,
+    its table in double-double) is the classic RK4 step regrouped: equal to ~1e-15 of each
+    component's scale, at the kinks' sides (mu clamped at 25 m/s, the fades below v_stop and
+    f_contact, v = 0, backwards), for both laws; the carried forms are those of the new state."""
+    p = paper.replace(friction_law=law)
+    h = T.default_dt(p)
+    rng = np.random.default_rng(7)
+    scale = np.array([2e-5, 2e-5, 0.6, 0.6])
+    for _ in range(20):
+        s = rng.normal(size=4) * scale
+        a, b, carried, fresh = _one_step_both(p, v, force, h, s)
+        assert np.all(np.abs(a - b) <= 1e-14 * scale), (a, b)
+        assert np.allclose(carried, fresh, rtol=1e-12, atol=1e-12 * np.abs(fresh).max())
+    a, b, _, _ = _one_step_both(p, v, force, 0.0, scale)
+    assert np.array_equal(b, scale)                       # h = 0: the identity, exactly
+
+
+def test_kept_table_is_the_fresh_one_bit_for_bit(paper):
+    """rk4_blocks with its table kept across calls (and across inputs, rebuilt when the
+    parameters or the step change) gives rk4_segments' results bit for bit."""
+    from brake_squeal import transient_kernels as K
+    pv, dt = K.param_vector(paper), T.default_dt(paper)
+    table = np.full(K.TABLE_ROWS, np.nan)
+    for pv_i, dt_i, v, force in [(pv, dt, 2.5, 100.0), (pv, dt, 1.0, 60.0), (pv, dt * 0.5, 1.0, 60.0),
+                                 (K.param_vector(paper.replace(k1=2.2e9)), dt, -2.0, 100.0)]:
+        runs = []
+        for tab in (table, None):
+            st, out, mu = np.zeros(4), np.empty((60, 4)), np.empty(60)
+            args = (st, pv_i, dt_i, np.array([v]), np.array([force]), np.array([300]), 5, 0, out, mu)
+            r = K.rk4_blocks(*args, tab) if tab is not None else K.rk4_segments(*args)
+            runs.append((r, st.copy(), out[:r[0]].copy(), mu[:r[0]].copy()))
+        (ra, sa, oa, ma), (rb, sb, ob, mb) = runs
+        assert ra == rb and np.array_equal(sa, sb) and np.array_equal(oa, ob) and np.array_equal(ma, mb)
