@@ -2,7 +2,9 @@
 
 Owns: the kernels' parameter vector (:func:`param_vector`, :data:`PARAM_VECTOR_COLUMNS`), the
 right-hand side :func:`rhs` (the kernels' own code), the single-mode kernel
-:func:`rk4_segments` (a state over segments of constant inputs), its parallel ensemble
+:func:`rk4_segments` (a state over segments of constant inputs; :func:`rk4_blocks` the same
+with its step table kept between calls), its step (:func:`_flat_step`: classic RK4 as one
+affine map per step, its table per segment), its parallel ensemble
 :func:`rk4_ensemble` (independent members over numba's threads), the vectorised bank kernels
 (:func:`bank_kernel`: all modes of a bank as SIMD lanes) and their loading (:func:`warm_up`,
 :func:`warm_up_bank`). The integrator objects are :mod:`brake_squeal.integrators`, the drivers
@@ -28,19 +30,18 @@ import numpy as np
 
 from brake_squeal.friction import FrictionLaw
 
-__all__ = ["PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_ensemble",
-           "bank_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS"]
+__all__ = ["PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_blocks", "rk4_ensemble",
+           "bank_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS", "TABLE_ROWS"]
 
 #: |state| above this counts as diverged [m or m/s].
 _BLOWUP = 1e6
 #: Lanes of the bank kernel are padded to a multiple of this (the vectorised loop body
 #: handles 8 lanes per iteration; fewer lanes would run its scalar remainder).
 BANK_LANES = 8
-#: Number of per-lane constants of the bank kernel (``_coeffs`` without the law flag).
-LANE_CONSTANTS = 18
-#: LLVM fast-math flags for the kernel: contraction (FMA) and reassociation, no
-#: finite-math assumptions (the blow-up check must still see inf and NaN).
-_FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
+#: LLVM fast-math flags for the kernel: contraction (FMA), no reassociation (it would turn the
+#: step's balanced sums back into serial chains, a longer critical path), no finite-math
+#: assumptions (the blow-up check must still see inf and NaN).
+_FASTMATH = {"contract", "arcp", "nsz"}
 
 #: Columns of the kernels' parameter vector (:func:`param_vector`) by model parameter
 #: (``theta``: its tangent and its cosine; ``friction_law``: its code).
@@ -96,8 +97,9 @@ def _accel(k, x, y, xd, yd):
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _rk4_step(k, h, x, y, xd, yd):
-    """One classic RK4 step of size ``h`` (the step of every kernel; compiled into the bank's
-    vector loop the results agree with :func:`rk4_segments`'s to rounding, not bit for bit).
+    """One classic RK4 step of size ``h``: the bank kernels' step, and the reference of the
+    single-mode kernel's :func:`_flat_step` (the same arithmetic regrouped; the two agree to
+    rounding, not bit for bit).
 
     ``h = 0`` leaves a finite state unchanged (the padding steps of a bank)."""
     h2, h6 = 0.5 * h, h / 6.0
@@ -114,22 +116,271 @@ def _rk4_step(k, h, x, y, xd, yd):
             yd + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y))
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
-def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
-    """Advance ``state`` (4,) in place over segments of constant inputs.
+# ---------------------------------------------------------------- the flattened RK4 step
+# Between the friction law's kinks the model is s' = A s + b - q e_u with one scalar
+# nonlinearity q = mu(v_rel) N(s) (N: the mu-coupling force per unit mu, e_u: the X''
+# row). One classic RK4 step of size h is then exactly affine in the state s = (x, y, u, w)
+# and the stages' q_1..q_4: every stage's v_rel and N, and the new state, are dot products
+# with constants that depend only on (A, b, h), computed once per segment
+# (:func:`_step_table`). The step (:func:`_flat_step`) is the same arithmetic as
+# :func:`_rk4_step` regrouped (results equal to rounding), with a short dependency chain:
+# each stage's mu is one FMA after the previous stage's (v_rel = P + mu_prev * (e N_prev)),
+# and the next step's stage-1/2 forms are carried across steps instead of recomputed from
+# the new state. The v_rel forms are pre-scaled by fade*mu_k (paper law: k15 |v_rel| =
+# |k15 v_rel|, k15 >= 0), by 1 for the signed law (its tanh needs v_rel).
+#: Table rows (forms over (x, y, u, w), then the constant, then q_1, q_2, ...): V1 (u, 1);
+#: N1 (x, y, u, w); V2, N2 (+ 1, q1); V3, N3 (+ 1, q1, q2); V4, N4 (+ 1, q1..q3);
+#: the new state's increment, 4 rows of (x, y, u, w, 1, q1..q4); mu's constants (k14, k15, k16);
+#: the q4 coefficients of the carried forms V1, N1, V2, N2.
+_V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32, 40, 48, 84, 87
+#: Rows of the step table; below it the unit table (:func:`_step_base`) from ``_BASE``,
+#: then its key (the parameter vector and h) from ``_KEY``.
+_BASE = 91
+_KEY = 2 * _BASE
+#: Rows of a table (:func:`_step_table`): the step table, the unit table, its key.
+TABLE_ROWS = _KEY + 15
 
-    Returns (samples written, steps done, new phase, status); status 0 ok,
-    1 non-finite or blown-up state (the state is left at the last good step).
-    A sample is written after every ``decim``-th step (global count, ``phase``
-    carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
-    """
+
+# Double-double arithmetic (a value is hi + lo, |lo| <= ulp(hi)/2) for the step table: its
+# entries are products and sums of the model's constants and h, and a table entry off by an
+# ulp perturbs every step the same way (a drift ~N eps over N steps; the per-step rounding of
+# the step itself is not systematic). Computed to ~1e-32 and rounded once, each entry is the
+# double nearest to the exact RK4 coefficient. Compiled without fast-math (no contraction:
+# the error-free transformations need exactly rounded products and sums).
+@numba.njit(cache=True, inline="always")
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+@numba.njit(cache=True, inline="always")
+def _split(a):
+    t = 134217729.0 * a            # 2^27 + 1 (Dekker)
+    hi = t - (t - a)
+    return hi, a - hi
+
+
+@numba.njit(cache=True, inline="always")
+def _dd_mul(ah, al, bh, bl):
+    """(ah + al) (bh + bl) as a double-double."""
+    p = ah * bh
+    a1, a2 = _split(ah)
+    b1, b2 = _split(bh)
+    e = ((a1 * b1 - p) + a1 * b2 + a2 * b1) + a2 * b2
+    e += ah * bl + al * bh
+    hi = p + e
+    return hi, e - (hi - p)
+
+
+@numba.njit(cache=True, inline="always")
+def _dd_add(ah, al, bh, bl):
+    """(ah + al) + (bh + bl) as a double-double."""
+    s, e = _two_sum(ah, bh)
+    e += al + bl
+    hi = s + e
+    return hi, e - (hi - s)
+
+
+@numba.njit(cache=True)
+def _dd_axpy(ch, cl, xh, xl, yh, yl):
+    """y += c x in place for double-double arrays of forms (..., 9); c a double-double."""
+    xh, xl, yh, yl = xh.ravel(), xl.ravel(), yh.ravel(), yl.ravel()
+    for m in range(xh.size):
+        ph, pl = _dd_mul(ch, cl, xh[m], xl[m])
+        yh[m], yl[m] = _dd_add(yh[m], yl[m], ph, pl)
+
+
+@numba.njit(cache=True)
+def _step_base(pv, h, c, b, st):
+    """Fill rows ``_BASE`` onwards of the table at ``c[b + row * st]`` with the unit step table of the
+    parameter vector ``pv`` and the step ``h`` [s] (``h = 0``: the identity): the classic RK4
+    step carried out on affine forms in double-double, for forward sliding, a unit constant
+    force term (k11 = 1), v = 0 and unscaled v_rel forms. :func:`_step_combine` makes the
+    step table of any (v, F) from it: the inputs enter only through k11 (the constant
+    column, linearly), v (the v_rel forms' constant), the fade (mu's constants, the scale of
+    the v_rel forms) and the direction (the sign of the N forms)."""
+    k = _coeffs(pv, 1.0, 1.0)
+    sch = 1.0
+    b = b + _BASE * st
+    # A (4x4, double-double; its products k9 k10, k8 k10 are the only inexact entries)
+    ah, al = np.zeros((4, 4)), np.zeros((4, 4))
+    ah[0, 2], ah[1, 3] = 1.0, 1.0
+    ah[2, 0], ah[2, 1], ah[2, 2], ah[2, 3] = -k[2], -k[3], -k[0], -k[1]
+    ah[3, 0], al[3, 0] = _dd_mul(k[9], 0.0, k[10], 0.0)
+    ah[3, 1] = -k[9]
+    ah[3, 2], al[3, 2] = _dd_mul(k[8], 0.0, k[10], 0.0)
+    ah[3, 3] = -k[8]
+    # stage states and slopes as affine forms over (x, y, u, w, 1, q1, q2, q3, q4)
+    sh, sl = np.zeros((4, 4, 9)), np.zeros((4, 4, 9))
+    fh, fl = np.zeros((4, 4, 9)), np.zeros((4, 4, 9))
+    for r in range(4):
+        sh[0, r, r] = 1.0
+    for j in range(4):
+        for r in range(4):
+            for col in range(4):
+                _dd_axpy(ah[r, col], al[r, col], sh[j, col], sl[j, col], fh[j, r], fl[j, r])
+        fh[j, 3, 4], fl[j, 3, 4] = _dd_add(fh[j, 3, 4], fl[j, 3, 4], 1.0, 0.0)
+        fh[j, 2, 5 + j], fl[j, 2, 5 + j] = _dd_add(fh[j, 2, 5 + j], fl[j, 2, 5 + j], -1.0, 0.0)
+        if j < 3:
+            sh[j + 1], sl[j + 1] = sh[0], sl[0]
+            _dd_axpy(h if j == 2 else 0.5 * h, 0.0, fh[j], fl[j], sh[j + 1], sl[j + 1])
+    # the increment of the state, h/6 (f1 + 2 f2 + 2 f3 + f4)
+    h6h = h / 6.0
+    p, e = _dd_mul(h6h, 0.0, 6.0, 0.0)
+    h6l = ((h - p) - e) / 6.0
+    inch, incl = np.zeros((4, 9)), np.zeros((4, 9))
+    for j, wgt in ((0, 1.0), (1, 2.0), (2, 2.0), (3, 1.0)):
+        _dd_axpy(wgt * h6h, wgt * h6l, fh[j], fl[j], inch, incl)
+    # the stages' v_rel forms (scaled) and N forms
+    vh, vl = np.zeros((4, 9)), np.zeros((4, 9))
+    nh, nl = np.zeros((4, 9)), np.zeros((4, 9))
+    svh, svl = _dd_mul(-sch, 0.0, k[13], 0.0)
+    for j in range(4):
+        _dd_axpy(svh, svl, sh[j, 2], sl[j, 2], vh[j], vl[j])
+        for comp, kk in ((0, k[6]), (1, k[7]), (2, k[4]), (3, k[5])):
+            _dd_axpy(kk, 0.0, sh[j, comp], sl[j, comp], nh[j], nl[j])
+    c[b + (_V1) * st], c[b + (_V1 + 1) * st] = vh[0, 2], vh[0, 4]
+    for j in range(4):
+        c[b + (_N1 + j) * st] = nh[0, j]
+    for j, ov, on in ((1, _V2, _N2), (2, _V3, _N3), (3, _V4, _N4)):
+        for m in range(5 + j):
+            c[b + (ov + m) * st], c[b + (on + m) * st] = vh[j, m], nh[j, m]
+    for r in range(4):
+        for m in range(9):
+            c[b + (_SN + 9 * r + m) * st] = inch[r, m]
+    # the q4 terms of the carried forms: form . (the increment's q4 column)
+    for j, fh_, fl_ in ((0, vh[0], vl[0]), (1, nh[0], nl[0]), (2, vh[1], vl[1]), (3, nh[1], nl[1])):
+        th, tl = 0.0, 0.0
+        for r in range(4):
+            ph, pl = _dd_mul(fh_[r], fl_[r], inch[r, 8], incl[r, 8])
+            th, tl = _dd_add(th, tl, ph, pl)
+        c[b + (_D4 + j) * st] = th
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _step_combine(c, b, st, k):
+    """Rows 0.._BASE of the table at (b, st): the step table at the :func:`_coeffs`
+    constants ``k`` from the unit table (:func:`_step_base`) below them."""
+    sv = 1.0 if k[17] else k[15]          # the v_rel forms' scale
+    sn = k[18]                            # the N forms' sign (the paper law backwards: -1)
+    bs = _BASE
+    svk, snk, sv12 = sv * k[11], sn * k[11], sv * k[12]
+    c[b + (_V1) * st], c[b + (_V1 + 1) * st] = sv * c[b + (bs + _V1) * st], sv12 + svk * c[b + (bs + _V1 + 1) * st]
+    for j in range(4):
+        c[b + (_N1 + j) * st] = sn * c[b + (bs + _N1 + j) * st]
+    for ov, on, n in ((_V2, _N2, 6), (_V3, _N3, 7), (_V4, _N4, 8)):
+        for m in range(n):
+            c[b + (ov + m) * st] = sv * c[b + (bs + ov + m) * st]
+            c[b + (on + m) * st] = sn * c[b + (bs + on + m) * st]
+        c[b + (ov + 4) * st] = sv12 + svk * c[b + (bs + ov + 4) * st]
+        c[b + (on + 4) * st] = snk * c[b + (bs + on + 4) * st]
+    for m in range(36):
+        c[b + (_SN + m) * st] = c[b + (bs + _SN + m) * st]
+    for r in range(4):
+        c[b + (_SN + 9 * r + 4) * st] = k[11] * c[b + (bs + _SN + 9 * r + 4) * st]
+    c[b + (_MU) * st], c[b + (_MU + 1) * st], c[b + (_MU + 2) * st] = k[14], k[15], k[16]
+    c[b + (_D4) * st], c[b + (_D4 + 1) * st] = sv * c[b + (bs + _D4) * st], sn * c[b + (bs + _D4 + 1) * st]
+    c[b + (_D4 + 2) * st], c[b + (_D4 + 3) * st] = sv * c[b + (bs + _D4 + 2) * st], sn * c[b + (bs + _D4 + 3) * st]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _step_table(c, b, st, pv, h, k):
+    """The table at ``c[b + row * st]`` (:data:`TABLE_ROWS` rows): the step table for the
+    parameter vector ``pv``, the step ``h`` [s] and the :func:`_coeffs` constants ``k``; the
+    unit table below it is rebuilt only when (pv, h), stored after it, changed."""
+    o = _KEY
+    same = c[b + (o + 14) * st] == h
+    for j in range(14):
+        same = same and c[b + (o + j) * st] == pv[j]
+    if not same:
+        _step_base(pv, h, c, b, st)
+        for j in range(14):
+            c[b + (o + j) * st] = pv[j]
+        c[b + (o + 14) * st] = h
+    _step_combine(c, b, st, k)
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _mag(c, b, st, v, signed):
+    """mu of a stage from its (scaled) v_rel form ``v`` (the signed law: times its tanh).
+
+    Tables are addressed as ``c[b + row * st]`` (a single mode: b = 0, st = 1; a bank's
+    lane: its block's offset and ``st`` = :data:`BANK_LANES`, a compile-time stride)."""
+    if signed:
+        return max(c[b + (_MU) * st] - c[b + (_MU + 1) * st] * abs(v), 0.0) * math.tanh(v * c[b + (_MU + 2) * st])
+    return max(c[b + (_MU) * st] - abs(v), 0.0)
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _form(c, b, st, o, x, y, u, w):
+    """The state part of the table form at row ``o``, summed as a balanced tree."""
+    return (c[b + (o) * st] * x + c[b + (o + 1) * st] * y) + (c[b + (o + 2) * st] * u + c[b + (o + 3) * st] * w)
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _carried(c, b, st, x, y, u, w):
+    """The forms a step carries to the next: V1, N1 and V2, N2 without their q1 terms."""
+    return (c[b + (_V1) * st] * u + c[b + (_V1 + 1) * st], _form(c, b, st, _N1, x, y, u, w),
+            _form(c, b, st, _V2, x, y, u, w) + c[b + (_V2 + 4) * st],
+            _form(c, b, st, _N2, x, y, u, w) + c[b + (_N2 + 4) * st])
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _flat_step(c, b, st, x, y, u, w, f1, f2, f3, f4, signed):
+    """One RK4 step with the table at (b, st) (:func:`_step_table`) from the state and
+    its carried forms (:func:`_carried`); returns the new state and its carried forms."""
+    m1 = _mag(c, b, st, f1, signed)
+    q1 = m1 * f2
+    v2 = f3 + m1 * (c[b + (_V2 + 5) * st] * f2)
+    n2 = f4 + m1 * (c[b + (_N2 + 5) * st] * f2)
+    m2 = _mag(c, b, st, v2, signed)
+    q2 = m2 * n2
+    v3 = (_form(c, b, st, _V3, x, y, u, w) + c[b + (_V3 + 4) * st] + c[b + (_V3 + 5) * st] * q1) + m2 * (c[b + (_V3 + 6) * st] * n2)
+    n3 = (_form(c, b, st, _N3, x, y, u, w) + c[b + (_N3 + 4) * st] + c[b + (_N3 + 5) * st] * q1) + m2 * (c[b + (_N3 + 6) * st] * n2)
+    m3 = _mag(c, b, st, v3, signed)
+    q3 = m3 * n3
+    v4 = ((_form(c, b, st, _V4, x, y, u, w) + c[b + (_V4 + 4) * st] + c[b + (_V4 + 5) * st] * q1 + c[b + (_V4 + 6) * st] * q2)
+          + m3 * (c[b + (_V4 + 7) * st] * n3))
+    n4 = ((_form(c, b, st, _N4, x, y, u, w) + c[b + (_N4 + 4) * st] + c[b + (_N4 + 5) * st] * q1 + c[b + (_N4 + 6) * st] * q2)
+          + m3 * (c[b + (_N4 + 7) * st] * n3))
+    m4 = _mag(c, b, st, v4, signed)
+    # the new state without its q4 terms: the state plus its increment (the increment's
+    # rounding is relative to the increment, as in RK4: ~10x less drift than one affine map)
+    o = _SN
+    px = x + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
+    o = _SN + 9
+    py = y + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
+    o = _SN + 18
+    pu = u + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
+    o = _SN + 27
+    pw = w + (_form(c, b, st, o, x, y, u, w) + c[b + (o + 4) * st] + c[b + (o + 5) * st] * q1 + c[b + (o + 6) * st] * q2
+              + c[b + (o + 7) * st] * q3)
+    a1, b1, a2, b2 = _carried(c, b, st, px, py, pu, pw)
+    q4 = m4 * n4
+    return (px + c[b + (_SN + 8) * st] * q4, py + c[b + (_SN + 17) * st] * q4, pu + c[b + (_SN + 26) * st] * q4,
+            pw + c[b + (_SN + 35) * st] * q4,
+            a1 + m4 * (c[b + (_D4) * st] * n4), b1 + m4 * (c[b + (_D4 + 1) * st] * n4),
+            a2 + m4 * (c[b + (_D4 + 2) * st] * n4), b2 + m4 * (c[b + (_D4 + 3) * st] * n4))
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, c, signed):
+    """Body of :func:`rk4_segments` (``signed``: a constant, the friction law; ``c`` the
+    table (:data:`TABLE_ROWS`,), kept between calls by :func:`rk4_blocks`)."""
     x, y, xd, yd = state[0], state[1], state[2], state[3]
     n_out, done = 0, 0
     cap = out.shape[0]
     for s in range(seg_v.shape[0]):
         k = _coeffs(pv, seg_v[s], seg_f[s])
+        _step_table(c, 0, 1, pv, dt, k)
+        f1, f2, f3, f4 = _carried(c, 0, 1, x, y, xd, yd)
         for _ in range(seg_steps[s]):
-            nx, ny, nxd, nyd = _rk4_step(k, dt, x, y, xd, yd)
+            nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(c, 0, 1, x, y, xd, yd, f1, f2, f3, f4,
+                                                          signed)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 state[0], state[1], state[2], state[3] = x, y, xd, yd
@@ -145,6 +396,31 @@ def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_
                     n_out += 1
     state[0], state[1], state[2], state[3] = x, y, xd, yd
     return n_out, done, phase, 0
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
+    """Advance ``state`` (4,) in place over segments of constant inputs.
+
+    Returns (samples written, steps done, new phase, status); status 0 ok,
+    1 non-finite or blown-up state (the state is left at the last good step).
+    A sample is written after every ``decim``-th step (global count, ``phase``
+    carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
+    """
+    return rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
+                      np.full(TABLE_ROWS, np.nan))
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH)
+def rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, table):
+    """:func:`rk4_segments` with its step table kept in ``table`` (:data:`TABLE_ROWS`,)
+    between calls (initially NaN): a caller that steps in blocks builds it once per
+    (parameters, step), not once per call (~20 us)."""
+    if pv[13] == 1.0:
+        return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
+                             table, True)
+    return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
+                         table, False)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -296,7 +572,14 @@ def rhs(p, s, v, force=None):
     return np.array([s[2], s[3], xdd, ydd])
 
 # ---------------------------------------------------------------- banks of modes
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+#: Number of per-lane constants of the bank kernel (``_coeffs`` without the law flag).
+LANE_CONSTANTS = 18
+#: Fast-math flags of the bank kernels: also reassociation (their lane loop is vectorised
+#: across modes, and its blow-up flag is a floating-point sum). The bank steps with
+#: :func:`_rk4_step` (the flattened step's lane loop, ~90 table rows and 8 stored rows per
+#: lane, is not vectorised by LLVM; see NOTES_helper-kernel.md).
+_FASTMATH_BANK = {"contract", "reassoc", "arcp", "nsz"}
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
 def _lane(lane_k, i, signed):
     """The :func:`_coeffs` tuple of lane ``i`` from the per-lane constants ``lane_k`` (18, L)."""
     return (lane_k[0, i], lane_k[1, i], lane_k[2, i], lane_k[3, i], lane_k[4, i], lane_k[5, i],
@@ -305,7 +588,7 @@ def _lane(lane_k, i, signed):
             lane_k[17, i])
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
     """Redo a flagged sample lane by lane with the exact blow-up rule of :func:`rk4_segments`.
 
@@ -337,7 +620,7 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
     return first
 
 
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
 def _bank_lane_constants(pvs, v, force, lane_k):
     """Fill ``lane_k`` (18, L) with every lane's :func:`_coeffs` at (v [m/s], F [N])."""
     for i in range(lane_k.shape[1]):
@@ -350,7 +633,7 @@ def _bank_lane_constants(pvs, v, force, lane_k):
         lane_k[17, i] = k[18]             # direction factor of the paper law (k[17]: the law flag)
 
 
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
 def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     """Body of the bank kernels (``signed`` is a constant in each of them).
 
@@ -398,13 +681,13 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     return n_out, n_samples, 0, -1
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _rk4_bank_paper(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
     """Bank kernel for the 'paper' friction law (no tanh: the lane loop vectorises)."""
     return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, False)
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _rk4_bank_signed(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
     """Bank kernel for the 'signed' friction law (libm tanh per lane: not vectorised)."""
     return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, True)
