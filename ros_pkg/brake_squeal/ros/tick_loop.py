@@ -195,7 +195,7 @@ class TickLoop:
             if not (due or self.engine.moves(new)):
                 return True           # waiting for the periodic step
             samples, schedule.waiting = schedule.waiting, []
-            self._tick(mono, samples, take=False)        # an input step
+            self._tick(mono, samples, take=due)     # an input step (when due: the periodic one)
             if not due:
                 return True
         else:
@@ -220,17 +220,25 @@ class TickLoop:
 
     # ------------------------------------------------------------ one step
     def _take(self, ws=None):
-        """The input payloads queued since the last take, as ``(key, raw)``; with the wait set
-        ``ws`` just waited on, only from the subscriptions it found ready (one ``is_ready``
-        instead of an empty take per idle input). The loop of
-        :func:`~brake_squeal.ros.util.take_all`, inlined: it runs per input arrival; the handles
-        are held by :meth:`_run`. A queue found full is counted by the engine."""
+        """The input payloads queued since the last take, as ``(key, raw)`` (the loop of
+        :func:`~brake_squeal.ros.util.take_all`, inlined: it runs per step; the handles are
+        held by :meth:`_run`); a queue found full is counted by the engine.
+
+        With the wait set ``ws`` just waited on (an input wake-up): one sample from each
+        subscription it found ready (``is_ready``: no take of an idle input, and no empty
+        take to find a queue drained). A queue holding more stays ready, so the next wait
+        returns at once; the periodic step drains the queues (and counts a full one)."""
         samples = []
         append = samples.append
         types = self._msg_types
-        for i, (key, handle) in enumerate(self._inputs):
-            if ws is not None and not ws.is_ready("subscription", i):
-                continue
+        if ws is not None:
+            for i, (key, handle) in enumerate(self._inputs):
+                if ws.is_ready("subscription", i):
+                    r = handle.take_message(types[key], True)
+                    if r is not None:
+                        append((key, r[0]))
+            return samples
+        for key, handle in self._inputs:
             typ, k = types[key], 0
             take = handle.take_message
             while k < 4 * INPUT_DEPTH:
