@@ -292,7 +292,7 @@ def test_stats_read_during_a_tick_in_another_thread_is_the_state_after_it():
     sink = Sink()
     e = sink.engine()
     drive(sink, e, 100, 2.5)
-    real_advance = e.integrator.advance
+    real_advance = e.integrator.advance_segments       # the engine's one kernel call
     got, started = [], threading.Event()
 
     def reader():
@@ -308,9 +308,9 @@ def test_stats_read_during_a_tick_in_another_thread_is_the_state_after_it():
         assert not got, "stats() returned a snapshot of a tick in progress"
         advance_then_read.thread = t
         return res
-    e.integrator.advance = advance_then_read
+    e.integrator.advance_segments = advance_then_read
     drive(sink, e, 104, 2.5, t0_ms=100)
-    e.integrator.advance = real_advance
+    e.integrator.advance_segments = real_advance
     advance_then_read.thread.join(5.0)
     s = got[0]
     assert s.steps == e.integrator.steps and s.integrated_s == e.integrated_s

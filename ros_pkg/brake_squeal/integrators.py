@@ -174,7 +174,12 @@ class _SingleStepper:
     def run(self, state, pv, dt, n_steps, v, force, decimation, out, out_mu):
         """(samples written, steps done, status) of ``n_steps`` steps at (v [m/s], F [N])."""
         self._v[0], self._f[0], self._n[0] = v, force, n_steps
-        n, done, self.phase, status = rk4_segments(state, pv, dt, self._v, self._f, self._n,
+        return self.run_segments(state, pv, dt, self._v, self._f, self._n, decimation, out, out_mu)
+
+    def run_segments(self, state, pv, dt, seg_v, seg_f, seg_n, decimation, out, out_mu):
+        """(samples written, steps done, status) of segments of constant inputs: ``seg_n[i]``
+        steps at (``seg_v[i]`` [m/s], ``seg_f[i]`` [N]), arrays (n_seg,), in one kernel call."""
+        n, done, self.phase, status = rk4_segments(state, pv, dt, seg_v, seg_f, seg_n,
                                                    decimation, self.phase, out, out_mu)
         return n, done, status
 
@@ -549,39 +554,96 @@ class BankIntegrator:
             the last complete sample, and ``steps``/``time_s`` stop there.
         """
         decimation = max(1, int(decimation))
-        n = self.n_modes
         if out is None:
             m = max(0, n_steps) // decimation + 1
-            out, out_mu = np.empty((m, n, 4)), np.empty((m, n))
+            out, out_mu = np.empty((m, self.n_modes, 4)), np.empty((m, self.n_modes))
+        if self.n_modes == 1:
+            self._check_out(out, out_mu)
+            k, done, status = self._stepper.run(self._s_single, self._pvs[0], self._dt, n_steps, v,
+                                                force, decimation, out[:, 0, :], out_mu[:, 0])
+            return self._single_done(k, done, status, v, force, out, out_mu)
+        return self._bank_segments(((v, force, n_steps),), decimation, out, out_mu)
+
+    def advance_segments(self, seg_v, seg_f, seg_n, decimation, out, out_mu):
+        """Integrate segments of constant inputs one after the other: :meth:`advance` of
+        ``seg_n[i]`` steps at (``seg_v[i]``, ``seg_f[i]``) for each ``i`` in order, the
+        samples of all of them written one after the other (bit for bit the same as those
+        :meth:`advance` calls; one kernel call for one mode, one per segment for a bank).
+
+        Parameters
+        ----------
+        seg_v, seg_f : ndarray, shape (n_seg,)
+            Disc speed [m/s] and brake force [N] of each segment (float64).
+        seg_n : ndarray of int64, shape (n_seg,)
+            Reference steps of each segment (for a bank, multiples of ``decimation``).
+        decimation : int
+        out : ndarray, shape (m, n_modes, 4)
+        out_mu : ndarray, shape (m, n_modes)
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            Views of the samples written, as :meth:`advance`.
+
+        Raises
+        ------
+        ValueError, DivergenceError
+            As :meth:`advance`; ``.result`` holds every sample written before the divergence.
+        """
+        decimation = max(1, int(decimation))
+        if self.n_modes == 1:
+            self._check_out(out, out_mu)
+            k, done, status = self._stepper.run_segments(
+                self._s_single, self._pvs[0], self._dt, seg_v, seg_f, seg_n, decimation,
+                out[:, 0, :], out_mu[:, 0])
+            if status:      # the inputs of the segment that diverged
+                i = min(int(np.searchsorted(np.cumsum(seg_n), done, side="right")), len(seg_n) - 1)
+                return self._single_done(k, done, status, seg_v[i], seg_f[i], out, out_mu)
+            return self._single_done(k, done, status, 0.0, 0.0, out, out_mu)
+        return self._bank_segments(zip(seg_v.tolist(), seg_f.tolist(), seg_n.tolist()), decimation,
+                                   out, out_mu)
+
+    def _check_out(self, out, out_mu):
+        n = self.n_modes
         if out.shape[1:] != (n, 4) or out_mu.shape != out.shape[:2]:
             raise ValueError(f"out must be (m, {n}, 4) and out_mu (m, {n}), got {out.shape} "
                              f"and {out_mu.shape}")
-        if n == 1:
-            k, done, status = self._stepper.run(self._s_single, self._pvs[0], self._dt, n_steps, v,
-                                                force, decimation, out[:, 0, :], out_mu[:, 0])
-            self.steps += done
-            self.time_s += done * self._dt
-            if status:
-                exc = _divergence(self.time_s, v, force, (out[:k], out_mu[:k]))
-                exc.mode, exc.mode_name = 0, self.names[0]
-                raise exc
-            return out[:k], out_mu[:k]
-        if n_steps < 0 or n_steps % decimation:
-            raise ValueError(f"a bank of {n} modes advances whole output samples: n_steps "
-                             f"({n_steps}) must be a non-negative multiple of decimation ({decimation})")
-        self._plan(decimation)
-        k, samples, status, mode = self._kernel(
-            self._s, self._s0, self._lane_k, self._pvs, self._hs, self._ns, float(v), float(force),
-            n_steps // decimation, out, out_mu)
-        done = samples * decimation
+
+    def _single_done(self, k, done, status, v, force, out, out_mu):
+        """Count the steps of a single-mode kernel call; raise its divergence."""
         self.steps += done
         self.time_s += done * self._dt
         if status:
-            exc = DivergenceError(f"mode {self.names[mode]} (index {mode}) became non-finite within "
-                                  f"the sample after t = {self.time_s:.6g} s (v = {v:g} m/s, "
-                                  f"F = {force:g} N)", result=(out[:k], out_mu[:k]))
-            exc.mode, exc.mode_name = int(mode), self.names[mode]
+            exc = _divergence(self.time_s, v, force, (out[:k], out_mu[:k]))
+            exc.mode, exc.mode_name = 0, self.names[0]
             raise exc
+        return out[:k], out_mu[:k]
+
+    def _bank_segments(self, segments, decimation, out, out_mu):
+        """The bank kernel over ``(v, force, n_steps)`` segments, samples one after the other."""
+        self._check_out(out, out_mu)
+        n = self.n_modes
+        self._plan(decimation)
+        k = 0
+        for v, force, n_steps in segments:
+            if n_steps < 0 or n_steps % decimation:
+                raise ValueError(f"a bank of {n} modes advances whole output samples: n_steps "
+                                 f"({n_steps}) must be a non-negative multiple of decimation "
+                                 f"({decimation})")
+            k_seg, samples, status, mode = self._kernel(
+                self._s, self._s0, self._lane_k, self._pvs, self._hs, self._ns, float(v),
+                float(force), n_steps // decimation, out[k:], out_mu[k:])
+            k += k_seg
+            done = samples * decimation
+            self.steps += done
+            self.time_s += done * self._dt
+            if status:
+                exc = DivergenceError(f"mode {self.names[mode]} (index {mode}) became non-finite "
+                                      f"within the sample after t = {self.time_s:.6g} s "
+                                      f"(v = {v:g} m/s, F = {force:g} N)",
+                                      result=(out[:k], out_mu[:k]))
+                exc.mode, exc.mode_name = int(mode), self.names[mode]
+                raise exc
         return out[:k], out_mu[:k]
 
 

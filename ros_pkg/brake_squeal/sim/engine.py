@@ -191,6 +191,58 @@ class EngineStats:
         return next(i for i in self.inputs if i.topic == topic)
 
 
+@dataclass
+class StateBlock:
+    """The VibrationStates of one or many ticks as arrays (what :meth:`Engine.run` returns;
+    :meth:`Engine.advance` hands them over as :meth:`tuples`).
+
+    Attributes
+    ----------
+    stamps_ns : ndarray of int64, shape (m,)
+        Simulated time of each state on the node clock [ns].
+    tick : ndarray of int64, shape (m,)
+        Index of the tick that emitted it.
+    values : ndarray, shape (m, 11)
+        The :data:`~brake_squeal.sim.messages.VIBRATION_FIELDS`.
+    mode_values : ndarray, shape (m, 3, n_modes)
+        The :data:`~brake_squeal.sim.messages.VIBRATION_MODE_FIELDS`.
+    """
+
+    stamps_ns: np.ndarray
+    tick: np.ndarray
+    values: np.ndarray
+    mode_values: np.ndarray
+
+    @classmethod
+    def assemble(cls, stamps_ns, tick, state, mode_y_dot, mu, held, window_s, total, modes):
+        """The states of the samples ``state`` (m, 4) (summed over the modes), ``mode_y_dot``
+        (m, n_modes) and ``mu`` (m,) (the first mode's), with the inputs ``held`` (m, 2), the
+        window length ``window_s`` (m,) [s] and the summaries ``total`` (m, 3) and ``modes``
+        (m, n_modes, 3) in force; states with a non-finite value are left out (counted by the
+        engine)."""
+        values = np.concatenate((state, mu[:, None], held, window_s[:, None], total), axis=1)
+        ok = np.isfinite(values).all(axis=1) & np.isfinite(mode_y_dot).all(axis=1)
+        mode_values = np.stack((mode_y_dot, modes[:, :, 0], modes[:, :, 2]), axis=1)
+        if not ok.all():
+            return cls(stamps_ns[ok], tick[ok], values[ok], mode_values[ok])
+        return cls(stamps_ns, tick, values, mode_values)
+
+    @classmethod
+    def concatenate(cls, blocks, n_modes):
+        """One block of ``blocks`` one after the other."""
+        if not blocks:
+            return cls(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 11)),
+                       np.zeros((0, 3, n_modes)))
+        return cls(*(np.concatenate([getattr(b, f) for b in blocks])
+                     for f in ("stamps_ns", "tick", "values", "mode_values")))
+
+    def tuples(self):
+        """list of ``(stamp_ns, values, mode_values)``: the states as
+        :attr:`TickOutputs.states <brake_squeal.sim.messages.TickOutputs>` holds them."""
+        return [(ns, tuple(v), tuple(tuple(a) for a in mv)) for ns, v, mv in
+                zip(self.stamps_ns.tolist(), self.values.tolist(), self.mode_values.tolist())]
+
+
 class _Snapshots:
     """The part of :class:`Engine` that makes :meth:`stats` a consistent snapshot from any
     thread (a sequence count, odd while a change is in progress)."""
@@ -283,14 +335,21 @@ class _StateIntegration:
             self._origin_ns, self._steps, self._next_state_step = now, 0, 0.0
             self.sim_ns = now
 
-    def _integrate_to(self, now, out):
-        """Integrate the simulated time up to the clock ``now`` [ns] (one kernel call; after
-        :meth:`_rebase`)."""
+    def _plan_steps(self, now):
+        """The steps of one tick up to the clock ``now`` [ns] (after :meth:`_rebase`): more
+        than ``max_lag`` behind skips ahead (an overrun), more than ``4 * block_period`` is
+        capped, whole output samples only. Moves the step count on (the kernel runs after).
+
+        Returns
+        -------
+        (int, int)
+            The step count at the start of the block and its steps (0: nothing to do).
+        """
         dt = self.integrator.dt
         target = int((now - self._origin_ns) * 1e-9 / dt)
         behind = target - self._steps
         if behind <= 0:
-            return
+            return self._steps, 0
         if behind * dt > self.config.max_lag:
             skip = behind - self._block_steps
             self._steps += skip
@@ -303,68 +362,144 @@ class _StateIntegration:
         if n > self._cap_steps:
             n = self._cap_steps
             self.capped_ticks += 1
-        self._advance(n, out)
-
-    def _advance(self, n, out):
-        """Integrate ``n`` steps (rounded down to whole output samples) in one kernel call
-        and emit the states that fall due, from the decimated samples."""
-        dec = self._dec
-        n -= n % dec        # whole samples: the kernel's decimation phase stays 0 at call ends
+        n -= n % self._dec  # whole samples: the kernel's decimation phase stays 0 at block ends
         if n <= 0:
-            return
-        integ, dt = self.integrator, self.integrator.dt
-        t0 = time.perf_counter()
+            return self._steps, 0
         steps0 = self._steps
-        try:
-            states, mus = integ.advance(n, self.speed, self.force, dec, self._out, self._out_mu)
-        except DivergenceError as exc:
-            self.divergences += 1
-            mode = getattr(exc, "mode", None)
-            if self.bank.n_modes > 1 and mode is not None:
-                self.last_divergence = f"mode {self.bank.names[mode]}: {exc}"
-                integ.state[mode] = 0.0   # that mode restarts from rest
-            else:
-                self.last_divergence = str(exc)
-                integ.state[:] = 0.0   # restart from rest; the state is never published non-finite
-            states = self._out[:0]
-        k = states.shape[0]
-        if k:
-            self.window.push_modes(states[:, :, 3])
         self._steps = steps0 + n
         self.integrated_s += n * dt
-        origin = self._origin_ns
-        self.sim_ns = origin + int(round(self._steps * dt * 1e9))
+        self.sim_ns = self._origin_ns + int(round(self._steps * dt * 1e9))
+        return steps0, n
+
+    def _due_states(self, steps0, k, tick, due):
+        """Append ``(tick, j, stamp_ns)`` to ``due`` for each VibrationState that falls due in
+        the block from ``steps0`` to the step count: sample ``j`` of its ``k`` samples."""
+        dec, dt, origin = self._dec, self.integrator.dt, self._origin_ns
         while self._next_state_step <= self._steps:
             j = max(0, math.ceil((self._next_state_step - steps0) / dec) - 1)
             if j < k:
-                ns = origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))
-                self._emit_state(states[j], mus[j], ns, out)
+                due.append((tick, j, origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))))
             self._next_state_step += self._state_steps
-        self.step_wall_s += time.perf_counter() - t0
 
-    def _emit_state(self, s, mu, ns, out):
-        """Emit the state ``s`` (n_modes, 4) with ``mu`` (n_modes,) at ``ns``."""
-        if s.shape[0] == 1:
-            s = s[0]
-            mode_y_dot = (float(s[3]),)
+    def _integrate_ticks(self, ticks_ns, held):
+        """Integrate up to each clock time ``ticks_ns[i]`` [ns] in turn with the inputs
+        ``held[i]`` (speed [m/s], force [N]) held until then, and emit the states that fall
+        due: the one integration path of :meth:`advance` (one tick) and :meth:`run`.
+
+        The steps of every tick are planned first (:meth:`_plan_steps`), then integrated in
+        one kernel call over segments of constant inputs (a divergence drops that tick's
+        samples and restarts the diverged modes from rest, as a tick of its own would), then
+        the window summaries fall due (refreshed once per ``summary_window``, over the window
+        as it is at the end of the state's tick: one FFT call for all of them) and the
+        states are assembled as arrays.
+
+        Returns
+        -------
+        StateBlock
+        """
+        dec, t0 = self._dec, time.perf_counter()
+        n_ticks = len(ticks_ns)
+        steps = np.zeros(n_ticks, dtype=np.int64)
+        due = []
+        for i in range(n_ticks):
+            self._rebase(ticks_ns[i])
+            steps0, n = self._plan_steps(ticks_ns[i])
+            steps[i] = n
+            if n:
+                self._due_states(steps0, n // dec, i, due)
+        k = steps // dec
+        first = np.concatenate(([0], np.cumsum(k)))             # each tick's first sample
+        states, mus, valid = self._kernel_ticks(held, steps, first)
+        due = [d for d in due if valid[d[0]]]
+        block = self._emit(states, mus, first, valid, due, held)
+        self.step_wall_s += time.perf_counter() - t0
+        return block
+
+    def _kernel_ticks(self, held, steps, first):
+        """The kernel over the ticks' steps (one call; again after a divergence): samples
+        (K, n_modes, 4), mu (K, n_modes) and which ticks kept theirs."""
+        total = int(first[-1])
+        n_modes = self.bank.n_modes
+        if self._batch_out.shape[0] < total:
+            self._batch_out = np.empty((total, n_modes, 4))
+            self._batch_mu = np.empty((total, n_modes))
+        out, out_mu = self._batch_out[:total], self._batch_mu[:total]
+        valid = np.ones(len(steps), dtype=bool)
+        start = 0
+        while True:
+            ticks = np.flatnonzero(steps[start:]) + start
+            if not ticks.size:
+                return out, out_mu, valid
+            a = int(first[ticks[0]])
+            try:
+                self.integrator.advance_segments(held[ticks, 0], held[ticks, 1], steps[ticks],
+                                                 self._dec, out[a:], out_mu[a:])
+                return out, out_mu, valid
+            except DivergenceError as exc:
+                bad = int(np.searchsorted(first, a + exc.result[0].shape[0], side="right")) - 1
+                bad = max(bad, int(ticks[0]))
+                while not steps[bad]:
+                    bad += 1                               # the tick whose sample failed
+                valid[bad] = False
+                self._diverged(exc)
+                start = bad + 1
+
+    def _diverged(self, exc):
+        """Count a divergence; the mode that diverged (or every mode) restarts from rest."""
+        self.divergences += 1
+        mode = getattr(exc, "mode", None)
+        if self.bank.n_modes > 1 and mode is not None:
+            self.last_divergence = f"mode {self.bank.names[mode]}: {exc}"
+            self.integrator.state[mode] = 0.0   # that mode restarts from rest
         else:
-            mode_y_dot = tuple(s[:, 3].tolist())
-            s = s.sum(axis=0)
-        x, y, xd, yd = float(s[0]), float(s[1]), float(s[2]), float(s[3])
-        if ns >= self._next_summary_ns:
-            # the window summaries are refreshed once per window, not per message
-            self.summary, self.mode_summaries = self.window.summaries(self.sample_rate_hz)
-            self._mode_vals = (tuple(m[0] for m in self.mode_summaries),
-                               tuple(m[2] for m in self.mode_summaries))
-            self._next_summary_ns = ns + int(1e9 * self.config.summary_window)
-        peak, rms, freq = self.summary
-        vals = (x, y, xd, yd, float(mu[0]), self.speed, self.force,
-                self.window.count / self.sample_rate_hz, peak, rms, freq)
-        if not math.isfinite(math.fsum(vals) + math.fsum(mode_y_dot)):
-            self.nonfinite_skipped += 1
-            return
-        out.states.append((ns, vals, (mode_y_dot,) + self._mode_vals))
-        self.emitted_states += 1
+            self.last_divergence = str(exc)
+            self.integrator.state[:] = 0.0   # restart from rest; the state is never published non-finite
+
+    def _emit(self, states, mus, first, valid, due, held):
+        """The StateBlock of the ``due`` states ``(tick, j, ns)`` from the samples of the
+        ``valid`` ticks (pushed into the window), with the window summaries that fall due."""
+        keep = np.repeat(valid, np.diff(first))
+        pushed = np.cumsum(np.where(valid, np.diff(first), 0))   # valid samples to each tick's end
+        count0 = self.window.count
+        summary_ends, latest, window = [], [], int(1e9 * self.config.summary_window)
+        for tick, _j, ns in due:
+            if ns >= self._next_summary_ns:
+                # the window summaries are refreshed once per window, not per message
+                summary_ends.append(pushed[tick])
+                self._next_summary_ns = ns + window
+            latest.append(len(summary_ends) - 1)
+        y = states[keep][:, :, 3].T if self.bank.n_modes == 1 else None
+        if y is None:
+            ydot = states[keep][:, :, 3]
+            y = np.empty((ydot.shape[1] + 1, ydot.shape[0]))
+            y[1:] = ydot.T
+            np.sum(y[1:], axis=0, out=y[0])
+        summ = self.window.summaries_at(y, np.array(summary_ends, dtype=np.int64),
+                                        self.sample_rate_hz)
+        self.window.push(y)
+        m = len(due)
+        tick = np.fromiter((d[0] for d in due), dtype=np.int64, count=m)
+        g = first[tick] + np.fromiter((d[1] for d in due), dtype=np.int64, count=m)
+        stamps = np.fromiter((d[2] for d in due), dtype=np.int64, count=m)
+        # each state's summary: the latest refresh at or before it (or the one held before)
+        n_modes = self.bank.n_modes
+        total = np.empty((len(summary_ends) + 1, 3))
+        modes = np.empty((len(summary_ends) + 1, n_modes, 3))
+        total[0], modes[0] = self.summary, self.mode_summaries
+        if summary_ends:
+            total[1:] = summ[:, 0]
+            modes[1:] = summ[:, 1:] if n_modes > 1 else summ[:, :1]
+            self.summary = tuple(total[-1].tolist())
+            self.mode_summaries = tuple(tuple(r) for r in modes[-1].tolist())
+        which = np.array(latest, dtype=np.int64) + 1
+        s = states[g]
+        block = StateBlock.assemble(
+            stamps, tick, s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0],
+            held[tick], np.minimum(self.window.size, count0 + pushed[tick]) / self.sample_rate_hz,
+            total[which], modes[which])
+        self.nonfinite_skipped += m - block.stamps_ns.size
+        self.emitted_states += block.stamps_ns.size
+        return block
 
 
 class Engine(_StateIntegration, _Snapshots):
@@ -412,7 +547,6 @@ class Engine(_StateIntegration, _Snapshots):
         self.mode_summaries = ((0.0, 0.0, 0.0),) * bank.n_modes
         self._next_summary_ns = 0
         self.window = None
-        self._mode_vals = ((0.0,) * bank.n_modes, (0.0,) * bank.n_modes)
         self.risk = None
         #: The latest risk reports (RiskReport), appended as they are made, for a consumer on
         #: another thread (the node's measured side compares its frames with them); bounded.
@@ -469,6 +603,8 @@ class Engine(_StateIntegration, _Snapshots):
         n_modes = bank.n_modes
         if first or self._out.shape[0] < m:
             self._out, self._out_mu = np.empty((m, n_modes, 4)), np.empty((m, n_modes))
+        if first:
+            self._batch_out, self._batch_mu = self._out, self._out_mu
         w = max(8, int(round(config.summary_window * self.sample_rate_hz)))
         if self.window is None or w != self.window.size:
             self.window = YdotWindow(w, n_modes)
@@ -572,12 +708,17 @@ class Engine(_StateIntegration, _Snapshots):
         if now_ns <= 0:
             return out
         with self._changing():
-            self._rebase(now_ns)                 # (a no-op after assess)
-            self._integrate_to(now_ns, out)      # with the inputs held until now
-            if self._assessed_inputs is not None:
-                self.speed, self.force = self._assessed_inputs
-                self._assessed_inputs = None
+            # with the inputs held until now
+            block = self._integrate_ticks((now_ns,), np.array(((self.speed, self.force),)))
+            self._hold_assessed()
+        out.states = block.tuples()
         return out
+
+    def _hold_assessed(self):
+        """Hold the inputs the last :meth:`assess` took."""
+        if self._assessed_inputs is not None:
+            self.speed, self.force = self._assessed_inputs
+            self._assessed_inputs = None
 
     def tick(self, now_ns, samples=()):
         """One whole step at clock time ``now_ns``: :meth:`assess` then :meth:`advance`.
@@ -600,6 +741,53 @@ class Engine(_StateIntegration, _Snapshots):
         out = self.assess(now_ns, samples)
         out.states = self.advance(now_ns).states
         return out
+
+    def run(self, ticks_ns, samples, ends):
+        """Many whole steps in one go, for a driver with no clock to wait for (``resimulate``).
+
+        The outputs are those of :meth:`tick` at each ``ticks_ns[i]`` in turn, taking
+        ``samples[ends[i-1]:ends[i]]`` (from 0 for the first), message for message; the
+        work is batched: the samples are taken and assessed tick by tick (the assessment
+        needs the inputs only), then the simulated time of all the ticks is integrated in
+        one kernel call over the stretches of held inputs, and the window summaries and the
+        states of all the ticks are computed together (:meth:`_integrate_ticks`, the
+        integration of :meth:`advance` as well). Clock times that do not increase (or a
+        clock that jumped back) are stepped one tick at a time, with the same outputs.
+
+        Parameters
+        ----------
+        ticks_ns : sequence of int
+            Node clock of each step [ns] (> 0).
+        samples : sequence of (str, bytes)
+            As for :meth:`assess`, all the steps' in order.
+        ends : sequence of int
+            End of each step's samples in ``samples``.
+
+        Returns
+        -------
+        (list of TickOutputs, StateBlock)
+            Each step's risk reports and flag changes (``states`` empty) and the states of
+            all the steps (``tick`` says whose).
+        """
+        ticks = [int(t) for t in ticks_ns]
+        n = len(ticks)
+        held, outs = np.empty((n, 2)), []
+        batch = n > 0 and ticks[0] > 0 and all(b > a for a, b in zip(ticks, ticks[1:])) and (
+            self._origin_ns is None or ticks[0] >= self.sim_ns - CLOCK_JUMP_NS)
+        blocks, a = [], 0
+        with self._changing():
+            for i, now in enumerate(ticks):
+                held[i] = self.speed, self.force
+                outs.append(self.assess(now, samples[a:ends[i]]))
+                a = ends[i]
+                if not batch and now > 0:          # one tick at a time: assess, then advance
+                    block = self._integrate_ticks((now,), held[i:i + 1])
+                    block.tick[:] = i
+                    blocks.append(block)
+                self._hold_assessed()
+            if batch:
+                return outs, self._integrate_ticks(ticks, held)
+        return outs, StateBlock.concatenate(blocks, self.bank.n_modes)
 
     def count_queue_full(self, key):
         """The driver found the subscription queue of input ``key`` (``pressure``, ``wheel``)

@@ -3,7 +3,8 @@
 Owns: :class:`YdotWindow` (ring buffer of pad normal velocity samples [m/s] at the
 engine's output sample rate, for one mode or for every mode of a bank and their
 sum, and the peak / RMS / dominant frequency summaries over it, with the Hann
-window cached; a bank's rows are summarised in one FFT call).
+window cached; a bank's rows, and the windows of many ticks (:meth:`YdotWindow.summaries_at`),
+are summarised in one FFT call).
 
 May import: the core (:mod:`brake_squeal.signals`), numpy.
 """
@@ -80,7 +81,7 @@ class YdotWindow:
         return np.concatenate((self._ring[:, i:], self._ring[:, :i]), axis=1)
 
     def summaries(self, sample_rate_hz):
-        """The summaries of the sum and of each mode.
+        """The summaries of the sum and of each mode over the window as it is.
 
         Returns
         -------
@@ -88,13 +89,45 @@ class YdotWindow:
             (peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz]) of the sum,
             and of each mode in bank order (one mode: the same as the sum's).
         """
-        y = self.samples()
-        n = y.shape[1]
+        summ = self.summaries_at(np.empty((self._ring.shape[0], 0)), np.zeros(1, dtype=np.int64),
+                                 sample_rate_hz)[0]
+        rows = tuple(tuple(r) for r in summ.tolist())
+        return rows[0], (rows[1:] if self.n_modes > 1 else rows)
+
+    def summaries_at(self, y, ends, sample_rate_hz):
+        """The summaries of the windows the ring would hold after pushing the first ``ends[i]``
+        samples of ``y``, for each ``i`` (nothing is pushed): one FFT call for all the
+        windows of full length (see :func:`brake_squeal.signals.window_summaries`).
+
+        Parameters
+        ----------
+        y : ndarray, shape (rows, k)
+            New samples, as :meth:`push` takes them (rows: the sum, then each mode of a bank).
+        ends : ndarray of int, shape (r,)
+            Samples of ``y`` pushed before each summary, in ``[0, k]``.
+        sample_rate_hz : float
+
+        Returns
+        -------
+        ndarray, shape (r, rows, 3)
+            Peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz] of each row of each window.
+        """
+        hist = self.samples()
+        full = np.concatenate((hist, y), axis=1) if hist.shape[1] else y
+        w, rows = self.size, full.shape[0]
+        stop = hist.shape[1] + np.asarray(ends, dtype=np.int64)
+        out = np.empty((stop.size, rows, 3))
+        whole = stop >= w
+        if whole.any():
+            win = np.lib.stride_tricks.sliding_window_view(full, w, axis=1)[:, stop[whole] - w]
+            out[whole] = self._summarise(win.reshape(-1, w), sample_rate_hz).reshape(-1, rows, 3)
+        for i in np.flatnonzero(~whole):              # the first windows of a run: shorter
+            out[i] = self._summarise(full[:, :stop[i]], sample_rate_hz)
+        return out
+
+    def _summarise(self, windows, sample_rate_hz):
+        """(m, 3) summaries of ``windows`` (m, n) in one call (the Hann window of n cached)."""
+        n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
             self._hann = np.hanning(n) if n >= 4 else None
-        if self.n_modes == 1:
-            total = signals.window_summary(y[0], sample_rate_hz, hann=self._hann)
-            return total, (total,)
-        peak, rms, freq = signals.window_summaries(y, sample_rate_hz, hann=self._hann)
-        rows = tuple(zip(peak.tolist(), rms.tolist(), freq.tolist()))
-        return rows[0], rows[1:]
+        return np.stack(signals.window_summaries(windows, sample_rate_hz, hann=self._hann), axis=1)
