@@ -158,3 +158,31 @@ def test_run_recorder_registers_a_topic_at_its_first_message(tmp_path):
     with pytest.raises(Exception, match="no_such_msgs|NoSuch"):
         RunRecorder(tmp_path / "bad.mcap", {"/x": ("no_such_msgs/msg/NoSuch", TOPICS["pressure"].qos)}, {})
     assert not (tmp_path / "bad.mcap").exists()
+
+
+@pytest.mark.parametrize("comp", ["none", "zstd"])
+def test_write_many_writes_the_same_file_as_write(tmp_path, comp):
+    """The bulk path (resimulate's) and the message-by-message path give the same bytes:
+    records, sequence numbers, chunk boundaries (a small chunk_size forces several), message
+    indexes, statistics and the rosbag2 metadata (same run, so bit for bit)."""
+    import random
+    rnd = random.Random(1)
+    msgs = [(rnd.choice(["/a", "/b", "/c"]), rnd.randbytes(rnd.randrange(1, 300)),
+             10**18 + i * 1000 - rnd.randrange(3000), None if i % 3 else 5 + i) for i in range(3000)]
+    files = []
+    for mode in ("one", "many"):
+        (tmp_path / mode).mkdir()
+        w = R.BagWriter(tmp_path / mode / "x.mcap", compression=comp, chunk_size=20000,
+                        flush_period_s=1e6, metadata={"m": {"a": 1}})
+        for t in ("/a", "/b", "/c"):
+            w.add_topic(t, "std_msgs/msg/Bool")
+        if mode == "one":
+            for m in msgs:
+                w.write(*m)
+        else:
+            for k in range(0, len(msgs), 777):
+                w.write_many(msgs[k:k + 777])
+            w.write_many([])
+        w.close()
+        files.append((tmp_path / mode / "x.mcap").read_bytes())
+    assert files[0] == files[1]

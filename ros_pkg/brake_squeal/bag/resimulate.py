@@ -2,8 +2,8 @@
 recorded inputs, as fast as possible, with no DDS.
 
 Owns: :func:`resimulate` (a driver of the engine over recorded inputs, through the
-node's own step :func:`brake_squeal.sim.outputs.step`) and the recorded-parameter
-reading.
+node's own step in batches of steps, :func:`brake_squeal.sim.outputs.run`) and the
+recorded-parameter reading.
 May import: ``bag.reader``, ``bag.writer``, ``sim.config``, ``sim.engine``,
 ``sim.outputs``, ``sim.topics``, the core (``brake_squeal`` for its version, ``bank``,
 ``errors``, ``params``); never rclpy.
@@ -30,7 +30,7 @@ import numpy as np
 
 from brake_squeal.bag.reader import Bag, BagReadError, RecordedMessage
 from brake_squeal.sim.engine import Engine
-from brake_squeal.sim.outputs import step
+from brake_squeal.sim.outputs import run
 from brake_squeal.sim.topics import TOPICS, namespace_of, resolve
 from brake_squeal.errors import ParameterError
 from brake_squeal.bank import MODE_FIELDS, is_bank_key
@@ -162,7 +162,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     counts = {t: 0 for t in pressure_topics | wheel_topics}
     counts.update(Counter(m.topic for m in msgs))
     t_wall = time.perf_counter()
-    _run_ticks(engine, config, msgs, pressure_topics, topics, writer.write, progress)
+    _run_ticks(engine, config, msgs, pressure_topics, topics, writer.write_many, progress)
     writer.close()
     wall = time.perf_counter() - t_wall
     span = (msgs[-1].log_time_ns - msgs[0].log_time_ns) * 1e-9
@@ -200,29 +200,38 @@ def _open_writer(out, overwrite, source, bank, config, pressure_topics, wheel_to
     return writer
 
 
-def _run_ticks(engine, config, msgs, pressure_topics, topics, write, progress):
+#: Steps run as one batch (:func:`brake_squeal.sim.outputs.run`): 1 s at the default 2 ms.
+BATCH_STEPS = 500
+
+
+def _run_ticks(engine, config, msgs, pressure_topics, topics, write_many, progress):
     """The node's schedule over the recorded inputs ``msgs`` (sorted by log time): a tick
     every ``block_period``, taking what arrived up to it; per tick the inputs taken, then
-    the step's outputs (:func:`brake_squeal.sim.outputs.step`), in the node's file order."""
+    the step's outputs (those of :func:`brake_squeal.sim.outputs.step`), in the node's file
+    order. The ticks run in batches of :data:`BATCH_STEPS` (:func:`~brake_squeal.sim.outputs.run`),
+    each batch written in one call."""
     block_ns = int(round(config.block_period * 1e9))
     t0, t_end = msgs[0].log_time_ns, msgs[-1].log_time_ns
     samples = [("pressure" if m.topic in pressure_topics else "wheel", m.data) for m in msgs]
     n_ticks = -(-(t_end - t0) // block_ns) + 1      # the last tick takes the last input
-    ends = np.searchsorted(np.array([m.log_time_ns for m in msgs], dtype=np.int64),
-                           t0 + block_ns * np.arange(n_ticks, dtype=np.int64), side="right")
-    i, tick = 0, t0
-    last_progress = time.perf_counter()
-    for j in ends.tolist():
-        for m in msgs[i:j]:
-            write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
-        for out_msg in step(engine, tick, samples[i:j]):
-            write(topics[out_msg.key], out_msg.data, out_msg.stamp_ns)
-        i = j
-        tick += block_ns
+    ticks = t0 + block_ns * np.arange(n_ticks, dtype=np.int64)
+    ends = np.searchsorted(np.array([m.log_time_ns for m in msgs], dtype=np.int64), ticks,
+                           side="right")
+    inputs = [(m.topic, m.data, m.log_time_ns, m.publish_time_ns) for m in msgs]
+    i, last_progress = 0, time.perf_counter()
+    for a in range(0, n_ticks, BATCH_STEPS):
+        b = min(n_ticks, a + BATCH_STEPS)
+        batch_ends = ends[a:b].tolist()
+        records = []
+        for j, messages in zip(batch_ends, run(engine, ticks[a:b].tolist(), samples[i:batch_ends[-1]],
+                                               [e - i for e in batch_ends])):
+            records += inputs[i:j]
+            records += [(topics[o.key], o.data, o.stamp_ns, None) for o in messages]
+            i = j
+        write_many(records)
         if progress and time.perf_counter() - last_progress > 0.5:
             last_progress = time.perf_counter()
-            progress((tick - t0) / max(1, t_end - t0))
-
+            progress((int(ticks[b - 1]) - t0) / max(1, t_end - t0))
 
 
 def _raw_decoder(decode, topic, type_name):

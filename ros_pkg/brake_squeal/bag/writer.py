@@ -22,6 +22,7 @@ No rclpy import: callers pass serialised bytes.
 import enum
 import json
 import os
+import struct
 import sys
 import time
 from pathlib import Path
@@ -58,6 +59,8 @@ ROS_DISTRO = "jazzy"
 #: Version of the rosbag2 metadata format of Jazzy.
 ROSBAG2_METADATA_VERSION = 9
 _SEPARATOR = "=" * 80
+#: An MCAP Message record's opcode, length, channel id, sequence, log and publish time.
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
                "int32", "uint32", "int64", "uint64", "string", "wstring"}
 
@@ -283,6 +286,76 @@ class BagWriter:
         self.bytes_written += len(data)
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
         self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+        if time.monotonic() - self._last_flush >= self.flush_period_s:
+            self.flush()
+
+    def write_many(self, messages):
+        """:meth:`write` of many messages in order, the same file content: each Message record
+        packed with one ``struct`` call and added to the current chunk in bulk (mcap's own
+        chunk builder, index and statistics), the chunk finished where :meth:`write` would
+        finish it (at ``chunk_size``); the flush period is checked once per call.
+
+        Parameters
+        ----------
+        messages : sequence of (str, bytes, int, int or None)
+            ``(topic, data, log_time_ns, publish_time_ns)`` as :meth:`write` takes them.
+        """
+        if self.closed:
+            raise RecordingError(f"recording {self.mcap_path} is closed")
+        if not messages:
+            return
+        w = self._writer
+        chunk = getattr(w, "_Writer__chunk_builder", None)
+        stats = getattr(w, "_Writer__statistics", None)
+        if chunk is None or stats is None or not hasattr(chunk, "message_indices"):
+            for m in messages:           # another mcap version: the message-by-message path
+                self.write(*m)
+            return
+        from mcap.records import MessageIndex
+        counts, channels, head = self.message_counts, self._channels, _MESSAGE_HEAD.pack
+        records, times = [], []
+        for topic, data, log_ns, pub_ns in messages:
+            seq = counts[topic]
+            counts[topic] = seq + 1
+            records.append((channels[topic], log_ns, head(0x05, 22 + len(data), channels[topic], seq,
+                                                           log_ns, log_ns if pub_ns is None else pub_ns)
+                            + data))
+            times.append(log_ns)
+        lo, hi = min(times), max(times)
+        self.start_ns = lo if self.start_ns is None else min(self.start_ns, lo)
+        self.end_ns = hi if self.end_ns is None else max(self.end_ns, hi)
+        self.bytes_written += sum(len(m[1]) for m in messages)
+        if stats.message_count == 0:
+            stats.message_start_time = lo
+        else:
+            stats.message_start_time = min(lo, stats.message_start_time)
+        stats.message_end_time = max(hi, stats.message_end_time)
+        stats.message_count += len(records)
+        per_channel = stats.channel_message_counts
+        size = w._Writer__chunk_size
+        i = 0
+        while i < len(records):
+            rw, index = chunk.record_writer, chunk.message_indices
+            offset, j = rw.count, i
+            if chunk.num_messages == 0:
+                chunk.message_start_time = records[i][1]
+            start, end = chunk.message_start_time, chunk.message_end_time
+            while j < len(records):           # up to the message that fills the chunk
+                cid, log_ns, rec = records[j]
+                start, end = min(start, log_ns), max(end, log_ns)
+                if cid not in index:
+                    index[cid] = MessageIndex(channel_id=cid, records=[])
+                index[cid].records.append((log_ns, offset))
+                per_channel[cid] += 1
+                offset += len(rec)
+                j += 1
+                if offset > size:         # mcap finishes a chunk beyond chunk_size
+                    break
+            chunk.message_start_time, chunk.message_end_time = start, end
+            chunk.num_messages += j - i
+            self._guard(lambda: rw.write(b"".join(r[2] for r in records[i:j])))
+            self._guard(w._Writer__maybe_finalize_chunk)
+            i = j
         if time.monotonic() - self._last_flush >= self.flush_period_s:
             self.flush()
 

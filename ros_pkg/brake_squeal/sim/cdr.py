@@ -2,8 +2,9 @@
 
 Owns: packing the outputs (VibrationState, SquealRisk, Bool, MeasuredNoise) and the
 bench's and the virtual rig's inputs, and parsing the inputs (FluidPressure, JointState,
-Temperature, audio_common's AudioDataStamped and AudioInfo), as serialized CDR.
-May import: nothing of the package (``struct`` only).
+Temperature, audio_common's AudioDataStamped and AudioInfo), as serialized CDR; and
+:func:`pack_states`, the VibrationStates of many steps at once (``resimulate``).
+May import: nothing of the package (``struct``; numpy in :func:`pack_states` only).
 
 rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
 input and 1 kHz of output that alone would eat the CPU budget. The hot topics
@@ -17,7 +18,7 @@ against rclpy.serialization.
 import functools
 import struct
 
-__all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_risk", "pack_bool", "pack_fluid_pressure",
+__all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_states", "pack_risk", "pack_bool", "pack_fluid_pressure",
            "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "pack_temperature",
            "parse_temperature", "pack_audio_data_stamped", "parse_audio_data_stamped", "pack_audio_info",
            "parse_audio_info", "pack_measured_noise", "MEASURED_FLOAT_FIELDS", "CdrError"]
@@ -230,6 +231,47 @@ def pack_state(stamp_ns, values, mode_values=((), (), ())):
     :data:`~brake_squeal.sim.messages.VIBRATION_FIELDS` in order, ``mode_values``
     the :data:`~brake_squeal.sim.messages.VIBRATION_MODE_FIELDS`."""
     return pack_vibration(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, values, mode_values)
+
+
+def pack_states(stamps_ns, values, mode_values):
+    """:func:`pack_state` of many states at once, the same bytes (one numpy record array in
+    the layout of ``_vib_struct(n)``, cut into messages).
+
+    Parameters
+    ----------
+    stamps_ns : ndarray of int64, shape (m,)
+        Stamps [ns].
+    values : ndarray, shape (m, 11)
+        The VIBRATION_FIELDS of each state.
+    mode_values : ndarray, shape (m, 3, n)
+        The three per-mode arrays of each state (n >= 1).
+
+    Returns
+    -------
+    list of bytes
+        ``m`` serialized VibrationStates.
+    """
+    import numpy as np
+    m, n = len(stamps_ns), mode_values.shape[2]
+    size = _vib_struct(n).size
+    a0 = _VIB.size + 8                    # the first array's doubles: after its count and padding
+    dtype = np.dtype({"names": ["hdr", "sec", "nsec", "flen", "vals", "n0", "a0", "n1", "a1", "n2",
+                                "a2"],
+                      "formats": ["V4", "<i4", "<u4", "<u4", ("<f8", 11), "<u4", ("<f8", n), "<u4",
+                                  ("<f8", n), "<u4", ("<f8", n)],
+                      "offsets": [0, 4, 8, 12, 20, _VIB.size, a0, a0 + 8 * n, a0 + 8 * n + 8,
+                                  a0 + 16 * n + 8, a0 + 16 * n + 16],
+                      "itemsize": size})
+    rec = np.zeros(m, dtype)              # the frame_id's NUL and the padding stay 0
+    rec["hdr"] = np.void(_CDR_LE)
+    rec["sec"], rec["nsec"] = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+    rec["flen"] = 1
+    rec["vals"] = values
+    for k in range(3):
+        rec[f"n{k}"] = n
+        rec[f"a{k}"] = mode_values[:, k, :]
+    buf = rec.tobytes()
+    return [buf[i:i + size] for i in range(0, m * size, size)]
 
 
 def pack_risk(report):

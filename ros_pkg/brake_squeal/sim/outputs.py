@@ -6,10 +6,12 @@ of :mod:`brake_squeal.sim.cdr`), :func:`encode` (a
 :class:`~brake_squeal.sim.messages.TickOutputs` to messages: the VibrationStates, then
 the SquealRisks, then the squeal-flag changes) and :func:`step` (one engine step as
 every driver takes it: assess, hand over the risk messages, advance, hand over the
-state messages; returns the step's messages in file order).
+state messages; returns the step's messages in file order) and :func:`run` (many steps at
+once for a driver with no clock, :meth:`Engine.run <brake_squeal.sim.engine.Engine.run>`: the
+same messages per step, the states packed in bulk by :func:`~brake_squeal.sim.cdr.pack_states`).
 
 Every driver goes through :func:`step`: the node publishes each message as it is handed
-over and records the returned list, ``resimulate`` writes the returned list. The
+over and records the returned list, ``resimulate`` writes the lists :func:`run` returns. The
 messages are encoded once, and the file order of a step's outputs is the same in a
 node's recording and in a re-simulation: the states (stamped at or before the step's
 clock time), then the risk reports and the flag changes (stamped at it), i.e. stamp
@@ -20,9 +22,9 @@ May import: ``sim.cdr``; no ROS, no MCAP.
 
 from typing import Callable, NamedTuple
 
-from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state
+from brake_squeal.sim.cdr import pack_bool, pack_risk, pack_state, pack_states
 
-__all__ = ["OutputMessage", "Packers", "RAW_PACKERS", "encode", "step"]
+__all__ = ["OutputMessage", "Packers", "RAW_PACKERS", "encode", "step", "run"]
 
 
 class OutputMessage(NamedTuple):
@@ -120,3 +122,38 @@ def step(engine, now_ns, samples, emit=None, packers=RAW_PACKERS):
         for message in states:
             emit(message)
     return states + risk
+
+
+def run(engine, ticks_ns, samples, ends):
+    """Many steps of ``engine`` in one go (:meth:`Engine.run
+    <brake_squeal.sim.engine.Engine.run>`), with their outputs encoded: the messages
+    :func:`step` returns at each ``ticks_ns[i]`` in turn (:data:`RAW_PACKERS`), message for
+    message.
+
+    Parameters
+    ----------
+    engine : Engine
+    ticks_ns : sequence of int
+        Node clock of each step [ns].
+    samples : sequence of (str, bytes)
+        All the steps' input payloads in order.
+    ends : sequence of int
+        End of each step's samples in ``samples``.
+
+    Returns
+    -------
+    list of list of OutputMessage
+        Each step's messages in file order (states, risks, flag changes).
+    """
+    outs, block = engine.run(ticks_ns, samples, ends)
+    data = pack_states(block.stamps_ns, block.values, block.mode_values)
+    stamps, owner = block.stamps_ns.tolist(), block.tick.tolist()
+    messages, j = [], 0
+    for i, out in enumerate(outs):
+        k = j
+        while k < len(owner) and owner[k] == i:
+            k += 1
+        messages.append([OutputMessage("vibration", ns, d) for ns, d in zip(stamps[j:k], data[j:k])]
+                        + encode(out))
+        j = k
+    return messages
