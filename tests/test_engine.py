@@ -1,6 +1,7 @@
 """The node's engine without ROS, driven through its one step method ``Engine.tick``:
 schedule, inputs, window summary, risk transitions, the written tick contract."""
 
+import dataclasses
 import json
 import math
 import time
@@ -247,6 +248,48 @@ def test_one_encoder_for_the_node_and_resimulate():
         assert all(s == steps_before for _m, s in emitted[:n_risk])   # before the kernel
         n_flags += len(a.squeal)
     assert n_flags >= 1
+
+
+@pytest.mark.parametrize("modes", [1, 3])
+def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
+    """:func:`sim.outputs.run` (resimulate's batches of steps through ``Engine.run``) gives,
+    step for step, the messages :func:`sim.outputs.step` gives one tick at a time: the same
+    bytes (two paths in the same run), for one mode and a bank, batches of any length, a
+    speed sweep through the squeal range (flag changes, window summaries refreshed inside
+    batches), a silent input (STALE) and a clock that jumps back (stepped one at a time)."""
+    from banktools import make_bank
+    from brake_squeal.sim.outputs import run, step
+    bank = ModelParams() if modes == 1 else make_bank()
+    one, batched = Engine(bank, NodeConfig()), Engine(bank, NodeConfig())
+    ticks, samples, ends = [], [], []
+    for k in range(900):
+        now = (1_000 + 2 * k - (1_000 if k >= 700 else 0)) * MS      # jumps back at k = 700
+        v = 4.5 - 3.5 * k / 900
+        if not 300 <= k < 400:                                       # the wheel silent a while
+            samples.append(wheel(now, v / 0.1))
+        samples.append(pressure(now, 1e6))
+        ticks.append(now)
+        ends.append(len(samples))
+    want, a = [], 0
+    for now, e in zip(ticks, ends):
+        want.append(step(one, now, samples[a:e]))
+        a = e
+    got, i = [], 0
+    for n in (1, 2, 137, 5, 255, 300, 200):
+        a = ends[i - 1] if i else 0
+        got += run(batched, ticks[i:i + n], samples[a:ends[i + n - 1]],
+                   [e - a for e in ends[i:i + n]])
+        i += n
+    assert i == len(ticks) and len(got) == len(want)
+    assert got == want
+    kinds = {m.key for msgs in want for m in msgs}
+    assert kinds == {"vibration", "risk", "squeal"}
+    sb, so = batched.stats(ticks[-1]), one.stats(ticks[-1])
+    for f in dataclasses.fields(EngineStats):
+        if f.name == "sim_time_s":          # summed per kernel call: to the sum's rounding
+            assert sb.sim_time_s == pytest.approx(so.sim_time_s, rel=1e-12)
+        elif f.name != "step_wall_s":
+            assert repr(getattr(sb, f.name)) == repr(getattr(so, f.name)), f.name
 
 
 def test_risk_report_builds_speed_margin_once():

@@ -2,7 +2,7 @@
 
 Owns: :class:`BagWriter`, message definitions and type hashes of the schemas,
 compression, :class:`RecordingError`.
-May import: ``mcap``, PyYAML, the core errors, ``sim.topics`` (QoS); never rclpy.
+May import: ``mcap``, PyYAML, numpy, the core errors, ``sim.topics`` (QoS); never rclpy.
 
 Profile ``ros2``; one schema per message type, encoding ``ros2msg``, holding the
 complete definition with its dependencies appended (each after a line of 80
@@ -20,13 +20,14 @@ No rclpy import: callers pass serialised bytes.
 """
 
 import enum
+import functools
 import json
 import os
-import struct
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from brake_squeal.errors import BrakeSquealError, ParameterError
@@ -60,7 +61,8 @@ ROS_DISTRO = "jazzy"
 ROSBAG2_METADATA_VERSION = 9
 _SEPARATOR = "=" * 80
 #: An MCAP Message record's opcode, length, channel id, sequence, log and publish time.
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_HEAD = np.dtype([("op", "u1"), ("len", "<u8"), ("cid", "<u2"), ("seq", "<u4"),
+                          ("log", "<u8"), ("pub", "<u8")])
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
                "int32", "uint32", "int64", "uint64", "string", "wstring"}
 
@@ -157,6 +159,23 @@ def type_description_hash(type_name):
         if entry.get("type_name") == type_name:
             return entry.get("hash_string", "")
     return ""
+
+
+@functools.lru_cache(maxsize=1)
+def _packed_message_index():
+    """mcap's MessageIndex record class with its entries packed in one call (the same bytes;
+    mcap imported when first needed, as in :class:`BagWriter`)."""
+    from mcap.opcode import Opcode
+    from mcap.records import MessageIndex
+
+    class PackedMessageIndex(MessageIndex):
+        def write(self, stream):
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(len(self.records) * 16)
+            stream.write(np.array(self.records, dtype="<u8").tobytes())
+            stream.finish_record()
+    return PackedMessageIndex
 
 
 class BagWriter:
@@ -290,10 +309,10 @@ class BagWriter:
             self.flush()
 
     def write_many(self, messages):
-        """:meth:`write` of many messages in order, the same file content: each Message record
-        packed with one ``struct`` call and added to the current chunk in bulk (mcap's own
-        chunk builder, index and statistics), the chunk finished where :meth:`write` would
-        finish it (at ``chunk_size``); the flush period is checked once per call.
+        """:meth:`write` of many messages in order, the same file content: the Message
+        records packed in bulk (numpy) and added to mcap's own chunk builder, with its
+        message indexes and statistics, each chunk finished where :meth:`write` would finish
+        it (beyond ``chunk_size``); the flush period is checked once per call.
 
         Parameters
         ----------
@@ -307,53 +326,69 @@ class BagWriter:
         w = self._writer
         chunk = getattr(w, "_Writer__chunk_builder", None)
         stats = getattr(w, "_Writer__statistics", None)
-        if chunk is None or stats is None or not hasattr(chunk, "message_indices"):
+        size = getattr(w, "_Writer__chunk_size", None)
+        if chunk is None or stats is None or size is None or not hasattr(chunk, "message_indices"):
             for m in messages:           # another mcap version: the message-by-message path
                 self.write(*m)
             return
-        from mcap.records import MessageIndex
-        counts, channels, head = self.message_counts, self._channels, _MESSAGE_HEAD.pack
-        records, times = [], []
-        for topic, data, log_ns, pub_ns in messages:
-            seq = counts[topic]
-            counts[topic] = seq + 1
-            records.append((channels[topic], log_ns, head(0x05, 22 + len(data), channels[topic], seq,
-                                                           log_ns, log_ns if pub_ns is None else pub_ns)
-                            + data))
-            times.append(log_ns)
-        lo, hi = min(times), max(times)
+        m = len(messages)
+        topics, datas, logs, pubs = zip(*messages)
+        channels, counts = self._channels, self.message_counts
+        head = np.zeros(m, _MESSAGE_HEAD)
+        cid = np.array([channels[t] for t in topics], dtype=np.uint16)
+        log = np.array(logs, dtype=np.int64)
+        head["op"] = 0x05
+        head["len"] = np.fromiter(map(len, datas), dtype=np.int64, count=m) + 22
+        head["cid"] = cid
+        head["log"] = log
+        head["pub"] = [lt if pt is None else pt for lt, pt in zip(logs, pubs)]
+        seq = np.empty(m, dtype=np.int64)
+        by_cid = {c: t for t, c in channels.items()}
+        for c in np.unique(cid).tolist():        # the sequence numbers: per topic, in order
+            mask = cid == c
+            n = int(mask.sum())
+            seq[mask] = counts[by_cid[c]] + np.arange(n)
+            counts[by_cid[c]] += n
+        head["seq"] = seq
+        hb = head.tobytes()
+        hs = _MESSAGE_HEAD.itemsize
+        parts = [None] * (2 * m)
+        parts[0::2] = [hb[i:i + hs] for i in range(0, m * hs, hs)]
+        parts[1::2] = datas
+        lo, hi = int(log.min()), int(log.max())
         self.start_ns = lo if self.start_ns is None else min(self.start_ns, lo)
         self.end_ns = hi if self.end_ns is None else max(self.end_ns, hi)
-        self.bytes_written += sum(len(m[1]) for m in messages)
+        self.bytes_written += int(head["len"].sum()) - 22 * m
         if stats.message_count == 0:
             stats.message_start_time = lo
         else:
             stats.message_start_time = min(lo, stats.message_start_time)
         stats.message_end_time = max(hi, stats.message_end_time)
-        stats.message_count += len(records)
-        per_channel = stats.channel_message_counts
-        size = w._Writer__chunk_size
+        stats.message_count += m
+        uniq, first, n_each = np.unique(cid, return_index=True, return_counts=True)
+        for k in np.argsort(first).tolist():    # in order of first appearance, as write
+            stats.channel_message_counts[int(uniq[k])] += int(n_each[k])
+        ends = np.cumsum(head["len"].astype(np.int64) + 9)   # each record's end in the batch
         i = 0
-        while i < len(records):
-            rw, index = chunk.record_writer, chunk.message_indices
-            offset, j = rw.count, i
+        while i < m:
+            base = chunk.count - (int(ends[i - 1]) if i else 0)
+            # the chunk ends after the first message that takes it beyond chunk_size
+            j = min(m, int(np.searchsorted(ends, size - base, side="right")) + 1)
+            offsets = base + np.concatenate(([ends[i - 1]] if i else [0], ends[i:j - 1]))
             if chunk.num_messages == 0:
-                chunk.message_start_time = records[i][1]
-            start, end = chunk.message_start_time, chunk.message_end_time
-            while j < len(records):           # up to the message that fills the chunk
-                cid, log_ns, rec = records[j]
-                start, end = min(start, log_ns), max(end, log_ns)
-                if cid not in index:
-                    index[cid] = MessageIndex(channel_id=cid, records=[])
-                index[cid].records.append((log_ns, offset))
-                per_channel[cid] += 1
-                offset += len(rec)
-                j += 1
-                if offset > size:         # mcap finishes a chunk beyond chunk_size
-                    break
-            chunk.message_start_time, chunk.message_end_time = start, end
+                chunk.message_start_time = int(log[i])
+            chunk.message_start_time = min(chunk.message_start_time, int(log[i:j].min()))
+            chunk.message_end_time = max(chunk.message_end_time, int(log[i:j].max()))
             chunk.num_messages += j - i
-            self._guard(lambda: rw.write(b"".join(r[2] for r in records[i:j])))
+            seg = cid[i:j]
+            first = np.unique(seg, return_index=True)
+            for c in first[0][np.argsort(first[1])].tolist():   # in order of first appearance
+                mask = seg == c
+                if c not in chunk.message_indices:
+                    chunk.message_indices[c] = _packed_message_index()(channel_id=c, records=[])
+                chunk.message_indices[c].records += zip(log[i:j][mask].tolist(),
+                                                        offsets[mask].tolist())
+            self._guard(lambda: chunk.record_writer.write(b"".join(parts[2 * i:2 * j])))
             self._guard(w._Writer__maybe_finalize_chunk)
             i = j
         if time.monotonic() - self._last_flush >= self.flush_period_s:

@@ -218,11 +218,20 @@ class StateBlock:
         """The states of the samples ``state`` (m, 4) (summed over the modes), ``mode_y_dot``
         (m, n_modes) and ``mu`` (m,) (the first mode's), with the inputs ``held`` (m, 2), the
         window length ``window_s`` (m,) [s] and the summaries ``total`` (m, 3) and ``modes``
-        (m, n_modes, 3) in force; states with a non-finite value are left out (counted by the
-        engine)."""
-        values = np.concatenate((state, mu[:, None], held, window_s[:, None], total), axis=1)
+        (m, n_modes, 3) in force (or one of each for all: (3,), (n_modes, 3)); states with a
+        non-finite value are left out (counted by the engine)."""
+        m, n_modes = mode_y_dot.shape
+        values = np.empty((m, 11))
+        values[:, :4] = state
+        values[:, 4] = mu
+        values[:, 5:7] = held
+        values[:, 7] = window_s
+        values[:, 8:] = total
+        mode_values = np.empty((m, 3, n_modes))
+        mode_values[:, 0] = mode_y_dot
+        mode_values[:, 1] = modes[..., 0]
+        mode_values[:, 2] = modes[..., 2]
         ok = np.isfinite(values).all(axis=1) & np.isfinite(mode_y_dot).all(axis=1)
-        mode_values = np.stack((mode_y_dot, modes[:, :, 0], modes[:, :, 2]), axis=1)
         if not ok.all():
             return cls(stamps_ns[ok], tick[ok], values[ok], mode_values[ok])
         return cls(stamps_ns, tick, values, mode_values)
@@ -393,53 +402,58 @@ class _StateIntegration:
         as it is at the end of the state's tick: one FFT call for all of them) and the
         states are assembled as arrays.
 
+        Parameters
+        ----------
+        ticks_ns : sequence of int
+        held : ndarray, shape (n_ticks, 2)
+
         Returns
         -------
         StateBlock
         """
         dec, t0 = self._dec, time.perf_counter()
-        n_ticks = len(ticks_ns)
-        steps = np.zeros(n_ticks, dtype=np.int64)
-        due = []
-        for i in range(n_ticks):
-            self._rebase(ticks_ns[i])
-            steps0, n = self._plan_steps(ticks_ns[i])
-            steps[i] = n
+        steps, due = [], []
+        for i, now in enumerate(ticks_ns):
+            self._rebase(now)
+            steps0, n = self._plan_steps(now)
+            steps.append(n)
             if n:
                 self._due_states(steps0, n // dec, i, due)
-        k = steps // dec
-        first = np.concatenate(([0], np.cumsum(k)))             # each tick's first sample
+        first = [0]                                        # each tick's first sample
+        for n in steps:
+            first.append(first[-1] + n // dec)
         states, mus, valid = self._kernel_ticks(held, steps, first)
-        due = [d for d in due if valid[d[0]]]
+        if not all(valid):
+            due = [d for d in due if valid[d[0]]]
         block = self._emit(states, mus, first, valid, due, held)
         self.step_wall_s += time.perf_counter() - t0
         return block
 
     def _kernel_ticks(self, held, steps, first):
         """The kernel over the ticks' steps (one call; again after a divergence): samples
-        (K, n_modes, 4), mu (K, n_modes) and which ticks kept theirs."""
-        total = int(first[-1])
-        n_modes = self.bank.n_modes
+        (K, n_modes, 4), mu (K, n_modes) and which ticks kept theirs (list of bool)."""
+        total = first[-1]
         if self._batch_out.shape[0] < total:
-            self._batch_out = np.empty((total, n_modes, 4))
-            self._batch_mu = np.empty((total, n_modes))
+            self._batch_out = np.empty((total, self.bank.n_modes, 4))
+            self._batch_mu = np.empty((total, self.bank.n_modes))
         out, out_mu = self._batch_out[:total], self._batch_mu[:total]
-        valid = np.ones(len(steps), dtype=bool)
+        valid = [True] * len(steps)
         start = 0
         while True:
-            ticks = np.flatnonzero(steps[start:]) + start
-            if not ticks.size:
+            ticks = [i for i in range(start, len(steps)) if steps[i]]
+            if not ticks:
                 return out, out_mu, valid
-            a = int(first[ticks[0]])
+            a = first[ticks[0]]
+            seg = held[ticks] if len(ticks) < len(steps) else held
             try:
-                self.integrator.advance_segments(held[ticks, 0], held[ticks, 1], steps[ticks],
+                self.integrator.advance_segments(seg[:, 0], seg[:, 1],
+                                                 np.array([steps[i] for i in ticks], dtype=np.int64),
                                                  self._dec, out[a:], out_mu[a:])
                 return out, out_mu, valid
             except DivergenceError as exc:
-                bad = int(np.searchsorted(first, a + exc.result[0].shape[0], side="right")) - 1
-                bad = max(bad, int(ticks[0]))
-                while not steps[bad]:
-                    bad += 1                               # the tick whose sample failed
+                # the tick whose sample failed: the first whose samples end beyond those written
+                got = a + exc.result[0].shape[0]
+                bad = next(i for i in ticks if first[i + 1] > got or i == ticks[-1])
                 valid[bad] = False
                 self._diverged(exc)
                 start = bad + 1
@@ -458,46 +472,51 @@ class _StateIntegration:
     def _emit(self, states, mus, first, valid, due, held):
         """The StateBlock of the ``due`` states ``(tick, j, ns)`` from the samples of the
         ``valid`` ticks (pushed into the window), with the window summaries that fall due."""
-        keep = np.repeat(valid, np.diff(first))
-        pushed = np.cumsum(np.where(valid, np.diff(first), 0))   # valid samples to each tick's end
-        count0 = self.window.count
+        n_modes, count0 = self.bank.n_modes, self.window.count
+        pushed, kept = [], 0                  # valid samples up to each tick's end
+        for i, ok in enumerate(valid):
+            if ok:
+                kept += first[i + 1] - first[i]
+            pushed.append(kept)
+        if kept == states.shape[0]:
+            ydot = states[:, :, 3]
+        else:
+            ydot = states[np.repeat(valid, np.diff(first))][:, :, 3]
+        if n_modes == 1:
+            y = ydot.T
+        else:                                 # rows: the sum, then each mode (push_modes)
+            y = np.empty((n_modes + 1, ydot.shape[0]))
+            y[1:] = ydot.T
+            np.sum(y[1:], axis=0, out=y[0])
         summary_ends, latest, window = [], [], int(1e9 * self.config.summary_window)
         for tick, _j, ns in due:
             if ns >= self._next_summary_ns:
                 # the window summaries are refreshed once per window, not per message
                 summary_ends.append(pushed[tick])
                 self._next_summary_ns = ns + window
-            latest.append(len(summary_ends) - 1)
-        y = states[keep][:, :, 3].T if self.bank.n_modes == 1 else None
-        if y is None:
-            ydot = states[keep][:, :, 3]
-            y = np.empty((ydot.shape[1] + 1, ydot.shape[0]))
-            y[1:] = ydot.T
-            np.sum(y[1:], axis=0, out=y[0])
-        summ = self.window.summaries_at(y, np.array(summary_ends, dtype=np.int64),
-                                        self.sample_rate_hz)
-        self.window.push(y)
-        m = len(due)
-        tick = np.fromiter((d[0] for d in due), dtype=np.int64, count=m)
-        g = first[tick] + np.fromiter((d[1] for d in due), dtype=np.int64, count=m)
-        stamps = np.fromiter((d[2] for d in due), dtype=np.int64, count=m)
-        # each state's summary: the latest refresh at or before it (or the one held before)
-        n_modes = self.bank.n_modes
-        total = np.empty((len(summary_ends) + 1, 3))
-        modes = np.empty((len(summary_ends) + 1, n_modes, 3))
-        total[0], modes[0] = self.summary, self.mode_summaries
+            latest.append(len(summary_ends))
         if summary_ends:
+            summ = self.window.summaries_at(y, summary_ends, self.sample_rate_hz)
+            total = np.empty((len(summary_ends) + 1, 3))
+            modes = np.empty((len(summary_ends) + 1, n_modes, 3))
+            total[0], modes[0] = self.summary, self.mode_summaries
             total[1:] = summ[:, 0]
             modes[1:] = summ[:, 1:] if n_modes > 1 else summ[:, :1]
             self.summary = tuple(total[-1].tolist())
             self.mode_summaries = tuple(tuple(r) for r in modes[-1].tolist())
-        which = np.array(latest, dtype=np.int64) + 1
+            total, modes = total[latest], modes[latest]
+        else:                                 # the summaries held before, for every state
+            total, modes = np.array(self.summary), np.array(self.mode_summaries)
+        self.window.push(y)
+        tick = [d[0] for d in due]
+        g = np.array([first[t] + j for t, j, _ns in due], dtype=np.int64)
         s = states[g]
+        window_s = np.minimum(self.window.size, count0 + np.array(pushed)[tick]) / self.sample_rate_hz
         block = StateBlock.assemble(
-            stamps, tick, s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0],
-            held[tick], np.minimum(self.window.size, count0 + pushed[tick]) / self.sample_rate_hz,
-            total[which], modes[which])
-        self.nonfinite_skipped += m - block.stamps_ns.size
+            np.array([d[2] for d in due], dtype=np.int64), np.array(tick, dtype=np.int64),
+            s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0], held[tick], window_s,
+            total, modes)
+        self.nonfinite_skipped += len(due) - block.stamps_ns.size
         self.emitted_states += block.stamps_ns.size
         return block
 

@@ -103,7 +103,7 @@ class YdotWindow:
         ----------
         y : ndarray, shape (rows, k)
             New samples, as :meth:`push` takes them (rows: the sum, then each mode of a bank).
-        ends : ndarray of int, shape (r,)
+        ends : sequence of int, length r
             Samples of ``y`` pushed before each summary, in ``[0, k]``.
         sample_rate_hz : float
 
@@ -112,17 +112,29 @@ class YdotWindow:
         ndarray, shape (r, rows, 3)
             Peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz] of each row of each window.
         """
-        hist = self.samples()
-        full = np.concatenate((hist, y), axis=1) if hist.shape[1] else y
-        w, rows = self.size, full.shape[0]
-        stop = hist.shape[1] + np.asarray(ends, dtype=np.int64)
+        w, rows = self.size, self._ring.shape[0]
+        stop = np.asarray(ends, dtype=np.int64)
+        if stop.size == 0:
+            return np.empty((0, rows, 3))
+        if int(stop.min()) < w:                 # some window reaches into the ring
+            hist = self.samples()
+            full = np.concatenate((hist, y), axis=1) if hist.shape[1] else y
+            stop = stop + hist.shape[1]
+        else:
+            full = y
         out = np.empty((stop.size, rows, 3))
         whole = stop >= w
-        if whole.any():
-            win = np.lib.stride_tricks.sliding_window_view(full, w, axis=1)[:, stop[whole] - w]
-            out[whole] = self._summarise(win.reshape(-1, w), sample_rate_hz).reshape(-1, rows, 3)
-        for i in np.flatnonzero(~whole):              # the first windows of a run: shorter
-            out[i] = self._summarise(full[:, :stop[i]], sample_rate_hz)
+        if whole.all():
+            idx = np.arange(stop.size)
+        else:
+            idx = np.flatnonzero(whole)
+            for i in np.flatnonzero(~whole):    # the first windows of a run: shorter
+                out[i] = self._summarise(np.ascontiguousarray(full[:, :stop[i]]), sample_rate_hz)
+        if idx.size:
+            # (r, rows, w): window i of every row, contiguous, so one FFT call takes them all
+            win = full[:, (stop[idx] - w)[:, None] + np.arange(w)].transpose(1, 0, 2)
+            out[idx] = self._summarise(np.ascontiguousarray(win).reshape(-1, w),
+                                       sample_rate_hz).reshape(-1, rows, 3)
         return out
 
     def _summarise(self, windows, sample_rate_hz):
