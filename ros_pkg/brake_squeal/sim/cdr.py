@@ -201,27 +201,40 @@ def _f64_seq(b, off):
 
 def parse_joint_state(b, want_names):
     """(stamp [ns], names or None, velocity list) from serialized sensor_msgs/JointState."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 4)
+    size = len(b)
+    if size < 16 or b[0] != 0 or b[1] != 1:
+        raise ValueError("not CDR little endian")
+    sec, nsec, slen = _HDR.unpack_from(b, 4)
+    off = (19 + slen) & ~3                   # (CDR alignment: relative to offset 4; 4 | 4)
     n = _U32.unpack_from(b, off)[0]
     off += 4
     names = [] if want_names else None
+    u32 = _U32.unpack_from
     for _ in range(n):
-        off = _align(off, 4)
-        ln = _U32.unpack_from(b, off)[0]
+        off = (off + 3) & ~3
+        ln = u32(b, off)[0]
         off += 4
         if want_names:
             names.append(b[off:off + ln - 1].decode("utf-8", "replace"))
         off += ln
-        if off > len(b):
+        if off > size:
             raise ValueError("truncated name")
-    _o, _n, off = _f64_seq(b, off)                      # position
-    vo, nv, off = _f64_seq(b, off)                      # velocity
-    _o, _n, off = _f64_seq(b, off)                      # effort
-    if off > len(b):   # rclpy/RMW buffers may carry trailing padding
-        raise ValueError("truncated JointState")
+    vo = nv = 0
+    for k in range(3):                       # position, velocity, effort: float64[]
+        off = (off + 3) & ~3
+        if off + 4 > size:
+            raise struct.error("truncated sequence")
+        m = u32(b, off)[0]
+        off += 4
+        if m:
+            off = 4 + ((off + 3) & ~7)       # 8-aligned relative to offset 4
+        if k == 1:
+            vo, nv = off, m
+        off += 8 * m
+        if off > size:   # rclpy/RMW buffers may carry trailing padding, never less
+            raise ValueError("truncated sequence")
     vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
-    return stamp, (names if want_names else n), vel
+    return sec * 1_000_000_000 + nsec, (names if want_names else n), vel
 
 
 

@@ -790,22 +790,25 @@ class Engine(_StateIntegration, _Snapshots):
         """
         ticks = [int(t) for t in ticks_ns]
         n = len(ticks)
-        held, outs = np.empty((n, 2)), []
+        held, outs = [], []
         batch = n > 0 and ticks[0] > 0 and all(b > a for a, b in zip(ticks, ticks[1:])) and (
             self._origin_ns is None or ticks[0] >= self.sim_ns - CLOCK_JUMP_NS)
         blocks, a = [], 0
         with self._changing():
             for i, now in enumerate(ticks):
-                held[i] = self.speed, self.force
-                outs.append(self.assess(now, samples[a:ends[i]]))
+                held.append((self.speed, self.force))
+                out = TickOutputs()
+                if now > 0:                         # assess (what assess does, in this change)
+                    self._assess(now, samples[a:ends[i]], out)
+                outs.append(out)
                 a = ends[i]
                 if not batch and now > 0:          # one tick at a time: assess, then advance
-                    block = self._integrate_ticks((now,), held[i:i + 1])
+                    block = self._integrate_ticks((now,), np.array(held[i:i + 1]))
                     block.tick[:] = i
                     blocks.append(block)
                 self._hold_assessed()
             if batch:
-                return outs, self._integrate_ticks(ticks, held)
+                return outs, self._integrate_ticks(ticks, np.array(held))
         return outs, StateBlock.concatenate(blocks, self.bank.n_modes)
 
     def count_queue_full(self, key):

@@ -146,14 +146,15 @@ def run(engine, ticks_ns, samples, ends):
         Each step's messages in file order (states, risks, flag changes).
     """
     outs, block = engine.run(ticks_ns, samples, ends)
-    data = pack_states(block.stamps_ns, block.values, block.mode_values)
-    stamps, owner = block.stamps_ns.tolist(), block.tick.tolist()
+    states = [OutputMessage("vibration", ns, d) for ns, d in
+              zip(block.stamps_ns.tolist(), pack_states(block.stamps_ns, block.values,
+                                                        block.mode_values))]
+    owner = block.tick.tolist()
     messages, j = [], 0
     for i, out in enumerate(outs):
         k = j
         while k < len(owner) and owner[k] == i:
             k += 1
-        messages.append([OutputMessage("vibration", ns, d) for ns, d in zip(stamps[j:k], data[j:k])]
-                        + encode(out))
+        messages.append(states[j:k] + encode(out) if out.risks or out.squeal else states[j:k])
         j = k
     return messages
