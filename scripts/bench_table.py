@@ -77,8 +77,13 @@ def rows(b):
                                for c in ("zstd", "lz4", "none")), "", "100k VibrationState"))
     rr = b.get("replay_resimulate", {})
     if rr:
-        out.append(("resimulate speed", f"{_f(rr.get('resimulate_x_realtime'), '.1f')}x real time", "",
+        out.append(("resimulate speed", f"{_f(rr.get('resimulate_x_realtime'), '.1f')}x real time",
+                    f">= {_f(rr.get('resimulate_x_realtime_target', 50.0), '.0f')}x",
                     "10 s of 2 x 1 kHz inputs"))
+        out.append(("resimulate speed, 8-mode bank",
+                    f"{_f(rr.get('resimulate_bank8_x_realtime'), '.1f')}x real time",
+                    f">= {_f(rr.get('resimulate_bank8_x_realtime_target', 20.0), '.0f')}x",
+                    "10 s of 2 x 1 kHz inputs, bank_example.yaml"))
         out.append(("replay speed, --rate 1000 (publisher bound)",
                     f"{_f(rr.get('replay_max_x_realtime'), '.0f')}x real time "
                     f"({_f(rr.get('replay_messages_per_s'), ',.0f')} msg/s)", "", ""))

@@ -45,7 +45,9 @@ SECTION_KEYS = {
                "simulate_bank_8_modes_realtime_factor", "method"},
     "recording": {"zstd", "lz4", "none", "read_messages_per_s", "method"},
     "replay_resimulate": {"resimulate_x_realtime", "resimulate_recording_s", "replay_max_x_realtime",
-                          "replay_messages_per_s", "method"},
+                          "replay_messages_per_s", "resimulate_bank8_x_realtime",
+                          "resimulate_x_realtime_target", "resimulate_bank8_x_realtime_target",
+                          "resimulate_bank8_params_file", "method"},
     "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "wake_on_input",
                              "wake_on_input_cpu_ratio", "latency_floor", "microphone_48k",
                              "microphone_cpu_delta_percent"},
@@ -197,6 +199,8 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     assert out["kernel"]["bank_8_modes"]["frequencies_hz"] and len(out["kernel"]["bank_8_modes"]
                                                                    ["steps_per_sample"]) == 8
     assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
+    assert out["replay_resimulate"]["resimulate_bank8_x_realtime"] > 0
+    assert out["replay_resimulate"]["resimulate_bank8_params_file"].endswith("bank_example.yaml")
     nd = out["node"]
     runs = {"node": nd, "bank8": nd["bank8"], "wake_on_input": nd["wake_on_input"],
             "latency_floor": nd["latency_floor"], "microphone_48k": nd["microphone_48k"]}
@@ -217,7 +221,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
-              "replay_resimulate": 2, "node": 10, "detector": 1, "matrix": 2, "study": 3,
+              "replay_resimulate": 3, "node": 10, "detector": 1, "matrix": 2, "study": 3,
               "calibrate": 1}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)

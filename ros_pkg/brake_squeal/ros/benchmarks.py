@@ -305,18 +305,30 @@ def _synthetic_inputs(path, seconds=10.0, rate_hz=1000.0):
     w.close()
 
 
+#: resimulate's speed targets [x real time]: one mode, the 8-mode example bank (issue 23).
+RESIMULATE_TARGET_X, RESIMULATE_BANK8_TARGET_X = 50.0, 20.0
+
+
 def _bench_replay_resim(quick=False, domain_id=None):
     import tempfile
     from pathlib import Path
 
     from brake_squeal.bag.resimulate import resimulate
+    from brake_squeal.params import PAPER_PARAMS_FILE
     seconds, repeats = (2.0, 1) if quick else (10.0, 3)
+    bank_file = PAPER_PARAMS_FILE.parent / "bank_example.yaml"
     out = {}
     with tempfile.TemporaryDirectory() as d:
         src = Path(d) / "inputs.mcap"
         _synthetic_inputs(src, seconds=seconds)
-        runs = [resimulate(src, out=Path(d) / f"r{i}.mcap") for i in range(repeats)]
-        out["resimulate_x_realtime"] = statistics.median(r.speedup for r in runs)
+        for key, params in (("resimulate_x_realtime", None), ("resimulate_bank8_x_realtime", bank_file)):
+            resimulate(src, params_file=params, out=Path(d) / "warm.mcap", overwrite=True)  # compiled
+            runs = [resimulate(src, params_file=params, out=Path(d) / f"r{i}.mcap", overwrite=True)
+                    for i in range(repeats)]
+            out[key] = statistics.median(r.speedup for r in runs)
+        out["resimulate_x_realtime_target"] = RESIMULATE_TARGET_X
+        out["resimulate_bank8_x_realtime_target"] = RESIMULATE_BANK8_TARGET_X
+        out["resimulate_bank8_params_file"] = str(bank_file)
         out["resimulate_recording_s"] = runs[0].recording_s
         try:
             from brake_squeal.ros.replay import replay
@@ -332,8 +344,9 @@ def _bench_replay_resim(quick=False, domain_id=None):
             out["replay_messages_per_s"] = sum(st.published.values()) / st.wall_s
         except Exception as exc:  # noqa: BLE001 - report, do not fail the other figures
             out["replay_error"] = f"{type(exc).__name__}: {exc}"
-    out["method"] = (f"{seconds:g} s of 2 x 1 kHz recorded inputs (5 -> 0.5 m/s at 1 MPa); resimulate: "
-                     f"median of {repeats} "
+    out["method"] = (f"{seconds:g} s of 2 x 1 kHz recorded inputs (5 -> 0.5 m/s at 1 MPa); resimulate "
+                     f"(the paper's mode, and the 8-mode example bank): median of {repeats} after a "
+                     "warm-up run "
                      "(node schedule, 2 ms ticks, outputs written to MCAP); replay: --rate 1000 "
                      "(as fast as the publisher goes, no subscriber)")
     return out
