@@ -93,26 +93,32 @@ def window_summaries(y_dot, sample_rate_hz, hann=None):
     m, n = y.shape
     if n == 0:
         return np.zeros(m), np.zeros(m), np.zeros(m)
-    peak = np.abs(y).max(axis=1)
+    # the ufuncs' reductions directly (what max / mean do, without their Python layers: this
+    # runs once per window summary of the engine)
+    peak = np.maximum.reduce(np.abs(y), axis=1)
     rms = np.sqrt(np.einsum("ij,ij->i", y, y) / n)
-    freq = np.zeros(m)
     if n < 4:
-        return peak, rms, freq
-    x = y - y.mean(axis=1, keepdims=True)
+        return peak, rms, np.zeros(m)
+    x = y - np.add.reduce(y, axis=1, keepdims=True) / n
     window = hann if hann is not None and hann.size == n else np.hanning(n)
     spec = np.abs(np.fft.rfft(x * window, axis=1))
-    rows = np.arange(m)
+    nb = spec.shape[1]
     k = np.argmax(spec[:, 1:], axis=1) + 1
-    inner = k < spec.shape[1] - 1
+    inner = k < nb - 1
     kk = np.where(inner, k, 1)
+    # log |X| at the peak and its neighbours: (m, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
-        a = np.log(spec[rows, kk - 1] + 1e-300)
-        b = np.log(spec[rows, kk] + 1e-300)
-        c = np.log(spec[rows, np.minimum(kk + 1, spec.shape[1] - 1)] + 1e-300)
+        abc = np.log(spec[np.arange(m)[:, None], kk[:, None] + _NEIGHBOURS] + 1e-300)
+        a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
         den = a - 2 * b + c
-        delta = np.where(inner & (den != 0), 0.5 * (a - c) / np.where(den != 0, den, 1.0), 0.0)
+        ok = inner & (den != 0)
+        delta = np.where(ok, 0.5 * (a - c) / np.where(ok, den, 1.0), 0.0)
     freq = (k + delta) * sample_rate_hz / n
     return peak, rms, np.where(np.any(x != 0.0, axis=1), freq, 0.0)
+
+
+#: Offsets of a spectral peak's neighbours (parabolic interpolation).
+_NEIGHBOURS = np.array([-1, 0, 1])
 
 
 def energy(p, states, x_ref=None):

@@ -130,7 +130,10 @@ class YdotWindow:
             idx = np.flatnonzero(whole)
             for i in np.flatnonzero(~whole):    # the first windows of a run: shorter
                 out[i] = self._summarise(np.ascontiguousarray(full[:, :stop[i]]), sample_rate_hz)
-        if idx.size:
+        if idx.size == 1:                       # one window (a tick of the node): a slice
+            i = int(stop[idx[0]])
+            out[idx[0]] = self._summarise(np.ascontiguousarray(full[:, i - w:i]), sample_rate_hz)
+        elif idx.size:
             # (r, rows, w): window i of every row, contiguous, so one FFT call takes them all
             win = full[:, (stop[idx] - w)[:, None] + np.arange(w)].transpose(1, 0, 2)
             out[idx] = self._summarise(np.ascontiguousarray(win).reshape(-1, w),
@@ -142,4 +145,4 @@ class YdotWindow:
         n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
             self._hann = np.hanning(n) if n >= 4 else None
-        return np.stack(signals.window_summaries(windows, sample_rate_hz, hann=self._hann), axis=1)
+        return np.array(signals.window_summaries(windows, sample_rate_hz, hann=self._hann)).T
