@@ -175,11 +175,13 @@ def _parse_header(b):
 def _parse_stamped_f64(b, what):
     """(stamp [ns], the first float64) of a header + two float64 message (FluidPressure,
     Temperature: value, variance)."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 8)
+    if len(b) < 16 or b[0] != 0 or b[1] != 1:            # (_parse_header, inlined: hot)
+        raise ValueError("not CDR little endian")
+    sec, nsec, slen = _HDR.unpack_from(b, 4)
+    off = 4 + ((19 + slen) & ~7)                          # _align(16 + slen, 8)
     if off + 16 > len(b):
         raise ValueError(f"truncated {what}")
-    return stamp, _F64.unpack_from(b, off)[0]
+    return sec * 1_000_000_000 + nsec, _F64.unpack_from(b, off)[0]
 
 
 def parse_fluid_pressure(b):
