@@ -499,19 +499,21 @@ class _StateIntegration:
             summ = self.window.summaries_at(y, summary_ends, self.sample_rate_hz)
             total = np.empty((len(summary_ends) + 1, 3))
             modes = np.empty((len(summary_ends) + 1, n_modes, 3))
-            total[0], modes[0] = self.summary, self.mode_summaries
+            total[0], modes[0] = self._summary_arrays
             total[1:] = summ[:, 0]
             modes[1:] = summ[:, 1:] if n_modes > 1 else summ[:, :1]
             self.summary = tuple(total[-1].tolist())
             self.mode_summaries = tuple(tuple(r) for r in modes[-1].tolist())
+            self._summary_arrays = (total[-1].copy(), modes[-1].copy())
             total, modes = total[latest], modes[latest]
         else:                                 # the summaries held before, for every state
-            total, modes = np.array(self.summary), np.array(self.mode_summaries)
+            total, modes = self._summary_arrays
         self.window.push(y)
         tick = [d[0] for d in due]
         g = np.array([first[t] + j for t, j, _ns in due], dtype=np.int64)
         s = states[g]
-        window_s = np.minimum(self.window.size, count0 + np.array(pushed)[tick]) / self.sample_rate_hz
+        size, rate = self.window.size, self.sample_rate_hz
+        window_s = np.array([min(size, count0 + pushed[t]) / rate for t in tick])
         block = StateBlock.assemble(
             np.array([d[2] for d in due], dtype=np.int64), np.array(tick, dtype=np.int64),
             s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0], held[tick], window_s,
@@ -564,6 +566,7 @@ class Engine(_StateIntegration, _Snapshots):
         self.emitted_states = 0
         self.summary = (0.0, 0.0, 0.0)
         self.mode_summaries = ((0.0, 0.0, 0.0),) * bank.n_modes
+        self._summary_arrays = (np.zeros(3), np.zeros((bank.n_modes, 3)))   # the two as arrays
         self._next_summary_ns = 0
         self.window = None
         self.risk = None
