@@ -20,6 +20,8 @@ with the original. Same inputs and parameters give identical outputs. Diagnostic
 are not re-created offline.
 """
 
+import contextlib
+import gc
 import math
 import time
 from collections import Counter
@@ -162,7 +164,8 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     counts = {t: 0 for t in pressure_topics | wheel_topics}
     counts.update(Counter(m.topic for m in msgs))
     t_wall = time.perf_counter()
-    _run_ticks(engine, config, msgs, pressure_topics, topics, writer.write_many, progress)
+    with _collector_paused():
+        _run_ticks(engine, config, msgs, pressure_topics, topics, writer.write_many, progress)
     writer.close()
     wall = time.perf_counter() - t_wall
     span = (msgs[-1].log_time_ns - msgs[0].log_time_ns) * 1e-9
@@ -170,6 +173,21 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
                       speedup=span / wall if wall > 0 else math.inf,
                       params=run_parameters(bank, config), damage=bag.damage)
+
+
+@contextlib.contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector paused while the steps run: they allocate some
+    100,000 small containers per recorded second and make no reference cycles, and each of
+    the collector's passes walks every recorded message held in memory (up to a third of
+    the run's time otherwise)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _input_topics(path, info):
