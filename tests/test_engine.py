@@ -250,16 +250,18 @@ def test_one_encoder_for_the_node_and_resimulate():
     assert n_flags >= 1
 
 
-@pytest.mark.parametrize("modes", [1, 3])
+@pytest.mark.parametrize("modes", [1, 3, "diverging"])
 def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
     """:func:`sim.outputs.run` (resimulate's batches of steps through ``Engine.run``) gives,
     step for step, the messages :func:`sim.outputs.step` gives one tick at a time: the same
     bytes (two paths in the same run), for one mode and a bank, batches of any length, a
     speed sweep through the squeal range (flag changes, window summaries refreshed inside
-    batches), a silent input (STALE) and a clock that jumps back (stepped one at a time)."""
+    batches), a silent input (STALE), a clock that jumps back (stepped one at a time) and
+    a mode that diverges again and again (mu = 0.9 without slope: restarts from rest)."""
     from banktools import make_bank
     from brake_squeal.sim.outputs import run, step
-    bank = ModelParams() if modes == 1 else make_bank()
+    bank = {1: ModelParams(), 3: make_bank(),
+            "diverging": ModelParams().replace(mu_s=0.9, mu_k=0.0)}[modes]
     one, batched = Engine(bank, NodeConfig()), Engine(bank, NodeConfig())
     ticks, samples, ends = [], [], []
     for k in range(900):
@@ -284,6 +286,7 @@ def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
     assert got == want
     kinds = {m.key for msgs in want for m in msgs}
     assert kinds == {"vibration", "risk", "squeal"}
+    assert (one.divergences > 1) == (modes == "diverging")
     sb, so = batched.stats(ticks[-1]), one.stats(ticks[-1])
     for f in dataclasses.fields(EngineStats):
         if f.name == "sim_time_s":          # summed per kernel call: to the sum's rounding
