@@ -405,7 +405,7 @@ class _StateIntegration:
         Parameters
         ----------
         ticks_ns : sequence of int
-        held : ndarray, shape (n_ticks, 2)
+        held : list of (float, float)
 
         Returns
         -------
@@ -444,9 +444,9 @@ class _StateIntegration:
             if not ticks:
                 return out, out_mu, valid
             a = first[ticks[0]]
-            seg = held[ticks] if len(ticks) < len(steps) else held
             try:
-                self.integrator.advance_segments(seg[:, 0], seg[:, 1],
+                self.integrator.advance_segments(np.array([held[i][0] for i in ticks]),
+                                                 np.array([held[i][1] for i in ticks]),
                                                  np.array([steps[i] for i in ticks], dtype=np.int64),
                                                  self._dec, out[a:], out_mu[a:])
                 return out, out_mu, valid
@@ -516,7 +516,7 @@ class _StateIntegration:
         window_s = np.array([min(size, count0 + pushed[t]) / rate for t in tick])
         block = StateBlock.assemble(
             np.array([d[2] for d in due], dtype=np.int64), np.array(tick, dtype=np.int64),
-            s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0], held[tick], window_s,
+            s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0], np.array([held[t] for t in tick]).reshape(-1, 2), window_s,
             total, modes)
         self.nonfinite_skipped += len(due) - block.stamps_ns.size
         self.emitted_states += block.stamps_ns.size
@@ -731,7 +731,7 @@ class Engine(_StateIntegration, _Snapshots):
             return out
         with self._changing():
             # with the inputs held until now
-            block = self._integrate_ticks((now_ns,), np.array(((self.speed, self.force),)))
+            block = self._integrate_ticks((now_ns,), [(self.speed, self.force)])
             self._hold_assessed()
         out.states = block.tuples()
         return out
@@ -806,12 +806,12 @@ class Engine(_StateIntegration, _Snapshots):
                 outs.append(out)
                 a = ends[i]
                 if not batch and now > 0:          # one tick at a time: assess, then advance
-                    block = self._integrate_ticks((now,), np.array(held[i:i + 1]))
+                    block = self._integrate_ticks((now,), held[i:i + 1])
                     block.tick[:] = i
                     blocks.append(block)
                 self._hold_assessed()
             if batch:
-                return outs, self._integrate_ticks(ticks, np.array(held))
+                return outs, self._integrate_ticks(ticks, held)
         return outs, StateBlock.concatenate(blocks, self.bank.n_modes)
 
     def count_queue_full(self, key):

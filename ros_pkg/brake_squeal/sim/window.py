@@ -141,8 +141,14 @@ class YdotWindow:
         return out
 
     def _summarise(self, windows, sample_rate_hz):
-        """(m, 3) summaries of ``windows`` (m, n) in one call (the Hann window of n cached)."""
+        """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): a bank's rows
+        in one call (:func:`~brake_squeal.signals.window_summaries`), one mode's window by
+        window (:func:`~brake_squeal.signals.window_summary`: a third of the 2-D call's cost
+        for the one window of a node's tick; the same function for every tick of a batch)."""
         n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
             self._hann = np.hanning(n) if n >= 4 else None
+        if self.n_modes == 1:
+            return np.array([signals.window_summary(w, sample_rate_hz, hann=self._hann)
+                             for w in windows])
         return np.array(signals.window_summaries(windows, sample_rate_hz, hann=self._hann)).T
