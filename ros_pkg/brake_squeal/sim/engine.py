@@ -3,7 +3,9 @@
 Owns: :class:`Engine` (held inputs, block integration of every mode of the bank
 against a clock in one kernel call, the decimated state output as the modal
 superposition plus each mode's own, the window summaries and the risk monitor,
-stepped by :meth:`Engine.assess` and :meth:`Engine.advance`) and :class:`EngineStats` (a consistent snapshot
+stepped by :meth:`Engine.assess` and :meth:`Engine.advance`, or many steps at once by
+:meth:`Engine.run` through the same integration path), :class:`StateBlock` (the states of
+one or many steps as arrays) and :class:`EngineStats` (a consistent snapshot
 of its counters for diagnostics and final counts, readable from any thread while
 another steps: :meth:`Engine.stats`).
 
