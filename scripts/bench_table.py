@@ -85,8 +85,13 @@ def rows(b):
                                for c in ("zstd", "lz4", "none")), "", "100k VibrationState"))
     rr = b.get("replay_resimulate", {})
     if rr:
-        out.append(("resimulate speed", f"{_f(rr.get('resimulate_x_realtime'), '.1f')}x real time", "",
+        out.append(("resimulate speed", f"{_f(rr.get('resimulate_x_realtime'), '.1f')}x real time",
+                    f">= {_f(rr.get('resimulate_x_realtime_target', 50.0), '.0f')}x",
                     "10 s of 2 x 1 kHz inputs"))
+        out.append(("resimulate speed, 8-mode bank",
+                    f"{_f(rr.get('resimulate_bank8_x_realtime'), '.1f')}x real time",
+                    f">= {_f(rr.get('resimulate_bank8_x_realtime_target', 20.0), '.0f')}x",
+                    "10 s of 2 x 1 kHz inputs, bank_example.yaml"))
         out.append(("replay speed, --rate 1000 (publisher bound)",
                     f"{_f(rr.get('replay_max_x_realtime'), '.0f')}x real time "
                     f"({_f(rr.get('replay_messages_per_s'), ',.0f')} msg/s)", "", ""))
@@ -96,8 +101,12 @@ def rows(b):
         lag = nd.get("lag_ms", {})
         tg, met = nd.get("targets", {}), nd.get("met", {})
 
-        def _met(key):
-            return "" if key not in met else (" (met)" if met[key] else " (NOT met)")
+        def _met(*keys):
+            known = [k for k in keys if k in met]
+            if not known:
+                return ""
+            return " (" + ", ".join(("" if len(known) == 1 else k.split("_")[1] + " ")
+                                    + ("met" if met[k] else "NOT met") for k in known) + ")"
         out.append(("node CPU at 1 kHz inputs each, defaults (wake on input)",
                     f"{_f(nd['node_cpu_percent_one_core'], '.1f')} % of one core{_met('cpu_percent_one_core')}",
                     f"<= {_f(tg.get('cpu_percent_one_core'), '.0f')} %, <= `--periodic`",
@@ -106,7 +115,7 @@ def rows(b):
                     f"{_f(lag.get('max'), '.1f')} ms", "no growth", f"overruns {nd.get('overruns', '-')}"))
         flat = nd.get("flag_latency_ms", {})
         out.append(("input-to-risk latency p50 / p99", _p50_p99(lat, '.2f')
-                    + _met("latency_p50_ms") + _met("latency_p99_ms"),
+                    + _met("latency_p50_ms", "latency_p99_ms"),
                     f"floor + 0.25 / floor p99 + 0.5 = {_f(tg.get('latency_p50_ms'), '.2f')} / "
                     f"{_f(tg.get('latency_p99_ms'), '.2f')} ms",
                     f"n = {lat.get('n', '-')}, max {_f(lat.get('max'), '.1f')} ms"

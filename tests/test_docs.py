@@ -25,10 +25,15 @@ def test_benchmark_table_renders():
     node = {"node_cpu_percent_one_core": 25.0, "duration_s": 60.0, "overruns": 0,
             "latency_ms": {"p50": 2.5, "p99": 9.0, "max": 20.0, "n": 300},
             "lag_ms": {"first": 1.0, "last": 1.0, "max": 3.0},
+            "targets": {"cpu_percent_one_core": 20.0, "latency_p50_ms": 0.6, "latency_p99_ms": 1.5,
+                        "bank8_cpu_ratio": 1.3},
+            "met": {"cpu_percent_one_core": False, "latency_p50_ms": False, "latency_p99_ms": True},
             "machine_wakeup_lateness_ms": {"p50": 0.1, "p99": 0.5, "max": 40.0, "n": 29000,
                                            "over_10ms": 12}}
     text = bench_table.render({"machine": {}, "node": node})
-    assert "| input-to-risk latency p50 / p99 | 2.5 / 9.0 ms | p99 < 5 ms | n = 300, max 20.0 ms |" in text
+    assert ("| input-to-risk latency p50 / p99 | 2.50 / 9.00 ms (p50 NOT met, p99 met) | floor + 0.25 / "
+            "floor p99 + 0.5 = 0.60 / 1.50 ms | n = 300, max 20.0 ms |") in text
+    assert "| 25.0 % of one core (NOT met) | <= 20 %, <= `--periodic` |" in text
     assert "| 0.10 / 0.50 / 40.0 ms |  | idle probe process during the load; 12 of 29000 wakeups" in text
 
 

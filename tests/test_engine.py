@@ -1,6 +1,7 @@
 """The node's engine without ROS, driven through its one step method ``Engine.tick``:
 schedule, inputs, window summary, risk transitions, the written tick contract."""
 
+import dataclasses
 import json
 import math
 import time
@@ -249,6 +250,51 @@ def test_one_encoder_for_the_node_and_resimulate():
     assert n_flags >= 1
 
 
+@pytest.mark.parametrize("modes", [1, 3, "diverging"])
+def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
+    """:func:`sim.outputs.run` (resimulate's batches of steps through ``Engine.run``) gives,
+    step for step, the messages :func:`sim.outputs.step` gives one tick at a time: the same
+    bytes (two paths in the same run), for one mode and a bank, batches of any length, a
+    speed sweep through the squeal range (flag changes, window summaries refreshed inside
+    batches), a silent input (STALE), a clock that jumps back (stepped one at a time) and
+    a mode that diverges again and again (mu = 0.9 without slope: restarts from rest)."""
+    from banktools import make_bank
+    from brake_squeal.sim.outputs import run, step
+    bank = {1: ModelParams(), 3: make_bank(),
+            "diverging": ModelParams().replace(mu_s=0.9, mu_k=0.0)}[modes]
+    one, batched = Engine(bank, NodeConfig()), Engine(bank, NodeConfig())
+    ticks, samples, ends = [], [], []
+    for k in range(900):
+        now = (1_000 + 2 * k - (1_000 if k >= 700 else 0)) * MS      # jumps back at k = 700
+        v = 4.5 - 3.5 * k / 900
+        if not 300 <= k < 400:                                       # the wheel silent a while
+            samples.append(wheel(now, v / 0.1))
+        samples.append(pressure(now, 1e6))
+        ticks.append(now)
+        ends.append(len(samples))
+    want, a = [], 0
+    for now, e in zip(ticks, ends):
+        want.append(step(one, now, samples[a:e]))
+        a = e
+    got, i = [], 0
+    for n in (1, 2, 137, 5, 255, 300, 200):
+        a = ends[i - 1] if i else 0
+        got += run(batched, ticks[i:i + n], samples[a:ends[i + n - 1]],
+                   [e - a for e in ends[i:i + n]])
+        i += n
+    assert i == len(ticks) and len(got) == len(want)
+    assert got == want
+    kinds = {m.key for msgs in want for m in msgs}
+    assert kinds == {"vibration", "risk", "squeal"}
+    assert (one.divergences > 1) == (modes == "diverging")
+    sb, so = batched.stats(ticks[-1]), one.stats(ticks[-1])
+    for f in dataclasses.fields(EngineStats):
+        if f.name == "sim_time_s":          # summed per kernel call: to the sum's rounding
+            assert sb.sim_time_s == pytest.approx(so.sim_time_s, rel=1e-12)
+        elif f.name != "step_wall_s":
+            assert repr(getattr(sb, f.name)) == repr(getattr(so, f.name)), f.name
+
+
 def test_risk_report_builds_speed_margin_once():
     sink = Sink()
     e = sink.engine()
@@ -292,7 +338,7 @@ def test_stats_read_during_a_tick_in_another_thread_is_the_state_after_it():
     sink = Sink()
     e = sink.engine()
     drive(sink, e, 100, 2.5)
-    real_advance = e.integrator.advance
+    real_advance = e.integrator.advance_segments       # the engine's one kernel call
     got, started = [], threading.Event()
 
     def reader():
@@ -308,9 +354,9 @@ def test_stats_read_during_a_tick_in_another_thread_is_the_state_after_it():
         assert not got, "stats() returned a snapshot of a tick in progress"
         advance_then_read.thread = t
         return res
-    e.integrator.advance = advance_then_read
+    e.integrator.advance_segments = advance_then_read
     drive(sink, e, 104, 2.5, t0_ms=100)
-    e.integrator.advance = real_advance
+    e.integrator.advance_segments = real_advance
     advance_then_read.thread.join(5.0)
     s = got[0]
     assert s.steps == e.integrator.steps and s.integrated_s == e.integrated_s

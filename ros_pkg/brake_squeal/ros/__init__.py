@@ -12,7 +12,7 @@ bench publisher (``bench_publisher``), the virtual rig live (``virtual_rig``), t
 monitor (``output_monitor``), the
 node latency benchmark and the programs it runs (``node_latency``,
 ``bench_programs``), rclpy helpers (``util``), the benchmark runner behind
-``scripts/bench`` (``benchmarks``) and the Foxglove bridge (``foxglove_bridge``, its
+``scripts/bench`` (``benchmarks``, its scaling table in ``bench_scaling``) and the Foxglove bridge (``foxglove_bridge``, its
 capabilities in ``foxglove_parameters`` and ``foxglove_client_publish``, its ROS-free
 parts in ``foxglove_protocol``).
 

@@ -2,8 +2,9 @@
 
 Owns: packing the outputs (VibrationState, SquealRisk, Bool, MeasuredNoise) and the
 bench's and the virtual rig's inputs, and parsing the inputs (FluidPressure, JointState,
-Temperature, audio_common's AudioDataStamped and AudioInfo), as serialized CDR.
-May import: nothing of the package (``struct`` only).
+Temperature, audio_common's AudioDataStamped and AudioInfo), as serialized CDR; and
+:func:`pack_states`, the VibrationStates of many steps at once (``resimulate``).
+May import: nothing of the package (``struct``; numpy in :func:`pack_states` only).
 
 rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
 input and 1 kHz of output that alone would eat the CPU budget. The hot topics
@@ -17,7 +18,7 @@ against rclpy.serialization.
 import functools
 import struct
 
-__all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_risk", "pack_bool", "pack_fluid_pressure",
+__all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_states", "pack_risk", "pack_bool", "pack_fluid_pressure",
            "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "pack_temperature",
            "parse_temperature", "pack_audio_data_stamped", "parse_audio_data_stamped", "pack_audio_info",
            "parse_audio_info", "pack_measured_noise", "MEASURED_FLOAT_FIELDS", "CdrError"]
@@ -174,11 +175,13 @@ def _parse_header(b):
 def _parse_stamped_f64(b, what):
     """(stamp [ns], the first float64) of a header + two float64 message (FluidPressure,
     Temperature: value, variance)."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 8)
+    if len(b) < 16 or b[0] != 0 or b[1] != 1:            # (_parse_header, inlined: hot)
+        raise ValueError("not CDR little endian")
+    sec, nsec, slen = _HDR.unpack_from(b, 4)
+    off = 4 + ((19 + slen) & ~7)                          # _align(16 + slen, 8)
     if off + 16 > len(b):
         raise ValueError(f"truncated {what}")
-    return stamp, _F64.unpack_from(b, off)[0]
+    return sec * 1_000_000_000 + nsec, _F64.unpack_from(b, off)[0]
 
 
 def parse_fluid_pressure(b):
@@ -200,27 +203,40 @@ def _f64_seq(b, off):
 
 def parse_joint_state(b, want_names):
     """(stamp [ns], names or None, velocity list) from serialized sensor_msgs/JointState."""
-    stamp, off = _parse_header(b)
-    off = _align(off, 4)
+    size = len(b)
+    if size < 16 or b[0] != 0 or b[1] != 1:
+        raise ValueError("not CDR little endian")
+    sec, nsec, slen = _HDR.unpack_from(b, 4)
+    off = (19 + slen) & ~3                   # (CDR alignment: relative to offset 4; 4 | 4)
     n = _U32.unpack_from(b, off)[0]
     off += 4
     names = [] if want_names else None
+    u32 = _U32.unpack_from
     for _ in range(n):
-        off = _align(off, 4)
-        ln = _U32.unpack_from(b, off)[0]
+        off = (off + 3) & ~3
+        ln = u32(b, off)[0]
         off += 4
         if want_names:
             names.append(b[off:off + ln - 1].decode("utf-8", "replace"))
         off += ln
-        if off > len(b):
+        if off > size:
             raise ValueError("truncated name")
-    _o, _n, off = _f64_seq(b, off)                      # position
-    vo, nv, off = _f64_seq(b, off)                      # velocity
-    _o, _n, off = _f64_seq(b, off)                      # effort
-    if off > len(b):   # rclpy/RMW buffers may carry trailing padding
-        raise ValueError("truncated JointState")
+    vo = nv = 0
+    for k in range(3):                       # position, velocity, effort: float64[]
+        off = (off + 3) & ~3
+        if off + 4 > size:
+            raise struct.error("truncated sequence")
+        m = u32(b, off)[0]
+        off += 4
+        if m:
+            off = 4 + ((off + 3) & ~7)       # 8-aligned relative to offset 4
+        if k == 1:
+            vo, nv = off, m
+        off += 8 * m
+        if off > size:   # rclpy/RMW buffers may carry trailing padding, never less
+            raise ValueError("truncated sequence")
     vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
-    return stamp, (names if want_names else n), vel
+    return sec * 1_000_000_000 + nsec, (names if want_names else n), vel
 
 
 
@@ -230,6 +246,47 @@ def pack_state(stamp_ns, values, mode_values=((), (), ())):
     :data:`~brake_squeal.sim.messages.VIBRATION_FIELDS` in order, ``mode_values``
     the :data:`~brake_squeal.sim.messages.VIBRATION_MODE_FIELDS`."""
     return pack_vibration(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, values, mode_values)
+
+
+def pack_states(stamps_ns, values, mode_values):
+    """:func:`pack_state` of many states at once, the same bytes (one numpy record array in
+    the layout of ``_vib_struct(n)``, cut into messages).
+
+    Parameters
+    ----------
+    stamps_ns : ndarray of int64, shape (m,)
+        Stamps [ns].
+    values : ndarray, shape (m, 11)
+        The VIBRATION_FIELDS of each state.
+    mode_values : ndarray, shape (m, 3, n)
+        The three per-mode arrays of each state (n >= 1).
+
+    Returns
+    -------
+    list of bytes
+        ``m`` serialized VibrationStates.
+    """
+    import numpy as np
+    m, n = len(stamps_ns), mode_values.shape[2]
+    size = _vib_struct(n).size
+    a0 = _VIB.size + 8                    # the first array's doubles: after its count and padding
+    dtype = np.dtype({"names": ["hdr", "sec", "nsec", "flen", "vals", "n0", "a0", "n1", "a1", "n2",
+                                "a2"],
+                      "formats": ["V4", "<i4", "<u4", "<u4", ("<f8", 11), "<u4", ("<f8", n), "<u4",
+                                  ("<f8", n), "<u4", ("<f8", n)],
+                      "offsets": [0, 4, 8, 12, 20, _VIB.size, a0, a0 + 8 * n, a0 + 8 * n + 8,
+                                  a0 + 16 * n + 8, a0 + 16 * n + 16],
+                      "itemsize": size})
+    rec = np.zeros(m, dtype)              # the frame_id's NUL and the padding stay 0
+    rec["hdr"] = np.void(_CDR_LE)
+    rec["sec"], rec["nsec"] = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+    rec["flen"] = 1
+    rec["vals"] = values
+    for k in range(3):
+        rec[f"n{k}"] = n
+        rec[f"a{k}"] = mode_values[:, k, :]
+    buf = rec.tobytes()
+    return [buf[i:i + size] for i in range(0, m * size, size)]
 
 
 def pack_risk(report):

@@ -3,7 +3,8 @@
 Owns: :class:`YdotWindow` (ring buffer of pad normal velocity samples [m/s] at the
 engine's output sample rate, for one mode or for every mode of a bank and their
 sum, and the peak / RMS / dominant frequency summaries over it, with the Hann
-window cached; a bank's rows are summarised in one FFT call).
+window cached; a bank's rows, and the windows of many ticks (:meth:`YdotWindow.summaries_at`),
+are summarised in one FFT call).
 
 May import: the core (:mod:`brake_squeal.signals`), numpy.
 """
@@ -80,7 +81,7 @@ class YdotWindow:
         return np.concatenate((self._ring[:, i:], self._ring[:, :i]), axis=1)
 
     def summaries(self, sample_rate_hz):
-        """The summaries of the sum and of each mode.
+        """The summaries of the sum and of each mode over the window as it is.
 
         Returns
         -------
@@ -88,13 +89,66 @@ class YdotWindow:
             (peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz]) of the sum,
             and of each mode in bank order (one mode: the same as the sum's).
         """
-        y = self.samples()
-        n = y.shape[1]
+        summ = self.summaries_at(np.empty((self._ring.shape[0], 0)), np.zeros(1, dtype=np.int64),
+                                 sample_rate_hz)[0]
+        rows = tuple(tuple(r) for r in summ.tolist())
+        return rows[0], (rows[1:] if self.n_modes > 1 else rows)
+
+    def summaries_at(self, y, ends, sample_rate_hz):
+        """The summaries of the windows the ring would hold after pushing the first ``ends[i]``
+        samples of ``y``, for each ``i`` (nothing is pushed): one FFT call for all the
+        windows of full length (see :func:`brake_squeal.signals.window_summaries`).
+
+        Parameters
+        ----------
+        y : ndarray, shape (rows, k)
+            New samples, as :meth:`push` takes them (rows: the sum, then each mode of a bank).
+        ends : sequence of int, length r
+            Samples of ``y`` pushed before each summary, in ``[0, k]``.
+        sample_rate_hz : float
+
+        Returns
+        -------
+        ndarray, shape (r, rows, 3)
+            Peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz] of each row of each window.
+        """
+        w, rows = self.size, self._ring.shape[0]
+        stop = np.asarray(ends, dtype=np.int64)
+        if stop.size == 0:
+            return np.empty((0, rows, 3))
+        if int(stop.min()) < w:                 # some window reaches into the ring
+            hist = self.samples()
+            full = np.concatenate((hist, y), axis=1) if hist.shape[1] else y
+            stop = stop + hist.shape[1]
+        else:
+            full = y
+        out = np.empty((stop.size, rows, 3))
+        whole = stop >= w
+        if whole.all():
+            idx = np.arange(stop.size)
+        else:
+            idx = np.flatnonzero(whole)
+            for i in np.flatnonzero(~whole):    # the first windows of a run: shorter
+                out[i] = self._summarise(np.ascontiguousarray(full[:, :stop[i]]), sample_rate_hz)
+        if idx.size == 1:                       # one window (a tick of the node): a slice
+            i = int(stop[idx[0]])
+            out[idx[0]] = self._summarise(np.ascontiguousarray(full[:, i - w:i]), sample_rate_hz)
+        elif idx.size:
+            # (r, rows, w): window i of every row, contiguous, so one FFT call takes them all
+            win = full[:, (stop[idx] - w)[:, None] + np.arange(w)].transpose(1, 0, 2)
+            out[idx] = self._summarise(np.ascontiguousarray(win).reshape(-1, w),
+                                       sample_rate_hz).reshape(-1, rows, 3)
+        return out
+
+    def _summarise(self, windows, sample_rate_hz):
+        """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): a bank's rows
+        in one call (:func:`~brake_squeal.signals.window_summaries`), one mode's window by
+        window (:func:`~brake_squeal.signals.window_summary`: a third of the 2-D call's cost
+        for the one window of a node's tick; the same function for every tick of a batch)."""
+        n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
             self._hann = np.hanning(n) if n >= 4 else None
         if self.n_modes == 1:
-            total = signals.window_summary(y[0], sample_rate_hz, hann=self._hann)
-            return total, (total,)
-        peak, rms, freq = signals.window_summaries(y, sample_rate_hz, hann=self._hann)
-        rows = tuple(zip(peak.tolist(), rms.tolist(), freq.tolist()))
-        return rows[0], rows[1:]
+            return np.array([signals.window_summary(w, sample_rate_hz, hann=self._hann)
+                             for w in windows])
+        return np.array(signals.window_summaries(windows, sample_rate_hz, hann=self._hann)).T
