@@ -233,6 +233,10 @@ class StateBlock:
         mode_values[:, 0] = mode_y_dot
         mode_values[:, 1] = modes[..., 0]
         mode_values[:, 2] = modes[..., 2]
+        # all finite when the sums are (one reduction each; a sum that overflows only
+        # sends the block through the exact test)
+        if math.isfinite(values.sum() + mode_y_dot.sum()):
+            return cls(stamps_ns, tick, values, mode_values)
         ok = np.isfinite(values).all(axis=1) & np.isfinite(mode_y_dot).all(axis=1)
         if not ok.all():
             return cls(stamps_ns[ok], tick[ok], values[ok], mode_values[ok])
@@ -446,11 +450,16 @@ class _StateIntegration:
             if not ticks:
                 return out, out_mu, valid
             a = first[ticks[0]]
+            if len(ticks) == 1:              # one tick (the node's): no arrays to build
+                seg_v, seg_f, seg_n = self._one_segment
+                seg_v[0], seg_f[0] = held[ticks[0]]
+                seg_n[0] = steps[ticks[0]]
+            else:
+                seg_v = np.array([held[i][0] for i in ticks])
+                seg_f = np.array([held[i][1] for i in ticks])
+                seg_n = np.array([steps[i] for i in ticks], dtype=np.int64)
             try:
-                self.integrator.advance_segments(np.array([held[i][0] for i in ticks]),
-                                                 np.array([held[i][1] for i in ticks]),
-                                                 np.array([steps[i] for i in ticks], dtype=np.int64),
-                                                 self._dec, out[a:], out_mu[a:])
+                self.integrator.advance_segments(seg_v, seg_f, seg_n, self._dec, out[a:], out_mu[a:])
                 return out, out_mu, valid
             except DivergenceError as exc:
                 # the tick whose sample failed: the first whose samples end beyond those written
@@ -629,6 +638,8 @@ class Engine(_StateIntegration, _Snapshots):
             self._out, self._out_mu = np.empty((m, n_modes, 4)), np.empty((m, n_modes))
         if first:
             self._batch_out, self._batch_mu = self._out, self._out_mu
+            # the kernel's segment arrays of a one-tick call (speed [m/s], force [N], steps)
+            self._one_segment = (np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.int64))
         w = max(8, int(round(config.summary_window * self.sample_rate_hz)))
         if self.window is None or w != self.window.size:
             self.window = YdotWindow(w, n_modes)
