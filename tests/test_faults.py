@@ -719,14 +719,17 @@ def test_several_nodes_in_namespaces_on_one_domain(tmp_path):
     # 2 nodes + 2 benches + 1 listener = 5 participants, far below the LOCALHOST limit of
     # ~31 participants per domain (see the module docstring)
     prof = tmp_path / "fast.csv"
-    prof.write_text("time,speed,pressure\n0,3.5,1.0e6\n10,3.5,1.0e6\n")
+    prof.write_text("time,speed,pressure\n0,3.5,1.0e6\n12,3.5,1.0e6\n")
     nodes, benches, lis = [], [], None
     try:
         for ns in ("/fl", "/fr"):
             nodes.append(ft.node(DOMAIN_NS, ["--ros-args", "-r", f"__ns:={ns}"]))
-        lis = ft.listener(DOMAIN_NS, duration=7, ns=["/fl", "/fr"], vib=False, diag=False)
+        # the benches run long enough that both fall inside the listener's window with more
+        # than the 2 s checked below even when their start-up and discovery are slow (a busy
+        # core: ~2-3 s each)
+        lis = ft.listener(DOMAIN_NS, duration=10, ns=["/fl", "/fr"], vib=False, diag=False)
         for ns, profile in (("/fl", "dwell"), ("/fr", str(prof))):
-            benches.append(ft.bench(DOMAIN_NS, "--profile", profile, "--duration", "6",
+            benches.append(ft.bench(DOMAIN_NS, "--profile", profile, "--duration", "9",
                                     "--ros-args", "-r", f"__ns:={ns}"))
         out = ft.result(lis)
         for b in benches:
