@@ -88,6 +88,10 @@ def rows(b):
         out.append(("resimulate speed", f"{_f(rr.get('resimulate_x_realtime'), '.1f')}x real time",
                     f">= {_f(rr.get('resimulate_x_realtime_target', 50.0), '.0f')}x",
                     "10 s of 2 x 1 kHz inputs"))
+        out.append(("resimulate, the whole call (with the read)",
+                    f"{_f(rr.get('resimulate_end_to_end_x_realtime'), '.1f')}x / "
+                    f"{_f(rr.get('resimulate_bank8_end_to_end_x_realtime'), '.1f')}x real time", "",
+                    "one mode / the 8-mode bank"))
         out.append(("resimulate speed, 8-mode bank",
                     f"{_f(rr.get('resimulate_bank8_x_realtime'), '.1f')}x real time",
                     f">= {_f(rr.get('resimulate_bank8_x_realtime_target', 20.0), '.0f')}x",

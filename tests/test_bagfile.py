@@ -82,3 +82,33 @@ def test_unknown_schema_encoding(tmp_path):
     m = next(bag.messages())
     with pytest.raises(BagReadError, match="unsupported schema encoding 'protobuf'"):
         bag.decoder()(m)
+
+
+def _mcap_messages(path):
+    """(topic, log time, publish time, data) of every message, by mcap's own record reader
+    (the independent decoder of the bulk read)."""
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+    channels, out = {}, []
+    with open(path, "rb") as fh:
+        for r in StreamReader(fh, validate_crcs=True).records:
+            if isinstance(r, Channel):
+                channels[r.id] = r.topic
+            elif isinstance(r, Message):
+                out.append((channels[r.channel_id], r.log_time, r.publish_time, bytes(r.data)))
+    return out
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_bulk_read_equals_mcap_reader(tmp_path, compression):
+    """Every message, byte for byte and in order, as mcap's StreamReader reads it, for each
+    chunk compression (small chunks: many chunk boundaries) and for the recordings shipped."""
+    from pathlib import Path
+    f = tmp_path / f"{compression}.mcap"
+    synthetic_run(f, duration_s=0.5, chunk_size=4 * 1024, compression=compression)
+    files = [f] + sorted(Path(__file__).resolve().parents[1].joinpath("recordings").glob("*.mcap"))
+    for path in files:
+        got = [(m.topic, m.log_time_ns, m.publish_time_ns, m.data) for m in Bag(path).messages()]
+        assert got == _mcap_messages(path), path
+    info = Bag(f).info()
+    assert info.compression == ["" if compression == "none" else compression]   # as mcap names it

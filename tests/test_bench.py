@@ -48,7 +48,8 @@ SECTION_KEYS = {
     "replay_resimulate": {"resimulate_x_realtime", "resimulate_recording_s", "replay_max_x_realtime",
                           "replay_messages_per_s", "resimulate_bank8_x_realtime",
                           "resimulate_x_realtime_target", "resimulate_bank8_x_realtime_target",
-                          "resimulate_bank8_params_file", "method"},
+                          "resimulate_bank8_params_file", "resimulate_end_to_end_x_realtime",
+                          "resimulate_bank8_end_to_end_x_realtime", "method"},
     "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "periodic",
                              "periodic_cpu_ratio", "latency_floor", "microphone_48k",
                              "microphone_cpu_delta_percent", "targets", "met"},
@@ -270,7 +271,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
-              "replay_resimulate": 3, "node": 9, "detector": 1, "matrix": 2, "study": 3,
+              "replay_resimulate": 4, "node": 9, "detector": 1, "matrix": 2, "study": 3,
               "calibrate": 1, "scaling": 4}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)

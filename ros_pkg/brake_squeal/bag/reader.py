@@ -11,6 +11,8 @@ empty, not MCAP, or hold no ROS 2 channels raise :class:`BagReadError`.
 
 import contextlib
 import io
+import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -220,8 +222,7 @@ class Bag:
         return {t.name: t.type_name for t in self.info().topics}
 
     def _scan(self, f, wanted, info):
-        from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
-        from mcap.stream_reader import StreamReader
+        from mcap.records import Channel, Footer, Header, Metadata, Schema
         schemas, channels = {}, {}
         topics = {} if info is None else {t.name: t for t in info.topics}
         try:
@@ -229,61 +230,57 @@ class Bag:
         except OSError as exc:
             raise BagReadError(f"cannot read {f}: {exc.strerror or exc}") from None
         with fh:
-            reader = StreamReader(fh, emit_chunks=True, record_size_limit=_RECORD_LIMIT)
-            records = reader.records
+            records = _records(fh)
             while True:
                 try:
-                    rec = next(records)
+                    r = next(records)
                 except StopIteration:
+                    break
+                except _ChunkError as exc:
+                    self.damage = f"{f.name}: corrupted chunk ({_describe(exc.__cause__ or exc)})"
                     break
                 except Exception as exc:  # noqa: BLE001 - any damage ends the scan cleanly
                     self.damage = f"{f.name}: {_describe(exc)} at byte {fh.tell()}"
                     break
-                if isinstance(rec, Chunk):
-                    try:
-                        from mcap.stream_reader import breakup_chunk
-                        inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception as exc:  # noqa: BLE001
-                        self.damage = f"{f.name}: corrupted chunk ({_describe(exc)})"
-                        break
+                if type(r) is tuple:                  # a message (the bulk: no record object)
+                    channel_id, log_time, publish_time, data = r
+                    ch = channels.get(channel_id)
+                    if ch is None:
+                        self.damage = f"{f.name}: message on unknown channel {channel_id}"
+                        return
                     if info is not None:
-                        info.compression = sorted(set(info.compression) | {rec.compression})
-                else:
-                    inner = [rec]
-                for r in inner:
-                    if isinstance(r, Header) and info is not None:
+                        topics[ch.topic].count += 1
+                        info.message_count += 1
+                        info.start_ns = log_time if info.start_ns is None else min(info.start_ns, log_time)
+                        info.end_ns = log_time if info.end_ns is None else max(info.end_ns, log_time)
+                    if wanted is not None and ch.topic not in wanted:
+                        continue
+                    s = schemas.get(ch.schema_id)
+                    yield RecordedMessage(ch.topic, s.name if s else "", log_time, publish_time, data)
+                elif isinstance(r, str):              # a chunk's compression
+                    if info is not None:
+                        info.compression = sorted(set(info.compression) | {r})
+                elif isinstance(r, Header):
+                    if info is not None:
                         info.profile, info.library = r.profile, r.library
-                    elif isinstance(r, Schema):
-                        schemas[r.id] = r
-                        self._schemas[r.name] = r
-                    elif isinstance(r, Channel):
-                        channels[r.id] = r
-                        if info is not None and r.topic not in topics:
-                            s = schemas.get(r.schema_id)
-                            t = TopicInfo(r.topic, s.name if s else "", 0,
-                                          r.metadata.get("offered_qos_profiles", ""),
-                                          r.metadata.get("topic_type_hash", ""))
-                            topics[r.topic] = t
-                            info.topics.append(t)
-                    elif isinstance(r, Metadata) and info is not None:
+                elif isinstance(r, Schema):
+                    schemas[r.id] = r
+                    self._schemas[r.name] = r
+                elif isinstance(r, Channel):
+                    channels[r.id] = r
+                    if info is not None and r.topic not in topics:
+                        s = schemas.get(r.schema_id)
+                        t = TopicInfo(r.topic, s.name if s else "", 0,
+                                      r.metadata.get("offered_qos_profiles", ""),
+                                      r.metadata.get("topic_type_hash", ""))
+                        topics[r.topic] = t
+                        info.topics.append(t)
+                elif isinstance(r, Metadata):
+                    if info is not None:
                         info.metadata[r.name] = dict(r.metadata)
-                    elif isinstance(r, Footer) and info is not None:
+                elif isinstance(r, Footer):
+                    if info is not None:
                         info.has_summary = True
-                    elif isinstance(r, Message):
-                        ch = channels.get(r.channel_id)
-                        if ch is None:
-                            self.damage = f"{f.name}: message on unknown channel {r.channel_id}"
-                            return
-                        if info is not None:
-                            topics[ch.topic].count += 1
-                            info.message_count += 1
-                            info.start_ns = r.log_time if info.start_ns is None else min(info.start_ns, r.log_time)
-                            info.end_ns = r.log_time if info.end_ns is None else max(info.end_ns, r.log_time)
-                        if wanted is not None and ch.topic not in wanted:
-                            continue
-                        s = schemas.get(ch.schema_id)
-                        yield RecordedMessage(ch.topic, s.name if s else "", r.log_time,
-                                              r.publish_time, bytes(r.data))
 
     def decoder(self):
         """A function ``decode(RecordedMessage) -> object`` (pure-Python CDR, no rclpy).
@@ -336,3 +333,105 @@ def _quiet():
 def _describe(exc):
     msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     return f"{type(exc).__name__}{': ' + msg if msg else ''}"[:200]
+
+
+class _ChunkError(ValueError):
+    """A chunk that does not decompress, fails its CRC or holds a broken record."""
+
+
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = (
+    0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C)
+_RECORD = struct.Struct("<BQ")              # opcode, content length [bytes]
+_MESSAGE = struct.Struct("<HIQQ")           # channel id, sequence, log time, publish time [ns]
+_CHUNK = struct.Struct("<QQQII")            # start, end [ns], uncompressed size, crc, len(compression)
+
+
+def _records(fh):
+    """The records of the MCAP file ``fh`` in file order, read in bulk: each message (in a
+    chunk or not) as a tuple ``(channel_id, log_time_ns, publish_time_ns, data)``, each
+    chunk first as its compression (str), the header, schemas, channels, metadata and the
+    footer as mcap's record objects (parsed by mcap); the index, statistics, attachment and
+    summary-offset records are skipped. A scan that ends before the footer raises
+    (``EOFError``, or :class:`_ChunkError` for a damaged chunk; mcap's ``StreamReader`` with
+    ``breakup_chunk(validate_crc=True)`` reads the same, record by record).
+
+    The messages are the bulk of a recording: reading them with ``struct`` from the
+    decompressed chunk (no stream object per field, no record object per message) is what
+    makes a recording's read a small part of ``resimulate``.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Footer, Header, Metadata, Schema
+    readers = {_OP_HEADER: Header.read, _OP_FOOTER: Footer.read, _OP_SCHEMA: Schema.read,
+               _OP_CHANNEL: Channel.read, _OP_METADATA: Metadata.read}
+
+    def parse(op, content):
+        return readers[op](ReadDataStream(io.BytesIO(content)))
+
+    if fh.read(len(_MAGIC)) != _MAGIC:
+        raise ValueError("bad magic")
+    while True:
+        head = fh.read(_RECORD.size)
+        if len(head) < _RECORD.size:
+            raise EOFError("end of file before the footer")
+        op, length = _RECORD.unpack(head)
+        if length > _RECORD_LIMIT:
+            raise ValueError(f"record of {length} bytes (opcode {op:#x}) over the limit")
+        content = fh.read(length)
+        if len(content) < length:
+            raise EOFError(f"truncated record (opcode {op:#x})")
+        if op == _OP_MESSAGE:
+            ch, _seq, log_time, publish_time = _MESSAGE.unpack_from(content)
+            yield ch, log_time, publish_time, content[_MESSAGE.size:]
+        elif op == _OP_CHUNK:
+            try:
+                data, compression = _chunk_data(content)
+            except Exception as exc:  # noqa: BLE001 - whatever the decompressor raises
+                raise _ChunkError(str(exc)) from exc
+            yield compression
+            end, off = len(data), 0
+            while off < end:
+                if off + _RECORD.size > end:
+                    raise _ChunkError("truncated record in chunk")
+                op, length = _RECORD.unpack_from(data, off)
+                off += _RECORD.size
+                if off + length > end:
+                    raise _ChunkError("truncated record in chunk")
+                if op == _OP_MESSAGE:
+                    ch, _seq, log_time, publish_time = _MESSAGE.unpack_from(data, off)
+                    yield ch, log_time, publish_time, data[off + _MESSAGE.size:off + length]
+                elif op in (_OP_SCHEMA, _OP_CHANNEL):
+                    try:
+                        rec = parse(op, data[off:off + length])
+                    except Exception as exc:  # noqa: BLE001
+                        raise _ChunkError(str(exc)) from exc
+                    yield rec
+                off += length
+        elif op in readers:
+            rec = parse(op, content)
+            yield rec
+            if op == _OP_FOOTER:
+                return
+
+
+def _chunk_data(content):
+    """(uncompressed records, compression) of a Chunk record's ``content``, its CRC checked
+    (mcap's ``get_chunk_data_stream`` with ``validate_crc=True``)."""
+    start, end, size, crc, n = _CHUNK.unpack_from(content)
+    o = _CHUNK.size
+    compression = content[o:o + n].decode("utf-8")
+    (n_data,) = struct.unpack_from("<Q", content, o + n)
+    o += n + 8
+    data = content[o:o + n_data]
+    if len(data) < n_data:
+        raise ValueError("truncated chunk data")
+    if compression == "zstd":
+        import zstandard
+        data = zstandard.decompress(data, size)
+    elif compression == "lz4":
+        import lz4.frame
+        data = lz4.frame.decompress(data)
+    elif compression:
+        raise ValueError(f"unsupported compression {compression!r}")
+    if crc != 0 and zlib.crc32(data) != crc:
+        raise ValueError(f"crc validation failed in Chunk, expected: {crc}, calculated: {zlib.crc32(data)}")
+    return data, compression

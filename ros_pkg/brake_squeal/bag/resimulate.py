@@ -58,9 +58,13 @@ class ResimStats:
         Input messages replayed per topic.
     outputs : dict of str to int
     recording_s, wall_s : float
-        Recorded span and wall time [s].
+        Recorded span and wall time of the simulation and its writing [s].
     speedup : float
-        Recorded seconds per wall second.
+        Recorded seconds per wall second (``recording_s / wall_s``).
+    total_wall_s : float
+        Wall time of the whole call [s]: the recording read, then simulated and written.
+    total_speedup : float
+        ``recording_s / total_wall_s``: what the user waits for.
     params : dict
         Parameters used.
     damage : str or None
@@ -72,6 +76,8 @@ class ResimStats:
     recording_s: float = 0.0
     wall_s: float = 0.0
     speedup: float = 0.0
+    total_wall_s: float = 0.0
+    total_speedup: float = 0.0
     params: dict = field(default_factory=dict)
     damage: str = None
 
@@ -139,6 +145,7 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
         Unreadable recording or no input topics.
     ParameterError, RecordingError
     """
+    t_call = time.perf_counter()
     bag = Bag(path)
     info = bag.info()
     pressure_topics, wheel_topics = _input_topics(path, info)
@@ -167,11 +174,13 @@ def resimulate(path, params_file=None, out=None, overwrite=False, progress=None)
     with _collector_paused():
         _run_ticks(engine, config, msgs, pressure_topics, topics, writer.write_many, progress)
     writer.close()
-    wall = time.perf_counter() - t_wall
+    end = time.perf_counter()
+    wall, total = end - t_wall, end - t_call
     span = (msgs[-1].log_time_ns - msgs[0].log_time_ns) * 1e-9
     outputs = {topics[k]: writer.message_counts[topics[k]] for k in topics}
     return ResimStats(out=str(out), inputs=counts, outputs=outputs, recording_s=span, wall_s=wall,
-                      speedup=span / wall if wall > 0 else math.inf,
+                      speedup=span / wall if wall > 0 else math.inf, total_wall_s=total,
+                      total_speedup=span / total if total > 0 else math.inf,
                       params=run_parameters(bank, config), damage=bag.damage)
 
 

@@ -275,11 +275,13 @@ def _cmd_resimulate(args):
                              progress=(lambda f: update(int(100 * f))) if update else None)
     out = {"out": stats.out, "inputs": stats.inputs, "outputs": stats.outputs,
            "recording_s": stats.recording_s, "wall_s": stats.wall_s, "speedup": stats.speedup,
+           "total_wall_s": stats.total_wall_s, "total_speedup": stats.total_speedup,
            "damage": stats.damage}
     if args.json:
         emit_json(out)
     else:
         print(f"re-simulated {stats.recording_s:.3f} s of recorded inputs in {stats.wall_s:.2f} s "
-              f"({stats.speedup:.1f}x real time) -> {stats.out}")
+              f"({stats.speedup:.1f}x real time; "
+              f"{stats.total_wall_s:.2f} s with the read, {stats.total_speedup:.1f}x) -> {stats.out}")
         print("outputs: " + ", ".join(f"{k} {v}" for k, v in stats.outputs.items()))
     return damage_exit(stats.damage)

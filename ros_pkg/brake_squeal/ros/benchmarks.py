@@ -362,6 +362,8 @@ def _bench_replay_resim(quick=False, domain_id=None):
             runs = [resimulate(src, params_file=params, out=Path(d) / f"r{i}.mcap", overwrite=True)
                     for i in range(repeats)]
             out[key] = statistics.median(r.speedup for r in runs)
+            # with the recording's read: what the user waits for
+            out[key.replace("_x_", "_end_to_end_x_")] = statistics.median(r.total_speedup for r in runs)
         out["resimulate_x_realtime_target"] = RESIMULATE_TARGET_X
         out["resimulate_bank8_x_realtime_target"] = RESIMULATE_BANK8_TARGET_X
         out["resimulate_bank8_params_file"] = str(bank_file)
@@ -383,7 +385,8 @@ def _bench_replay_resim(quick=False, domain_id=None):
     out["method"] = (f"{seconds:g} s of 2 x 1 kHz recorded inputs (5 -> 0.5 m/s at 1 MPa); resimulate "
                      f"(the paper's mode, and the 8-mode example bank): median of {repeats} after a "
                      "warm-up run "
-                     "(node schedule, 2 ms ticks, outputs written to MCAP); replay: --rate 1000 "
+                     "(node schedule, 2 ms ticks, outputs written to MCAP; x_realtime: the simulation "
+                     "and its writing, end_to_end: with the recording's read, the whole call); replay: --rate 1000 "
                      "(as fast as the publisher goes, no subscriber)")
     return out
 
