@@ -253,6 +253,16 @@ def _scaling_rows(sc):
     return out
 
 
+def _reference_line(b):
+    """The machine's speed during the run (``machine_reference``), where the run has it."""
+    ref = b.get("machine_reference")
+    if not ref or ref.get("min_ms") is None:
+        return ""
+    return (f" The machine's speed over the run: a fixed Python workload ({ref['workload']}) took "
+            f"{ref['min_ms']:.0f}-{ref['max_ms']:.0f} ms, measured before and after each section "
+            "(`machine_reference`; every CPU-time figure scales with it).")
+
+
 def render(b):
     m = b.get("machine", {})
     quick = b.get("quick")
@@ -261,7 +271,7 @@ def render(b):
               "the full run's). " if quick else "")
              + f"Measured by `scripts/bench --json{' --quick' if quick else ''}` on {m.get('processor', '?')}, {m.get('cpu_count', '?')} cores, "
              f"Python {m.get('python', '?')}, {b.get('date', '?')} (one core pinned for the core figures); "
-             "table rendered by `scripts/bench_table.py`.", "",
+             "table rendered by `scripts/bench_table.py`." + _reference_line(b), "",
              "| figure | value | target | method |", "|---|---|---|---|"]
     lines += [f"| {a} | {v} | {t} | {meth} |" for a, v, t, meth in rows(b)]
     lines += ["", END]

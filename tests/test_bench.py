@@ -159,7 +159,9 @@ def test_only_prints_one_json_object_of_those_sections():
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert set(out) == {"machine", "date", "quick", "fit"} and out["quick"] is True
+    assert set(out) == {"machine", "date", "quick", "fit", "machine_reference"} and out["quick"] is True
+    ref = out["machine_reference"]
+    assert list(ref["sections_ms"]) == ["fit"] and 0 < ref["min_ms"] <= ref["max_ms"]
     fit = out["fit"]
     assert set(fit) == SECTION_KEYS["fit"]
     for key in ("fit_direct_s", "fit_rsm_pipeline_s", "cea_mu_sweep_201_points_s", "hopf_numerical_ms"):
@@ -190,7 +192,8 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     wall = time.monotonic() - t0
     assert r.returncode == 0, r.stderr[-4000:]
     out = json.loads(r.stdout)
-    assert list(out) == ["machine", "date", "quick", *bench.SECTIONS], list(out)
+    assert list(out) == ["machine", "date", "quick", *bench.SECTIONS, "machine_reference"], list(out)
+    assert list(out["machine_reference"]["sections_ms"]) == list(bench.SECTIONS)
     assert out["quick"] is True and set(SECTION_KEYS) == set(bench.SECTIONS)
     for name, keys in SECTION_KEYS.items():
         assert set(out[name]) == keys, (name, sorted(set(out[name]) ^ keys))

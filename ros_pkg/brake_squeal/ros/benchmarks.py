@@ -875,6 +875,25 @@ def _domain_id(text):
     return value
 
 
+#: What :func:`reference_ms` runs: fixed pure-Python arithmetic (the interpreter's speed).
+REFERENCE_WORKLOAD = "sum(i * i) over 500,000 ints, CPU time, median of 3 (on the bench's pinned CPU)"
+
+
+def reference_ms():
+    """The CPU time of a fixed workload now [ms] (:data:`REFERENCE_WORKLOAD`): how fast this
+    machine runs Python at this moment. Measured before and after each section, so that a
+    section's figures can be read against the machine's speed in the same minute (on a
+    shared VM it varies by 2x within minutes, and every CPU-time figure with it)."""
+    runs = []
+    for _ in range(3):
+        t = time.thread_time()
+        s = 0
+        for i in range(500_000):
+            s += i * i
+        runs.append(1e3 * (time.thread_time() - t))
+    return statistics.median(runs)
+
+
 def _machine():
     return {"python": platform.python_version(), "platform": platform.platform(),
             "cpu_count": os.cpu_count(), "processor": platform.processor() or platform.machine(),
@@ -916,15 +935,20 @@ def main(argv=None):
     import numba
     numba.set_num_threads(1)
     out = {"machine": _machine(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "quick": args.quick}
+    reference = {"workload": REFERENCE_WORKLOAD, "sections_ms": {}}
     t_all = time.perf_counter()
     for name in args.only or SECTIONS:
         print(f"bench: {name} ...", file=sys.stderr)
-        t0 = time.perf_counter()
+        t0, before = time.perf_counter(), reference_ms()
         kw = {"domain_id": args.domain_id} if name in DDS_SECTIONS else {}
         if name in READING_SECTIONS:
             kw["earlier"] = {k: v for k, v in out.items() if k in SECTIONS}
         out[name] = SECTIONS[name](quick=args.quick, **kw)
+        reference["sections_ms"][name] = [before, reference_ms()]
         print(f"bench: {name} done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    ref = [x for pair in reference["sections_ms"].values() for x in pair]
+    reference["min_ms"], reference["max_ms"] = min(ref, default=None), max(ref, default=None)
+    out["machine_reference"] = reference
     print(f"bench: all done in {time.perf_counter() - t_all:.1f} s", file=sys.stderr)
     print(json.dumps(out, indent=1))
     return 0
