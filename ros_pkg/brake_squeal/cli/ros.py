@@ -22,6 +22,7 @@ from pathlib import Path
 
 from brake_squeal.cli.common import CommandGroup, damage_exit, dispatch, emit_json, make_parser
 from brake_squeal.errors import ParameterError
+from brake_squeal.sim.config import add_node_arguments
 from brake_squeal.validation import check_positive, check_range
 
 __all__ = ["COMMANDS", "register", "main"]
@@ -157,26 +158,7 @@ def _cmd_replay(args):
 
 # -------------------------------------------------------------------- node
 def _node_arguments(p):
-    p.add_argument("--params-file", metavar="YAML",
-                   help="ROS parameter YAML, e.g. written by `brake-squeal fit --out`")
-    p.add_argument("--record", metavar="FILE|DIR",
-                   help="record inputs, outputs and parameters to MCAP (a directory: rosbag2 bag)")
-    p.add_argument("--managed", action="store_true",
-                   help="a lifecycle (managed) node: starts unconfigured; configure, activate, "
-                        "deactivate, cleanup, shutdown through ~/change_state")
-    tick = p.add_mutually_exclusive_group()
-    tick.add_argument("--periodic", action="store_false", dest="wake_on_input",
-                      help="step only every block_period (2 ms): the risk of a new input waits "
-                           "for the next step (default: wake on each input arrival and step at "
-                           "once when it moves the risk)")
-    tick.add_argument("--wake-on-input", action="store_true", dest="wake_on_input", default=True,
-                      help="wake on each input arrival (the default)")
-    p.add_argument("--lock-parameters", action="store_true",
-                   help="once the node is configured (the managed node: at configure) refuse "
-                        "every parameter set with 'parameters are locked', except the names in "
-                        "the parameter unlocked_parameters")
-    p.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
-                   help="ROS arguments: -r __ns:=/rig1, -p NAME:=VALUE, --params-file ...")
+    add_node_arguments(p)            # one table with the console script brake_squeal_node
 
 
 @COMMANDS.command("node", _node_arguments, help="run the ROS 2 node brake_squeal_node")

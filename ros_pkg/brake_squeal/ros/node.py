@@ -60,7 +60,7 @@ from brake_squeal.params import NODE_NAME, read_ros_parameters
 from brake_squeal.ros.lifecycle_node import BrakeSquealLifecycleNode
 from brake_squeal.ros.node_core import NodeCore
 from brake_squeal.ros.plain_node import BrakeSquealNode
-from brake_squeal.sim.config import FILE_KEYS, load_node_file, spec_of
+from brake_squeal.sim.config import FILE_KEYS, add_node_arguments, load_node_file, spec_of
 
 __all__ = ["BrakeSquealNode", "BrakeSquealLifecycleNode", "NodeCore", "main", "main_managed", "run",
            "NODE_NAME"]
@@ -204,25 +204,12 @@ def _run_managed(args, overrides, errors, wake_on_input=True):
 
 
 def _build_parser(managed=False):
+    """The parser of ``brake_squeal_node`` (``managed``: ``brake_squeal_lifecycle_node``, no
+    ``--managed``); the arguments are :func:`brake_squeal.sim.config.add_node_arguments`."""
     ap = argparse.ArgumentParser(prog="brake_squeal_lifecycle_node" if managed else "brake_squeal_node",
                                  description="brake_squeal real-time simulation node"
                                  + (" (managed: a lifecycle node)" if managed else ""))
-    ap.add_argument("--params-file", metavar="YAML", help="ROS parameter YAML (e.g. from fit)")
-    ap.add_argument("--record", metavar="FILE|DIR", help="record the run to MCAP (or a bag directory)")
-    if not managed:
-        ap.add_argument("--managed", action="store_true",
-                        help="a lifecycle node: starts unconfigured, driven by ~/change_state")
-    tick = ap.add_mutually_exclusive_group()
-    tick.add_argument("--periodic", action="store_false", dest="wake_on_input",
-                      help="step only every block_period (default: wake on each input arrival)")
-    tick.add_argument("--wake-on-input", action="store_true", dest="wake_on_input", default=True,
-                      help="wake on each input arrival (the default)")
-    ap.add_argument("--lock-parameters", action="store_true",
-                    help="once configured, refuse every parameter set ('parameters are locked') "
-                         "except the names in the parameter unlocked_parameters")
-    ap.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
-                    help="ROS arguments (remapping, -p NAME:=VALUE, --params-file, ...)")
-    return ap
+    return add_node_arguments(ap, managed_option=not managed)
 
 
 def main(argv=None, managed=False):

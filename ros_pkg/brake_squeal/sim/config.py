@@ -5,13 +5,18 @@ Owns: :class:`NodeConfig` (its fields, declared with
 the ROS parameter descriptors with ranges and ``read_only``, the validation of
 run-time changes and the README table are generated from it), the combined
 table :data:`ALL_PARAM_SPECS` (model parameters are node parameters too, same
-names), and reading one parameter file into both (:func:`load_node_file`).
+names), reading one parameter file into both (:func:`load_node_file`), and the node's
+command-line arguments (:func:`add_node_arguments`: ``--params-file``, ``--record``,
+``--managed``, ``--periodic`` / ``--wake-on-input``, ``--lock-parameters``,
+``--ros-args``), shared by ``brake_squeal_node`` (``ros.node``) and ``brake-squeal node``
+(``cli.ros``).
 
 May import: the core (``params``, ``bank``, ``temperature``, ``noise_report``, ``validation``,
 ``errors``) and
 :mod:`brake_squeal.sim.risk`; no ROS, no MCAP.
 """
 
+import argparse
 import dataclasses
 import functools
 from dataclasses import dataclass, fields
@@ -31,7 +36,7 @@ _THRESHOLD_FIELDS = {f.name: dataclasses.field(default=f.default, metadata=f.met
 
 __all__ = ["NODE_PARAM_SPECS", "ALL_PARAM_SPECS", "FILE_KEYS", "NodeConfig", "split_values",
            "from_values", "load_node_file", "run_parameters", "parameters_from_record", "spec_of",
-           "coerce_value"]
+           "coerce_value", "add_node_arguments"]
 
 
 @dataclass(frozen=True)
@@ -325,3 +330,50 @@ def parameters_from_record(raw, skip=()):
             continue
         out[k] = spec.parse(v) if isinstance(v, str) else spec.coerce(v)
     return out
+
+
+def add_node_arguments(parser, managed_option=True):
+    """Add the node's command-line arguments to ``parser`` (one table, one help text).
+
+    The one definition behind both ways of starting the node: the console scripts
+    ``brake_squeal_node`` / ``brake_squeal_lifecycle_node`` (``ros.node``) and
+    ``brake-squeal node`` (``cli.ros``). The destinations are ``params_file``, ``record``,
+    ``managed``, ``wake_on_input`` (True unless ``--periodic``), ``lock_parameters`` and
+    ``ros_args`` (the arguments after ``--ros-args``, or None).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The parser (or sub-parser) to add to.
+    managed_option : bool
+        Add ``--managed`` (False for ``brake_squeal_lifecycle_node``, which is managed
+        already).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``parser``.
+    """
+    parser.add_argument("--params-file", metavar="YAML",
+                        help="ROS parameter YAML, e.g. written by `brake-squeal fit --out`")
+    parser.add_argument("--record", metavar="FILE|DIR",
+                        help="record inputs, outputs and parameters to MCAP (a directory: "
+                             "rosbag2 bag)")
+    if managed_option:
+        parser.add_argument("--managed", action="store_true",
+                            help="a lifecycle (managed) node: starts unconfigured; configure, "
+                                 "activate, deactivate, cleanup, shutdown through ~/change_state")
+    tick = parser.add_mutually_exclusive_group()
+    tick.add_argument("--periodic", action="store_false", dest="wake_on_input",
+                      help="step only every block_period (2 ms): the risk of a new input waits "
+                           "for the next step (default: wake on each input arrival and step at "
+                           "once when it moves the risk)")
+    tick.add_argument("--wake-on-input", action="store_true", dest="wake_on_input", default=True,
+                      help="wake on each input arrival (the default)")
+    parser.add_argument("--lock-parameters", action="store_true",
+                        help="once the node is configured (the managed node: at configure) "
+                             "refuse every parameter set with 'parameters are locked', except "
+                             "the names in the parameter unlocked_parameters")
+    parser.add_argument("--ros-args", nargs=argparse.REMAINDER, dest="ros_args",
+                        help="ROS arguments: -r __ns:=/rig1, -p NAME:=VALUE, --params-file ...")
+    return parser
