@@ -56,7 +56,6 @@ May import: the core (``assessment``, ``bank``, ``errors``, ``transient``), ``si
 ``sim.window``; no ROS, no MCAP.
 """
 
-import contextlib
 import math
 import threading
 import time
@@ -254,27 +253,51 @@ class StateBlock:
     def tuples(self):
         """list of ``(stamp_ns, values, mode_values)``: the states as
         :attr:`TickOutputs.states <brake_squeal.sim.messages.TickOutputs>` holds them."""
-        return [(ns, tuple(v), tuple(tuple(a) for a in mv)) for ns, v, mv in
+        return [(ns, tuple(v), tuple(map(tuple, mv))) for ns, v, mv in
                 zip(self.stamps_ns.tolist(), self.values.tolist(), self.mode_values.tolist())]
+
+
+class _Change:
+    """The context of one change of an engine's state (:meth:`_Snapshots._changing`): a plain
+    ``__enter__``/``__exit__`` pair kept by the engine (two calls per change, where a
+    generator-based context manager makes six: the node makes two changes per step)."""
+
+    __slots__ = ("engine", "nested")
+
+    def __init__(self, engine):
+        self.engine = engine
+        self.nested = False
+
+    def __enter__(self):
+        e = self.engine
+        if e._writer == threading.get_ident():      # nested (configure inside a change)
+            self.nested = True
+            return
+        e._writer = threading.get_ident()
+        e._seq += 1
+
+    def __exit__(self, *exc):
+        if self.nested:
+            self.nested = False
+            return
+        e = self.engine
+        e._seq += 1
+        e._writer = None
 
 
 class _Snapshots:
     """The part of :class:`Engine` that makes :meth:`stats` a consistent snapshot from any
     thread (a sequence count, odd while a change is in progress)."""
 
-    @contextlib.contextmanager
     def _changing(self):
-        """Marks a change of the engine's state (half a step, a reconfiguration) for :meth:`stats`."""
-        if self._writer == threading.get_ident():      # nested (configure inside a change)
-            yield
-            return
-        self._writer = threading.get_ident()
-        self._seq += 1
-        try:
-            yield
-        finally:
-            self._seq += 1
-            self._writer = None
+        """Marks a change of the engine's state (half a step, a reconfiguration) for
+        :meth:`stats` (``with self._changing():``; a change inside a change of the same
+        thread is part of it)."""
+        if self._writer == threading.get_ident():      # nested: a context of its own
+            change = _Change(self)
+            change.nested = True
+            return change
+        return self._change
 
     def stats(self, now_ns):
         """EngineStats at clock time ``now_ns`` [ns]: a consistent snapshot, from any thread.
@@ -588,6 +611,7 @@ class Engine(_StateIntegration, _Snapshots):
         # from another thread reads between two changes without the stepping thread waiting
         self._seq = 0
         self._writer = None
+        self._change = _Change(self)
         self._assessed_inputs = None    # (speed, force) taken by assess, held from advance on
         self.configure(bank, config, first=True)
 
