@@ -460,3 +460,22 @@ def test_warm_up_loads_every_kernel_a_tick_uses(warm_up):
         assert not grown, f"compiled or loaded during ticks (before, after): {grown}"
     else:
         assert grown
+
+
+@pytest.mark.parametrize("n_modes,size", [(1, 8), (1, 37), (3, 8), (3, 37)])
+def test_one_window_summary_equals_the_many_window_path(n_modes, size):
+    """YdotWindow.summaries_at of one window (the node's tick: copied from the ring's newest
+    samples) gives the bits of the many-window path (cut from the whole history), for rings
+    empty, filling, full and wrapped, and pushes shorter and longer than the ring."""
+    from brake_squeal.sim.window import YdotWindow
+    rng = np.random.default_rng(size + n_modes)
+    win = YdotWindow(size, n_modes)
+    rows = win._ring.shape[0]
+    for _ in range(60):
+        k = int(rng.integers(1, 2 * size))
+        y = rng.normal(size=(rows, k))
+        for end in sorted({0, 1, k // 2, k}):
+            one = win.summaries_at(y, [end], 1000.0)
+            many = win.summaries_at(y, [end, end], 1000.0)
+            assert np.array_equal(one[0], many[0]) and np.array_equal(one[0], many[1])
+        win.push(y)

@@ -60,3 +60,30 @@ def test_window_summaries_equal_the_single_window_summary():
     assert freq[3] == 0.0 and freq[4] == 0.0
     short = window_summaries(rows[:, :3], 57_000.0)
     assert np.all(short[2] == 0.0)
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 9, 573, 1024])
+def test_compiled_window_summary_equals_the_numpy_reference(n):
+    """The engine's compiled summary (brake_squeal.signal_kernels) against the numpy
+    definition (signals.window_summary) on sines, noise, offsets, tiny and constant windows.
+    Tolerance: the sums run in another order (sequential against numpy's pairwise and BLAS
+    dot), a few ulps of the RMS (rel 1e-13); the peak is a max (exact); the frequency is the
+    same bin of the same FFT, interpolated from logs that differ by those ulps (rel 1e-12)."""
+    from brake_squeal import signal_kernels as K
+    rng = np.random.default_rng(n)
+    fs = 57_346.0
+    t = np.arange(n) / fs
+    cases = [0.3 * np.sin(2 * np.pi * 7168.0 * t), 0.01 * np.sin(2 * np.pi * 4050.0 * t + 1) + 1e-3,
+             rng.normal(size=n), 1e-9 * rng.normal(size=n)]
+    constants = [np.zeros(n), np.full(n, 2.0), np.full(n, 0.1)]
+    hann = np.hanning(n)
+    for y in cases + constants:
+        ref = G.window_summary(y, fs, hann if n >= 4 else None)
+        got = K.window_summary(np.ascontiguousarray(y), fs, hann, np.empty(n))
+        assert got[0] == ref[0]
+        assert got[1] == pytest.approx(ref[1], rel=1e-13, abs=0.0)
+        if any(y is c for c in constants):
+            # no frequency (the reference finds one in its mean's rounding for some n)
+            assert got[2] == 0.0
+        else:
+            assert got[2] == pytest.approx(ref[2], rel=1e-12, abs=0.0)

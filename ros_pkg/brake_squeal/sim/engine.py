@@ -669,9 +669,10 @@ class Engine(_StateIntegration, _Snapshots):
             self.window = YdotWindow(w, n_modes)
 
     def warm_up(self):
-        """Load the compiled kernels (integration, linearisation, critical speeds) before the
-        first tick, not in it."""
+        """Load the compiled kernels (integration, window summary, linearisation, critical
+        speeds) before the first tick, not in it."""
         self.integrator.advance(2 * self._dec, 2.5, 100.0, self._dec, self._out, self._out_mu)
+        self.window.warm_up()
         self.integrator.state[:] = 0.0
         self.risk.linearisation.operating_points(2.5, 100.0)
         self.risk.linearisation.critical_speeds(100.0, self.config.thresholds.squeal_on)

@@ -6,12 +6,12 @@ sum, and the peak / RMS / dominant frequency summaries over it, with the Hann
 window cached; a bank's rows, and the windows of many ticks (:meth:`YdotWindow.summaries_at`),
 are summarised in one FFT call).
 
-May import: the core (:mod:`brake_squeal.signals`), numpy.
+May import: the core (:mod:`brake_squeal.signals`, :mod:`brake_squeal.signal_kernels`), numpy.
 """
 
 import numpy as np
 
-from brake_squeal import signals
+from brake_squeal import signal_kernels, signals
 
 __all__ = ["YdotWindow"]
 
@@ -37,6 +37,13 @@ class YdotWindow:
         self._i = 0
         self.count = 0
         self._hann = None
+        self._work = None
+        self._win = np.empty((self._ring.shape[0], 0))   # the one window of summaries_at
+
+    @staticmethod
+    def warm_up():
+        """Compile (or load) the summary kernel before a real-time loop's first summary."""
+        signal_kernels.warm_up()
 
     @property
     def size(self):
@@ -113,6 +120,8 @@ class YdotWindow:
             Peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz] of each row of each window.
         """
         w, rows = self.size, self._ring.shape[0]
+        if len(ends) == 1:                      # one window (a tick of the node)
+            return self._summarise(self._window_at(y, int(ends[0])), sample_rate_hz)[None]
         stop = np.asarray(ends, dtype=np.int64)
         if stop.size == 0:
             return np.empty((0, rows, 3))
@@ -140,15 +149,41 @@ class YdotWindow:
                                        sample_rate_hz).reshape(-1, rows, 3)
         return out
 
+    def _window_at(self, y, end):
+        """(rows, n) contiguous: the window the ring would hold after pushing the first
+        ``end`` samples of ``y`` (n = min(size, count + end)), copied from the ring's newest
+        samples and ``y`` (the values :meth:`summaries_at` cuts from the whole history)."""
+        ring, i, w = self._ring, self._i, self._ring.shape[1]
+        n = min(w, self.count + end)
+        from_y = min(end, n)
+        from_ring = n - from_y
+        if self._win.shape[1] != n:
+            self._win = np.empty((ring.shape[0], n))
+        win = self._win
+        if from_ring:                           # the ring's newest: indices i - from_ring .. i - 1
+            if from_ring <= i:
+                win[:, :from_ring] = ring[:, i - from_ring:i]
+            else:
+                head = from_ring - i
+                win[:, :head] = ring[:, w - head:]
+                win[:, head:from_ring] = ring[:, :i]
+        if from_y:
+            win[:, from_ring:] = y[:, end - from_y:end]
+        return win
+
     def _summarise(self, windows, sample_rate_hz):
         """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): a bank's rows
         in one call (:func:`~brake_squeal.signals.window_summaries`), one mode's window by
-        window (:func:`~brake_squeal.signals.window_summary`: a third of the 2-D call's cost
-        for the one window of a node's tick; the same function for every tick of a batch)."""
+        window (:func:`brake_squeal.signal_kernels.window_summary`, compiled: three calls
+        where :func:`~brake_squeal.signals.window_summary` makes fifteen, for the one window
+        of a node's tick; the same function for every tick of a batch)."""
         n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
-            self._hann = np.hanning(n) if n >= 4 else None
+            self._hann = np.hanning(n)
+            self._work = np.empty(n)
         if self.n_modes == 1:
-            return np.array([signals.window_summary(w, sample_rate_hz, hann=self._hann)
+            hann, work = self._hann, self._work
+            return np.array([signal_kernels.window_summary(w, sample_rate_hz, hann, work)
                              for w in windows])
-        return np.array(signals.window_summaries(windows, sample_rate_hz, hann=self._hann)).T
+        return np.array(signals.window_summaries(windows, sample_rate_hz,
+                                                 hann=self._hann if n >= 4 else None)).T
