@@ -3,7 +3,8 @@
 Owns: the engine (``engine``: one step in two halves, ``assess`` then ``advance``), the
 one output path (``outputs``: a step's outputs encoded in one order, for every driver),
 its settings (``config``), the one topic table (``topics``), CDR codecs (``cdr``), the
-inputs and their gating (``inputs``), the Ydot window (``window``), the risk classifier
+inputs and their gating (``inputs``), the Ydot window (``window``), the compiled assembly
+of a step's states (``state_kernels``), the risk classifier
 and monitor (``risk``, ``monitor``), the content of the output messages (``messages``),
 health statuses as pure functions (``health``), the bench profiles (``profiles``), the
 rig microphone (``microphone``), the live scorecard of predicted against measured

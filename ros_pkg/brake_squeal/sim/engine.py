@@ -52,8 +52,8 @@ The engine owns every counter of its inputs, including the driver's finding that
 subscription queue was full (:meth:`Engine.count_queue_full`).
 
 May import: the core (``assessment``, ``bank``, ``errors``, ``transient``), ``sim.cdr``,
-``sim.inputs``, ``sim.messages``, ``sim.monitor``, ``sim.risk``, ``sim.topics``,
-``sim.window``; no ROS, no MCAP.
+``sim.inputs``, ``sim.messages``, ``sim.monitor``, ``sim.risk``, ``sim.state_kernels``,
+``sim.topics``, ``sim.window``; no ROS, no MCAP.
 """
 
 import math
@@ -71,6 +71,7 @@ from brake_squeal.sim.cdr import CdrError
 from brake_squeal.sim.inputs import PressureInput, WheelInput
 from brake_squeal.sim.messages import TickOutputs
 from brake_squeal.sim.monitor import RiskMonitor
+from brake_squeal.sim import state_kernels
 from brake_squeal.sim.risk import RiskLevel
 from brake_squeal.sim.topics import resolve
 from brake_squeal.sim.window import YdotWindow
@@ -213,33 +214,6 @@ class StateBlock:
     tick: np.ndarray
     values: np.ndarray
     mode_values: np.ndarray
-
-    @classmethod
-    def assemble(cls, stamps_ns, tick, state, mode_y_dot, mu, held, window_s, total, modes):
-        """The states of the samples ``state`` (m, 4) (summed over the modes), ``mode_y_dot``
-        (m, n_modes) and ``mu`` (m,) (the first mode's), with the inputs ``held`` (m, 2), the
-        window length ``window_s`` (m,) [s] and the summaries ``total`` (m, 3) and ``modes``
-        (m, n_modes, 3) in force (or one of each for all: (3,), (n_modes, 3)); states with a
-        non-finite value are left out (counted by the engine)."""
-        m, n_modes = mode_y_dot.shape
-        values = np.empty((m, 11))
-        values[:, :4] = state
-        values[:, 4] = mu
-        values[:, 5:7] = held
-        values[:, 7] = window_s
-        values[:, 8:] = total
-        mode_values = np.empty((m, 3, n_modes))
-        mode_values[:, 0] = mode_y_dot
-        mode_values[:, 1] = modes[..., 0]
-        mode_values[:, 2] = modes[..., 2]
-        # all finite when the sums are (one reduction each; a sum that overflows only
-        # sends the block through the exact test)
-        if math.isfinite(values.sum() + mode_y_dot.sum()):
-            return cls(stamps_ns, tick, values, mode_values)
-        ok = np.isfinite(values).all(axis=1) & np.isfinite(mode_y_dot).all(axis=1)
-        if not ok.all():
-            return cls(stamps_ns[ok], tick[ok], values[ok], mode_values[ok])
-        return cls(stamps_ns, tick, values, mode_values)
 
     @classmethod
     def concatenate(cls, blocks, n_modes):
@@ -539,19 +513,20 @@ class _StateIntegration:
             self.summary = tuple(total[-1].tolist())
             self.mode_summaries = tuple(tuple(r) for r in modes[-1].tolist())
             self._summary_arrays = (total[-1].copy(), modes[-1].copy())
-            total, modes = total[latest], modes[latest]
         else:                                 # the summaries held before, for every state
             total, modes = self._summary_arrays
         self.window.push(y)
-        tick = [d[0] for d in due]
-        g = np.array([first[t] + j for t, j, _ns in due], dtype=np.int64)
-        s = states[g]
-        size, rate = self.window.size, self.sample_rate_hz
-        window_s = np.array([min(size, count0 + pushed[t]) / rate for t in tick])
-        block = StateBlock.assemble(
-            np.array([d[2] for d in due], dtype=np.int64), np.array(tick, dtype=np.int64),
-            s.sum(axis=1) if n_modes > 1 else s[:, 0], s[:, :, 3], mus[g, 0], np.array([held[t] for t in tick]).reshape(-1, 2), window_s,
-            total, modes)
+        if not summary_ends:                  # one row of summaries for every state (latest: 0)
+            total, modes = total[None], modes[None]
+        rows = [(t, first[t] + j, ns, pushed[t], lat) for (t, j, ns), lat in zip(due, latest)]
+        d = np.array(rows, dtype=np.int64).reshape(-1, 5)
+        values, mode_values, finite, n_ok = state_kernels.assemble(
+            states, mus, d, np.array(held, dtype=float).reshape(-1, 2), self.window.size, count0,
+            self.sample_rate_hz, total, modes)
+        if n_ok == len(due):
+            block = StateBlock(d[:, 2], d[:, 0], values, mode_values)
+        else:                                 # states with a non-finite value are left out
+            block = StateBlock(d[finite, 2], d[finite, 0], values[finite], mode_values[finite])
         self.nonfinite_skipped += len(due) - block.stamps_ns.size
         self.emitted_states += block.stamps_ns.size
         return block
@@ -673,6 +648,7 @@ class Engine(_StateIntegration, _Snapshots):
         speeds) before the first tick, not in it."""
         self.integrator.advance(2 * self._dec, 2.5, 100.0, self._dec, self._out, self._out_mu)
         self.window.warm_up()
+        state_kernels.warm_up(self.bank.n_modes)
         self.integrator.state[:] = 0.0
         self.risk.linearisation.operating_points(2.5, 100.0)
         self.risk.linearisation.critical_speeds(100.0, self.config.thresholds.squeal_on)
