@@ -235,7 +235,10 @@ def parse_joint_state(b, want_names):
         off += 8 * m
         if off > size:   # rclpy/RMW buffers may carry trailing padding, never less
             raise ValueError("truncated sequence")
-    vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
+    if nv == 1:                              # one joint (the wheel): no format string to build
+        vel = _F64.unpack_from(b, vo)
+    else:
+        vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
     return sec * 1_000_000_000 + nsec, (names if want_names else n), vel
 
 
