@@ -392,6 +392,7 @@ class BankIntegrator:
         self._s0 = np.empty((4, lanes))
         self._lane_k = np.empty((LANE_CONSTANTS, lanes))
         self._pvs = np.empty((lanes, 14))
+        self._pv0 = self._pvs[0]            # the single mode's row (a view: updated in place)
         self._hs = np.zeros(lanes)
         self._ns = np.zeros(lanes, dtype=np.int64)
         self._plan_decimation = None
@@ -561,7 +562,7 @@ class BankIntegrator:
             out, out_mu = np.empty((m, self.n_modes, 4)), np.empty((m, self.n_modes))
         if self.n_modes == 1:
             self._check_out(out, out_mu)
-            k, done, status = self._stepper.run(self._s_single, self._pvs[0], self._dt, n_steps, v,
+            k, done, status = self._stepper.run(self._s_single, self._pv0, self._dt, n_steps, v,
                                                 force, decimation, out[:, 0, :], out_mu[:, 0])
             return self._single_done(k, done, status, v, force, out, out_mu)
         return self._bank_segments(((v, force, n_steps),), decimation, out, out_mu)
@@ -596,7 +597,7 @@ class BankIntegrator:
         if self.n_modes == 1:
             self._check_out(out, out_mu)
             k, done, status = self._stepper.run_segments(
-                self._s_single, self._pvs[0], self._dt, seg_v, seg_f, seg_n, decimation,
+                self._s_single, self._pv0, self._dt, seg_v, seg_f, seg_n, decimation,
                 out[:, 0, :], out_mu[:, 0])
             if status:      # the inputs of the segment that diverged
                 i = min(int(np.searchsorted(np.cumsum(seg_n), done, side="right")), len(seg_n) - 1)

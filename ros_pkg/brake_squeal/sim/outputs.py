@@ -83,9 +83,11 @@ def encode(outputs, packers=RAW_PACKERS):
     """
     state, risk, flag = packers
     messages = [OutputMessage("vibration", ns, state(ns, values, mode_values))
-                for ns, values, mode_values in outputs.states]
-    messages += [OutputMessage("risk", report.stamp_ns, risk(report)) for report in outputs.risks]
-    messages += [OutputMessage("squeal", ns, flag(on)) for ns, on in outputs.squeal]
+                for ns, values, mode_values in outputs.states] if outputs.states else []
+    if outputs.risks:                    # (most steps have none: no comprehension to run)
+        messages += [OutputMessage("risk", report.stamp_ns, risk(report)) for report in outputs.risks]
+    if outputs.squeal:
+        messages += [OutputMessage("squeal", ns, flag(on)) for ns, on in outputs.squeal]
     return messages
 
 
