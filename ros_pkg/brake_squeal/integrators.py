@@ -17,7 +17,7 @@ frequency by default. RK4 damps the 7 kHz oscillation numerically by about
 more steps per period cut that as the 6th power (80 steps/period: ~0.05 %/s).
 
 A bank steps every mode at its own step on a common output-sample grid in one
-compiled call (:func:`~brake_squeal.transient_kernels.bank_kernel`); a bank of one mode
+compiled call (:func:`~brake_squeal.transient_kernels.bank_segments_kernel`); a bank of one mode
 runs the single-mode kernel (:func:`~brake_squeal.transient_kernels.rk4_blocks`), the same
 block step as :class:`Integrator` (:class:`_SingleStepper`).
 """
@@ -31,7 +31,8 @@ import numpy as np
 from brake_squeal import cea, model
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError, ParameterError
-from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, TABLE_ROWS, bank_kernel,
+from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, TABLE_ROWS,
+                                           bank_segments_kernel,
                                             param_vector, rk4_blocks)
 from brake_squeal.validation import check_positive, check_range
 
@@ -415,7 +416,7 @@ class BankIntegrator:
         pvs = [param_vector(p) for p in bank.modes]
         self._pvs[:] = pvs[0]                     # padding lanes: finite constants, never stepped
         self._pvs[:self.n_modes] = pvs
-        self._kernel = bank_kernel(bank.shared.friction_law)
+        self._segments_kernel = bank_segments_kernel(bank.shared.friction_law)
         self._plan_decimation = None
 
     def set_params(self, bank, steps_per_period=None):
@@ -565,7 +566,8 @@ class BankIntegrator:
             k, done, status = self._stepper.run(self._s_single, self._pv0, self._dt, n_steps, v,
                                                 force, decimation, out[:, 0, :], out_mu[:, 0])
             return self._single_done(k, done, status, v, force, out, out_mu)
-        return self._bank_segments(((v, force, n_steps),), decimation, out, out_mu)
+        return self._bank_segment_arrays(np.array([v], dtype=float), np.array([force], dtype=float),
+                                         np.array([n_steps], dtype=np.int64), decimation, out, out_mu)
 
     def advance_segments(self, seg_v, seg_f, seg_n, decimation, out, out_mu):
         """Integrate segments of constant inputs one after the other: :meth:`advance` of
@@ -603,8 +605,41 @@ class BankIntegrator:
                 i = min(int(np.searchsorted(np.cumsum(seg_n), done, side="right")), len(seg_n) - 1)
                 return self._single_done(k, done, status, seg_v[i], seg_f[i], out, out_mu)
             return self._single_done(k, done, status, 0.0, 0.0, out, out_mu)
-        return self._bank_segments(zip(seg_v.tolist(), seg_f.tolist(), seg_n.tolist()), decimation,
-                                   out, out_mu)
+        return self._bank_segment_arrays(seg_v, seg_f, seg_n, decimation, out, out_mu)
+
+    def _bank_segment_arrays(self, seg_v, seg_f, seg_n, decimation, out, out_mu):
+        """The bank kernel over the segments ``(seg_v[i], seg_f[i], seg_n[i])`` in one compiled
+        call (:func:`~brake_squeal.transient_kernels.bank_segments_kernel`), the steps and time
+        counted segment by segment."""
+        self._check_out(out, out_mu)
+        n = self.n_modes
+        seg_n = np.asarray(seg_n, dtype=np.int64)
+        bad = np.flatnonzero((seg_n < 0) | (seg_n % decimation != 0))
+        if bad.size:
+            raise ValueError(f"a bank of {n} modes advances whole output samples: n_steps "
+                             f"({int(seg_n[bad[0]])}) must be a non-negative multiple of "
+                             f"decimation ({decimation})")
+        self._plan(decimation)
+        k, completed, samples, status, mode = self._segments_kernel(
+            self._s, self._s0, self._lane_k, self._pvs, self._hs, self._ns,
+            np.asarray(seg_v, dtype=float), np.asarray(seg_f, dtype=float), seg_n // decimation,
+            out, out_mu)
+        dt = self._dt
+        for n_steps in seg_n[:completed].tolist():      # as one call per segment adds them
+            self.steps += n_steps
+            self.time_s += n_steps * dt
+        if status:
+            done = samples * decimation
+            self.steps += done
+            self.time_s += done * dt
+            v, force = float(seg_v[completed]), float(seg_f[completed])
+            exc = DivergenceError(f"mode {self.names[mode]} (index {mode}) became non-finite "
+                                  f"within the sample after t = {self.time_s:.6g} s "
+                                  f"(v = {v:g} m/s, F = {force:g} N)",
+                                  result=(out[:k], out_mu[:k]))
+            exc.mode, exc.mode_name = int(mode), self.names[mode]
+            raise exc
+        return out[:k], out_mu[:k]
 
     def _check_out(self, out, out_mu):
         n = self.n_modes
@@ -621,34 +656,6 @@ class BankIntegrator:
             exc.mode, exc.mode_name = 0, self.names[0]
             raise exc
         return out[:k], out_mu[:k]
-
-    def _bank_segments(self, segments, decimation, out, out_mu):
-        """The bank kernel over ``(v, force, n_steps)`` segments, samples one after the other."""
-        self._check_out(out, out_mu)
-        n = self.n_modes
-        self._plan(decimation)
-        k = 0
-        for v, force, n_steps in segments:
-            if n_steps < 0 or n_steps % decimation:
-                raise ValueError(f"a bank of {n} modes advances whole output samples: n_steps "
-                                 f"({n_steps}) must be a non-negative multiple of decimation "
-                                 f"({decimation})")
-            k_seg, samples, status, mode = self._kernel(
-                self._s, self._s0, self._lane_k, self._pvs, self._hs, self._ns, float(v),
-                float(force), n_steps // decimation, out[k:], out_mu[k:])
-            k += k_seg
-            done = samples * decimation
-            self.steps += done
-            self.time_s += done * self._dt
-            if status:
-                exc = DivergenceError(f"mode {self.names[mode]} (index {mode}) became non-finite "
-                                      f"within the sample after t = {self.time_s:.6g} s "
-                                      f"(v = {v:g} m/s, F = {force:g} N)",
-                                      result=(out[:k], out_mu[:k]))
-                exc.mode, exc.mode_name = int(mode), self.names[mode]
-                raise exc
-        return out[:k], out_mu[:k]
-
 
 @dataclass
 class BankResult:

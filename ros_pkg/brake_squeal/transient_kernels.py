@@ -6,7 +6,7 @@ right-hand side :func:`rhs` (the kernels' own code), the single-mode kernel
 with its step table kept between calls), its step (:func:`_flat_step`: classic RK4 as one
 affine map per step, its table per segment), its parallel ensemble
 :func:`rk4_ensemble` (independent members over numba's threads), the vectorised bank kernels
-(:func:`bank_kernel`: all modes of a bank as SIMD lanes) and their loading (:func:`warm_up`,
+(:func:`bank_segments_kernel`: all modes of a bank as SIMD lanes, over segments of constant inputs) and their loading (:func:`warm_up`,
 :func:`warm_up_bank`). The integrator objects are :mod:`brake_squeal.integrators`, the drivers
 :mod:`brake_squeal.transient`.
 May import: ``friction``, numba, numpy; no ROS, no MCAP.
@@ -31,7 +31,7 @@ import numpy as np
 from brake_squeal.friction import FrictionLaw
 
 __all__ = ["PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_blocks", "rk4_ensemble",
-           "bank_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS", "TABLE_ROWS"]
+           "bank_segments_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS", "TABLE_ROWS"]
 
 #: |state| above this counts as diverged [m or m/s].
 _BLOWUP = 1e6
@@ -681,20 +681,39 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
     return n_out, n_samples, 0, -1
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
-def _rk4_bank_paper(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
-    """Bank kernel for the 'paper' friction law (no tanh: the lane loop vectorises)."""
-    return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, False)
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _rk4_bank_segments_run(lanes, segs, out, out_mu, signed):
+    """:func:`_rk4_bank_run` over segments one after the other in one call: ``segs`` =
+    (seg_v [m/s], seg_f [N], seg_samples), each (n_seg,); the samples of all of them written
+    one after the other (the arithmetic of one call per segment). Returns (samples written,
+    segments completed, samples done in the segment that stopped, status, mode)."""
+    seg_v, seg_f, seg_samples = segs
+    k = 0
+    for g in range(seg_v.shape[0]):
+        n_out, done, status, mode = _rk4_bank_run(lanes, (seg_v[g], seg_f[g], seg_samples[g]),
+                                                  out[k:], out_mu[k:], signed)
+        k += n_out
+        if status:
+            return k, g, done, status, mode
+    return k, seg_v.shape[0], 0, 0, -1
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH_BANK)
-def _rk4_bank_signed(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu):
-    """Bank kernel for the 'signed' friction law (libm tanh per lane: not vectorised)."""
-    return _rk4_bank_run((s, s0, lane_k, pvs, hs, ns), (v, force, n_samples), out, out_mu, True)
+def _rk4_bank_segments_paper(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu):
+    """Bank segments for the 'paper' friction law."""
+    return _rk4_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
+                                  out_mu, False)
 
 
-def bank_kernel(law):
-    """The bank kernel of a friction law.
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
+def _rk4_bank_segments_signed(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu):
+    """Bank segments for the 'signed' friction law."""
+    return _rk4_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
+                                  out_mu, True)
+
+
+def bank_segments_kernel(law):
+    """The bank kernel of a friction law over segments of constant inputs, one call.
 
     Parameters
     ----------
@@ -703,15 +722,18 @@ def bank_kernel(law):
     Returns
     -------
     callable
-        ``kernel(s, s0, lane_k, pvs, hs, ns, v, force, n_samples, out, out_mu)
-        -> (samples written, samples done, status, mode)``: lanes' states ``s`` (4, L)
-        advanced in place, scratch ``s0`` (4, L) and ``lane_k`` (:data:`LANE_CONSTANTS`, L),
-        parameter vectors ``pvs`` (L, 14), per lane ``hs`` (L,) steps [s] and ``ns`` (L,)
-        steps per output sample (0: a padding lane), inputs v [m/s] and F [N],
-        ``n_samples`` output samples into ``out`` (m, n_modes, 4) and ``out_mu``
-        (m, n_modes); status 1 and ``mode`` the first mode that diverged.
+        ``kernel(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu)
+        -> (samples written, segments completed, samples done in the segment that stopped,
+        status, mode)``: for each segment ``(seg_v[g] [m/s], seg_f[g] [N], seg_samples[g]
+        output samples)`` in turn, the lanes' states ``s`` (4, L) advanced in place (scratch
+        ``s0`` (4, L) and ``lane_k`` (:data:`LANE_CONSTANTS`, L), parameter vectors ``pvs``
+        (L, 14), per lane ``hs`` (L,) steps [s] and ``ns`` (L,) steps per output sample, 0: a
+        padding lane) (arrays (n_seg,): float64, float64, int64),
+        the samples one after the other in ``out``/``out_mu``; it stops at the first segment
+        with status 1 (a mode diverged: ``mode``).
     """
-    return _rk4_bank_signed if FrictionLaw(law) is FrictionLaw.SIGNED else _rk4_bank_paper
+    return (_rk4_bank_segments_signed if FrictionLaw(law) is FrictionLaw.SIGNED
+            else _rk4_bank_segments_paper)
 
 
 def warm_up_bank(friction_law=None):
@@ -728,6 +750,6 @@ def warm_up_bank(friction_law=None):
     n = BANK_LANES
     for law in laws:
         ns = np.zeros(n, dtype=np.int64)
-        bank_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)),
-                         np.ones((n, 14)), np.zeros(n), ns, 0.0, 0.0, 0,
-                         np.empty((1, 2, 4)), np.empty((1, 2)))
+        bank_segments_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)),
+                                  np.ones((n, 14)), np.zeros(n), ns, np.zeros(1), np.zeros(1),
+                                  np.zeros(1, dtype=np.int64), np.empty((1, 2, 4)), np.empty((1, 2)))
