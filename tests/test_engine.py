@@ -250,19 +250,25 @@ def test_one_encoder_for_the_node_and_resimulate():
     assert n_flags >= 1
 
 
-@pytest.mark.parametrize("modes", [1, 3, "diverging"])
-def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
+@pytest.mark.parametrize("modes,rejects", [(1, False), (3, False), ("diverging", False), (1, True)])
+def test_run_in_batches_gives_the_messages_of_step_per_tick(modes, rejects, monkeypatch):
     """:func:`sim.outputs.run` (resimulate's batches of steps through ``Engine.run``) gives,
     step for step, the messages :func:`sim.outputs.step` gives one tick at a time: the same
     bytes (two paths in the same run), for one mode and a bank, batches of any length, a
     speed sweep through the squeal range (flag changes, window summaries refreshed inside
     batches), a silent input (STALE), a clock that jumps back (stepped one at a time) and
-    a mode that diverges again and again (mu = 0.9 without slope: restarts from rest)."""
+    a mode that diverges again and again (mu = 0.9 without slope: restarts from rest).
+    Clean batches take their samples in one pass (``Engine._accepted_runs``); with
+    rejected samples (negative pressures, stamps that go back, another joint layout) in
+    some batches those take them one by one, and the counters agree as well."""
     from banktools import make_bank
     from brake_squeal.sim.outputs import run, step
     bank = {1: ModelParams(), 3: make_bank(),
             "diverging": ModelParams().replace(mu_s=0.9, mu_k=0.0)}[modes]
     one, batched = Engine(bank, NodeConfig()), Engine(bank, NodeConfig())
+    one_pass = []
+    monkeypatch.setattr(batched, "_assess_runs", lambda *a, f=batched._assess_runs: (
+        one_pass.append(a[2]), f(*a))[1])
     ticks, samples, ends = [], [], []
     for k in range(900):
         now = (1_000 + 2 * k - (1_000 if k >= 700 else 0)) * MS      # jumps back at k = 700
@@ -270,6 +276,9 @@ def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
         if not 300 <= k < 400:                                       # the wheel silent a while
             samples.append(wheel(now, v / 0.1))
         samples.append(pressure(now, 1e6))
+        if rejects and k in (10, 150, 205):
+            samples += [pressure(now, -1.0), wheel(now - 50 * MS, v / 0.1),
+                        wheel(now, v / 0.1, name="other")]
         ticks.append(now)
         ends.append(len(samples))
     want, a = [], 0
@@ -284,6 +293,8 @@ def test_run_in_batches_gives_the_messages_of_step_per_tick(modes):
         i += n
     assert i == len(ticks) and len(got) == len(want)
     assert got == want
+    assert len(one_pass) >= (300 if rejects else 600)      # the batches before the clock jump
+    assert one.in_pressure.rejected_total == (3 if rejects else 0)
     kinds = {m.key for msgs in want for m in msgs}
     assert kinds == {"vibration", "risk", "squeal"}
     assert (one.divergences > 1) == (modes == "diverging")

@@ -74,3 +74,64 @@ def test_any_parameter_update_is_validated(name, value):
     for k in range(5):
         now += 2 * MS
         _check(e.tick(now, [_raw(("pressure", now, 1e6)), _raw(("wheel", now, ["w"], [25.0]))]))
+
+
+_stamped = st.one_of(st.integers(1, (2**31 - 1) * 10**9), st.integers(1, 10**10), stamp)
+_finite_or_not = st.one_of(st.floats(-10.0, 200.0), st.floats(-10.0, 200.0), any_float)
+_uniform_runs = st.one_of(
+    st.tuples(st.just("pressure"), st.just(()), st.lists(st.tuples(_stamped, _finite_or_not, st.floats(0, 1)),
+                                                         min_size=1, max_size=8)),
+    st.tuples(st.just("wheel"), st.lists(st.sampled_from(["wheel", "hub", ""]), max_size=3),
+              st.lists(st.tuples(_stamped, _finite_or_not, st.floats(-5, 5)), min_size=1, max_size=8)))
+
+
+@_settings
+@given(st.one_of(_uniform_runs, _uniform_runs, st.lists(sample, min_size=1, max_size=8)),
+       st.sampled_from(["", "wheel"]), st.one_of(st.none(), st.just(1), stamp), st.booleans())
+def test_one_pass_take_is_the_take_in_turn(run, joint, last_stamp, in_order):
+    """``InputTrack.all_accepted`` + ``hold_run`` (resimulate's one pass over a batch's
+    samples) against ``take`` of each sample in turn: whenever the one pass answers, every
+    take accepts and holds the value and stamp it said, and ``hold_run`` leaves the track
+    as the takes do (counters, value, times: exact, same run); for payloads of one layout,
+    stamped and all accepted, it does answer. Layouts of one kind: a pressure run
+    (values and variances differ), a JointState run with the same names (velocity, position
+    and effort arrays of the names' length) and mixed samples of any layout."""
+    from brake_squeal.sim.inputs import PressureInput, WheelInput
+    config = NodeConfig(wheel_joint=joint)
+    if isinstance(run, tuple):
+        key, names, rows = run
+        if in_order:                                  # stamps in order (a recording's usual)
+            rows = sorted(rows)
+        if key == "pressure":
+            raws = [pack_fluid_pressure(*divmod(t, 10**9), pa, var) for t, pa, var in rows]
+        else:
+            from cdrtools import encode
+            raws = [encode("sensor_msgs/msg/JointState", {
+                "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}}, "name": names,
+                "position": [p] * len(names), "velocity": [w] * len(names),
+                "effort": [p + w] * len(names)}) for t, w, p in rows]
+        stamps = [t for t, *_ in rows]
+    else:
+        key = run[0][0]
+        raws = [_raw(s)[1] for s in run if s[0] == key]
+        stamps = None
+    kind = PressureInput if key == "pressure" else WheelInput
+    tracks = [kind("t") for _ in range(3)]
+    for t in tracks:
+        t.last_stamp_ns = last_stamp
+    got = tracks[0].all_accepted(raws, config)
+    now = 5 * 10**18
+    taken = [tracks[1].take(r, now, config) for r in raws]
+    if got is not None:
+        assert all(taken)
+        s_got, v_got = got
+        assert repr(v_got[-1].item()) == repr(tracks[1].value)
+        assert int(s_got[-1]) == tracks[1].last_stamp_ns
+        tracks[2].hold_run(len(raws), v_got[-1].item(), int(s_got[-1]), now)
+        assert vars(tracks[2]) == vars(tracks[1])
+        for r, t_k, v_k in zip(raws, s_got.tolist(), v_got.tolist()):    # each one as its take
+            stamp_k, *rest = kind.parse(r, config)
+            assert t_k == stamp_k and repr(v_k) == repr(kind.select(*rest, config))
+    elif stamps is not None and all(taken) and min(stamps) > 0:
+        assert False, "one layout, stamped, all accepted: the one pass should answer"
+    assert vars(tracks[0])["received"] == 0                   # read-only

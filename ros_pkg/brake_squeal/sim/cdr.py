@@ -3,8 +3,10 @@
 Owns: packing the outputs (VibrationState, SquealRisk, Bool, MeasuredNoise) and the
 bench's and the virtual rig's inputs, and parsing the inputs (FluidPressure, JointState,
 Temperature, audio_common's AudioDataStamped and AudioInfo), as serialized CDR; and
-:func:`pack_states`, the VibrationStates of many steps at once (``resimulate``).
-May import: nothing of the package (``struct``; numpy in :func:`pack_states` only).
+:func:`pack_states`, the VibrationStates of many steps at once, and :func:`uniform_f64`, the
+stamps and values of many inputs at once (``resimulate``).
+May import: nothing of the package (``struct``; numpy in :func:`pack_states` and
+:func:`uniform_f64` only).
 
 rclpy's Python <-> C message conversion costs 15-25 us per message; at 2 kHz of
 input and 1 kHz of output that alone would eat the CPU budget. The hot topics
@@ -19,7 +21,8 @@ import functools
 import struct
 
 __all__ = ["pack_vibration", "pack_squeal_risk", "pack_state", "pack_states", "pack_risk", "pack_bool", "pack_fluid_pressure",
-           "pack_joint_state", "parse_fluid_pressure", "parse_joint_state", "pack_temperature",
+           "pack_joint_state", "parse_fluid_pressure", "fluid_pressure_offset", "parse_joint_state",
+           "joint_state_layout", "uniform_f64", "pack_temperature",
            "parse_temperature", "pack_audio_data_stamped", "parse_audio_data_stamped", "pack_audio_info",
            "parse_audio_info", "pack_measured_noise", "MEASURED_FLOAT_FIELDS", "CdrError"]
 
@@ -189,6 +192,13 @@ def parse_fluid_pressure(b):
     return _parse_stamped_f64(b, "FluidPressure")
 
 
+def fluid_pressure_offset(b):
+    """Offset of a serialized FluidPressure's ``fluid_pressure`` (``variance`` follows it);
+    raises CdrError as :func:`parse_fluid_pressure`."""
+    parse_fluid_pressure(b)
+    return 4 + ((19 + _HDR.unpack_from(b, 4)[2]) & ~7)
+
+
 def _f64_seq(b, off):
     off = _align(off, 4)
     n = _U32.unpack_from(b, off)[0]
@@ -201,8 +211,27 @@ def _f64_seq(b, off):
     return off, n, end
 
 
-def parse_joint_state(b, want_names):
-    """(stamp [ns], names or None, velocity list) from serialized sensor_msgs/JointState."""
+def joint_state_layout(b, want_names):
+    """Where a serialized sensor_msgs/JointState's arrays are.
+
+    Parameters
+    ----------
+    b : bytes
+        Serialized JointState (CDR little endian).
+    want_names : bool
+        Decode the joint names (else only their count).
+
+    Returns
+    -------
+    (int, list of str or int, tuple of (int, int))
+        Stamp [ns], the names (or their count), and the (offset, length) of the position,
+        velocity and effort float64 arrays in ``b``.
+
+    Raises
+    ------
+    CdrError
+        Not a JointState the fast path takes (big endian, truncated).
+    """
     size = len(b)
     if size < 16 or b[0] != 0 or b[1] != 1:
         raise ValueError("not CDR little endian")
@@ -221,8 +250,8 @@ def parse_joint_state(b, want_names):
         off += ln
         if off > size:
             raise ValueError("truncated name")
-    vo = nv = 0
-    for k in range(3):                       # position, velocity, effort: float64[]
+    arrays = []
+    for _k in range(3):                      # position, velocity, effort: float64[]
         off = (off + 3) & ~3
         if off + 4 > size:
             raise struct.error("truncated sequence")
@@ -230,18 +259,62 @@ def parse_joint_state(b, want_names):
         off += 4
         if m:
             off = 4 + ((off + 3) & ~7)       # 8-aligned relative to offset 4
-        if k == 1:
-            vo, nv = off, m
+        arrays.append((off, m))
         off += 8 * m
         if off > size:   # rclpy/RMW buffers may carry trailing padding, never less
             raise ValueError("truncated sequence")
+    return sec * 1_000_000_000 + nsec, (names if want_names else n), tuple(arrays)
+
+
+def parse_joint_state(b, want_names):
+    """(stamp [ns], names or their count, velocity tuple [rad/s]) from serialized
+    sensor_msgs/JointState (:func:`joint_state_layout`)."""
+    stamp, names, arrays = joint_state_layout(b, want_names)
+    vo, nv = arrays[1]
     if nv == 1:                              # one joint (the wheel): no format string to build
         vel = _F64.unpack_from(b, vo)
     else:
         vel = struct.unpack_from(f"<{nv}d", b, vo) if nv else ()
-    return sec * 1_000_000_000 + nsec, (names if want_names else n), vel
+    return stamp, names, vel
 
 
+def uniform_f64(raws, regions, column):
+    """The stamps and one float64 of many payloads laid out as the first, in one pass.
+
+    The payloads qualify when every one has the first's length and its bytes outside the
+    header stamp (bytes 4-12) and the float64 ``regions``: then each parses as the first,
+    with its own stamp and values (what the scalar parsers give, exactly).
+
+    Parameters
+    ----------
+    raws : sequence of bytes, length m >= 1
+        Serialized messages.
+    regions : sequence of (int, int)
+        (offset, count) of the float64 arrays in the first payload that may differ.
+    column : int
+        Offset of the float64 to return.
+
+    Returns
+    -------
+    (ndarray of int64, shape (m,), ndarray of float64, shape (m,)) or None
+        Stamps [ns] and the values at ``column``; None when the payloads do not qualify.
+    """
+    import numpy as np
+    size = len(raws[0])
+    if size < 16 or any(len(r) != size for r in raws):
+        return None
+    buf = b"".join(raws)
+    a = np.frombuffer(buf, np.uint8).reshape(len(raws), size)
+    fixed = np.ones(size, bool)
+    fixed[4:12] = False
+    for off, n in regions:
+        fixed[off:off + 8 * n] = False
+    if len(raws) > 1 and not (a[1:, fixed] == a[0, fixed]).all():
+        return None
+    rec = np.frombuffer(buf, np.dtype({"names": ["sec", "nsec", "v"], "formats": ["<i4", "<u4", "<f8"],
+                                       "offsets": [4, 8, column], "itemsize": size}))
+    stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nsec"].astype(np.int64)
+    return stamps, rec["v"].astype(np.float64)
 
 
 def pack_state(stamp_ns, values, mode_values=((), (), ())):

@@ -713,6 +713,51 @@ class Engine(_StateIntegration, _Snapshots):
                     force = track.model_value(track.value, config)
                 else:
                     speed = track.model_value(track.value, config)
+        self._assessed(now_ns, accepted, speed, force, out)
+
+    def _assess_runs(self, now_ns, runs, i, out):
+        """:meth:`_assess` of tick ``i`` of :meth:`run` from its :meth:`_accepted_runs`:
+        every sample accepted, each input holding its last."""
+        self._rebase(now_ns)
+        config, accepted = self.config, 0
+        speed, force = self.speed, self.force
+        for track, counts, values, stamps in runs:
+            c = counts[i]
+            if c:
+                track.hold_run(c, values[i], stamps[i], now_ns)
+                accepted += c
+                if track is self.in_pressure:
+                    force = track.model_value(values[i], config)
+                else:
+                    speed = track.model_value(values[i], config)
+        self._assessed(now_ns, accepted, speed, force, out)
+
+    def _accepted_runs(self, samples, ends):
+        """When every sample of a :meth:`run` would be accepted (``InputTrack.all_accepted``
+        of each input's samples), per input its track and, per tick, how many of its
+        samples the tick takes, the last one's value and stamp (lists, length n ticks);
+        else None (the ticks take their samples one by one)."""
+        keys = [k for k, _raw in samples]
+        if not keys or not set(keys) <= self.tracks.keys():
+            return None
+        ends = np.asarray(ends, dtype=np.int64)
+        runs = []
+        for key in sorted(set(keys)):
+            track = self.tracks[key]
+            pos = np.flatnonzero(np.array([k == key for k in keys]))
+            got = track.all_accepted([samples[j][1] for j in pos], self.config)
+            if got is None:
+                return None
+            stamps, values = got
+            upto = np.searchsorted(pos, ends)               # samples of the input before each end
+            last = np.maximum(upto - 1, 0)
+            runs.append((track, np.diff(upto, prepend=0).tolist(), values[last].tolist(),
+                         stamps[last].tolist()))
+        return runs
+
+    def _assessed(self, now_ns, accepted, speed, force, out):
+        """The assessment of a tick that took ``accepted`` samples and holds ``speed`` [m/s]
+        and ``force`` [N] (the end of :meth:`_assess`)."""
         out.accepted = accepted
         risk = self.risk
         if accepted:
@@ -784,7 +829,9 @@ class Engine(_StateIntegration, _Snapshots):
         The outputs are those of :meth:`tick` at each ``ticks_ns[i]`` in turn, taking
         ``samples[ends[i-1]:ends[i]]`` (from 0 for the first), message for message; the
         work is batched: the samples are taken and assessed tick by tick (the assessment
-        needs the inputs only), then the simulated time of all the ticks is integrated in
+        needs the inputs only; when every sample would be accepted, as in a clean
+        recording, each input's samples are decoded and checked in one pass,
+        :meth:`_accepted_runs`, and each tick holds its last), then the simulated time of all the ticks is integrated in
         one kernel call over the stretches of held inputs, and the window summaries and the
         states of all the ticks are computed together (:meth:`_integrate_ticks`, the
         integration of :meth:`advance` as well). Clock times that do not increase (or a
@@ -811,11 +858,14 @@ class Engine(_StateIntegration, _Snapshots):
         batch = n > 0 and ticks[0] > 0 and all(b > a for a, b in zip(ticks, ticks[1:])) and (
             self._origin_ns is None or ticks[0] >= self.sim_ns - CLOCK_JUMP_NS)
         blocks, a = [], 0
+        runs = self._accepted_runs(samples, ends) if batch else None
         with self._changing():
             for i, now in enumerate(ticks):
                 held.append((self.speed, self.force))
                 out = TickOutputs()
-                if now > 0:                         # assess (what assess does, in this change)
+                if runs is not None:                # every sample accepted: in one pass
+                    self._assess_runs(now, runs, i, out)
+                elif now > 0:                       # assess (what assess does, in this change)
                     self._assess(now, samples[a:ends[i]], out)
                 outs.append(out)
                 a = ends[i]

@@ -9,14 +9,20 @@ struct fast path of :mod:`brake_squeal.sim.cdr`, with a full decoder handed in
 for anything else (the node passes rclpy's, ``resimulate`` the MCAP one). The public
 read-only view of a payload, :meth:`InputTrack.parse` (fast path) and
 :meth:`InputTrack.peek` (the value it would hold), is what both the take and the
-engine's wake-on-input check (``Engine.moves``) use.
+engine's wake-on-input check (``Engine.moves``) use. For a driver with many samples at once
+(``resimulate``), :meth:`InputTrack.all_accepted` tells in one pass whether taking them in
+turn would accept every one, and :meth:`InputTrack.hold_run` then counts and holds a run of
+them as :meth:`InputTrack.take` would one by one.
 
 May import: ``sim.cdr``, the core (``temperature``); no ROS, no MCAP.
 """
 
 import math
 
-from brake_squeal.sim.cdr import CdrError, parse_fluid_pressure, parse_joint_state, parse_temperature
+import numpy as np
+
+from brake_squeal.sim.cdr import (CdrError, fluid_pressure_offset, joint_state_layout, parse_fluid_pressure,
+                                  parse_joint_state, parse_temperature, uniform_f64)
 from brake_squeal.temperature import TEMPERATURE_RANGE_C
 
 __all__ = ["InputTrack", "PressureInput", "WheelInput", "TemperatureInput", "STAMP_RESYNC_NS",
@@ -124,6 +130,62 @@ class InputTrack:
                 return self.reject("undecodable")
         return self.accept(*decoded, now, config)
 
+    def all_accepted(self, raws, config):
+        """Whether :meth:`take` of ``raws`` in turn, from now on, would accept every one; and
+        what each would hold. Read-only (nothing is counted or held).
+
+        It answers only for the common case, in one pass: payloads laid out byte for byte
+        as the first apart from their stamps and values (:func:`~brake_squeal.sim.cdr.uniform_f64`),
+        every value good, the stamps positive and never going back (nor behind the last
+        one taken). Anything else is None, and the caller takes the samples one by one.
+
+        Parameters
+        ----------
+        raws : sequence of bytes
+            Serialized samples, in arrival order.
+        config : NodeConfig
+
+        Returns
+        -------
+        (ndarray of int64, shape (m,), ndarray of float64, shape (m,)) or None
+            Each sample's stamp [ns] and the value :meth:`take` would hold (Pa, rad/s, degC).
+        """
+        if not raws:
+            return None
+        try:
+            got = self._uniform(raws, config)
+        except CdrError:
+            return None
+        if got is None:
+            return None
+        stamps, values = got
+        if not (np.isfinite(values).all() and self._good(values, config).all()):
+            return None
+        if stamps[0] <= 0 or (len(stamps) > 1 and (np.diff(stamps) < 0).any()):
+            return None
+        if self.last_stamp_ns is not None and stamps[0] < self.last_stamp_ns:
+            return None
+        return stamps, values
+
+    @staticmethod
+    def _uniform(raws, config):
+        """(stamps [ns], held values) of payloads laid out as the first, else None (a kind
+        without the one-pass path answers None)."""
+        return None
+
+    @staticmethod
+    def _good(values, config):
+        """bool array: which finite held values :meth:`accept` takes."""
+        raise NotImplementedError
+
+    def hold_run(self, count, value, stamp, now):
+        """Count and hold ``count`` samples that :meth:`all_accepted` passed, the last of them
+        with ``value`` and ``stamp`` [ns], taken at ``now`` [ns]: what :meth:`take` of each
+        in turn does."""
+        self.received += count
+        self.accepted += count
+        self.value, self.last_accept_ns, self.last_stamp_ns = value, now, stamp
+
     def peek(self, raw, config):
         """The value a serialized sample carries, before any check; nothing is counted.
 
@@ -210,6 +272,16 @@ class PressureInput(InputTrack):
         return parse_fluid_pressure(raw)
 
     @staticmethod
+    def _uniform(raws, config):
+        off = fluid_pressure_offset(raws[0])
+        return uniform_f64(raws, [(off, 2)], off)          # fluid_pressure, variance
+
+    @staticmethod
+    def _good(pa, config):
+        """Which pressures [Pa] :meth:`accept` takes (finite ones)."""
+        return (pa >= 0.0) & (pa <= config.max_pressure)
+
+    @staticmethod
     def select(pa, config):
         """The pressure [Pa] of a decoded sample (it always carries one)."""
         return pa
@@ -290,6 +362,20 @@ class WheelInput(InputTrack):
         """``(stamp_ns, names, velocities [rad/s])`` of a serialized JointState (see
         :meth:`InputTrack.parse`; ``names`` is the count when ``wheel_joint`` is empty)."""
         return parse_joint_state(raw, bool(config.wheel_joint))
+
+    @classmethod
+    def _uniform(cls, raws, config):
+        _stamp, names, arrays = joint_state_layout(raws[0], bool(config.wheel_joint))
+        vo, nv = arrays[1]
+        i = cls.joint_index(names, range(nv), config)[0]
+        if i is None:
+            return None
+        return uniform_f64(raws, arrays, vo + 8 * i)
+
+    @classmethod
+    def _good(cls, w, config):
+        """Which wheel speeds [rad/s] :meth:`accept` takes (finite ones)."""
+        return np.abs(cls.model_value(w, config)) <= config.max_sliding_speed
 
     @staticmethod
     def model_value(w, config):
