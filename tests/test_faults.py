@@ -191,9 +191,13 @@ class PublisherDies:
                                          "-p", f"diagnostic_period:={self.period}"])
         lis = b1 = b2 = None
         try:
-            lis = ft.listener(DOMAIN_PUB_DIES, duration=40, vib=False, inputs=True,
+            lis = ft.listener(DOMAIN_PUB_DIES, duration=90, vib=False, inputs=True,
                               stop_file=str(stop))
-            b1 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "60", quiet=False)
+            # each bench starts once the node and the listener both take its inputs (a CI run
+            # saw the second bench's 3 s pass before the listener matched it: no new sample)
+            matched = ("--min-subscribers", "2", "--wait", "20")
+            b1 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "60", *matched,
+                          quiet=False)
             # the node may be matched to the bench seconds after the bench to the node: wait
             # for the node's first assessment of the bench's inputs, then 1.5 s as normal
             assert lis.wait_for("live", 30.0), lis.text()
@@ -204,7 +208,8 @@ class PublisherDies:
             assert b1.kill() == -signal.SIGKILL
             time.sleep(1.5)
             self.t_restart = time.monotonic()
-            b2 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "3", quiet=False)
+            b2 = ft.bench(DOMAIN_PUB_DIES, "--profile", "dwell", "--duration", "3", *matched,
+                          quiet=False)
             assert b2.proc.wait(timeout=30) == 0, b2.text()
             self.t_b2_done = time.monotonic()
             time.sleep(0.2)
