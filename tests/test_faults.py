@@ -307,7 +307,12 @@ def test_publisher_dies_goes_stale_after_input_timeout_never_before(publisher_di
     assert "no valid sample for" in s.stale[0]["status"][IN_P]["message"]
     d_risk = (s.stale_risk[0]["stamp"] - s.st_last) * 1e-9
     d_diag = (s.stale[0]["stamp"] - s.st_last) * 1e-9
-    node_slack = rostools.slack(s.mono(s.st_last) - 0.1, s.mono(s.stale[0]["stamp"]), hops=2)
+    # the machine's hold-ups (the probe) and the node's own (a gap in its 50 Hz assessments,
+    # in its stamps: seen once under a busy core, 0.7 s right after the kill; a node that
+    # assessed on time but not STALE leaves no gap and still fails)
+    own = [([s.mono(r["stamp"]) for r in s.risk], 0.02)]
+    node_slack = rostools.slack(s.mono(s.st_last) - 0.1, s.mono(s.stale[0]["stamp"]), hops=2,
+                                streams=own)
     assert s.timeout <= d_risk <= s.timeout + 0.02 + TICK + node_slack, \
         (d_risk, node_slack, s.timeline(s.t_last))
     t_diag = s.mono(s.stale[0]["stamp"])
