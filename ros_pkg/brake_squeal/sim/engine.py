@@ -56,6 +56,7 @@ May import: the core (``assessment``, ``bank``, ``errors``, ``transient``), ``si
 ``sim.topics``, ``sim.window``; no ROS, no MCAP.
 """
 
+import contextlib
 import math
 import threading
 import time
@@ -236,27 +237,24 @@ class _Change:
     ``__enter__``/``__exit__`` pair kept by the engine (two calls per change, where a
     generator-based context manager makes six: the node makes two changes per step)."""
 
-    __slots__ = ("engine", "nested")
+    __slots__ = ("engine",)
 
     def __init__(self, engine):
         self.engine = engine
-        self.nested = False
 
     def __enter__(self):
         e = self.engine
-        if e._writer == threading.get_ident():      # nested (configure inside a change)
-            self.nested = True
-            return
         e._writer = threading.get_ident()
         e._seq += 1
 
     def __exit__(self, *exc):
-        if self.nested:
-            self.nested = False
-            return
         e = self.engine
         e._seq += 1
         e._writer = None
+
+
+#: A change inside a change of the same thread is part of it: nothing to mark.
+_NESTED_CHANGE = contextlib.nullcontext()
 
 
 class _Snapshots:
@@ -267,10 +265,8 @@ class _Snapshots:
         """Marks a change of the engine's state (half a step, a reconfiguration) for
         :meth:`stats` (``with self._changing():``; a change inside a change of the same
         thread is part of it)."""
-        if self._writer == threading.get_ident():      # nested: a context of its own
-            change = _Change(self)
-            change.nested = True
-            return change
+        if self._writer == threading.get_ident():      # nested (configure inside a change)
+            return _NESTED_CHANGE
         return self._change
 
     def stats(self, now_ns):
@@ -709,28 +705,29 @@ class Engine(_StateIntegration, _Snapshots):
             track = self.tracks[key]
             if track.take(raw, now_ns, config):
                 accepted += 1
-                if track is self.in_pressure:
-                    force = track.model_value(track.value, config)
-                else:
-                    speed = track.model_value(track.value, config)
+                speed, force = self._holding(track, track.value, speed, force)
         self._assessed(now_ns, accepted, speed, force, out)
 
     def _assess_runs(self, now_ns, runs, i, out):
         """:meth:`_assess` of tick ``i`` of :meth:`run` from its :meth:`_accepted_runs`:
         every sample accepted, each input holding its last."""
         self._rebase(now_ns)
-        config, accepted = self.config, 0
+        accepted = 0
         speed, force = self.speed, self.force
         for track, counts, values, stamps in runs:
             c = counts[i]
             if c:
                 track.hold_run(c, values[i], stamps[i], now_ns)
                 accepted += c
-                if track is self.in_pressure:
-                    force = track.model_value(values[i], config)
-                else:
-                    speed = track.model_value(values[i], config)
+                speed, force = self._holding(track, values[i], speed, force)
         self._assessed(now_ns, accepted, speed, force, out)
+
+    def _holding(self, track, value, speed, force):
+        """(speed [m/s], force [N]) once ``track`` holds ``value``: a pressure [Pa] sets the
+        brake force, a wheel speed [rad/s] the sliding speed."""
+        if track is self.in_pressure:
+            return speed, track.model_value(value, self.config)
+        return track.model_value(value, self.config), force
 
     def _accepted_runs(self, samples, ends):
         """When every sample of a :meth:`run` would be accepted (``InputTrack.all_accepted``
@@ -917,10 +914,7 @@ class Engine(_StateIntegration, _Snapshots):
                 return True
             if value is None:
                 continue
-            if track is self.in_pressure:
-                force = track.model_value(value, config)
-            else:
-                speed = track.model_value(value, config)
+            speed, force = self._holding(track, value, speed, force)
             if moved(speed, force):
                 return True
         return False
