@@ -657,6 +657,7 @@ class BankIntegrator:
             raise exc
         return out[:k], out_mu[:k]
 
+
 @dataclass
 class BankResult:
     """Decimated output of a bank simulation (all modes on one sample grid).
