@@ -490,3 +490,30 @@ def test_one_window_summary_equals_the_many_window_path(n_modes, size):
             many = win.summaries_at(y, [end, end], 1000.0)
             assert np.array_equal(one[0], many[0]) and np.array_equal(one[0], many[1])
         win.push(y)
+
+
+def test_etd_integrator_in_the_engine():
+    """integrator=etd4: the engine runs ETD-RK4 (at 24 steps per period, 8 samples per
+    period as RK4's 40), whose window summary after 0.3 s agrees with RK4's at 40 steps per
+    period to RK4's own error there (peak and RMS 10 %, frequency 0.1 %; measured 0.9 %, 2.1 %,
+    0.02 %; ETD at 40 steps per period is 4.5 % off RK4 in RMS: the envelope beats);
+    switching the scheme at run time takes effect, and a bank of two modes refuses it."""
+    from brake_squeal.bank import Bank
+    from brake_squeal.errors import ParameterError
+    summaries = {}
+    for integ, spp in (("rk4", 40.0), ("etd4", 24.0)):
+        sink = Sink()
+        e = sink.engine(integrator=integ, steps_per_period=spp)
+        assert e.integrator.method.value == integ and e.sample_rate_hz == pytest.approx(
+            8 * e.integrator.frequencies_hz[0], rel=1e-9)
+        drive(sink, e, 300, 2.5)
+        summaries[integ] = e.window.summaries(e.sample_rate_hz)[0]
+    (pk_r, rms_r, f_r), (pk_e, rms_e, f_e) = summaries["rk4"], summaries["etd4"]
+    assert pk_e == pytest.approx(pk_r, rel=0.1) and rms_e == pytest.approx(rms_r, rel=0.1)
+    assert f_e == pytest.approx(f_r, rel=1e-3)
+    e = Sink().engine()
+    e.configure(ModelParams(), e.config.replace(integrator="etd4"))
+    assert e.integrator.method.value == "etd4"
+    two = Bank(("a", "b"), (ModelParams(), ModelParams(k1=2.3e9)))
+    with pytest.raises(ParameterError, match="runs one mode"):
+        Engine(two, NodeConfig().replace(integrator="etd4"))

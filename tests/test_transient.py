@@ -137,9 +137,9 @@ def _both_steps():
     from brake_squeal import transient_kernels as K
 
     @numba.njit
-    def both(pv, v, force, h, s, table, signed):
+    def both(pv, v, force, h, s, table, signed, scheme):
         k = K._coeffs(pv, v, force)
-        K._step_table(table, 0, 1, pv, h, k)
+        K._step_table(table, 0, 1, pv, h, k, scheme)
         f1, f2, f3, f4 = K._carried(table, 0, 1, s[0], s[1], s[2], s[3])
         a = K._rk4_step(k, h, s[0], s[1], s[2], s[3])
         if signed:
@@ -152,11 +152,11 @@ def _both_steps():
     return both
 
 
-def _one_step_both(p, v, force, h, s):
+def _one_step_both(p, v, force, h, s, scheme=0):
     from brake_squeal import transient_kernels as K
     return _both_steps()(K.param_vector(p), float(v), float(force), float(h),
                          np.asarray(s, dtype=float), np.full(K.TABLE_ROWS, np.nan),
-                         p.friction_law == "signed")
+                         p.friction_law == "signed", scheme)
 
 
 @pytest.mark.parametrize("law", ["paper", "signed"])
@@ -180,19 +180,137 @@ def test_flattened_step_is_rk4_to_rounding(paper, law, v, force):
     assert np.array_equal(b, scale)                       # h = 0: the identity, exactly
 
 
-def test_kept_table_is_the_fresh_one_bit_for_bit(paper):
+@pytest.mark.parametrize("scheme", [0, 1])
+def test_kept_table_is_the_fresh_one_bit_for_bit(paper, scheme):
     """rk4_blocks with its table kept across calls (and across inputs, rebuilt when the
-    parameters or the step change) gives rk4_segments' results bit for bit."""
+    parameters, the step, the scheme or, for ETD, the static mu (fade, direction) change)
+    gives rk4_segments' results bit for bit."""
     from brake_squeal import transient_kernels as K
     pv, dt = K.param_vector(paper), T.default_dt(paper)
     table = np.full(K.TABLE_ROWS, np.nan)
     for pv_i, dt_i, v, force in [(pv, dt, 2.5, 100.0), (pv, dt, 1.0, 60.0), (pv, dt * 0.5, 1.0, 60.0),
+                                 (pv, dt * 0.5, 0.004, 60.0), (pv, dt * 0.5, 1.0, 0.5),
                                  (K.param_vector(paper.replace(k1=2.2e9)), dt, -2.0, 100.0)]:
         runs = []
         for tab in (table, None):
             st, out, mu = np.zeros(4), np.empty((60, 4)), np.empty(60)
             args = (st, pv_i, dt_i, np.array([v]), np.array([force]), np.array([300]), 5, 0, out, mu)
-            r = K.rk4_blocks(*args, tab) if tab is not None else K.rk4_segments(*args)
+            r = K.rk4_blocks(*args, tab, scheme) if tab is not None else K.rk4_segments(*args, scheme)
             runs.append((r, st.copy(), out[:r[0]].copy(), mu[:r[0]].copy()))
         (ra, sa, oa, ma), (rb, sb, ob, mb) = runs
         assert ra == rb and np.array_equal(sa, sb) and np.array_equal(oa, ob) and np.array_equal(ma, mb)
+
+
+# ------------------------------------------------------------------ ETD-RK4 ('etd4')
+def _phi(z, k):
+    """phi_k(z) of a square matrix from one matrix exponential of the augmented block matrix
+    (independent of the kernel's Taylor series)."""
+    from scipy.linalg import expm
+    n = z.shape[0]
+    m = np.zeros(((k + 1) * n, (k + 1) * n))
+    m[:n, :n] = z
+    for j in range(k):
+        m[j * n:(j + 1) * n, (j + 1) * n:(j + 2) * n] = np.eye(n)
+    return expm(m)[:n, k * n:(k + 1) * n]
+
+
+def _linear_part(p, v, force):
+    """(L, b) with s' = L s + b the model at mu held at its static value (the paper law with
+    mu_k = 0, the fade and the direction included): exact columns of an affine map."""
+    lin = p.replace(mu_k=0.0, friction_law="paper")
+    b = T.rhs(lin, np.zeros(4), v, force)
+    return np.column_stack([T.rhs(lin, e, v, force) - b for e in np.eye(4)]), b
+
+
+def _etd_step_reference(p, v, force, h, s):
+    """One ETD-RK4 step (Cox & Matthews 2002, their eq. 26) in numpy: L from the model's
+    right-hand side at constant friction, the remainder G = rhs - L s from T.rhs."""
+    lm, _b = _linear_part(p, v, force)
+    g = lambda x: T.rhs(p, x, v, force) - lm @ x          # noqa: E731
+    e2, p1h = _phi(h * lm / 2, 0), _phi(h * lm / 2, 1)
+    e, p1, p2, p3 = (_phi(h * lm, k) for k in range(4))
+    a = e2 @ s + h / 2 * p1h @ g(s)
+    b = e2 @ s + h / 2 * p1h @ g(a)
+    c = e2 @ a + h / 2 * p1h @ (2 * g(b) - g(s))
+    return e @ s + h * ((p1 - 3 * p2 + 4 * p3) @ g(s) + 2 * (p2 - 2 * p3) @ (g(a) + g(b))
+                        + (4 * p3 - p2) @ g(c))
+
+
+@pytest.mark.parametrize("law", ["paper", "signed"])
+@pytest.mark.parametrize("v,force", [(2.5, 100.0), (-2.0, 100.0), (0.004, 100.0), (25.0, 100.0),
+                                     (3.0, 0.3), (0.0, 100.0)])
+def test_etd_step_is_etdrk4(paper, law, v, force):
+    """The kernel's ETD step (its table from a Taylor series of phi_0..phi_3 and affine forms,
+    run by the RK4 step's code) is an independent ETD-RK4 step (scipy's expm, T.rhs): equal
+    to 1e-12 of each component's scale (measured 7e-16: the phi series to ~1 ulp, the forms
+    rounded per entry), at the kinks' sides and both directions, for both laws; h = 0 is the
+    identity, exactly."""
+    p = paper.replace(friction_law=law)
+    h = T.default_dt(p, 24)
+    rng = np.random.default_rng(11)
+    scale = np.array([2e-5, 2e-5, 0.6, 0.6])
+    for _ in range(10):
+        s = rng.normal(size=4) * scale
+        _, b, carried, fresh = _one_step_both(p, v, force, h, s, scheme=1)
+        ref = _etd_step_reference(p, v, force, h, s)
+        assert np.all(np.abs(ref - b) <= 1e-12 * scale), (ref, b)
+        assert np.allclose(carried, fresh, rtol=1e-12, atol=1e-12 * np.abs(fresh).max())
+    _, b, _, _ = _one_step_both(p, v, force, 0.0, scale, scheme=1)
+    assert np.array_equal(b, scale)
+
+
+def test_etd_is_exact_for_the_linear_model(paper):
+    """mu_k = 0: the model is linear and ETD-RK4 is its exact solution at any step: 2000 steps
+    at 12 per period equal e^(Lt) s0 + t phi_1(Lt) b (one expm) to 1e-10 of the state's
+    scale (measured 4e-13: rounding over 2000 steps of a growing oscillation; RK4 at this step
+    is off by 20-40 %)."""
+    p = paper.replace(mu_k=0.0, mu_s=0.3)
+    v, force, n = 2.0, 100.0, 2000
+    s0 = np.array([1e-6, -3e-6, 0.2, -0.4])
+    dt = T.default_dt(p, 12)
+    r = T.simulate(p, v, force, duration=n * dt, dt=dt, initial=s0, method="etd4")
+    lm, b = _linear_part(p, v, force)
+    t = n * dt
+    exact = _phi(t * lm, 0) @ s0 + t * _phi(t * lm, 1) @ b
+    scale = np.abs(r.states).max(axis=0)
+    assert np.all(np.abs(r.final_state - exact) <= 1e-10 * scale), (r.final_state, exact)
+    rk4 = T.simulate(p, v, force, duration=n * dt, dt=dt, initial=s0)
+    assert np.abs(rk4.final_state - exact)[3] > 0.1 * scale[3]
+
+
+def test_etd_accuracy_against_dop853(paper):
+    """Max error of Y' over 0.05 s (into the limit cycle) against DOP853 at rtol 1e-10: ETD-RK4
+    at 24 steps per period is more accurate than RK4 at 40 (measured 0.22 % against 1.0 %),
+    at 40 steps per period 30x more (0.033 %)."""
+    def err(**kw):
+        r = T.simulate(paper, 2.5, duration=0.05, **kw)
+        ref = _reference(paper, 2.5, r.t[::5])
+        return np.abs(r.states[::5, 3] - ref[:, 3]).max() / np.abs(ref[:, 3]).max()
+    e24, e40, rk40 = err(steps_per_period=24, method="etd4"), err(method="etd4"), err()
+    assert e24 < 4e-3 and e40 < 7e-4
+    assert e24 < 0.5 * rk40 and e40 < rk40 / 10
+
+
+def test_etd_integrators_and_their_checks(paper):
+    """A bank of one and Integrator run ETD bit for bit alike; a bank of several modes, an
+    unknown method and fewer than 4 steps per period are refused; set_params keeps it."""
+    from brake_squeal.bank import Bank
+    it = T.Integrator(paper, steps_per_period=24, method="etd4")
+    bk = T.BankIntegrator(paper, 24, method="etd4")
+    a, _ = it.advance(3000, 2.5, 100.0, 3)
+    b, _ = bk.advance(3000, 2.5, 100.0, 3)
+    assert np.array_equal(a, b[:, 0, :])
+    c = T.simulate(paper, 2.5, duration=3000 * it.dt, dt=it.dt, decimation=3, method="etd4")
+    assert np.array_equal(a, c.states)
+    assert not np.array_equal(a, T.simulate(paper, 2.5, duration=3000 * it.dt, dt=it.dt,
+                                            decimation=3).states)
+    bk.set_params(paper.replace(k1=2.3e9))
+    assert bk.method is T.Method.ETD4
+    two = Bank(("a", "b"), (paper, paper.replace(k1=2.3e9)))
+    with pytest.raises(ParameterError, match="runs one mode"):
+        T.BankIntegrator(two, method="etd4")
+    with pytest.raises(ParameterError, match="integrator must be one of"):
+        T.Integrator(paper, method="euler")
+    with pytest.raises(ParameterError, match="at least 4 steps per period"):
+        T.Integrator(paper, dt=1.0 / (3.5 * T.reference_frequency_hz(paper)),
+                     method="etd4")

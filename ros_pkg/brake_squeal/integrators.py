@@ -11,10 +11,16 @@ and :class:`BankResult` (a bank, every mode on one sample grid). The compiled ke
 May import: ``bank``, ``cea``, ``errors``, ``friction``, ``model``, ``transient_kernels``,
 ``validation``, numpy; no ROS, no MCAP.
 
-Methods: classic RK4 (the paper's) at 40 steps per period of the coalescence
-frequency by default. RK4 damps the 7 kHz oscillation numerically by about
+Methods (:class:`Method`): classic RK4 (the paper's, the default) at 40 steps per period of
+the coalescence frequency by default. RK4 damps the 7 kHz oscillation numerically by about
 3 %/s at 40 steps/period (amplification |R(i w dt)| = 1 - (w dt)^6/144 per step);
 more steps per period cut that as the 6th power (80 steps/period: ~0.05 %/s).
+ETD-RK4 ('etd4', one mode only) takes the linear part, the mode coupling at the static mu
+included, exactly (its matrix exponential) and only the friction's slope and kinks
+numerically: at the same cost per step its error against DOP853 is 10-2000x RK4's, so
+24 steps per period (8 output samples per period at decimation 3) are more accurate than
+RK4's 40 (:func:`~brake_squeal.transient_kernels._step_base_etd`; ``scripts/bench``
+kernel section).
 
 A bank steps every mode at its own step on a common output-sample grid in one
 compiled call (:func:`~brake_squeal.transient_kernels.bank_segments_kernel`); a bank of one mode
@@ -31,12 +37,11 @@ import numpy as np
 from brake_squeal import cea, model
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError, ParameterError
-from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, TABLE_ROWS,
-                                           bank_segments_kernel,
-                                            param_vector, rk4_blocks)
+from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, SCHEMES, TABLE_ROWS,
+                                            bank_segments_kernel, param_vector, rk4_blocks)
 from brake_squeal.validation import check_positive, check_range
 
-__all__ = ["Method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "reference_frequency_hz",
+__all__ = ["Method", "method_scheme", "check_bank_method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "reference_frequency_hz",
            "default_dt", "initial_state", "reference_mode", "bank_default_dt", "SimResult",
            "BankResult", "Integrator", "BankIntegrator"]
 
@@ -45,9 +50,27 @@ DEFAULT_STEPS_PER_PERIOD = 40
 
 
 class Method(str, enum.Enum):
-    """Integration method."""
+    """Integration method (the single-mode kernel's scheme,
+    :data:`~brake_squeal.transient_kernels.SCHEMES`)."""
 
-    RK4 = "rk4"
+    RK4 = "rk4"     #: classic RK4 (the paper's; banks and ensembles always)
+    ETD4 = "etd4"   #: ETD-RK4, Cox & Matthews (2002): the linear part exact; one mode only
+
+
+def method_scheme(method, p, dt):
+    """The kernel's scheme code of ``method`` for mode ``p`` at step ``dt`` [s].
+
+    Raises
+    ------
+    ParameterError
+        An unknown method; ETD at fewer than 4 steps per reference period (where its
+        series of matrix functions is not kept accurate).
+    """
+    method = Method(method_value(method))
+    if method is Method.ETD4 and dt * reference_frequency_hz(p) > 0.25 * (1.0 + 1e-9):
+        raise ParameterError(f"method 'etd4' needs at least 4 steps per period of "
+                             f"{reference_frequency_hz(p):.6g} Hz, got dt = {dt:g} s")
+    return SCHEMES[method.value]
 
 
 class InitialState(str, enum.Enum):
@@ -56,6 +79,25 @@ class InitialState(str, enum.Enum):
     REST = "rest"                 #: X = Y = X' = Y' = 0 (the paper)
     EQUILIBRIUM = "equilibrium"   #: static equilibrium at mu(v), velocities 0
 
+
+
+def check_bank_method(bank, method):
+    """Raise ParameterError unless ``bank`` (Bank or ModelParams) can run ``method``: a bank of
+    several modes runs RK4 (its SIMD lanes), ETD-RK4 one mode."""
+    bank = Bank.of(bank)
+    if Method(method_value(method)) is not Method.RK4 and bank.n_modes > 1:
+        raise ParameterError(f"integrator {method_value(method)!r} runs one mode; a bank of "
+                             f"{bank.n_modes} modes runs 'rk4'")
+
+
+def method_value(method):
+    """The :class:`Method` value of ``method`` (a Method or its string); ParameterError if
+    it is none."""
+    try:
+        return Method(method).value
+    except ValueError:
+        raise ParameterError(f"integrator must be one of {', '.join(m.value for m in Method)}, "
+                             f"got {method!r}") from None
 
 
 def reference_frequency_hz(p):
@@ -166,13 +208,14 @@ class _SingleStepper:
     the table's costly part rebuilt only when the parameters or the step change), the
     decimation phase carried across calls."""
 
-    __slots__ = ("_v", "_f", "_n", "_table", "phase")
+    __slots__ = ("_v", "_f", "_n", "_table", "phase", "scheme")
 
-    def __init__(self):
+    def __init__(self, scheme=0):
         self._v, self._f = np.empty(1), np.empty(1)
         self._n = np.empty(1, dtype=np.int64)
         self._table = np.full(TABLE_ROWS, np.nan)
         self.phase = 0
+        self.scheme = scheme           # of SCHEMES (the table's key holds it: a change rebuilds)
 
     def run(self, state, pv, dt, n_steps, v, force, decimation, out, out_mu):
         """(samples written, steps done, status) of ``n_steps`` steps at (v [m/s], F [N])."""
@@ -183,7 +226,8 @@ class _SingleStepper:
         """(samples written, steps done, status) of segments of constant inputs: ``seg_n[i]``
         steps at (``seg_v[i]`` [m/s], ``seg_f[i]`` [N]), arrays (n_seg,), in one kernel call."""
         n, done, self.phase, status = rk4_blocks(state, pv, dt, seg_v, seg_f, seg_n,
-                                                 decimation, self.phase, out, out_mu, self._table)
+                                                 decimation, self.phase, out, out_mu, self._table,
+                                                 self.scheme)
         return n, done, status
 
 
@@ -257,6 +301,8 @@ class Integrator:
         Used when ``dt`` is not given.
     state : array_like, shape (4,), optional
         Initial state (default at rest).
+    method : Method or str
+        'rk4' (default) or 'etd4' (:class:`Method`).
 
     Attributes
     ----------
@@ -266,14 +312,16 @@ class Integrator:
         Simulated time since construction [s].
     """
 
-    def __init__(self, p, dt=None, steps_per_period=DEFAULT_STEPS_PER_PERIOD, state=None):
+    def __init__(self, p, dt=None, steps_per_period=DEFAULT_STEPS_PER_PERIOD, state=None,
+                 method=Method.RK4):
         self.params = p
         self.dt = check_positive("dt", dt) if dt is not None else default_dt(p, steps_per_period)
+        self._stepper = _SingleStepper(method_scheme(method, p, self.dt))
+        self.method = Method(method)
         self._pv = param_vector(p)
         self.state = np.zeros(4) if state is None else np.array(state, dtype=float).reshape(4)
         self.time_s = 0.0
         self.steps = 0
-        self._stepper = _SingleStepper()
 
     def set_params(self, p):
         """Switch to new parameters between blocks (the state is kept).
@@ -282,6 +330,7 @@ class Integrator:
         ----------
         p : ModelParams
         """
+        self._stepper.scheme = method_scheme(self.method, p, self.dt)
         self.params = p
         self._pv = param_vector(p)
 
@@ -348,6 +397,8 @@ class BankIntegrator:
         Initial states (default all at rest).
     dt : float, optional
         Reference step [s] (default :func:`bank_default_dt`).
+    method : Method or str
+        'rk4' (default); 'etd4' for a bank of one (:class:`Method`).
 
     Attributes
     ----------
@@ -380,7 +431,8 @@ class BankIntegrator:
     each :meth:`advance` covers whole output samples.
     """
 
-    def __init__(self, bank, steps_per_period=DEFAULT_STEPS_PER_PERIOD, state=None, dt=None):
+    def __init__(self, bank, steps_per_period=DEFAULT_STEPS_PER_PERIOD, state=None, dt=None,
+                 method=Method.RK4):
         bank = Bank.of(bank)
         n = bank.n_modes
         self.n_modes = n
@@ -403,8 +455,15 @@ class BankIntegrator:
         self._set_bank(bank)
         # default: default_dt of the reference mode (bank_default_dt), computed once
         self._dt = float(self.dts[self.reference]) if dt is None else check_positive("dt", dt)
+        self._set_method(method)
         if state is not None:
             self.state = state
+
+    def _set_method(self, method):
+        """Check ``method`` (:class:`Method`) for this bank at ``dt`` and set the kernel's scheme."""
+        check_bank_method(self.bank, method)
+        self._stepper.scheme = method_scheme(method, self.bank.modes[0], self._dt)
+        self.method = Method(method)
 
     # ------------------------------------------------------------ set-up
     def _set_bank(self, bank):
@@ -419,7 +478,7 @@ class BankIntegrator:
         self._segments_kernel = bank_segments_kernel(bank.shared.friction_law)
         self._plan_decimation = None
 
-    def set_params(self, bank, steps_per_period=None):
+    def set_params(self, bank, steps_per_period=None, method=None):
         """Switch to a new bank between blocks (same number of modes; the states are kept).
 
         The modes' frequencies and nominal steps, the reference mode and ``dt``
@@ -432,11 +491,14 @@ class BankIntegrator:
         bank : Bank or ModelParams
         steps_per_period : float, optional
             New steps per period (default: unchanged).
+        method : Method or str, optional
+            New method (default: unchanged).
 
         Raises
         ------
         ParameterError
-            A different number of modes, or ``steps_per_period`` out of range.
+            A different number of modes, ``steps_per_period`` out of range, or a method
+            this bank cannot run at its step (:func:`method_scheme`).
         """
         bank = Bank.of(bank)
         if bank.n_modes != self.n_modes:
@@ -446,6 +508,7 @@ class BankIntegrator:
             self.steps_per_period = steps_per_period
         self._set_bank(bank)
         self._dt = float(self.dts[self.reference])
+        self._set_method(self.method if method is None else method)
 
     @property
     def lanes(self):
@@ -461,6 +524,7 @@ class BankIntegrator:
     def dt(self, value):
         self._dt = check_positive("dt", value)
         self._plan_decimation = None
+        self._set_method(self.method)
 
     @property
     def state(self):

@@ -33,8 +33,9 @@ from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.friction import check_inputs
 from brake_squeal.integrators import (DEFAULT_STEPS_PER_PERIOD, BankIntegrator, BankResult,
                                       InitialState, Integrator, Method, SimResult,
-                                      bank_default_dt, default_dt, initial_state,
-                                      reference_frequency_hz, reference_mode)
+                                      bank_default_dt, check_bank_method, default_dt,
+                                      initial_state, method_scheme, reference_frequency_hz,
+                                      reference_mode)
 from brake_squeal.transient_kernels import (ENSEMBLE_LANES, PARAM_VECTOR_COLUMNS, param_vector, rhs,
                                             rk4_ensemble, rk4_lanes, rk4_segments, warm_up,
                                             warm_up_bank)
@@ -43,7 +44,7 @@ from brake_squeal.validation import check_nonnegative, check_positive
 __all__ = [  # the drivers, then what they re-export
     "simulate", "simulate_series", "simulate_ensemble", "simulate_bank", "steps_for",
     "run_ensemble_block", "MAX_STEPS", "MAX_SAMPLES",
-    "Method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "SimResult", "Integrator", "BankResult",
+    "Method", "method_scheme", "check_bank_method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "SimResult", "Integrator", "BankResult",
     "BankIntegrator", "reference_frequency_hz", "default_dt", "initial_state", "reference_mode",
     "bank_default_dt", "rhs", "warm_up", "warm_up_bank", "param_vector", "PARAM_VECTOR_COLUMNS",
     "ENSEMBLE_LANES",
@@ -122,7 +123,7 @@ def run_ensemble_block(states, pvs, dts, seg_v, seg_f, seg_samples, decimation, 
 
 def simulate_series(p, t_knots, speed, force, duration, dt=None,
                     steps_per_period=DEFAULT_STEPS_PER_PERIOD, decimation=1,
-                    initial=InitialState.REST, max_samples=MAX_SAMPLES):
+                    initial=InitialState.REST, max_samples=MAX_SAMPLES, method=Method.RK4):
     """Simulate with piecewise-constant (zero-order hold) input series.
 
     Parameters
@@ -144,6 +145,8 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
     initial : InitialState or str or array_like (4,)
     max_samples : int
         Guard on stored samples.
+    method : Method or str
+        'rk4' (default) or 'etd4' (:class:`Method`).
 
     Returns
     -------
@@ -153,6 +156,8 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
     ------
     DivergenceError
         With ``.result`` the :class:`SimResult` up to the last finite sample.
+    ParameterError
+        Bad inputs, or a method that cannot run at ``dt`` (:func:`method_scheme`).
     """
     t_knots = np.atleast_1d(np.asarray(t_knots, dtype=float))
     speed = np.broadcast_to(np.asarray(speed, dtype=float), t_knots.shape).copy()
@@ -162,6 +167,7 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
     for v_, f_ in zip(speed, force):
         check_inputs(v_, f_)
     dt = default_dt(p, steps_per_period) if dt is None else check_positive("dt", dt)
+    scheme = method_scheme(method, p, dt)
     n_steps = steps_for(duration, dt)
     decimation = _decimation_for(n_steps, decimation, max_samples)
     edges = np.minimum(np.round(np.append(t_knots, math.inf) / dt), n_steps)
@@ -179,7 +185,7 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
     warm_up()
     t0 = time.perf_counter()
     n, done, _, status = rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decimation, 0,
-                                       out, out_mu)
+                                       out, out_mu, scheme)
     wall = time.perf_counter() - t0
     t = (np.arange(n) + 1) * decimation * dt
     seg_end_t = np.cumsum(seg_steps) * dt
@@ -194,7 +200,7 @@ def simulate_series(p, t_knots, speed, force, duration, dt=None,
 
 
 def simulate(p, speed, force=None, duration=0.5, dt=None, steps_per_period=DEFAULT_STEPS_PER_PERIOD,
-             decimation=1, initial=InitialState.REST, max_samples=MAX_SAMPLES):
+             decimation=1, initial=InitialState.REST, max_samples=MAX_SAMPLES, method=Method.RK4):
     """Simulate at constant disc speed and brake force.
 
     Parameters
@@ -206,7 +212,7 @@ def simulate(p, speed, force=None, duration=0.5, dt=None, steps_per_period=DEFAU
         Brake force [N] (default ``p.F_brake``).
     duration : float
         Simulated time [s].
-    dt, steps_per_period, decimation, initial, max_samples
+    dt, steps_per_period, decimation, initial, max_samples, method
         As :func:`simulate_series`.
 
     Returns
@@ -216,7 +222,7 @@ def simulate(p, speed, force=None, duration=0.5, dt=None, steps_per_period=DEFAU
     force = p.F_brake if force is None else force
     speed, force = check_inputs(speed, force)
     return simulate_series(p, [0.0], [speed], [force], duration, dt, steps_per_period,
-                           decimation, initial, max_samples)
+                           decimation, initial, max_samples, method)
 
 
 def simulate_ensemble(params, speeds, forces=None, duration=0.5, steps_per_period=DEFAULT_STEPS_PER_PERIOD,

@@ -30,7 +30,7 @@ import numpy as np
 
 from brake_squeal.friction import FrictionLaw
 
-__all__ = ["PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_blocks", "rk4_ensemble",
+__all__ = ["SCHEMES", "PARAM_VECTOR_COLUMNS", "param_vector", "rhs", "rk4_segments", "rk4_blocks", "rk4_ensemble",
            "bank_segments_kernel", "warm_up", "warm_up_bank", "BANK_LANES", "LANE_CONSTANTS", "TABLE_ROWS"]
 
 #: |state| above this counts as diverged [m or m/s].
@@ -130,15 +130,19 @@ def _rk4_step(k, h, x, y, xd, yd):
 # |k15 v_rel|, k15 >= 0), by 1 for the signed law (its tanh needs v_rel).
 #: Table rows (forms over (x, y, u, w), then the constant, then q_1, q_2, ...): V1 (u, 1);
 #: N1 (x, y, u, w); V2, N2 (+ 1, q1); V3, N3 (+ 1, q1, q2); V4, N4 (+ 1, q1..q3);
-#: the new state's increment, 4 rows of (x, y, u, w, 1, q1..q4); mu's constants (k14, k15, k16);
-#: the q4 coefficients of the carried forms V1, N1, V2, N2.
-_V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32, 40, 48, 84, 87
-#: Rows of the step table; below it the unit table (:func:`_step_base`) from ``_BASE``,
-#: then its key (the parameter vector and h) from ``_KEY``.
-_BASE = 91
+#: the new state's increment, 4 rows of (x, y, u, w, 1, q1..q4); the stage factor's constants
+#: (:func:`_mag`: c0, k15, k16, the floor, the reference); the q4 coefficients of the carried
+#: forms V1, N1, V2, N2.
+_V1, _N1, _V2, _N2, _V3, _N3, _V4, _N4, _SN, _MU, _D4 = 0, 2, 6, 12, 18, 25, 32, 40, 48, 84, 89
+#: Rows of the step table; below it the unit table (:func:`_step_base`, :func:`_step_base_etd`)
+#: from ``_BASE``, then its key (the parameter vector, h, the scheme, the ETD coupling) from ``_KEY``.
+_BASE = 93
 _KEY = 2 * _BASE
 #: Rows of a table (:func:`_step_table`): the step table, the unit table, its key.
-TABLE_ROWS = _KEY + 15
+TABLE_ROWS = _KEY + 17
+#: Schemes of the single-mode kernel (:func:`rk4_blocks`' ``scheme``): classic RK4, and ETD-RK4
+#: (Cox & Matthews 2002: exponential time differencing, the linear part exact).
+SCHEMES = {"rk4": 0, "etd4": 1}
 
 
 # Double-double arithmetic (a value is hi + lo, |lo| <= ulp(hi)/2) for the step table: its
@@ -258,12 +262,108 @@ def _step_base(pv, h, c, b, st):
         c[b + (_D4 + j) * st] = th
 
 
+@numba.njit(cache=True)
+def _phis(z):
+    """(phi_0(Z) - I, phi_1(Z), phi_2(Z), phi_3(Z)) of a 4x4 ``z``: the Taylor series
+    phi_k(Z) = sum_j Z^j / (j + k)!, summed until its terms no longer change any entry (at
+    most 80 terms; the callers keep the spectral radius of Z at or below pi/2, where 30
+    terms reach 1e-20 of the sum)."""
+    e, p1, p2, p3 = np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((4, 4))
+    pw = np.eye(4)                        # Z^j / j!
+    for r in range(4):
+        p1[r, r], p2[r, r], p3[r, r] = 1.0, 0.5, 1.0 / 6.0
+    for j in range(1, 80):
+        pw = (pw @ z) / j
+        changed = False
+        f1, f2, f3 = 1.0 / (j + 1), 1.0 / ((j + 1) * (j + 2)), 1.0 / ((j + 1) * (j + 2) * (j + 3))
+        for r in range(4):
+            for q in range(4):
+                t = pw[r, q]
+                ne = e[r, q] + t
+                changed = changed or ne != e[r, q] or p1[r, q] + t * f1 != p1[r, q]
+                e[r, q], p1[r, q] = ne, p1[r, q] + t * f1
+                p2[r, q] += t * f2
+                p3[r, q] += t * f3
+        if not changed:
+            break
+    return e, p1, p2, p3
+
+
+@numba.njit(cache=True)
+def _step_base_etd(pv, h, sgnv, mu_static, c, b, st):
+    """:func:`_step_base` for ETD-RK4 (Cox & Matthews 2002; the scheme 'etd4'): the unit table
+    at the disc speed's sign ``sgnv`` (+1 or -1) and the segment's static mu with its fade
+    ``mu_static`` (k14 of :func:`_coeffs`: the linear part's mu).
+
+    The model is s' = L s + b - r e_u with the linear part L = A - kappa e_u N^T (mu held at
+    its static value kappa = fade mu_s: the paper law's N signed by the direction, the
+    signed law's kappa by it) and the remainder r = (mu(v_rel) - kappa) N(s) (:func:`_mag`).
+    The scheme's stages, with E = phi_0, P = phi_1 of hL/2:
+    a = E s + h/2 P G(s), b' = E s + h/2 P G(a), c' = E a + h/2 P (2 G(b') - G(s)),
+    s+ = phi_0(hL) s + h (f1 G(s) + 2 f2 (G(a) + G(b')) + f3 G(c')), with
+    G(.) = b - r e_u, f1 = phi_1 - 3 phi_2 + 4 phi_3, f2 = phi_2 - 2 phi_3, f3 = 4 phi_3 - phi_2
+    (of hL). Every stage is affine in (s, 1, r_1..r_4), so the step is the same table form as
+    RK4's and :func:`_flat_step` runs it unchanged. Exact for the linear model (mu_k = 0);
+    in double (the phi series), not double-double."""
+    k = _coeffs(pv, sgnv, 1.0)
+    # the paper law: its N forms are signed by the direction; the signed law: mu is (tanh)
+    coupling = mu_static * sgnv if k[17] else mu_static
+    b = b + _BASE * st
+    lm = np.zeros((4, 4))
+    lm[0, 2], lm[1, 3] = 1.0, 1.0
+    lm[2, 0], lm[2, 1], lm[2, 2], lm[2, 3] = -k[2], -k[3], -k[0], -k[1]
+    lm[3, 0], lm[3, 1], lm[3, 2], lm[3, 3] = k[9] * k[10], -k[9], k[8] * k[10], -k[8]
+    nv = np.array([k[6], k[7], k[4], k[5]])           # N (x, y, u, w), the kernel's sign
+    for q in range(4):
+        lm[2, q] -= coupling * nv[q]
+    e1, p1f, p2f, p3f = _phis(h * lm)
+    e2, ph, _p2, _p3 = _phis(0.5 * h * lm)
+    f1 = p1f - 3.0 * p2f + 4.0 * p3f
+    f2 = p2f - 2.0 * p3f
+    f3 = 4.0 * p3f - p2f
+    # forms over (x, y, u, w, 1, r1..r4): G_j = b - r_j e_u (b: the unit force term, w row)
+    g = np.zeros((4, 4, 9))
+    for j in range(4):
+        g[j, 3, 4], g[j, 2, 5 + j] = 1.0, -1.0
+    s1 = np.zeros((4, 9))
+    for r in range(4):
+        s1[r, r] = 1.0
+    e2s = np.zeros((4, 9))                # E s (the state part only)
+    e2s[:, :4] = e2 + np.eye(4)
+    s2 = e2s + (0.5 * h) * (ph @ g[0])
+    s3 = e2s + (0.5 * h) * (ph @ g[1])
+    s4 = (e2 + np.eye(4)) @ s2 + (0.5 * h) * (ph @ (2.0 * g[2] - g[0]))
+    inc = h * (f1 @ g[0] + 2.0 * (f2 @ (g[1] + g[2])) + f3 @ g[3])
+    inc[:, :4] += e1                      # phi_0(hL) - I: the increment of the state part
+    stages = (s1, s2, s3, s4)
+    vh, nh = np.zeros((4, 9)), np.zeros((4, 9))
+    for j in range(4):
+        vh[j] = -k[13] * stages[j][2]
+        nh[j] = nv[0] * stages[j][0] + nv[1] * stages[j][1] + nv[2] * stages[j][2] + nv[3] * stages[j][3]
+    c[b + (_V1) * st], c[b + (_V1 + 1) * st] = vh[0, 2], vh[0, 4]
+    for j in range(4):
+        c[b + (_N1 + j) * st] = nh[0, j]
+    for j, ov, on in ((1, _V2, _N2), (2, _V3, _N3), (3, _V4, _N4)):
+        for m in range(5 + j):
+            c[b + (ov + m) * st], c[b + (on + m) * st] = vh[j, m], nh[j, m]
+    for r in range(4):
+        for m in range(9):
+            c[b + (_SN + 9 * r + m) * st] = inc[r, m]
+    for j, fv in ((0, vh[0]), (1, nh[0]), (2, vh[1]), (3, nh[1])):
+        t = 0.0
+        for r in range(4):
+            t += fv[r] * inc[r, 8]
+        c[b + (_D4 + j) * st] = t
+
+
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _step_combine(c, b, st, k):
+def _step_combine(c, b, st, k, etd):
     """Rows 0.._BASE of the table at (b, st): the step table at the :func:`_coeffs`
-    constants ``k`` from the unit table (:func:`_step_base`) below them."""
+    constants ``k`` from the unit table (:func:`_step_base`, ``etd``:
+    :func:`_step_base_etd`) below them."""
     sv = 1.0 if k[17] else k[15]          # the v_rel forms' scale
-    sn = k[18]                            # the N forms' sign (the paper law backwards: -1)
+    # the N forms' sign (the paper law backwards: -1; ETD: already in its unit table)
+    sn = 1.0 if etd else k[18]
     bs = _BASE
     svk, snk, sv12 = sv * k[11], sn * k[11], sv * k[12]
     c[b + (_V1) * st], c[b + (_V1 + 1) * st] = sv * c[b + (bs + _V1) * st], sv12 + svk * c[b + (bs + _V1 + 1) * st]
@@ -280,36 +380,51 @@ def _step_combine(c, b, st, k):
     for r in range(4):
         c[b + (_SN + 9 * r + 4) * st] = k[11] * c[b + (bs + _SN + 9 * r + 4) * st]
     c[b + (_MU) * st], c[b + (_MU + 1) * st], c[b + (_MU + 2) * st] = k[14], k[15], k[16]
+    c[b + (_MU + 3) * st], c[b + (_MU + 4) * st] = 0.0, 0.0
+    if etd:                               # the stage factor is mu - kappa (the remainder's)
+        if k[17]:
+            c[b + (_MU + 4) * st] = c[b + (_KEY + 16) * st]
+        else:
+            c[b + (_MU) * st], c[b + (_MU + 3) * st] = 0.0, -k[14]
     c[b + (_D4) * st], c[b + (_D4 + 1) * st] = sv * c[b + (bs + _D4) * st], sn * c[b + (bs + _D4 + 1) * st]
     c[b + (_D4 + 2) * st], c[b + (_D4 + 3) * st] = sv * c[b + (bs + _D4 + 2) * st], sn * c[b + (bs + _D4 + 3) * st]
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _step_table(c, b, st, pv, h, k):
+def _step_table(c, b, st, pv, h, k, scheme):
     """The table at ``c[b + row * st]`` (:data:`TABLE_ROWS` rows): the step table for the
-    parameter vector ``pv``, the step ``h`` [s] and the :func:`_coeffs` constants ``k``; the
-    unit table below it is rebuilt only when (pv, h), stored after it, changed."""
+    parameter vector ``pv``, the step ``h`` [s], the :func:`_coeffs` constants ``k`` and the
+    scheme (:data:`SCHEMES`); the unit table below it is rebuilt only when its key, stored
+    after it, changed: (pv, h, scheme), and for ETD its coupling (the static mu with the
+    fade, signed by the direction: :func:`_step_base_etd`)."""
     o = _KEY
-    same = c[b + (o + 14) * st] == h
+    sgnv = -1.0 if k[12] < 0.0 else 1.0
+    kappa = k[14] * sgnv if scheme == 1 else 0.0
+    same = c[b + (o + 14) * st] == h and c[b + (o + 15) * st] == scheme and c[b + (o + 16) * st] == kappa
     for j in range(14):
         same = same and c[b + (o + j) * st] == pv[j]
     if not same:
-        _step_base(pv, h, c, b, st)
+        if scheme == 1:
+            _step_base_etd(pv, h, sgnv, k[14], c, b, st)
+        else:
+            _step_base(pv, h, c, b, st)
         for j in range(14):
             c[b + (o + j) * st] = pv[j]
-        c[b + (o + 14) * st] = h
-    _step_combine(c, b, st, k)
+        c[b + (o + 14) * st], c[b + (o + 15) * st], c[b + (o + 16) * st] = h, scheme, kappa
+    _step_combine(c, b, st, k, scheme == 1)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _mag(c, b, st, v, signed):
-    """mu of a stage from its (scaled) v_rel form ``v`` (the signed law: times its tanh).
+    """The stage factor from its (scaled) v_rel form ``v``: mu (the signed law: times its
+    tanh); for ETD the remainder's mu - kappa (the table's constants, :func:`_step_combine`).
 
     Tables are addressed as ``c[b + row * st]`` (a single mode: b = 0, st = 1; a bank's
     lane: its block's offset and ``st`` = :data:`BANK_LANES`, a compile-time stride)."""
     if signed:
-        return max(c[b + (_MU) * st] - c[b + (_MU + 1) * st] * abs(v), 0.0) * math.tanh(v * c[b + (_MU + 2) * st])
-    return max(c[b + (_MU) * st] - abs(v), 0.0)
+        return (max(c[b + (_MU) * st] - c[b + (_MU + 1) * st] * abs(v), 0.0) * math.tanh(v * c[b + (_MU + 2) * st])
+                - c[b + (_MU + 4) * st])
+    return max(c[b + (_MU) * st] - abs(v), c[b + (_MU + 3) * st])
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
@@ -368,15 +483,16 @@ def _flat_step(c, b, st, x, y, u, w, f1, f2, f3, f4, signed):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, c, signed):
+def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, c, signed, scheme):
     """Body of :func:`rk4_segments` (``signed``: a constant, the friction law; ``c`` the
-    table (:data:`TABLE_ROWS`,), kept between calls by :func:`rk4_blocks`)."""
+    table (:data:`TABLE_ROWS`,), kept between calls by :func:`rk4_blocks`; ``scheme`` of
+    :data:`SCHEMES`: the table's, the step is the same)."""
     x, y, xd, yd = state[0], state[1], state[2], state[3]
     n_out, done = 0, 0
     cap = out.shape[0]
     for s in range(seg_v.shape[0]):
         k = _coeffs(pv, seg_v[s], seg_f[s])
-        _step_table(c, 0, 1, pv, dt, k)
+        _step_table(c, 0, 1, pv, dt, k, scheme)
         f1, f2, f3, f4 = _carried(c, 0, 1, x, y, xd, yd)
         for _ in range(seg_steps[s]):
             nx, ny, nxd, nyd, f1, f2, f3, f4 = _flat_step(c, 0, 1, x, y, xd, yd, f1, f2, f3, f4,
@@ -399,28 +515,30 @@ def _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
-def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu):
+def rk4_segments(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, scheme=0):
     """Advance ``state`` (4,) in place over segments of constant inputs.
 
     Returns (samples written, steps done, new phase, status); status 0 ok,
     1 non-finite or blown-up state (the state is left at the last good step).
     A sample is written after every ``decim``-th step (global count, ``phase``
     carries the count across calls); ``out`` (n, 4) and ``out_mu`` (n,).
+    ``scheme``: of :data:`SCHEMES`, 0 classic RK4, 1 ETD-RK4 (:func:`_step_base_etd`).
     """
     return rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
-                      np.full(TABLE_ROWS, np.nan))
+                      np.full(TABLE_ROWS, np.nan), scheme)
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH)
-def rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, table):
+def rk4_blocks(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu, table, scheme=0):
     """:func:`rk4_segments` with its step table kept in ``table`` (:data:`TABLE_ROWS`,)
     between calls (initially NaN): a caller that steps in blocks builds it once per
-    (parameters, step), not once per call (~20 us)."""
+    (parameters, step; ETD: and per static mu, i.e. fade and direction), not once per call
+    (~20 us)."""
     if pv[13] == 1.0:
         return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
-                             table, True)
+                             table, True, scheme)
     return _segments_run(state, pv, dt, seg_v, seg_f, seg_steps, decim, phase, out, out_mu,
-                         table, False)
+                         table, False, scheme)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -547,7 +665,7 @@ def warm_up():
     """Load (or compile) the single-mode kernel so that timings exclude it (~0.3-2 s once per
     process)."""
     rk4_segments(np.zeros(4), np.ones(14), 1e-6, np.zeros(1), np.zeros(1),
-                  np.zeros(1, dtype=np.int64), 1, 0, np.empty((1, 4)), np.empty(1))
+                  np.zeros(1, dtype=np.int64), 1, 0, np.empty((1, 4)), np.empty(1), 0)
 
 
 def rhs(p, s, v, force=None):

@@ -26,7 +26,7 @@ from brake_squeal.bank import MODE_FIELDS, bank_from_values, mode_param_name
 from brake_squeal.errors import BrakeSquealError
 from brake_squeal.params import PARAM_SPECS
 from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, split_values
-from brake_squeal.transient import default_dt
+from brake_squeal.transient import check_bank_method, default_dt
 
 __all__ = ["NodeParameters", "descriptor"]
 
@@ -44,6 +44,14 @@ _ROS_TYPES = {"string": ParameterType.PARAMETER_STRING, "bool": ParameterType.PA
 #: Arrays declared statically typed (with no value) when a file or --ros-args gives them.
 _ARRAY_TYPES = {"string_array": Parameter.Type.STRING_ARRAY,
                 "double_array": Parameter.Type.DOUBLE_ARRAY}
+
+
+def _check_integration(bank, config):
+    """Each mode has a reference frequency (its default step), and the bank can run the
+    configured integrator (ParameterError otherwise)."""
+    for p in bank.modes:
+        default_dt(p, config.steps_per_period)
+    check_bank_method(bank, config.integrator)
 
 
 def descriptor(spec):
@@ -154,8 +162,7 @@ class NodeParameters:
         model, node_vals, _ = split_values(values)
         bank = bank_from_values(model)
         config = NodeConfig(**node_vals)
-        for p in bank.modes:
-            default_dt(p, config.steps_per_period)   # each mode has a reference frequency
+        _check_integration(bank, config)
         return bank, config
 
     # ------------------------------------------------------------ at run time
@@ -172,8 +179,7 @@ class NodeParameters:
             base_bank, base_config = self._pending or (self.bank, self.config)
         new_bank = base_bank.with_values(model_ch) if model_ch else base_bank
         new_config = base_config.replace(**node_ch) if node_ch else base_config
-        for p in new_bank.modes:
-            default_dt(p, new_config.steps_per_period)   # each mode has a reference frequency
+        _check_integration(new_bank, new_config)
         return new_bank, new_config
 
     def _validate_parameters(self, params):

@@ -604,11 +604,12 @@ class Engine(_StateIntegration, _Snapshots):
     def _configure(self, bank, config, first):
         model_changed = first or bank != self.bank
         if first:
-            self.integrator = BankIntegrator(bank, config.steps_per_period)
+            self.integrator = BankIntegrator(bank, config.steps_per_period, method=config.integrator)
         else:
             dt_old = self.integrator.dt
-            if model_changed or config.steps_per_period != self.config.steps_per_period:
-                self.integrator.set_params(bank, config.steps_per_period)
+            if (model_changed or config.steps_per_period != self.config.steps_per_period
+                    or config.integrator != self.config.integrator):
+                self.integrator.set_params(bank, config.steps_per_period, config.integrator)
             if self.integrator.dt != dt_old and self._origin_ns is not None:
                 self._origin_ns = self.sim_ns        # re-base the step count on the new dt
                 self._steps = 0
