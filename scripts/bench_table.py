@@ -56,6 +56,18 @@ def rows(b):
                     f"{_f(_scaled(b8.get('rel_error_ydot_vs_dop853'), 100), '.2f')} % over "
                     f"{_f(_scaled(s1.get('accuracy_window_s'), 1e3), '.0f')} ms)", ">= 20x (8 modes)",
                     "one core, blocks as the node calls them, same run"))
+        etd = kn.get("single_mode_etd4")
+        if etd:
+            out.append((f"kernel real-time factor: 1 mode, ETD-RK4 (`integrator: etd4`) at "
+                        f"{etd['steps_per_period']} steps/period",
+                        f"{_f(etd['realtime_factor'], '.0f')}x ({_f(etd['ns_per_step'], '.1f')} ns/step; "
+                        f"Y' error {_f(_scaled(etd['rel_error_ydot_vs_dop853'], 100), '.4f')} % over "
+                        f"{_f(_scaled(etd['accuracy_window_s'], 1e3), '.0f')} ms, "
+                        f"{_f(_scaled(etd['rel_error_ydot_vs_dop853_nonlinear'], 100), '.2f')} % over "
+                        f"{_f(_scaled(etd['nonlinear_window_s'], 1e3), '.0f')} ms against RK4 40's "
+                        f"{_f(_scaled(s1['rel_error_ydot_vs_dop853'], 100), '.2f')} % / "
+                        f"{_f(_scaled(s1['rel_error_ydot_vs_dop853_nonlinear'], 100), '.2f')} %)",
+                        ">= 200x at RK4 40's accuracy", "one core, same run"))
     tr = b.get("transient", {})
     if tr:
         d = tr.get("dop853_equal_accuracy") or {}

@@ -41,7 +41,8 @@ SECTION_KEYS = {
                   "realtime_factor_rk4_80", "rel_error_0_05s_rk4_40", "rel_error_0_05s_rk4_80",
                   "dop853_equal_accuracy", "ratio_to_dop853_equal_accuracy", "ratio_target",
                   "ensemble_8_speeds_0_1s_wall_s", "method"},
-    "kernel": {"single_mode", "bank_8_modes", "realtime_factor_target_8_modes", "speedup_per_mode_step",
+    "kernel": {"single_mode", "single_mode_etd4", "realtime_factor_target_single_mode",
+               "bank_8_modes", "realtime_factor_target_8_modes", "speedup_per_mode_step",
                "bank_8_modes_decimation_1", "bank_8_modes_signed_law", "single_mode_signed_law",
                "simulate_bank_8_modes_realtime_factor", "method"},
     "recording": {"zstd", "lz4", "none", "read_messages_per_s", "method"},
@@ -77,10 +78,15 @@ SECTION_KEYS = {
 }
 #: The accuracy beside the speed in a kernel row (its Y' error vs DOP853).
 ACCURACY_KEYS = {"rel_error_ydot_vs_dop853", "accuracy_window_s", "accuracy_reference"}
+NONLINEAR_ACCURACY_KEYS = {"rel_error_ydot_vs_dop853_nonlinear", "nonlinear_window_s"}
 #: Keys of the objects inside the sections.
 NESTED_KEYS = {
     ("kernel", "single_mode"): {"realtime_factor", "decimation", "simulated_s", "wall_s", "ns_per_step",
-                                "coalescence_hz", *ACCURACY_KEYS},
+                                "coalescence_hz", *ACCURACY_KEYS, *NONLINEAR_ACCURACY_KEYS},
+    ("kernel", "single_mode_etd4"): {"realtime_factor", "decimation", "simulated_s", "wall_s",
+                                     "ns_per_step", "steps_per_period", "method_name",
+                                     "as_accurate_as_rk4_40", *ACCURACY_KEYS,
+                                     *NONLINEAR_ACCURACY_KEYS},
     ("kernel", "single_mode_signed_law"): {"realtime_factor", "decimation", "simulated_s", "wall_s",
                                            "ns_per_step"},
     ("transient", "dop853_equal_accuracy"): {"rtol", "error", "wall_s", "nfev", "wall_s_0_2s"},
@@ -233,6 +239,8 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
                                                                    ["steps_per_sample"]) == 8
     for row in ("single_mode", "bank_8_modes"):       # accuracy beside the speed: RK4 40/period
         assert 0.0 < out["kernel"][row]["rel_error_ydot_vs_dop853"] < 0.05, row
+    etd = out["kernel"]["single_mode_etd4"]           # ETD at 24 per period: RK4 40's accuracy
+    assert etd["as_accurate_as_rk4_40"] is True and 0.0 < etd["rel_error_ydot_vs_dop853_nonlinear"]
     assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
     assert out["replay_resimulate"]["resimulate_bank8_x_realtime"] > 0
     assert out["replay_resimulate"]["resimulate_bank8_params_file"].endswith("bank_example.yaml")
@@ -273,7 +281,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     missing = re.compile(r"(?<![\w.`-])-(?![\w.-])|\bnan\b|\bNone\b")
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
-    n_rows = {"fit": 6, "kernel": 1, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
+    n_rows = {"fit": 6, "kernel": 2, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
               "replay_resimulate": 4, "node": 9, "detector": 1, "matrix": 2, "study": 3,
               "calibrate": 1, "scaling": 4}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]

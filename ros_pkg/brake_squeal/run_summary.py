@@ -99,7 +99,7 @@ def _two_buffers(block):
     return bufs
 
 
-def streamed_summary(p, speed, force, duration, dt, decimation, initial, tail_s=TAIL_S):
+def streamed_summary(p, speed, force, duration, dt, decimation, initial, tail_s=TAIL_S, method="rk4"):
     """:func:`summarize_run` of ``transient.simulate(p, speed, force, duration, dt=dt,
     decimation=decimation, initial=initial)`` without storing the run.
 
@@ -120,6 +120,8 @@ def streamed_summary(p, speed, force, duration, dt, decimation, initial, tail_s=
     initial : InitialState or str
     tail_s : float
         The tail [s].
+    method : Method or str
+        The integrator (:class:`~brake_squeal.integrators.Method`).
 
     Returns
     -------
@@ -130,7 +132,8 @@ def streamed_summary(p, speed, force, duration, dt, decimation, initial, tail_s=
     n_steps = transient.steps_for(duration, dt)
     decimation = max(1, int(decimation))
     sample_dt = decimation * dt
-    integ = transient.Integrator(p, dt=dt, state=transient.initial_state(p, initial, speed, force))
+    integ = transient.Integrator(p, dt=dt, state=transient.initial_state(p, initial, speed, force),
+                                 method=method)
     block = max(BLOCK_SAMPLES, int(tail_s / sample_dt) + 3)    # the tail spans <= 2 blocks
     bufs = _two_buffers(block)
     transient.warm_up()

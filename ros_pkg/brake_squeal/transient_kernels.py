@@ -4,7 +4,8 @@ Owns: the kernels' parameter vector (:func:`param_vector`, :data:`PARAM_VECTOR_C
 right-hand side :func:`rhs` (the kernels' own code), the single-mode kernel
 :func:`rk4_segments` (a state over segments of constant inputs; :func:`rk4_blocks` the same
 with its step table kept between calls), its step (:func:`_flat_step`: classic RK4 as one
-affine map per step, its table per segment), its parallel ensemble
+affine map per step, its table per segment; the table of classic RK4 or, :data:`SCHEMES`,
+of ETD-RK4, :func:`_step_base_etd`, run by the same step), its parallel ensemble
 :func:`rk4_ensemble` (independent members over numba's threads), the vectorised bank kernels
 (:func:`bank_segments_kernel`: all modes of a bank as SIMD lanes, over segments of constant inputs) and their loading (:func:`warm_up`,
 :func:`warm_up_bank`). The integrator objects are :mod:`brake_squeal.integrators`, the drivers

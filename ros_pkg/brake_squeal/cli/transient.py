@@ -47,7 +47,10 @@ def _simulate_arguments(p):
     p.add_argument("--force", type=float, metavar="F", help="brake force [N] (default F_brake)")
     p.add_argument("--duration", type=float, default=0.5, metavar="S", help="simulated time [s]")
     p.add_argument("--dt-per-period", type=float, default=40, metavar="N",
-                   help="RK4 steps per coalescence period (default 40)")
+                   help="integrator steps per coalescence period (default 40)")
+    p.add_argument("--integrator", choices=["rk4", "etd4"], default="rk4",
+                   help="rk4 (the paper's, default) or etd4 (ETD-RK4, the linear part exact: at "
+                        "--dt-per-period 24 more accurate than rk4 at 40; one mode only)")
     p.add_argument("--decimation", type=int, metavar="K", help="keep every K-th step (default: auto)")
     p.add_argument("--initial", choices=["rest", "equilibrium"], default="rest")
     p.add_argument("--out", metavar="FILE.npz|.csv")
@@ -61,6 +64,7 @@ def _simulate_arguments(p):
 def _cmd_simulate(args):
     from brake_squeal import run_summary, transient
     bank = bank_from_args(args)
+    transient.check_bank_method(bank, args.integrator)
     if bank.n_modes > 1:
         return _simulate_bank(args, bank)
     p = bank.modes[0]
@@ -74,20 +78,22 @@ def _cmd_simulate(args):
     decimation = args.decimation or max(1, -(-steps // _AUTO_SAMPLES))
     if not (args.out or args.plot or args.phase_plot):
         summary, why = run_summary.streamed_summary(p, speed, force, duration, dt, decimation,
-                                                    args.initial)
+                                                    args.initial, method=args.integrator)
         if why:
             print(f"brake-squeal simulate: {why}", file=sys.stderr)
         summary["steps_per_period"] = args.dt_per_period
+        summary["integrator"] = args.integrator
         return _report_simulate(args, summary, 0 if why is None else 1)
     try:
         r = transient.simulate(p, speed, force, duration, dt=dt, decimation=decimation,
-                               initial=args.initial)
+                               initial=args.initial, method=args.integrator)
         status = 0
     except DivergenceError as exc:
         r, status = exc.result, 1
         print(f"brake-squeal simulate: {exc}", file=sys.stderr)
     summary = run_summary.summarize_run(r, speed, force, duration)
     summary["steps_per_period"] = args.dt_per_period
+    summary["integrator"] = args.integrator
     if args.out:
         _RUN_FORMATS[Path(args.out).suffix](args.out, r)
         summary["out"] = args.out
@@ -158,7 +164,8 @@ def _simulate_bank(args, bank):
         r, status = exc.result, 1
         print(f"brake-squeal simulate: {exc}", file=sys.stderr)
     summary = run_summary.summarize_bank_run(r, speed, force, duration,
-                                             steps_per_period=args.dt_per_period)
+                                             steps_per_period=args.dt_per_period,
+                                             integrator=args.integrator)
     modes = summary["modes"]
     if args.out:
         _BANK_FORMATS[Path(args.out).suffix](args.out, r)

@@ -185,6 +185,8 @@ def _bench_transient(quick=False):
     }
 
 
+#: ETD-RK4's steps per period in the kernel benchmark: as accurate as RK4 at 40 (both windows).
+ETD_STEPS_PER_PERIOD = 24
 #: Coalescence frequencies of the synthetic 8-mode bank of the kernel benchmark [Hz].
 BANK8_FREQUENCIES_HZ = (4060.0, 5525.0, 7213.0, 8429.0, 9042.0, 11056.0, 11198.0, 11496.0)
 
@@ -240,6 +242,7 @@ def _bench_kernel(quick=False):
         return res
 
     t_acc = 0.01 if quick else 0.02
+    t_nonlinear = 0.02 if quick else 0.05      # into the limit cycle (|Y'| 0.44 m/s at 0.05 s)
 
     def accuracy(res, modes, run):
         """Y' error of the kernel's samples vs DOP853 (:data:`DOP853_REFERENCE`) over
@@ -253,11 +256,32 @@ def _bench_kernel(quick=False):
             res["rel_error_ydot_vs_dop853_per_mode"] = errs
         return res
 
+    def nonlinear_accuracy(res, p, **scheme):
+        """The same error over ``t_nonlinear`` (the oscillation grown into the friction's
+        nonlinearity), one mode."""
+        run = T.simulate(p, 2.5, duration=t_nonlinear, **scheme)
+        res.update({"rel_error_ydot_vs_dop853_nonlinear": rel_error(
+            run.states[1:, 3], dop853_ydot(p, 2.5, run.t[1:])), "nonlinear_window_s": t_nonlinear})
+        return res
+
     p = ModelParams()
     dec = 5          # the node's: 8 samples per period at 40 steps per period
     single = accuracy(measure(T.Integrator(p), dec), [p],
                       T.simulate(p, 2.5, duration=t_acc, decimation=dec))
+    single = nonlinear_accuracy(single, p, decimation=dec)
     single["coalescence_hz"] = T.reference_frequency_hz(p)
+    # ETD-RK4 at 24 steps per period (8 samples per period at decimation 3): its accuracy
+    # beside RK4's at 40, in both windows
+    etd = {"steps_per_period": ETD_STEPS_PER_PERIOD, "method_name": "etd4"}
+    etd.update(accuracy(measure(T.Integrator(p, steps_per_period=ETD_STEPS_PER_PERIOD, method="etd4"),
+                                ETD_STEPS_PER_PERIOD // 8), [p],
+                        T.simulate(p, 2.5, duration=t_acc, steps_per_period=ETD_STEPS_PER_PERIOD,
+                                   decimation=ETD_STEPS_PER_PERIOD // 8, method="etd4")))
+    etd = nonlinear_accuracy(etd, p, steps_per_period=ETD_STEPS_PER_PERIOD,
+                             decimation=ETD_STEPS_PER_PERIOD // 8, method="etd4")
+    etd["as_accurate_as_rk4_40"] = bool(
+        etd["rel_error_ydot_vs_dop853"] <= single["rel_error_ydot_vs_dop853"]
+        and etd["rel_error_ydot_vs_dop853_nonlinear"] <= single["rel_error_ydot_vs_dop853_nonlinear"])
     bank = synthetic_bank()
     b8 = accuracy(measure(T.BankIntegrator(bank), dec), bank.modes,
                   T.simulate_bank(bank, 2.5, duration=t_acc, decimation=dec))
@@ -269,6 +293,8 @@ def _bench_kernel(quick=False):
                 for _ in range(1 if quick else 3)]
     return {
         "single_mode": single,
+        "single_mode_etd4": etd,
+        "realtime_factor_target_single_mode": 200.0,
         "bank_8_modes": b8,
         "realtime_factor_target_8_modes": 20.0,
         "speedup_per_mode_step": single["ns_per_step"] / b8["ns_per_mode_step"],
@@ -284,7 +310,10 @@ def _bench_kernel(quick=False):
                    f"wall / steps summed over the modes; simulate_bank: one call, median of "
                    f"{len(one_call)}; rel_error_ydot_vs_dop853 = max |Ydot - ref| / max |ref| "
                    f"over the first {t_acc:g} s at the output samples (the worst mode for the "
-                   f"bank), ref = DOP853 at rtol {DOP853_REFERENCE['rtol']:g}"),
+                   f"bank), ref = DOP853 at rtol {DOP853_REFERENCE['rtol']:g}; _nonlinear: the "
+                   f"same over {t_nonlinear:g} s (every step); single_mode_etd4: ETD-RK4 at "
+                   f"{ETD_STEPS_PER_PERIOD} steps per period, decimation {ETD_STEPS_PER_PERIOD // 8} "
+                   f"(8 samples per period, as RK4's 40 at 5)"),
     }
 
 
