@@ -258,7 +258,8 @@ def test_run_in_batches_gives_the_messages_of_step_per_tick(modes, rejects, monk
     speed sweep through the squeal range (flag changes, window summaries refreshed inside
     batches), a silent input (STALE), a clock that jumps back (stepped one at a time) and
     a mode that diverges again and again (mu = 0.9 without slope: restarts from rest).
-    Clean batches take their samples in one pass (``Engine._accepted_runs``); with
+    Batches are planned as arrays (``Engine._plan_ticks``). Clean batches take their
+    samples in one pass (``Engine._accepted_runs``); with
     rejected samples (negative pressures, stamps that go back, another joint layout) in
     some batches those take them one by one, and the counters agree as well."""
     from banktools import make_bank
@@ -266,9 +267,11 @@ def test_run_in_batches_gives_the_messages_of_step_per_tick(modes, rejects, monk
     bank = {1: ModelParams(), 3: make_bank(),
             "diverging": ModelParams().replace(mu_s=0.9, mu_k=0.0)}[modes]
     one, batched = Engine(bank, NodeConfig()), Engine(bank, NodeConfig())
-    one_pass = []
+    one_pass, planned = [], []
     monkeypatch.setattr(batched, "_assess_runs", lambda *a, f=batched._assess_runs: (
         one_pass.append(a[2]), f(*a))[1])
+    monkeypatch.setattr(batched, "_plan_ticks", lambda t, f=batched._plan_ticks: (
+        lambda plan: (planned.append(plan is not None), plan)[1])(f(t)))
     ticks, samples, ends = [], [], []
     for k in range(900):
         now = (1_000 + 2 * k - (1_000 if k >= 700 else 0)) * MS      # jumps back at k = 700
@@ -294,6 +297,7 @@ def test_run_in_batches_gives_the_messages_of_step_per_tick(modes, rejects, monk
     assert i == len(ticks) and len(got) == len(want)
     assert got == want
     assert len(one_pass) >= (300 if rejects else 600)      # the batches before the clock jump
+    assert sum(planned) >= 4                 # batches planned as arrays (Engine._plan_ticks)
     assert one.in_pressure.rejected_total == (3 if rejects else 0)
     kinds = {m.key for msgs in want for m in msgs}
     assert kinds == {"vibration", "risk", "squeal"}

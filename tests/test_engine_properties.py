@@ -135,3 +135,48 @@ def test_one_pass_take_is_the_take_in_turn(run, joint, last_stamp, in_order):
     elif stamps is not None and all(taken) and min(stamps) > 0:
         assert False, "one layout, stamped, all accepted: the one pass should answer"
     assert vars(tracks[0])["received"] == 0                   # read-only
+
+
+def _plan_tick_by_tick(e, ticks):
+    """The plan of ``Engine._integrate_ticks`` one tick at a time (its fallback)."""
+    steps, due = [], []
+    for i, now in enumerate(ticks):
+        e._rebase(now)
+        steps0, n = e._plan_steps(now)
+        steps.append(n)
+        if n:
+            e._due_states(steps0, n // e._dec, i, due)
+    return steps, due
+
+
+_PLAN_FIELDS = ("_steps", "_next_state_step", "integrated_s", "sim_ns", "_origin_ns", "overruns",
+                "capped_ticks", "skipped_s", "clock_jumps")
+
+
+@_settings
+@given(gaps=st.lists(st.one_of(st.integers(1, 4 * MS), st.integers(1, 400 * MS)), min_size=2,
+                     max_size=60),
+       before=st.lists(st.integers(1, 3 * MS), max_size=4),
+       rate=st.sampled_from([1000.0, 300.0, 77.0]), block=st.sampled_from([0.002, 0.0005]))
+def test_planning_ticks_as_arrays_is_the_plan_tick_by_tick(gaps, before, rate, block):
+    """``Engine._plan_ticks`` (run's batches) gives exactly the steps, the states due (tick,
+    sample, stamp) and the counters of planning each tick in turn, or declines (a skip
+    ahead, a capped tick, a step count off the decimation grid), in which case the engine
+    is as before: exact equality, two paths in one run."""
+    cfg = NodeConfig().replace(state_rate_hz=rate, block_period=block)
+    a, b = Engine(ModelParams(), cfg), Engine(ModelParams(), cfg)
+    now = 1_000 * MS
+    for g in before:                       # some ticks first (one tick at a time in both)
+        now += g
+        for e in (a, b):
+            _plan_tick_by_tick(e, [now])
+    ticks = []
+    for g in gaps:
+        now += g
+        ticks.append(now)
+    plan = b._plan_ticks(ticks)
+    if plan is None:
+        plan = _plan_tick_by_tick(b, ticks)
+    assert plan == _plan_tick_by_tick(a, ticks)
+    for f in _PLAN_FIELDS:
+        assert getattr(b, f) == getattr(a, f), f

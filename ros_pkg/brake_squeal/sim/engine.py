@@ -389,6 +389,57 @@ class _StateIntegration:
                 due.append((tick, j, origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))))
             self._next_state_step += self._state_steps
 
+    def _plan_ticks(self, ticks_ns):
+        """:meth:`_plan_steps` and :meth:`_due_states` of many increasing ticks as array
+        operations (``run``'s batches), or None where a tick would skip ahead (``max_lag``),
+        be capped or start off the decimation grid: the caller then plans tick by tick.
+
+        The same arithmetic, operation for operation (the step targets, the running step
+        count, the states' sample index and stamp, the sums of integrated time and of the
+        states' step counter in the same order), so the plan is the tick-by-tick one exactly.
+        While the step count stays on the decimation grid a tick's steps are
+        ``max(steps, dec * floor(target / dec)) - steps``: a running maximum.
+
+        Returns
+        -------
+        (list of int, list of (int, int, int)) or None
+            Each tick's steps, and the states due as :meth:`_due_states` appends them.
+        """
+        ticks = np.asarray(ticks_ns, dtype=np.int64)
+        self._rebase(int(ticks[0]))            # the later ticks: increasing, no jump back
+        dec, dt, origin, s0 = self._dec, self.integrator.dt, self._origin_ns, self._steps
+        if s0 % dec or np.any(ticks[1:] <= ticks[:-1]):
+            return None
+        targets = ((ticks - origin) * 1e-9 / dt).astype(np.int64)
+        after = np.maximum.accumulate(np.maximum(targets // dec * dec, s0))
+        before = np.concatenate((np.array([s0], dtype=np.int64), after[:-1]))
+        behind = targets - before
+        if np.any(behind * dt > self.config.max_lag) or np.any(behind > self._cap_steps):
+            return None
+        n = after - before
+        pos = np.flatnonzero(n)                # the ticks that integrate
+        due = []
+        if pos.size:
+            ends, starts, counts = after[pos], before[pos], n[pos] // dec
+            nxt, keys, last = self._next_state_step, [], int(ends[-1])
+            while nxt <= last:
+                keys.append(nxt)
+                nxt += self._state_steps
+            self._next_state_step = nxt
+            if keys:
+                key = np.array(keys)
+                which = np.searchsorted(ends, key, side="left")   # the first tick reaching it
+                first = starts[which]
+                j = np.maximum(0, np.ceil((key - first) / dec).astype(np.int64) - 1)
+                ok = j < counts[which]
+                stamp = origin + np.rint((first + (j + 1) * dec) * dt * 1e9).astype(np.int64)
+                due = list(zip(pos[which][ok].tolist(), j[ok].tolist(), stamp[ok].tolist()))
+            self._steps = last
+            for k in n[pos].tolist():
+                self.integrated_s += k * dt
+            self.sim_ns = origin + int(round(last * dt * 1e9))
+        return n.tolist(), due
+
     def _integrate_ticks(self, ticks_ns, held):
         """Integrate up to each clock time ``ticks_ns[i]`` [ns] in turn with the inputs
         ``held[i]`` (speed [m/s], force [N]) held until then, and emit the states that fall
@@ -411,13 +462,17 @@ class _StateIntegration:
         StateBlock
         """
         dec, t0 = self._dec, time.perf_counter()
-        steps, due = [], []
-        for i, now in enumerate(ticks_ns):
-            self._rebase(now)
-            steps0, n = self._plan_steps(now)
-            steps.append(n)
-            if n:
-                self._due_states(steps0, n // dec, i, due)
+        plan = self._plan_ticks(ticks_ns) if len(ticks_ns) > 1 else None
+        if plan is not None:
+            steps, due = plan
+        else:
+            steps, due = [], []
+            for i, now in enumerate(ticks_ns):
+                self._rebase(now)
+                steps0, n = self._plan_steps(now)
+                steps.append(n)
+                if n:
+                    self._due_states(steps0, n // dec, i, due)
         first = [0]                                        # each tick's first sample
         for n in steps:
             first.append(first[-1] + n // dec)
