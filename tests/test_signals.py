@@ -87,3 +87,8 @@ def test_compiled_window_summary_equals_the_numpy_reference(n):
             assert got[2] == 0.0
         else:
             assert got[2] == pytest.approx(ref[2], rel=1e-12, abs=0.0)
+    # the batch form: each row's summary, value for value (two paths in one run)
+    rows = np.array(cases + constants)
+    want = [K.window_summary(np.ascontiguousarray(y), fs, hann, np.empty(n)) for y in rows]
+    assert K.window_summaries(rows, fs, hann).tolist() == [list(w) for w in want]
+    assert K.window_summaries(rows[:0], fs, hann).shape == (0, 3)

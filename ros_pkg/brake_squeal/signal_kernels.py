@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["window_summary", "warm_up"]
+__all__ = ["window_summary", "window_summaries", "warm_up"]
 
 
 @numba.njit(cache=True)
@@ -102,7 +102,53 @@ def window_summary(y_dot, sample_rate_hz, hann, work):
     return peak, rms, _peak_hz(np.fft.rfft(work), n, float(sample_rate_hz))
 
 
+@numba.njit(cache=True)
+def _prepare_rows(y, hann, x, out, varies):
+    """:func:`_prepare` of each row of ``y`` (m, n) into ``x`` (m, n), the peak and RMS into
+    ``out[:, 0:2]`` and whether the row varies into ``varies`` (m,)."""
+    for r in range(y.shape[0]):
+        out[r, 0], out[r, 1], varies[r] = _prepare(y[r], hann, x[r])
+
+
+@numba.njit(cache=True)
+def _peaks_hz(spec, n, sample_rate_hz, varies, out):
+    """:func:`_peak_hz` of each row of ``spec`` (m, n // 2 + 1) that varies into ``out[:, 2]``
+    (0 for the others)."""
+    for r in range(spec.shape[0]):
+        out[r, 2] = _peak_hz(spec[r], n, sample_rate_hz) if varies[r] else 0.0
+
+
+def window_summaries(windows, sample_rate_hz, hann):
+    """:func:`window_summary` of each row of ``windows``, value for value, in three calls for
+    all of them (``resimulate``'s batches; numpy's rfft of the rows in one call is the rfft of
+    each row, bit for bit).
+
+    Parameters
+    ----------
+    windows : ndarray of float64, shape (m, n)
+        Y' samples [m/s], C-contiguous rows.
+    sample_rate_hz : float
+    hann : ndarray, shape (n,)
+        ``numpy.hanning(n)``.
+
+    Returns
+    -------
+    ndarray, shape (m, 3)
+        Peak |Y'| [m/s], RMS [m/s], dominant frequency [Hz] of each row.
+    """
+    m, n = windows.shape
+    out = np.zeros((m, 3))
+    if m == 0 or n == 0:
+        return out
+    x, varies = np.empty((m, n)), np.empty(m, dtype=np.bool_)
+    _prepare_rows(windows, hann, x, out, varies)
+    if n >= 4 and varies.any():
+        _peaks_hz(np.fft.rfft(x, axis=1), n, float(sample_rate_hz), varies, out)
+    return out
+
+
 def warm_up():
     """Compile (or load) the kernels before a real-time loop's first summary."""
     y = np.sin(np.arange(8.0))
     window_summary(y, 8.0, np.hanning(8), np.empty(8))
+    window_summaries(y[None], 8.0, np.hanning(8))

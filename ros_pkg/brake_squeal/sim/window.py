@@ -173,17 +173,20 @@ class YdotWindow:
 
     def _summarise(self, windows, sample_rate_hz):
         """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): a bank's rows
-        in one call (:func:`~brake_squeal.signals.window_summaries`), one mode's window by
-        window (:func:`brake_squeal.signal_kernels.window_summary`, compiled: three calls
-        where :func:`~brake_squeal.signals.window_summary` makes fifteen, for the one window
-        of a node's tick; the same function for every tick of a batch)."""
+        in one call (:func:`~brake_squeal.signals.window_summaries`), one mode's with the
+        compiled :func:`brake_squeal.signal_kernels.window_summary` (three calls where
+        :func:`~brake_squeal.signals.window_summary` makes fifteen, for the one window of a
+        node's tick) or, for a batch's windows, its row-wise form
+        :func:`~brake_squeal.signal_kernels.window_summaries` (the same values, three calls
+        for all the windows)."""
         n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
             self._hann = np.hanning(n)
             self._work = np.empty(n)
         if self.n_modes == 1:
-            hann, work = self._hann, self._work
-            return np.array([signal_kernels.window_summary(w, sample_rate_hz, hann, work)
-                             for w in windows])
+            if windows.shape[0] > 1:            # a batch: three calls for all the windows
+                return signal_kernels.window_summaries(windows, sample_rate_hz, self._hann)
+            return np.array([signal_kernels.window_summary(windows[0], sample_rate_hz, self._hann,
+                                                           self._work)])
         return np.array(signals.window_summaries(windows, sample_rate_hz,
                                                  hann=self._hann if n >= 4 else None)).T
