@@ -54,17 +54,20 @@ def _prepare(y, hann, x):
 @numba.njit(cache=True)
 def _peak_hz(spec, n, sample_rate_hz):
     """The dominant frequency [Hz] of the rfft ``spec`` of ``n`` samples: the largest
-    magnitude above DC, parabolically interpolated in log magnitude."""
+    magnitude above DC (found on the squared magnitudes: a product and a sum per bin, where
+    the magnitude is a libm hypot, 15x the time; the bin is the same but where two bins'
+    magnitudes tie to an ulp), parabolically interpolated in log magnitude."""
     nb = spec.shape[0]
     k, best = 1, -1.0
     for i in range(1, nb):
-        m = abs(spec[i])
+        z = spec[i]
+        m = z.real * z.real + z.imag * z.imag
         if m > best:
             best, k = m, i
     delta = 0.0
     if k < nb - 1:
         a = math.log(abs(spec[k - 1]) + 1e-300)
-        b = math.log(best + 1e-300)
+        b = math.log(abs(spec[k]) + 1e-300)
         c = math.log(abs(spec[k + 1]) + 1e-300)
         den = a - 2.0 * b + c
         if den != 0.0:

@@ -6,12 +6,12 @@ sum, and the peak / RMS / dominant frequency summaries over it, with the Hann
 window cached; a bank's rows, and the windows of many ticks (:meth:`YdotWindow.summaries_at`),
 are summarised in one FFT call).
 
-May import: the core (:mod:`brake_squeal.signals`, :mod:`brake_squeal.signal_kernels`), numpy.
+May import: the core (:mod:`brake_squeal.signal_kernels`), numpy.
 """
 
 import numpy as np
 
-from brake_squeal import signal_kernels, signals
+from brake_squeal import signal_kernels
 
 __all__ = ["YdotWindow"]
 
@@ -104,7 +104,7 @@ class YdotWindow:
     def summaries_at(self, y, ends, sample_rate_hz):
         """The summaries of the windows the ring would hold after pushing the first ``ends[i]``
         samples of ``y``, for each ``i`` (nothing is pushed): one FFT call for all the
-        windows of full length (see :func:`brake_squeal.signals.window_summaries`).
+        windows of full length (:func:`brake_squeal.signal_kernels.window_summaries`).
 
         Parameters
         ----------
@@ -172,21 +172,17 @@ class YdotWindow:
         return win
 
     def _summarise(self, windows, sample_rate_hz):
-        """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): a bank's rows
-        in one call (:func:`~brake_squeal.signals.window_summaries`), one mode's with the
-        compiled :func:`brake_squeal.signal_kernels.window_summary` (three calls where
-        :func:`~brake_squeal.signals.window_summary` makes fifteen, for the one window of a
-        node's tick) or, for a batch's windows, its row-wise form
+        """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): the compiled
+        :func:`brake_squeal.signal_kernels.window_summary` (three calls where
+        :func:`~brake_squeal.signals.window_summary` makes fifteen) for one window (a node's
+        tick, one mode), its row-wise form
         :func:`~brake_squeal.signal_kernels.window_summaries` (the same values, three calls
-        for all the windows)."""
+        for all the rows) for a bank's rows and a batch's windows."""
         n = windows.shape[1]
         if self._hann is None or self._hann.size != n:
             self._hann = np.hanning(n)
             self._work = np.empty(n)
-        if self.n_modes == 1:
-            if windows.shape[0] > 1:            # a batch: three calls for all the windows
-                return signal_kernels.window_summaries(windows, sample_rate_hz, self._hann)
-            return np.array([signal_kernels.window_summary(windows[0], sample_rate_hz, self._hann,
-                                                           self._work)])
-        return np.array(signals.window_summaries(windows, sample_rate_hz,
-                                                 hann=self._hann if n >= 4 else None)).T
+        if windows.shape[0] > 1:                # a bank's rows, a batch: three calls for all
+            return signal_kernels.window_summaries(windows, sample_rate_hz, self._hann)
+        return np.array([signal_kernels.window_summary(windows[0], sample_rate_hz, self._hann,
+                                                       self._work)])
