@@ -231,3 +231,31 @@ def test_simulate_command_with_a_bank_file(cli, tmp_path, paper):
     assert header[:5] == ["t_s", "X_m", "Y_m", "Xdot_m_per_s", "Ydot_m_per_s"]
     assert f"{bank.names[2]}_Ydot_m_per_s" in header and f"{bank.names[2]}_mu" in header
     assert "m1_11496" in out and "sum" in out
+
+
+@pytest.mark.parametrize("law", ["paper", "signed"])
+def test_undamped_bank_kernel_is_the_damped_one_without_its_zero_terms(paper, law):
+    """Every mode with c1 = c2 = 0 selects the kernel without the damping terms (exactly zero
+    there); its samples equal the damped kernel's on the same bank to 1e-12 of each
+    component's scale over 8000 steps both ways (measured 1.2e-14: the fast-math sums group
+    the remaining terms otherwise, not bit for bit). A damped mode selects the damped kernel,
+    each mode still its single-mode simulation."""
+    from brake_squeal import transient_kernels as K
+    bank = _bank(paper.replace(friction_law=law), (5525.0, 11496.0, 7168.0))
+    runs = []
+    for damped in (True, False):
+        it = T.BankIntegrator(bank)
+        assert it._segments_kernel is K.bank_segments_kernel(law, False)
+        it._segments_kernel = K.bank_segments_kernel(law, damped)
+        a, _ = it.advance(5 * 800, 2.5, 100.0, 5)
+        b, _ = it.advance(5 * 800, -1.5, 60.0, 5)
+        runs.append(np.concatenate([a, b]))
+    scale = np.abs(runs[0]).max(axis=0)
+    assert np.all(np.abs(runs[0] - runs[1]) <= 1e-12 * scale)
+    damped_bank = _bank(paper.replace(friction_law=law), (5525.0, 11496.0), c1=5.0, c2=5.0)
+    assert T.BankIntegrator(damped_bank)._segments_kernel is K.bank_segments_kernel(law, True)
+    r = T.simulate_bank(damped_bank, 2.5, duration=0.01, decimation=5)
+    for i, p in enumerate(damped_bank.modes):
+        s = T.simulate(p, 2.5, duration=r.t.size * r.steps_per_sample[i] * r.dts[i], dt=r.dts[i],
+                       decimation=int(r.steps_per_sample[i]))
+        assert np.all(np.abs(r.states[:, i] - s.states) <= 1e-12 * np.abs(s.states).max(axis=0))

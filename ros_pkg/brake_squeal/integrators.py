@@ -475,7 +475,8 @@ class BankIntegrator:
         pvs = [param_vector(p) for p in bank.modes]
         self._pvs[:] = pvs[0]                     # padding lanes: finite constants, never stepped
         self._pvs[:self.n_modes] = pvs
-        self._segments_kernel = bank_segments_kernel(bank.shared.friction_law)
+        self._segments_kernel = bank_segments_kernel(
+            bank.shared.friction_law, any(p.c1 != 0.0 or p.c2 != 0.0 for p in bank.modes))
         self._plan_decimation = None
 
     def set_params(self, bank, steps_per_period=None, method=None):

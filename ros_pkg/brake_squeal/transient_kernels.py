@@ -21,7 +21,9 @@ never per step: a call costs ~0.6 us.
 Banks: the modes are lanes of arrays (structure of arrays, padded to a multiple of
 :data:`BANK_LANES`) and the loop over lanes has no branches, so LLVM vectorises it (4 doubles
 per AVX2 instruction on x86: one RK4 step of 8 modes costs about 1.4 scalar steps with the
-'paper' law; the 'signed' law calls libm tanh per lane and does not vectorise).
+'paper' law; the 'signed' law calls libm tanh per lane and does not vectorise). A bank whose
+modes are all undamped (c1 = c2 = 0, the paper's and the example bank's) runs a kernel without
+the damping terms (:func:`bank_segments_kernel` ``damped=False``): a quarter fewer multiplies.
 """
 
 import math
@@ -84,33 +86,39 @@ def _coeffs(pv, v, force):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _accel(k, x, y, xd, yd):
+def _accel(k, x, y, xd, yd, damped=True):
     """Accelerations (X'', Y'') and the effective mu (signed: ``sign(v) mu`` for the paper law)
-    for the constants ``k`` from :func:`_coeffs`."""
+    for the constants ``k`` from :func:`_coeffs`. ``damped=False`` (a constant in a caller):
+    c1 = c2 = 0, whose damping terms (k0, k1, k4, k5, k8, all exactly 0) are left out."""
     v_rel = k[12] - xd * k[13]
     mu = max(k[14] - k[15] * abs(v_rel), 0.0)
     if k[17]:
         mu *= math.tanh(v_rel * k[16])
-    xdd = -(k[0] * xd + k[1] * yd + k[2] * x + k[3] * y) - mu * (k[4] * xd + k[5] * yd + k[6] * x + k[7] * y)
-    ydd = k[8] * (k[10] * xd - yd) + k[9] * (k[10] * x - y) + k[11]
+    if damped:
+        xdd = (-(k[0] * xd + k[1] * yd + k[2] * x + k[3] * y)
+               - mu * (k[4] * xd + k[5] * yd + k[6] * x + k[7] * y))
+        ydd = k[8] * (k[10] * xd - yd) + k[9] * (k[10] * x - y) + k[11]
+    else:
+        xdd = -(k[2] * x + k[3] * y) - mu * (k[6] * x + k[7] * y)
+        ydd = k[9] * (k[10] * x - y) + k[11]
     return xdd, ydd, mu * k[18]
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _rk4_step(k, h, x, y, xd, yd):
+def _rk4_step(k, h, x, y, xd, yd, damped=True):
     """One classic RK4 step of size ``h``: the bank kernels' step, and the reference of the
     single-mode kernel's :func:`_flat_step` (the same arithmetic regrouped; the two agree to
     rounding, not bit for bit).
 
     ``h = 0`` leaves a finite state unchanged (the padding steps of a bank)."""
     h2, h6 = 0.5 * h, h / 6.0
-    a1x, a1y, _m = _accel(k, x, y, xd, yd)
+    a1x, a1y, _m = _accel(k, x, y, xd, yd, damped)
     vx2, vy2 = xd + h2 * a1x, yd + h2 * a1y
-    a2x, a2y, _m = _accel(k, x + h2 * xd, y + h2 * yd, vx2, vy2)
+    a2x, a2y, _m = _accel(k, x + h2 * xd, y + h2 * yd, vx2, vy2, damped)
     vx3, vy3 = xd + h2 * a2x, yd + h2 * a2y
-    a3x, a3y, _m = _accel(k, x + h2 * vx2, y + h2 * vy2, vx3, vy3)
+    a3x, a3y, _m = _accel(k, x + h2 * vx2, y + h2 * vy2, vx3, vy3, damped)
     vx4, vy4 = xd + h * a3x, yd + h * a3y
-    a4x, a4y, _m = _accel(k, x + h * vx3, y + h * vy3, vx4, vy4)
+    a4x, a4y, _m = _accel(k, x + h * vx3, y + h * vy3, vx4, vy4, damped)
     return (x + h6 * (xd + 2.0 * vx2 + 2.0 * vx3 + vx4),
             y + h6 * (yd + 2.0 * vy2 + 2.0 * vy3 + vy4),
             xd + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
@@ -708,7 +716,7 @@ def _lane(lane_k, i, signed):
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH_BANK)
-def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
+def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed, damped):
     """Redo a flagged sample lane by lane with the exact blow-up rule of :func:`rk4_segments`.
 
     From the sample-start states ``s0``. Returns the diverged mode whose first bad
@@ -723,7 +731,7 @@ def _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed):
         x, y, xd, yd = s0[0, i], s0[1, i], s0[2, i], s0[3, i]
         h = hs[i]
         for j in range(ns[i]):
-            nx, ny, nxd, nyd = _rk4_step(k, h, x, y, xd, yd)
+            nx, ny, nxd, nyd = _rk4_step(k, h, x, y, xd, yd, damped)
             if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nxd) < _BLOWUP
                     and abs(nyd) < _BLOWUP):
                 bad[i] = True
@@ -753,8 +761,9 @@ def _bank_lane_constants(pvs, v, force, lane_k):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
-def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
-    """Body of the bank kernels (``signed`` is a constant in each of them).
+def _rk4_bank_run(lanes, inputs, out, out_mu, signed, damped):
+    """Body of the bank kernels (``signed`` and ``damped`` are constants in each of them:
+    the friction law, and whether any mode has damping, :func:`_accel`).
 
     ``lanes`` = (s, s0, lane_k, pvs, hs, ns), ``inputs`` = (v [m/s], force [N], n_samples)
     (tuples between compiled functions: unpacked at compile time). Lanes i < L (``s``
@@ -784,11 +793,11 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
             for i in range(n_lanes):
                 h = hs[i] if j < ns[i] else 0.0
                 nx, ny, nxd, nyd = _rk4_step(_lane(lane_k, i, signed), h,
-                                             s[0, i], s[1, i], s[2, i], s[3, i])
+                                             s[0, i], s[1, i], s[2, i], s[3, i], damped)
                 s[0, i], s[1, i], s[2, i], s[3, i] = nx, ny, nxd, nyd
                 flag += 0.0 if abs(nx) + abs(ny) + abs(nxd) + abs(nyd) < _BLOWUP else 1.0
         if flag != 0.0:
-            mode = _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed)
+            mode = _bank_replay(s, s0, lane_k, hs, ns, n_modes, signed, damped)
             if mode >= 0:
                 return n_out, smp, 1, mode
         if n_out < cap:
@@ -801,7 +810,7 @@ def _rk4_bank_run(lanes, inputs, out, out_mu, signed):
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
-def _rk4_bank_segments_run(lanes, segs, out, out_mu, signed):
+def _rk4_bank_segments_run(lanes, segs, out, out_mu, signed, damped):
     """:func:`_rk4_bank_run` over segments one after the other in one call: ``segs`` =
     (seg_v [m/s], seg_f [N], seg_samples), each (n_seg,); the samples of all of them written
     one after the other (the arithmetic of one call per segment). Returns (samples written,
@@ -810,7 +819,7 @@ def _rk4_bank_segments_run(lanes, segs, out, out_mu, signed):
     k = 0
     for g in range(seg_v.shape[0]):
         n_out, done, status, mode = _rk4_bank_run(lanes, (seg_v[g], seg_f[g], seg_samples[g]),
-                                                  out[k:], out_mu[k:], signed)
+                                                  out[k:], out_mu[k:], signed, damped)
         k += n_out
         if status:
             return k, g, done, status, mode
@@ -821,22 +830,48 @@ def _rk4_bank_segments_run(lanes, segs, out, out_mu, signed):
 def _rk4_bank_segments_paper(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu):
     """Bank segments for the 'paper' friction law."""
     return _rk4_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
-                                  out_mu, False)
+                                  out_mu, False, True)
 
 
 @numba.njit(cache=True, fastmath=_FASTMATH_BANK)
 def _rk4_bank_segments_signed(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu):
     """Bank segments for the 'signed' friction law."""
     return _rk4_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
-                                  out_mu, True)
+                                  out_mu, True, True)
 
 
-def bank_segments_kernel(law):
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
+def _rk4_bank_segments_paper_undamped(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out,
+                                      out_mu):
+    """Bank segments for the 'paper' friction law, every mode undamped (c1 = c2 = 0)."""
+    return _rk4_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
+                                  out_mu, False, False)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
+def _rk4_bank_segments_signed_undamped(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out,
+                                       out_mu):
+    """Bank segments for the 'signed' friction law, every mode undamped (c1 = c2 = 0)."""
+    return _rk4_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
+                                  out_mu, True, False)
+
+
+#: The bank kernels by (friction law is 'signed', any mode damped).
+_BANK_KERNELS = {(False, True): _rk4_bank_segments_paper, (True, True): _rk4_bank_segments_signed,
+                 (False, False): _rk4_bank_segments_paper_undamped,
+                 (True, False): _rk4_bank_segments_signed_undamped}
+
+
+def bank_segments_kernel(law, damped=True):
     """The bank kernel of a friction law over segments of constant inputs, one call.
 
     Parameters
     ----------
     law : FrictionLaw or str
+    damped : bool
+        False when every mode has c1 = c2 = 0: the kernel without the damping terms (a
+        quarter of the step's multiplies; results equal to rounding, not bit for bit: the
+        fast-math sums may group the remaining terms otherwise).
 
     Returns
     -------
@@ -851,8 +886,7 @@ def bank_segments_kernel(law):
         the samples one after the other in ``out``/``out_mu``; it stops at the first segment
         with status 1 (a mode diverged: ``mode``).
     """
-    return (_rk4_bank_segments_signed if FrictionLaw(law) is FrictionLaw.SIGNED
-            else _rk4_bank_segments_paper)
+    return _BANK_KERNELS[(FrictionLaw(law) is FrictionLaw.SIGNED, bool(damped))]
 
 
 def warm_up_bank(friction_law=None):
@@ -868,7 +902,9 @@ def warm_up_bank(friction_law=None):
     laws = [FrictionLaw.PAPER, FrictionLaw.SIGNED] if friction_law is None else [friction_law]
     n = BANK_LANES
     for law in laws:
-        ns = np.zeros(n, dtype=np.int64)
-        bank_segments_kernel(law)(np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)),
-                                  np.ones((n, 14)), np.zeros(n), ns, np.zeros(1), np.zeros(1),
-                                  np.zeros(1, dtype=np.int64), np.empty((1, 2, 4)), np.empty((1, 2)))
+        for damped in (True, False):
+            ns = np.zeros(n, dtype=np.int64)
+            bank_segments_kernel(law, damped)(
+                np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)), np.ones((n, 14)),
+                np.zeros(n), ns, np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.int64),
+                np.empty((1, 2, 4)), np.empty((1, 2)))
