@@ -137,18 +137,6 @@ def test_one_pass_take_is_the_take_in_turn(run, joint, last_stamp, in_order):
     assert vars(tracks[0])["received"] == 0                   # read-only
 
 
-def _plan_tick_by_tick(e, ticks):
-    """The plan of ``Engine._integrate_ticks`` one tick at a time (its fallback)."""
-    steps, due = [], []
-    for i, now in enumerate(ticks):
-        e._rebase(now)
-        steps0, n = e._plan_steps(now)
-        steps.append(n)
-        if n:
-            e._due_states(steps0, n // e._dec, i, due)
-    return steps, due
-
-
 _PLAN_FIELDS = ("_steps", "_next_state_step", "integrated_s", "sim_ns", "_origin_ns", "overruns",
                 "capped_ticks", "skipped_s", "clock_jumps")
 
@@ -169,14 +157,14 @@ def test_planning_ticks_as_arrays_is_the_plan_tick_by_tick(gaps, before, rate, b
     for g in before:                       # some ticks first (one tick at a time in both)
         now += g
         for e in (a, b):
-            _plan_tick_by_tick(e, [now])
+            e._plan_each([now])
     ticks = []
     for g in gaps:
         now += g
         ticks.append(now)
     plan = b._plan_ticks(ticks)
     if plan is None:
-        plan = _plan_tick_by_tick(b, ticks)
-    assert plan == _plan_tick_by_tick(a, ticks)
+        plan = b._plan_each(ticks)
+    assert plan == a._plan_each(ticks)
     for f in _PLAN_FIELDS:
         assert getattr(b, f) == getattr(a, f), f

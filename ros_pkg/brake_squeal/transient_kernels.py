@@ -253,6 +253,22 @@ def _step_base(pv, h, c, b, st):
         _dd_axpy(svh, svl, sh[j, 2], sl[j, 2], vh[j], vl[j])
         for comp, kk in ((0, k[6]), (1, k[7]), (2, k[4]), (3, k[5])):
             _dd_axpy(kk, 0.0, sh[j, comp], sl[j, comp], nh[j], nl[j])
+    # the q4 terms of the carried forms: form . (the increment's q4 column)
+    d4 = np.zeros(4)
+    for j, fh_, fl_ in ((0, vh[0], vl[0]), (1, nh[0], nl[0]), (2, vh[1], vl[1]), (3, nh[1], nl[1])):
+        th, tl = 0.0, 0.0
+        for r in range(4):
+            ph, pl = _dd_mul(fh_[r], fl_[r], inch[r, 8], incl[r, 8])
+            th, tl = _dd_add(th, tl, ph, pl)
+        d4[j] = th
+    _store_unit(c, b, st, vh, nh, inch, d4)
+
+
+@numba.njit(cache=True, inline="always")
+def _store_unit(c, b, st, vh, nh, inc, d4):
+    """Write a unit table at ``c[b + row * st]`` (``b`` at its first row) from the stages'
+    v_rel forms ``vh`` and N forms ``nh`` (4, 9), the state's increment ``inc`` (4, 9) and the
+    q4 coefficients of the carried forms ``d4`` (4,): the rows of :func:`_flat_step`."""
     c[b + (_V1) * st], c[b + (_V1 + 1) * st] = vh[0, 2], vh[0, 4]
     for j in range(4):
         c[b + (_N1 + j) * st] = nh[0, j]
@@ -261,14 +277,9 @@ def _step_base(pv, h, c, b, st):
             c[b + (ov + m) * st], c[b + (on + m) * st] = vh[j, m], nh[j, m]
     for r in range(4):
         for m in range(9):
-            c[b + (_SN + 9 * r + m) * st] = inch[r, m]
-    # the q4 terms of the carried forms: form . (the increment's q4 column)
-    for j, fh_, fl_ in ((0, vh[0], vl[0]), (1, nh[0], nl[0]), (2, vh[1], vl[1]), (3, nh[1], nl[1])):
-        th, tl = 0.0, 0.0
-        for r in range(4):
-            ph, pl = _dd_mul(fh_[r], fl_[r], inch[r, 8], incl[r, 8])
-            th, tl = _dd_add(th, tl, ph, pl)
-        c[b + (_D4 + j) * st] = th
+            c[b + (_SN + 9 * r + m) * st] = inc[r, m]
+    for j in range(4):
+        c[b + (_D4 + j) * st] = d4[j]
 
 
 @numba.njit(cache=True)
@@ -349,20 +360,11 @@ def _step_base_etd(pv, h, sgnv, mu_static, c, b, st):
     for j in range(4):
         vh[j] = -k[13] * stages[j][2]
         nh[j] = nv[0] * stages[j][0] + nv[1] * stages[j][1] + nv[2] * stages[j][2] + nv[3] * stages[j][3]
-    c[b + (_V1) * st], c[b + (_V1 + 1) * st] = vh[0, 2], vh[0, 4]
-    for j in range(4):
-        c[b + (_N1 + j) * st] = nh[0, j]
-    for j, ov, on in ((1, _V2, _N2), (2, _V3, _N3), (3, _V4, _N4)):
-        for m in range(5 + j):
-            c[b + (ov + m) * st], c[b + (on + m) * st] = vh[j, m], nh[j, m]
-    for r in range(4):
-        for m in range(9):
-            c[b + (_SN + 9 * r + m) * st] = inc[r, m]
+    d4 = np.zeros(4)
     for j, fv in ((0, vh[0]), (1, nh[0]), (2, vh[1]), (3, nh[1])):
-        t = 0.0
         for r in range(4):
-            t += fv[r] * inc[r, 8]
-        c[b + (_D4 + j) * st] = t
+            d4[j] += fv[r] * inc[r, 8]
+    _store_unit(c, b, st, vh, nh, inc, d4)
 
 
 @numba.njit(cache=True, inline="always", fastmath=_FASTMATH)

@@ -389,6 +389,18 @@ class _StateIntegration:
                 due.append((tick, j, origin + int(round((steps0 + (j + 1) * dec) * dt * 1e9))))
             self._next_state_step += self._state_steps
 
+    def _plan_each(self, ticks_ns):
+        """:meth:`_plan_steps` and :meth:`_due_states` of each tick in turn: (each tick's
+        steps, the states due as :meth:`_due_states` appends them)."""
+        steps, due = [], []
+        for i, now in enumerate(ticks_ns):
+            self._rebase(now)
+            steps0, n = self._plan_steps(now)
+            steps.append(n)
+            if n:
+                self._due_states(steps0, n // self._dec, i, due)
+        return steps, due
+
     def _plan_ticks(self, ticks_ns):
         """:meth:`_plan_steps` and :meth:`_due_states` of many increasing ticks as array
         operations (``run``'s batches), or None where a tick would skip ahead (``max_lag``),
@@ -463,16 +475,7 @@ class _StateIntegration:
         """
         dec, t0 = self._dec, time.perf_counter()
         plan = self._plan_ticks(ticks_ns) if len(ticks_ns) > 1 else None
-        if plan is not None:
-            steps, due = plan
-        else:
-            steps, due = [], []
-            for i, now in enumerate(ticks_ns):
-                self._rebase(now)
-                steps0, n = self._plan_steps(now)
-                steps.append(n)
-                if n:
-                    self._due_states(steps0, n // dec, i, due)
+        steps, due = plan if plan is not None else self._plan_each(ticks_ns)
         first = [0]                                        # each tick's first sample
         for n in steps:
             first.append(first[-1] + n // dec)
