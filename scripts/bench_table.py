@@ -54,7 +54,9 @@ def rows(b):
                     f"({_f(b8['ns_per_mode_step'], '.1f')} ns per mode-step; Y' error vs DOP853 "
                     f"{_f(_scaled(s1.get('rel_error_ydot_vs_dop853'), 100), '.2f')} % / "
                     f"{_f(_scaled(b8.get('rel_error_ydot_vs_dop853'), 100), '.2f')} % over "
-                    f"{_f(_scaled(s1.get('accuracy_window_s'), 1e3), '.0f')} ms)", ">= 20x (8 modes)",
+                    f"{_f(_scaled(s1.get('accuracy_window_s'), 1e3), '.0f')} ms)",
+                    f">= {_f(kn.get('realtime_factor_target_single_mode'), '.0f')}x / "
+                    f">= {_f(kn.get('realtime_factor_target_8_modes'), '.0f')}x",
                     "one core, blocks as the node calls them, same run"))
         etd = kn.get("single_mode_etd4")
         if etd:

@@ -296,7 +296,7 @@ def _bench_kernel(quick=False):
         "single_mode_etd4": etd,
         "realtime_factor_target_single_mode": 200.0,
         "bank_8_modes": b8,
-        "realtime_factor_target_8_modes": 20.0,
+        "realtime_factor_target_8_modes": 60.0,          # issue 23 (20x before it)
         "speedup_per_mode_step": single["ns_per_step"] / b8["ns_per_mode_step"],
         "bank_8_modes_decimation_1": b8_d1,
         "bank_8_modes_signed_law": b8_signed,
