@@ -45,23 +45,6 @@ def test_energy_is_conserved_for_free_undamped_vibration(paper):
     assert e.max() / e.min() == pytest.approx(1.0, abs=1e-3)
 
 
-def test_window_summaries_equal_the_single_window_summary():
-    """The batched summary of a bank's windows (one FFT call) gives each row's summary."""
-    from brake_squeal.signals import window_summaries
-    rng = np.random.default_rng(3)
-    t = np.arange(574) / 57_000.0
-    rows = np.stack([0.3 * np.sin(2 * np.pi * 7168.0 * t), 0.01 * np.sin(2 * np.pi * 4050.0 * t + 1),
-                     rng.normal(size=t.size), np.zeros(t.size), np.full(t.size, 2.0)])
-    peak, rms, freq = window_summaries(rows, 57_000.0, np.hanning(t.size))
-    for i, y in enumerate(rows):
-        ref = G.window_summary(y, 57_000.0, np.hanning(t.size))
-        assert (peak[i], rms[i]) == pytest.approx(ref[:2], rel=1e-12, abs=1e-15)
-        assert freq[i] == pytest.approx(ref[2], rel=1e-9, abs=1e-9)
-    assert freq[3] == 0.0 and freq[4] == 0.0
-    short = window_summaries(rows[:, :3], 57_000.0)
-    assert np.all(short[2] == 0.0)
-
-
 @pytest.mark.parametrize("n", [1, 3, 4, 9, 573, 1024])
 def test_compiled_window_summary_equals_the_numpy_reference(n):
     """The engine's compiled summary (brake_squeal.signal_kernels) against the numpy

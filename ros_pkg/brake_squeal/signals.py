@@ -9,8 +9,7 @@ import numpy as np
 
 from brake_squeal.errors import ParameterError
 
-__all__ = ["dominant_frequency_hz", "window_summary", "window_summaries", "energy",
-           "envelope_growth_rate"]
+__all__ = ["dominant_frequency_hz", "window_summary", "energy", "envelope_growth_rate"]
 
 
 def dominant_frequency_hz(x, sample_rate_hz, hann=None):
@@ -69,56 +68,6 @@ def window_summary(y_dot, sample_rate_hz, hann=None):
         return 0.0, 0.0, 0.0
     return (float(np.max(np.abs(y))), float(np.sqrt(np.dot(y, y) / y.size)),
             dominant_frequency_hz(y, sample_rate_hz, hann))
-
-
-def window_summaries(y_dot, sample_rate_hz, hann=None):
-    """:func:`window_summary` of many windows at once (one FFT call), e.g. the modes of a bank.
-
-    Parameters
-    ----------
-    y_dot : array_like, shape (m, n)
-        ``m`` windows of ``n`` pad velocity samples [m/s].
-    sample_rate_hz : float
-        Sampling rate [Hz].
-    hann : ndarray, shape (n,), optional
-        Precomputed ``numpy.hanning(n)``.
-
-    Returns
-    -------
-    (ndarray, ndarray, ndarray), each shape (m,)
-        Peak |Y'| [m/s], RMS [m/s], dominant frequency [Hz] per window (the
-        frequency as :func:`dominant_frequency_hz`: 0 for a constant window or n < 4).
-    """
-    y = np.asarray(y_dot, dtype=float)
-    m, n = y.shape
-    if n == 0:
-        return np.zeros(m), np.zeros(m), np.zeros(m)
-    # the ufuncs' reductions directly (what max / mean do, without their Python layers: this
-    # runs once per window summary of the engine)
-    peak = np.maximum.reduce(np.abs(y), axis=1)
-    rms = np.sqrt(np.einsum("ij,ij->i", y, y) / n)
-    if n < 4:
-        return peak, rms, np.zeros(m)
-    x = y - np.add.reduce(y, axis=1, keepdims=True) / n
-    window = hann if hann is not None and hann.size == n else np.hanning(n)
-    spec = np.abs(np.fft.rfft(x * window, axis=1))
-    nb = spec.shape[1]
-    k = np.argmax(spec[:, 1:], axis=1) + 1
-    inner = k < nb - 1
-    kk = np.where(inner, k, 1)
-    # log |X| at the peak and its neighbours: (m, 3)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        abc = np.log(spec[np.arange(m)[:, None], kk[:, None] + _NEIGHBOURS] + 1e-300)
-        a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
-        den = a - 2 * b + c
-        ok = inner & (den != 0)
-        delta = np.where(ok, 0.5 * (a - c) / np.where(ok, den, 1.0), 0.0)
-    freq = (k + delta) * sample_rate_hz / n
-    return peak, rms, np.where(np.any(x != 0.0, axis=1), freq, 0.0)
-
-
-#: Offsets of a spectral peak's neighbours (parabolic interpolation).
-_NEIGHBOURS = np.array([-1, 0, 1])
 
 
 def energy(p, states, x_ref=None):
