@@ -70,6 +70,19 @@ def rows(b):
                         f"{_f(_scaled(s1['rel_error_ydot_vs_dop853'], 100), '.2f')} % / "
                         f"{_f(_scaled(s1['rel_error_ydot_vs_dop853_nonlinear'], 100), '.2f')} %)",
                         ">= 200x at RK4 40's accuracy", "one core, same run"))
+        be = kn.get("bank_8_modes_etd4")
+        if be and "rel_error_ydot_vs_dop853_nonlinear" in b8:
+            out.append((f"kernel real-time factor: 8-mode bank, ETD-RK4 at {be['steps_per_period']} "
+                        f"steps/period", f"{_f(be['realtime_factor'], '.0f')}x "
+                        f"({_f(be['ns_per_mode_step'], '.1f')} ns per mode-step; worst mode's Y' error "
+                        f"{_f(_scaled(be['rel_error_ydot_vs_dop853'], 100), '.4f')} % over "
+                        f"{_f(_scaled(be['accuracy_window_s'], 1e3), '.0f')} ms, "
+                        f"{_f(_scaled(be['rel_error_ydot_vs_dop853_nonlinear'], 100), '.2f')} % over "
+                        f"{_f(_scaled(be['nonlinear_window_s'], 1e3), '.0f')} ms against RK4 40's "
+                        f"{_f(_scaled(b8['rel_error_ydot_vs_dop853'], 100), '.2f')} % / "
+                        f"{_f(_scaled(b8['rel_error_ydot_vs_dop853_nonlinear'], 100), '.2f')} %)",
+                        f">= {_f(kn.get('realtime_factor_target_8_modes'), '.0f')}x",
+                        "one core, same run"))
     tr = b.get("transient", {})
     if tr:
         d = tr.get("dop853_equal_accuracy") or {}

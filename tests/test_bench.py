@@ -42,7 +42,8 @@ SECTION_KEYS = {
                   "dop853_equal_accuracy", "ratio_to_dop853_equal_accuracy", "ratio_target",
                   "ensemble_8_speeds_0_1s_wall_s", "method"},
     "kernel": {"single_mode", "single_mode_etd4", "realtime_factor_target_single_mode",
-               "bank_8_modes", "realtime_factor_target_8_modes", "speedup_per_mode_step",
+               "bank_8_modes", "bank_8_modes_etd4", "realtime_factor_target_8_modes",
+               "speedup_per_mode_step",
                "bank_8_modes_decimation_1", "bank_8_modes_signed_law", "single_mode_signed_law",
                "simulate_bank_8_modes_realtime_factor", "method"},
     "recording": {"zstd", "lz4", "none", "read_messages_per_s", "method"},
@@ -85,7 +86,7 @@ NESTED_KEYS = {
                                 "coalescence_hz", *ACCURACY_KEYS, *NONLINEAR_ACCURACY_KEYS},
     ("kernel", "single_mode_etd4"): {"realtime_factor", "decimation", "simulated_s", "wall_s",
                                      "ns_per_step", "steps_per_period", "method_name",
-                                     "as_accurate_as_rk4_40", *ACCURACY_KEYS,
+                                     "as_accurate_as_rk4_40", "error_ratio_to_rk4_40", *ACCURACY_KEYS,
                                      *NONLINEAR_ACCURACY_KEYS},
     ("kernel", "single_mode_signed_law"): {"realtime_factor", "decimation", "simulated_s", "wall_s",
                                            "ns_per_step"},
@@ -95,8 +96,11 @@ NESTED_KEYS = {
 }
 _BANK_RUN = {"realtime_factor", "decimation", "simulated_s", "wall_s", "ns_per_mode_step",
              "ns_per_reference_step", "mode_steps_per_simulated_s", "steps_per_sample", "lane_utilisation"}
-NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | ACCURACY_KEYS
+NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | ACCURACY_KEYS | NONLINEAR_ACCURACY_KEYS
                     | {"frequencies_hz", "rel_error_ydot_vs_dop853_per_mode"},
+                    ("kernel", "bank_8_modes_etd4"): _BANK_RUN | ACCURACY_KEYS | NONLINEAR_ACCURACY_KEYS
+                    | {"rel_error_ydot_vs_dop853_per_mode", "steps_per_period", "method_name",
+                       "as_accurate_as_rk4_40", "error_ratio_to_rk4_40"},
                     ("kernel", "bank_8_modes_decimation_1"): _BANK_RUN,
                     ("kernel", "bank_8_modes_signed_law"): _BANK_RUN,
                     ("simulate_end_to_end", "30s"): NESTED_KEYS[("simulate_end_to_end", "10s")]})
@@ -241,6 +245,11 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
         assert 0.0 < out["kernel"][row]["rel_error_ydot_vs_dop853"] < 0.05, row
     etd = out["kernel"]["single_mode_etd4"]           # ETD at 24 per period: RK4 40's accuracy
     assert etd["as_accurate_as_rk4_40"] is True and 0.0 < etd["rel_error_ydot_vs_dop853_nonlinear"]
+    # the bank's worst mode (the highest, 11.5 kHz: more periods into its limit cycle): ETD 24
+    # is 200x more accurate over the first window and equal to RK4 40 within 1 % over 50 ms
+    # (full run; the quick run's windows are shorter): deterministic up to rounding
+    assert out["kernel"]["bank_8_modes_etd4"]["error_ratio_to_rk4_40"][0] < 0.1
+    assert out["kernel"]["bank_8_modes_etd4"]["error_ratio_to_rk4_40"][1] < 1.1
     assert abs(out["replay_resimulate"]["resimulate_recording_s"] - 2.0) < 0.01     # no replay_error
     assert out["replay_resimulate"]["resimulate_bank8_x_realtime"] > 0
     assert out["replay_resimulate"]["resimulate_bank8_params_file"].endswith("bank_example.yaml")

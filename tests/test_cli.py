@@ -101,7 +101,8 @@ def test_simulate_json_and_outputs(cli, tmp_path):
 
 def test_simulate_integrator_etd4(cli, tmp_path):
     """--integrator etd4: the streamed summary and a stored run agree (one kernel), the tone
-    is RK4's within 0.1 % (measured 0.002 %); a bank of several modes exits 2 in one line."""
+    is RK4's within 0.1 % (measured 0.002 %); a bank of several modes runs it too; an unknown
+    integrator exits 2 in one line."""
     runs = {}
     for extra in ((), ("--out", str(tmp_path / "etd.npz"))):
         code, out, err = cli("simulate", "--speed", "2.5", "--duration", "0.3", "--integrator", "etd4",
@@ -113,8 +114,12 @@ def test_simulate_integrator_etd4(cli, tmp_path):
     rk4 = json.loads(out)
     assert runs[False]["dominant_freq_hz"] == pytest.approx(rk4["dominant_freq_hz"], rel=1e-3)
     bank = Path(__file__).resolve().parents[1] / "ros_pkg" / "params" / "bank_example.yaml"
-    code, _, err = cli("simulate", "--speed", "2.5", "--params", str(bank), "--integrator", "etd4")
-    assert code == 2 and "runs one mode" in err and len(err.strip().splitlines()) == 1
+    code, out, err = cli("simulate", "--speed", "2.5", "--duration", "0.05", "--params", str(bank),
+                         "--integrator", "etd4", "--dt-per-period", "24", "--json")
+    assert code == 0, err
+    assert json.loads(out)["integrator"] == "etd4"
+    code, _, err = cli("simulate", "--speed", "2.5", "--integrator", "euler")
+    assert code == 2 and len(err.strip().splitlines()) == 1
 
 
 def test_simulate_divergence_exits_1_with_data(cli, tmp_path):

@@ -501,7 +501,7 @@ def test_etd_integrator_in_the_engine():
     period as RK4's 40), whose window summary after 0.3 s agrees with RK4's at 40 steps per
     period to RK4's own error there (peak and RMS 10 %, frequency 0.1 %; measured 0.9 %, 2.1 %,
     0.02 %; ETD at 40 steps per period is 4.5 % off RK4 in RMS: the envelope beats);
-    switching the scheme at run time takes effect, and a bank of two modes refuses it."""
+    switching the scheme at run time takes effect, and a bank of two modes runs it too."""
     from brake_squeal.bank import Bank
     from brake_squeal.errors import ParameterError
     summaries = {}
@@ -519,5 +519,6 @@ def test_etd_integrator_in_the_engine():
     e.configure(ModelParams(), e.config.replace(integrator="etd4"))
     assert e.integrator.method.value == "etd4"
     two = Bank(("a", "b"), (ModelParams(), ModelParams(k1=2.3e9)))
-    with pytest.raises(ParameterError, match="runs one mode"):
-        Engine(two, NodeConfig().replace(integrator="etd4"))
+    assert Engine(two, NodeConfig().replace(integrator="etd4")).integrator.method.value == "etd4"
+    with pytest.raises(ParameterError, match="integrator must be one of"):
+        Engine(two, NodeConfig().replace(integrator="euler"))

@@ -292,8 +292,8 @@ def test_etd_accuracy_against_dop853(paper):
 
 
 def test_etd_integrators_and_their_checks(paper):
-    """A bank of one and Integrator run ETD bit for bit alike; a bank of several modes, an
-    unknown method and fewer than 4 steps per period are refused; set_params keeps it."""
+    """A bank of one and Integrator run ETD bit for bit alike; an unknown method and fewer
+    than 4 steps per period are refused; set_params keeps it."""
     from brake_squeal.bank import Bank
     it = T.Integrator(paper, steps_per_period=24, method="etd4")
     bk = T.BankIntegrator(paper, 24, method="etd4")
@@ -306,11 +306,54 @@ def test_etd_integrators_and_their_checks(paper):
                                             decimation=3).states)
     bk.set_params(paper.replace(k1=2.3e9))
     assert bk.method is T.Method.ETD4
-    two = Bank(("a", "b"), (paper, paper.replace(k1=2.3e9)))
-    with pytest.raises(ParameterError, match="runs one mode"):
-        T.BankIntegrator(two, method="etd4")
     with pytest.raises(ParameterError, match="integrator must be one of"):
         T.Integrator(paper, method="euler")
     with pytest.raises(ParameterError, match="at least 4 steps per period"):
         T.Integrator(paper, dt=1.0 / (3.5 * T.reference_frequency_hz(paper)),
                      method="etd4")
+
+
+@pytest.mark.parametrize("law", ["paper", "signed"])
+@pytest.mark.parametrize("v", [2.5, -2.0, 0.004])
+def test_etd_bank_is_each_modes_etd(paper, law, v):
+    """A bank of several modes under ETD-RK4 (its kernel: the scheme in matrix form, the lanes
+    vectorised) gives each mode's single-mode ETD run at that mode's step (the table form of
+    the same scheme) to 1e-11 of each component's scale over 600 samples (measured ~1e-13: the
+    two forms group the same sums otherwise), and its mu; across a change of inputs, the
+    direction and a set_params (the lanes' unit constants rebuilt when their key changes)."""
+    from brake_squeal.bank import Bank
+    p = paper.replace(friction_law=law)
+    modes = (p, p.replace(k1=p.k1 * 0.6, k2=p.k2 * 0.6), p.replace(c1=30.0, c2=20.0),
+             p.replace(k1=p.k1 * 1.8, k2=p.k2 * 1.8, theta=0.004))
+    bank = Bank(tuple("abcd"), modes)
+    bk = T.BankIntegrator(bank, 24, method="etd4")
+    dec = 3
+    hs, ns = bk.mode_dts(dec), bk.steps_per_sample(dec)
+    singles = [T.Integrator(m, dt=hs[i], method="etd4") for i, m in enumerate(modes)]
+    for vv, force in ((v, 100.0), (v, 40.0), (-v, 100.0)):
+        out, mu = bk.advance(200 * dec, vv, force, dec)
+        for i, it in enumerate(singles):
+            a, amu = it.advance(200 * ns[i], vv, force, ns[i])
+            scale = np.abs(a).max(axis=0) + 1e-300
+            assert np.all(np.abs(a - out[:, i, :]) <= 1e-11 * scale), (vv, force, i)
+            assert np.allclose(amu, mu[:, i], rtol=0, atol=1e-12)
+    assert bk.method is T.Method.ETD4
+    bk.set_params(Bank(tuple("abcd"), modes[::-1]))
+    out, _ = bk.advance(30 * dec, 2.5, 100.0, dec)
+    assert np.all(np.isfinite(out))
+
+
+def test_etd_bank_divergence_names_the_mode(paper):
+    """An unstable mode that blows up under ETD in a bank (beside a damped, stable one):
+    DivergenceError names it (the exact rule, replayed lane by lane), the other mode keeps a
+    finite state, and the samples before are returned."""
+    from brake_squeal.bank import Bank
+    unstable = paper.replace(mu_k=0.0, mu_s=0.9)          # linear and unstable, undamped
+    bank = Bank(("ok", "bad"), (unstable.replace(c1=5000.0, c2=5000.0), unstable))
+    bk = T.BankIntegrator(bank, 24, method="etd4")
+    with pytest.raises(DivergenceError) as exc:
+        bk.advance(30000 * 3, 2.5, 100.0, 3)               # 'bad' blows up within ~25 ms
+    assert exc.value.mode == 1 and exc.value.mode_name == "bad"
+    states, _mu = exc.value.result
+    assert states.shape[0] > 0 and np.all(np.isfinite(states))
+    assert np.all(np.isfinite(bk.state[0]))

@@ -15,12 +15,14 @@ Methods (:class:`Method`): classic RK4 (the paper's, the default) at 40 steps pe
 the coalescence frequency by default. RK4 damps the 7 kHz oscillation numerically by about
 3 %/s at 40 steps/period (amplification |R(i w dt)| = 1 - (w dt)^6/144 per step);
 more steps per period cut that as the 6th power (80 steps/period: ~0.05 %/s).
-ETD-RK4 ('etd4', one mode only) takes the linear part, the mode coupling at the static mu
+ETD-RK4 ('etd4') takes the linear part, the mode coupling at the static mu
 included, exactly (its matrix exponential) and only the friction's slope and kinks
 numerically: at the same cost per step its error against DOP853 is 10-2000x RK4's, so
 24 steps per period (8 output samples per period at decimation 3) are more accurate than
 RK4's 40 (:func:`~brake_squeal.transient_kernels._step_base_etd`; ``scripts/bench``
-kernel section).
+kernel section). One mode runs it through the single-mode kernel's table, a bank of several
+through the ETD bank kernel (the same scheme in matrix form, its lanes vectorised:
+:func:`~brake_squeal.transient_kernels.bank_segments_kernel` ``scheme=1``).
 
 A bank steps every mode at its own step on a common output-sample grid in one
 compiled call (:func:`~brake_squeal.transient_kernels.bank_segments_kernel`); a bank of one mode
@@ -38,7 +40,8 @@ from brake_squeal import cea, model
 from brake_squeal.bank import Bank
 from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, SCHEMES, TABLE_ROWS,
-                                            bank_segments_kernel, param_vector, rk4_blocks)
+                                            bank_segments_kernel, etd_bank_blocks, param_vector,
+                                            rk4_blocks)
 from brake_squeal.validation import check_positive, check_range
 
 __all__ = ["Method", "method_scheme", "check_bank_method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "reference_frequency_hz",
@@ -53,8 +56,8 @@ class Method(str, enum.Enum):
     """Integration method (the single-mode kernel's scheme,
     :data:`~brake_squeal.transient_kernels.SCHEMES`)."""
 
-    RK4 = "rk4"     #: classic RK4 (the paper's; banks and ensembles always)
-    ETD4 = "etd4"   #: ETD-RK4, Cox & Matthews (2002): the linear part exact; one mode only
+    RK4 = "rk4"     #: classic RK4 (the paper's; the default, and the matrix's ensembles)
+    ETD4 = "etd4"   #: ETD-RK4, Cox & Matthews (2002): the linear part exact
 
 
 def method_scheme(method, p, dt):
@@ -82,12 +85,11 @@ class InitialState(str, enum.Enum):
 
 
 def check_bank_method(bank, method):
-    """Raise ParameterError unless ``bank`` (Bank or ModelParams) can run ``method``: a bank of
-    several modes runs RK4 (its SIMD lanes), ETD-RK4 one mode."""
-    bank = Bank.of(bank)
-    if Method(method_value(method)) is not Method.RK4 and bank.n_modes > 1:
-        raise ParameterError(f"integrator {method_value(method)!r} runs one mode; a bank of "
-                             f"{bank.n_modes} modes runs 'rk4'")
+    """Raise ParameterError unless ``bank`` (Bank or ModelParams) can run ``method``: every
+    method runs one mode and banks (RK4 and ETD-RK4 have a bank kernel each); an unknown
+    method is refused in one line (:func:`method_value`)."""
+    Bank.of(bank)
+    method_value(method)
 
 
 def method_value(method):
@@ -450,6 +452,7 @@ class BankIntegrator:
         self._ns = np.zeros(lanes, dtype=np.int64)
         self._plan_decimation = None
         self._stepper = _SingleStepper()
+        self._blocks = None
         self.steps = 0
         self.time_s = 0.0
         self._set_bank(bank)
@@ -460,10 +463,21 @@ class BankIntegrator:
             self.state = state
 
     def _set_method(self, method):
-        """Check ``method`` (:class:`Method`) for this bank at ``dt`` and set the kernel's scheme."""
+        """Check ``method`` (:class:`Method`) for this bank at ``dt`` (its reference mode; every
+        other mode steps at or below its own nominal step) and set the kernels' scheme: the
+        single-mode stepper's, and for several modes the bank kernel of the scheme (ETD: with
+        its blocks, :func:`~brake_squeal.transient_kernels.etd_bank_blocks`)."""
         check_bank_method(self.bank, method)
-        self._stepper.scheme = method_scheme(method, self.bank.modes[0], self._dt)
+        scheme = method_scheme(method, self.bank.modes[self.reference], self._dt)
+        self._stepper.scheme = scheme
         self.method = Method(method)
+        self._segments_kernel = bank_segments_kernel(self.bank.shared.friction_law, self._damped,
+                                                     scheme)
+        if scheme == SCHEMES["etd4"] and self.n_modes > 1:
+            if self._blocks is None:
+                self._blocks = etd_bank_blocks(self._lanes)
+        else:
+            self._blocks = None
 
     # ------------------------------------------------------------ set-up
     def _set_bank(self, bank):
@@ -475,8 +489,7 @@ class BankIntegrator:
         pvs = [param_vector(p) for p in bank.modes]
         self._pvs[:] = pvs[0]                     # padding lanes: finite constants, never stepped
         self._pvs[:self.n_modes] = pvs
-        self._segments_kernel = bank_segments_kernel(
-            bank.shared.friction_law, any(p.c1 != 0.0 or p.c2 != 0.0 for p in bank.modes))
+        self._damped = any(p.c1 != 0.0 or p.c2 != 0.0 for p in bank.modes)
         self._plan_decimation = None
 
     def set_params(self, bank, steps_per_period=None, method=None):
@@ -685,10 +698,11 @@ class BankIntegrator:
                              f"({int(seg_n[bad[0]])}) must be a non-negative multiple of "
                              f"decimation ({decimation})")
         self._plan(decimation)
-        k, completed, samples, status, mode = self._segments_kernel(
-            self._s, self._s0, self._lane_k, self._pvs, self._hs, self._ns,
-            np.asarray(seg_v, dtype=float), np.asarray(seg_f, dtype=float), seg_n // decimation,
-            out, out_mu)
+        args = (self._s, self._s0, self._lane_k, self._pvs, self._hs, self._ns,
+                np.asarray(seg_v, dtype=float), np.asarray(seg_f, dtype=float), seg_n // decimation,
+                out, out_mu)
+        k, completed, samples, status, mode = (self._segments_kernel(*args) if self._blocks is None
+                                               else self._segments_kernel(*args, self._blocks))
         dt = self._dt
         for n_steps in seg_n[:completed].tolist():      # as one call per segment adds them
             self.steps += n_steps

@@ -282,7 +282,8 @@ def simulate_ensemble(params, speeds, forces=None, duration=0.5, steps_per_perio
 
 
 def simulate_bank(bank, speed, force=None, duration=0.5, steps_per_period=DEFAULT_STEPS_PER_PERIOD,
-                  decimation=None, initial=InitialState.REST, max_samples=MAX_SAMPLES):
+                  decimation=None, initial=InitialState.REST, max_samples=MAX_SAMPLES,
+                  method=Method.RK4):
     """Simulate every mode of a bank at constant disc speed and brake force (one kernel call).
 
     Parameters
@@ -304,6 +305,8 @@ def simulate_bank(bank, speed, force=None, duration=0.5, steps_per_period=DEFAUL
         As :func:`simulate`, for every mode.
     max_samples : int
         Guard on stored values (samples times modes).
+    method : Method or str
+        ``rk4`` (default) or ``etd4`` (:class:`Method`).
 
     Returns
     -------
@@ -320,7 +323,7 @@ def simulate_bank(bank, speed, force=None, duration=0.5, steps_per_period=DEFAUL
     bank = Bank.of(bank)
     force = bank.shared.F_brake if force is None else force
     speed, force = check_inputs(speed, force)
-    integ = BankIntegrator(bank, steps_per_period)
+    integ = BankIntegrator(bank, steps_per_period, method=method)
     n, dt = integ.n_modes, integ.dt
     n_steps = steps_for(duration, dt)
     if decimation is None:

@@ -7,8 +7,9 @@ with its step table kept between calls), its step (:func:`_flat_step`: classic R
 affine map per step, its table per segment; the table of classic RK4 or, :data:`SCHEMES`,
 of ETD-RK4, :func:`_step_base_etd`, run by the same step), its parallel ensemble
 :func:`rk4_ensemble` (independent members over numba's threads), the vectorised bank kernels
-(:func:`bank_segments_kernel`: all modes of a bank as SIMD lanes, over segments of constant inputs) and their loading (:func:`warm_up`,
-:func:`warm_up_bank`). The integrator objects are :mod:`brake_squeal.integrators`, the drivers
+(:func:`bank_segments_kernel`: all modes of a bank as SIMD lanes, over segments of constant
+inputs; RK4's, and ETD-RK4's in matrix form with its blocks, :func:`etd_bank_blocks`) and their
+loading (:func:`warm_up`, :func:`warm_up_bank`). The integrator objects are :mod:`brake_squeal.integrators`, the drivers
 :mod:`brake_squeal.transient`.
 May import: ``friction``, numba, numpy; no ROS, no MCAP.
 
@@ -310,6 +311,26 @@ def _phis(z):
 
 
 @numba.njit(cache=True)
+def _etd_matrices(k, h, coupling):
+    """ETD-RK4's matrices for the :func:`_coeffs` constants ``k``, the step ``h`` [s] and the
+    linear part's mu ``coupling``: (N (4,), phi_0(hL) - I, phi_0(hL/2) - I, phi_1(hL/2), f1,
+    f2, f3 of hL), with L = A - coupling e_u N^T (see :func:`_step_base_etd`)."""
+    lm = np.zeros((4, 4))
+    lm[0, 2], lm[1, 3] = 1.0, 1.0
+    lm[2, 0], lm[2, 1], lm[2, 2], lm[2, 3] = -k[2], -k[3], -k[0], -k[1]
+    lm[3, 0], lm[3, 1], lm[3, 2], lm[3, 3] = k[9] * k[10], -k[9], k[8] * k[10], -k[8]
+    nv = np.array([k[6], k[7], k[4], k[5]])           # N (x, y, u, w), the kernel's sign
+    for q in range(4):
+        lm[2, q] -= coupling * nv[q]
+    e1, p1f, p2f, p3f = _phis(h * lm)
+    e2, ph, _p2, _p3 = _phis(0.5 * h * lm)
+    f1 = p1f - 3.0 * p2f + 4.0 * p3f
+    f2 = p2f - 2.0 * p3f
+    f3 = 4.0 * p3f - p2f
+    return nv, e1, e2, ph, f1, f2, f3
+
+
+@numba.njit(cache=True)
 def _step_base_etd(pv, h, sgnv, mu_static, c, b, st):
     """:func:`_step_base` for ETD-RK4 (Cox & Matthews 2002; the scheme 'etd4'): the unit table
     at the disc speed's sign ``sgnv`` (+1 or -1) and the segment's static mu with its fade
@@ -329,18 +350,7 @@ def _step_base_etd(pv, h, sgnv, mu_static, c, b, st):
     # the paper law: its N forms are signed by the direction; the signed law: mu is (tanh)
     coupling = mu_static * sgnv if k[17] else mu_static
     b = b + _BASE * st
-    lm = np.zeros((4, 4))
-    lm[0, 2], lm[1, 3] = 1.0, 1.0
-    lm[2, 0], lm[2, 1], lm[2, 2], lm[2, 3] = -k[2], -k[3], -k[0], -k[1]
-    lm[3, 0], lm[3, 1], lm[3, 2], lm[3, 3] = k[9] * k[10], -k[9], k[8] * k[10], -k[8]
-    nv = np.array([k[6], k[7], k[4], k[5]])           # N (x, y, u, w), the kernel's sign
-    for q in range(4):
-        lm[2, q] -= coupling * nv[q]
-    e1, p1f, p2f, p3f = _phis(h * lm)
-    e2, ph, _p2, _p3 = _phis(0.5 * h * lm)
-    f1 = p1f - 3.0 * p2f + 4.0 * p3f
-    f2 = p2f - 2.0 * p3f
-    f3 = 4.0 * p3f - p2f
+    nv, e1, e2, ph, f1, f2, f3 = _etd_matrices(k, h, coupling)
     # forms over (x, y, u, w, 1, r1..r4): G_j = b - r_j e_u (b: the unit force term, w row)
     g = np.zeros((4, 4, 9))
     for j in range(4):
@@ -864,7 +874,7 @@ _BANK_KERNELS = {(False, True): _rk4_bank_segments_paper, (True, True): _rk4_ban
                  (True, False): _rk4_bank_segments_signed_undamped}
 
 
-def bank_segments_kernel(law, damped=True):
+def bank_segments_kernel(law, damped=True, scheme=0):
     """The bank kernel of a friction law over segments of constant inputs, one call.
 
     Parameters
@@ -873,7 +883,11 @@ def bank_segments_kernel(law, damped=True):
     damped : bool
         False when every mode has c1 = c2 = 0: the kernel without the damping terms (a
         quarter of the step's multiplies; results equal to rounding, not bit for bit: the
-        fast-math sums may group the remaining terms otherwise).
+        fast-math sums may group the remaining terms otherwise). RK4 only (ETD takes the
+        damping into its matrices).
+    scheme : int
+        Of :data:`SCHEMES`: 0 classic RK4, 1 ETD-RK4 (its kernel takes one more argument,
+        ``blocks`` from :func:`etd_bank_blocks`, after ``out_mu``).
 
     Returns
     -------
@@ -888,7 +902,300 @@ def bank_segments_kernel(law, damped=True):
         the samples one after the other in ``out``/``out_mu``; it stops at the first segment
         with status 1 (a mode diverged: ``mode``).
     """
-    return _BANK_KERNELS[(FrictionLaw(law) is FrictionLaw.SIGNED, bool(damped))]
+    signed = FrictionLaw(law) is FrictionLaw.SIGNED
+    if scheme == SCHEMES["etd4"]:
+        return _etd_bank_segments_signed if signed else _etd_bank_segments_paper
+    return _BANK_KERNELS[(signed, bool(damped))]
+
+
+# ---------------------------------------------------------------- ETD-RK4 banks
+# A bank's modes under ETD-RK4 as SIMD lanes. The step is ETD-RK4 in its matrix form: the
+# stages of :func:`_step_base_etd` applied to the state directly (that function's table of
+# affine forms, ~90 rows and four carried forms per lane, does not vectorise), with the
+# remainder r(s) = (m(v_rel(s)) - kappa) N(s), E = phi_0(hL/2), P = phi_1(hL/2):
+#   a = E s + ca - r(s) pa,   b = E s + ca - r(a) pa,   c = E a + ca - (2 r(b) - r(s)) pa,
+#   s+ = Phi s + cs - (r(s) g1 + (r(a) + r(b)) g2 + r(c) g3),
+# ca = h/2 P k11 e_w, pa = h/2 P e_u, Phi = phi_0(hL), cs = h (f1 + 4 f2 + f3) k11 e_w,
+# g1 = h f1 e_u, g2 = 2 h f2 e_u, g3 = h f3 e_u (f1..f3 of hL as there; k11 the force term).
+# A block holds BANK_LANES lanes: every lane's constants, state and steps per sample are
+# rows of one array (row r of lane i at r * BANK_LANES + i). One base and constant offsets
+# let LLVM prove the lanes independent without runtime checks, so it vectorises the lane
+# loop (arrays of their own, with a runtime row stride, need more checks than it makes;
+# and the constants are loaded before the step's first max(), after which loads block it).
+#: Rows of an ETD block: the step's constants (E 16, Phi 16, ca, pa, cs, g1, g2, g3, N 4
+#: each, then k12, k13 of v_rel and k14, k15, k16, kappa of the stage factor), then the
+#: unit columns (h/2 P e_w, h (f1 + 4 f2 + f3) e_w: ca and cs per unit force term), their
+#: key (the parameter vector, h, kappa, the direction), the state, the steps per sample, the
+#: state at the sample's start (for the replay), the signed mu at the sample (the output's)
+#: and the direction factor of the paper law (:func:`_coeffs` k18).
+_EB_E, _EB_PHI, _EB_CA, _EB_PA, _EB_CS, _EB_G, _EB_N, _EB_V, _EB_MU = 0, 16, 32, 36, 40, 44, 56, 60, 62
+_EB_P3, _EB_F3, _EB_KEY, _EB_S, _EB_NS, _EB_S0, _EB_MUO, _EB_DIR = 66, 70, 74, 91, 95, 96, 100, 101
+#: Rows of a block of the ETD bank kernel (:func:`bank_segments_kernel` ``scheme=1``).
+ETD_BANK_ROWS = 102
+__all__ += ["ETD_BANK_ROWS"]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_lane(c, i):
+    """The step constants of lane ``i`` of the block ``c`` (raveled), rows 0..65, loaded
+    together before the step (see the section's comment)."""
+    B = BANK_LANES
+    return (c[0 * B + i], c[1 * B + i], c[2 * B + i], c[3 * B + i], c[4 * B + i], c[5 * B + i],
+            c[6 * B + i], c[7 * B + i], c[8 * B + i], c[9 * B + i], c[10 * B + i], c[11 * B + i],
+            c[12 * B + i], c[13 * B + i], c[14 * B + i], c[15 * B + i], c[16 * B + i], c[17 * B + i],
+            c[18 * B + i], c[19 * B + i], c[20 * B + i], c[21 * B + i], c[22 * B + i], c[23 * B + i],
+            c[24 * B + i], c[25 * B + i], c[26 * B + i], c[27 * B + i], c[28 * B + i], c[29 * B + i],
+            c[30 * B + i], c[31 * B + i], c[32 * B + i], c[33 * B + i], c[34 * B + i], c[35 * B + i],
+            c[36 * B + i], c[37 * B + i], c[38 * B + i], c[39 * B + i], c[40 * B + i], c[41 * B + i],
+            c[42 * B + i], c[43 * B + i], c[44 * B + i], c[45 * B + i], c[46 * B + i], c[47 * B + i],
+            c[48 * B + i], c[49 * B + i], c[50 * B + i], c[51 * B + i], c[52 * B + i], c[53 * B + i],
+            c[54 * B + i], c[55 * B + i], c[56 * B + i], c[57 * B + i], c[58 * B + i], c[59 * B + i],
+            c[60 * B + i], c[61 * B + i], c[62 * B + i], c[63 * B + i], c[64 * B + i], c[65 * B + i])
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_remainder(k, x, y, u, w, signed):
+    """r = (m(v_rel) - kappa) N of a stage state: the part ETD integrates numerically."""
+    vr = k[60] - k[61] * u
+    m = max(k[62] - k[63] * abs(vr), 0.0)
+    if signed:
+        m *= math.tanh(vr * k[64])
+    return (m - k[65]) * ((k[56] * x + k[57] * y) + (k[58] * u + k[59] * w))
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_row(k, o, x, y, u, w):
+    """Row ``o`` (4 entries from index o) of a 4x4 constant times the state."""
+    return (k[o] * x + k[o + 1] * y) + (k[o + 2] * u + k[o + 3] * w)
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_step(k, x, y, u, w, signed):
+    """One ETD-RK4 step of a lane with its constants ``k`` (:func:`_etd_lane`); ``h = 0``
+    (E = Phi = I, the rest 0) leaves the state unchanged."""
+    r1 = _etd_remainder(k, x, y, u, w, signed)
+    e0, e1 = _etd_row(k, 0, x, y, u, w) + k[32], _etd_row(k, 4, x, y, u, w) + k[33]
+    e2, e3 = _etd_row(k, 8, x, y, u, w) + k[34], _etd_row(k, 12, x, y, u, w) + k[35]
+    a0, a1, a2, a3 = e0 - r1 * k[36], e1 - r1 * k[37], e2 - r1 * k[38], e3 - r1 * k[39]
+    ra = _etd_remainder(k, a0, a1, a2, a3, signed)
+    rb = _etd_remainder(k, e0 - ra * k[36], e1 - ra * k[37], e2 - ra * k[38], e3 - ra * k[39], signed)
+    q = 2.0 * rb - r1
+    rc = _etd_remainder(k, _etd_row(k, 0, a0, a1, a2, a3) + k[32] - q * k[36],
+                        _etd_row(k, 4, a0, a1, a2, a3) + k[33] - q * k[37],
+                        _etd_row(k, 8, a0, a1, a2, a3) + k[34] - q * k[38],
+                        _etd_row(k, 12, a0, a1, a2, a3) + k[35] - q * k[39], signed)
+    rab = ra + rb
+    return (_etd_row(k, 16, x, y, u, w) + k[40] - (r1 * k[44] + rab * k[48] + rc * k[52]),
+            _etd_row(k, 20, x, y, u, w) + k[41] - (r1 * k[45] + rab * k[49] + rc * k[53]),
+            _etd_row(k, 24, x, y, u, w) + k[42] - (r1 * k[46] + rab * k[50] + rc * k[54]),
+            _etd_row(k, 28, x, y, u, w) + k[43] - (r1 * k[47] + rab * k[51] + rc * k[55]))
+
+
+@numba.njit(cache=True)
+def _etd_lane_unit(c, i, pv, h, k, coupling):
+    """The parts of lane ``i``'s constants that depend on (pv, h, kappa, direction) only:
+    E, Phi, pa, g1..g3, N and the unit columns (the series of :func:`_phis`, as
+    :func:`_step_base_etd`)."""
+    B = BANK_LANES
+    nv, e1, e2, ph, f1, f2, f3 = _etd_matrices(k, h, coupling)
+    for r in range(4):
+        for q in range(4):
+            c[(_EB_E + 4 * r + q) * B + i] = e2[r, q] + (1.0 if r == q else 0.0)
+            c[(_EB_PHI + 4 * r + q) * B + i] = e1[r, q] + (1.0 if r == q else 0.0)
+        c[(_EB_PA + r) * B + i] = 0.5 * h * ph[r, 2]
+        c[(_EB_G + r) * B + i] = h * f1[r, 2]
+        c[(_EB_G + 4 + r) * B + i] = 2.0 * h * f2[r, 2]
+        c[(_EB_G + 8 + r) * B + i] = h * f3[r, 2]
+        c[(_EB_N + r) * B + i] = nv[r]
+        c[(_EB_P3 + r) * B + i] = 0.5 * h * ph[r, 3]
+        c[(_EB_F3 + r) * B + i] = h * (f1[r, 3] + 4.0 * f2[r, 3] + f3[r, 3])
+
+
+@numba.njit(cache=True, inline="always")
+def _etd_lane_setup(c, i, pv, h, v, force):
+    """Lane ``i``'s constants at (v [m/s], F [N]) and its step ``h`` [s]: the unit parts
+    rebuilt only when their key changed (:func:`_etd_lane_unit`), then the parts the inputs
+    enter linearly (the force term, v_rel's constant, the stage factor's constants)."""
+    B = BANK_LANES
+    k = _coeffs(pv, v, force)
+    sgnv = -1.0 if v < 0.0 else 1.0
+    coupling = k[14] * sgnv if k[17] else k[14]     # as _step_base_etd (the signed law's kappa)
+    o = _EB_KEY
+    same = (c[(o + 14) * B + i] == h and c[(o + 15) * B + i] == coupling
+            and c[(o + 16) * B + i] == sgnv)
+    for j in range(14):
+        same = same and c[(o + j) * B + i] == pv[j]
+    if not same:
+        _etd_lane_unit(c, i, pv, h, k, coupling)
+        for j in range(14):
+            c[(o + j) * B + i] = pv[j]
+        c[(o + 14) * B + i], c[(o + 15) * B + i], c[(o + 16) * B + i] = h, coupling, sgnv
+    for r in range(4):
+        c[(_EB_CA + r) * B + i] = k[11] * c[(_EB_P3 + r) * B + i]
+        c[(_EB_CS + r) * B + i] = k[11] * c[(_EB_F3 + r) * B + i]
+    c[(_EB_V) * B + i], c[(_EB_V + 1) * B + i] = k[12], k[13]
+    c[(_EB_MU) * B + i], c[(_EB_MU + 1) * B + i], c[(_EB_MU + 2) * B + i] = k[14], k[15], k[16]
+    c[(_EB_MU + 3) * B + i] = coupling
+    c[(_EB_DIR) * B + i] = k[18]
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_block_sample(c, nl, max_n, signed):
+    """One output sample of the block ``c``'s lanes 0..nl-1 (``nl`` = BANK_LANES, not a
+    compile-time constant: a loop of a known 8 iterations is unrolled, not vectorised): the
+    state saved as the sample's start, ``max_n`` steps (a lane past its steps per sample
+    kept as it is: a select), then the signed mu of the new state (as :func:`_accel`'s);
+    returns the blow-up flag, as the RK4 bank's (:func:`_rk4_bank_run`)."""
+    B = BANK_LANES
+    s0, ns, st = _EB_S * B, _EB_NS * B, _EB_S0 * B
+    for r in range(4):
+        for i in range(nl):
+            c[st + r * B + i] = c[s0 + r * B + i]
+    flag = 0.0
+    for j in range(max_n):
+        fj = float(j)
+        for i in range(nl):
+            x, y, u, w = c[s0 + i], c[s0 + B + i], c[s0 + 2 * B + i], c[s0 + 3 * B + i]
+            nx, ny, nu, nw = _etd_step(_etd_lane(c, i), x, y, u, w, signed)
+            keep = fj < c[ns + i]
+            c[s0 + i], c[s0 + B + i], c[s0 + 2 * B + i], c[s0 + 3 * B + i] = (
+                nx if keep else x, ny if keep else y, nu if keep else u, nw if keep else w)
+            flag += 0.0 if abs(nx) + abs(ny) + abs(nu) + abs(nw) < _BLOWUP else 1.0
+    for i in range(nl):
+        u, v0, v1 = c[s0 + 2 * B + i], c[_EB_V * B + i], c[(_EB_V + 1) * B + i]
+        ms, mk, sc, dr = c[_EB_MU * B + i], c[(_EB_MU + 1) * B + i], c[(_EB_MU + 2) * B + i], c[_EB_DIR * B + i]
+        vr = v0 - v1 * u
+        m = max(ms - mk * abs(vr), 0.0)
+        if signed:
+            m *= math.tanh(vr * sc)
+        c[_EB_MUO * B + i] = m * dr
+    return flag
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
+def _etd_bank_replay(blocks, ns, n_modes, signed):
+    """:func:`_bank_replay` for the ETD blocks: the flagged sample redone lane by lane from
+    the sample-start states (the blocks' rows) with the exact blow-up rule; the same returns
+    and states left (in the blocks' state rows). Scalar code, compiled once for both laws
+    (``signed`` a runtime flag here), not inlined: it runs only for a flagged sample."""
+    B = BANK_LANES
+    bad = np.zeros(n_modes, dtype=np.bool_)
+    first, first_t = -1, math.inf
+    for m in range(n_modes):
+        c = blocks[m // B]
+        i = m % B
+        k = _etd_lane(c, i)
+        st = _EB_S0 * B + i
+        x, y, u, w = c[st], c[st + B], c[st + 2 * B], c[st + 3 * B]
+        for j in range(ns[m]):
+            nx, ny, nu, nw = _etd_step(k, x, y, u, w, signed)
+            if not (abs(nx) < _BLOWUP and abs(ny) < _BLOWUP and abs(nu) < _BLOWUP
+                    and abs(nw) < _BLOWUP):
+                bad[m] = True
+                t = (j + 1) * c[(_EB_KEY + 14) * B + i]          # the lane's h: when it failed
+                if t < first_t:
+                    first, first_t = m, t
+                break
+            x, y, u, w = nx, ny, nu, nw
+        o = _EB_S * B + i
+        c[o], c[o + B], c[o + 2 * B], c[o + 3 * B] = x, y, u, w
+    if first >= 0:
+        for m in range(n_modes):
+            if not bad[m]:
+                c = blocks[m // B]
+                o, st = _EB_S * B + m % B, _EB_S0 * B + m % B
+                c[o], c[o + B], c[o + 2 * B], c[o + 3 * B] = c[st], c[st + B], c[st + 2 * B], c[st + 3 * B]
+    return first
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_bank_run(lanes, inputs, out, out_mu, blocks, signed):
+    """:func:`_rk4_bank_run` with ETD-RK4 (the same arguments, returns and blow-up rule),
+    the lanes' constants, states, sample-start states and output mu in ``blocks``
+    (:func:`etd_bank_blocks`) while the call runs (the states copied from and back to ``s``;
+    ``s0`` and ``lane_k`` are not used)."""
+    s, s0, lane_k, pvs, hs, ns = lanes
+    v, force, n_samples = inputs
+    B = BANK_LANES
+    n_lanes, n_modes = s.shape[1], out.shape[1]
+    nl = blocks.shape[1] // ETD_BANK_ROWS         # BANK_LANES, not a compile-time constant
+    max_n = np.zeros(blocks.shape[0], dtype=np.int64)
+    for m in range(n_lanes):
+        c = blocks[m // B]
+        i = m % B
+        _etd_lane_setup(c, i, pvs[m], hs[m], v, force)
+        o = _EB_S * B + i
+        c[o], c[o + B], c[o + 2 * B], c[o + 3 * B] = s[0, m], s[1, m], s[2, m], s[3, m]
+        c[_EB_NS * B + i] = float(ns[m])
+        max_n[m // B] = max(max_n[m // B], ns[m])
+    cap = out.shape[0]
+    n_out, status, mode, done = 0, 0, -1, n_samples
+    for smp in range(n_samples):
+        flag = 0.0
+        for b in range(blocks.shape[0]):
+            flag += _etd_block_sample(blocks[b], nl, max_n[b], signed)
+        if flag != 0.0:
+            mode = _etd_bank_replay(blocks, ns, n_modes, signed)
+            if mode >= 0:
+                status, done = 1, smp
+                break
+            for b in range(blocks.shape[0]):       # the mu row of the replayed states
+                _etd_block_sample(blocks[b], nl, 0, signed)
+        if n_out < cap:
+            for m in range(n_modes):
+                c = blocks[m // B]
+                o = _EB_S * B + m % B
+                out[n_out, m, 0], out[n_out, m, 1] = c[o], c[o + B]
+                out[n_out, m, 2], out[n_out, m, 3] = c[o + 2 * B], c[o + 3 * B]
+                out_mu[n_out, m] = c[_EB_MUO * B + m % B]
+            n_out += 1
+    for m in range(n_lanes):
+        c = blocks[m // B]
+        o = _EB_S * B + m % B
+        s[0, m], s[1, m], s[2, m], s[3, m] = c[o], c[o + B], c[o + 2 * B], c[o + 3 * B]
+    return n_out, done, status, mode
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH_BANK)
+def _etd_bank_segments_run(lanes, segs, out, out_mu, blocks, signed):
+    """:func:`_rk4_bank_segments_run` with :func:`_etd_bank_run`."""
+    seg_v, seg_f, seg_samples = segs
+    k = 0
+    for g in range(seg_v.shape[0]):
+        n_out, done, status, mode = _etd_bank_run(lanes, (seg_v[g], seg_f[g], seg_samples[g]),
+                                                  out[k:], out_mu[k:], blocks, signed)
+        k += n_out
+        if status:
+            return k, g, done, status, mode
+    return k, seg_v.shape[0], 0, 0, -1
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
+def _etd_bank_segments_paper(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu,
+                             blocks):
+    """ETD bank segments for the 'paper' friction law."""
+    return _etd_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
+                                  out_mu, blocks, False)
+
+
+@numba.njit(cache=True, fastmath=_FASTMATH_BANK)
+def _etd_bank_segments_signed(s, s0, lane_k, pvs, hs, ns, seg_v, seg_f, seg_samples, out, out_mu,
+                              blocks):
+    """ETD bank segments for the 'signed' friction law (libm tanh per lane: not vectorised)."""
+    return _etd_bank_segments_run((s, s0, lane_k, pvs, hs, ns), (seg_v, seg_f, seg_samples), out,
+                                  out_mu, blocks, True)
+
+
+def etd_bank_blocks(lanes):
+    """Scratch of the ETD bank kernel for ``lanes`` lanes (a multiple of :data:`BANK_LANES`):
+    ndarray (lanes / 8, :data:`ETD_BANK_ROWS` * 8), a block per row (row r of its lane i at
+    r * 8 + i; a row of a 2-D array, not a ravel of a 3-D one: numba's ravel costs a helper
+    call), NaN (no unit constants built yet); kept between calls, so that a lane's unit
+    constants are built once per (parameters, step, static mu, direction)."""
+    return np.full((lanes // BANK_LANES, ETD_BANK_ROWS * BANK_LANES), np.nan)
+
+
+__all__ += ["etd_bank_blocks"]
 
 
 def warm_up_bank(friction_law=None):
@@ -910,3 +1217,7 @@ def warm_up_bank(friction_law=None):
                 np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)), np.ones((n, 14)),
                 np.zeros(n), ns, np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.int64),
                 np.empty((1, 2, 4)), np.empty((1, 2)))
+        bank_segments_kernel(law, scheme=SCHEMES["etd4"])(
+            np.zeros((4, n)), np.empty((4, n)), np.empty((LANE_CONSTANTS, n)), np.ones((n, 14)),
+            np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(1), np.zeros(1),
+            np.zeros(1, dtype=np.int64), np.empty((1, 2, 4)), np.empty((1, 2)), etd_bank_blocks(n))

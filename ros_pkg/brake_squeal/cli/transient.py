@@ -50,7 +50,7 @@ def _simulate_arguments(p):
                    help="integrator steps per coalescence period (default 40)")
     p.add_argument("--integrator", choices=["rk4", "etd4"], default="rk4",
                    help="rk4 (the paper's, default) or etd4 (ETD-RK4, the linear part exact: at "
-                        "--dt-per-period 24 more accurate than rk4 at 40; one mode only)")
+                        "--dt-per-period 24 more accurate than rk4 at 40; one mode or a bank)")
     p.add_argument("--decimation", type=int, metavar="K", help="keep every K-th step (default: auto)")
     p.add_argument("--initial", choices=["rest", "equilibrium"], default="rest")
     p.add_argument("--out", metavar="FILE.npz|.csv")
@@ -158,7 +158,8 @@ def _simulate_bank(args, bank):
     decimation = args.decimation or max(1, -(-steps * bank.n_modes // _AUTO_SAMPLES))
     try:
         r = transient.simulate_bank(bank, speed, force, duration, steps_per_period=args.dt_per_period,
-                                    decimation=decimation, initial=args.initial)
+                                    decimation=decimation, initial=args.initial,
+                                    method=args.integrator)
         status = 0
     except DivergenceError as exc:
         r, status = exc.result, 1

@@ -264,6 +264,14 @@ def _bench_kernel(quick=False):
             run.states[1:, 3], dop853_ydot(p, 2.5, run.t[1:])), "nonlinear_window_s": t_nonlinear})
         return res
 
+    def nonlinear_bank_accuracy(res, bank, **scheme):
+        """The bank's worst-mode error over ``t_nonlinear``, as :func:`nonlinear_accuracy`."""
+        run = T.simulate_bank(bank, 2.5, duration=t_nonlinear, **scheme)
+        res.update({"rel_error_ydot_vs_dop853_nonlinear": max(
+            rel_error(run.states[1:, i, 3], dop853_ydot(m, 2.5, run.t[1:]))
+            for i, m in enumerate(bank.modes)), "nonlinear_window_s": t_nonlinear})
+        return res
+
     p = ModelParams()
     dec = 5          # the node's: 8 samples per period at 40 steps per period
     single = accuracy(measure(T.Integrator(p), dec), [p],
@@ -279,13 +287,28 @@ def _bench_kernel(quick=False):
                                    decimation=ETD_STEPS_PER_PERIOD // 8, method="etd4")))
     etd = nonlinear_accuracy(etd, p, steps_per_period=ETD_STEPS_PER_PERIOD,
                              decimation=ETD_STEPS_PER_PERIOD // 8, method="etd4")
-    etd["as_accurate_as_rk4_40"] = bool(
-        etd["rel_error_ydot_vs_dop853"] <= single["rel_error_ydot_vs_dop853"]
-        and etd["rel_error_ydot_vs_dop853_nonlinear"] <= single["rel_error_ydot_vs_dop853_nonlinear"])
     bank = synthetic_bank()
     b8 = accuracy(measure(T.BankIntegrator(bank), dec), bank.modes,
                   T.simulate_bank(bank, 2.5, duration=t_acc, decimation=dec))
     b8["frequencies_hz"] = [float(f) for f in T.BankIntegrator(bank).frequencies_hz]
+    b8 = nonlinear_bank_accuracy(b8, bank, decimation=dec)
+    # the same bank under ETD-RK4 at 24 steps per period of each mode (decimation 3: the same
+    # 8 samples per period of the highest mode), both windows beside RK4's at 40
+    edec = ETD_STEPS_PER_PERIOD // 8
+    b8_etd = {"steps_per_period": ETD_STEPS_PER_PERIOD, "method_name": "etd4"}
+    b8_etd.update(accuracy(
+        measure(T.BankIntegrator(bank, ETD_STEPS_PER_PERIOD, method="etd4"), edec), bank.modes,
+        T.simulate_bank(bank, 2.5, duration=t_acc, steps_per_period=ETD_STEPS_PER_PERIOD,
+                        decimation=edec, method="etd4")))
+    b8_etd = nonlinear_bank_accuracy(b8_etd, bank, steps_per_period=ETD_STEPS_PER_PERIOD,
+                                     decimation=edec, method="etd4")
+    for row, ref in ((etd, single), (b8_etd, b8)):
+        row["as_accurate_as_rk4_40"] = bool(
+            row["rel_error_ydot_vs_dop853"] <= ref["rel_error_ydot_vs_dop853"]
+            and row["rel_error_ydot_vs_dop853_nonlinear"] <= ref["rel_error_ydot_vs_dop853_nonlinear"])
+        row["error_ratio_to_rk4_40"] = [row["rel_error_ydot_vs_dop853"] / ref["rel_error_ydot_vs_dop853"],
+                                        row["rel_error_ydot_vs_dop853_nonlinear"]
+                                        / ref["rel_error_ydot_vs_dop853_nonlinear"]]
     b8_d1 = measure(T.BankIntegrator(bank), 1)
     b8_signed = measure(T.BankIntegrator(synthetic_bank(friction_law="signed")), dec)
     single_signed = measure(T.Integrator(p.replace(friction_law="signed")), dec)
@@ -296,6 +319,7 @@ def _bench_kernel(quick=False):
         "single_mode_etd4": etd,
         "realtime_factor_target_single_mode": 200.0,
         "bank_8_modes": b8,
+        "bank_8_modes_etd4": b8_etd,
         "realtime_factor_target_8_modes": 60.0,          # issue 23 (20x before it)
         "speedup_per_mode_step": single["ns_per_step"] / b8["ns_per_mode_step"],
         "bank_8_modes_decimation_1": b8_d1,
@@ -313,7 +337,8 @@ def _bench_kernel(quick=False):
                    f"bank), ref = DOP853 at rtol {DOP853_REFERENCE['rtol']:g}; _nonlinear: the "
                    f"same over {t_nonlinear:g} s (every step); single_mode_etd4: ETD-RK4 at "
                    f"{ETD_STEPS_PER_PERIOD} steps per period, decimation {ETD_STEPS_PER_PERIOD // 8} "
-                   f"(8 samples per period, as RK4's 40 at 5)"),
+                   f"(8 samples per period, as RK4's 40 at 5); bank_8_modes_etd4: the bank the same "
+                   f"way (its ETD bank kernel), errors the worst mode's"),
     }
 
 

@@ -76,7 +76,7 @@ class NodeConfig(Specified):
                                          "period of the coalescence frequency", 10.0, 400.0)
     integrator: str = spec_field("integrator", "rk4", "", "scheme: rk4 (the paper's classic RK4) "
                                  "or etd4 (ETD-RK4, the linear part exact: at 24 steps per "
-                                 "period more accurate than rk4 at 40; one mode only)", choices=("rk4", "etd4"))
+                                 "period more accurate than rk4 at 40; one mode or a bank)", choices=("rk4", "etd4"))
     input_rate_min_hz: float = spec_field("input_rate_min_hz", 20.0, "Hz", "input rate below this "
                                           "is reported (WARN)", 0.0, 1e6)
     input_rate_max_hz: float = spec_field("input_rate_max_hz", 5000.0, "Hz", "input rate above "
