@@ -290,7 +290,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     missing = re.compile(r"(?<![\w.`-])-(?![\w.-])|\bnan\b|\bNone\b")
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
-    n_rows = {"fit": 6, "kernel": 2, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
+    n_rows = {"fit": 6, "kernel": 3, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
               "replay_resimulate": 4, "node": 9, "detector": 1, "matrix": 2, "study": 3,
               "calibrate": 1, "scaling": 4}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
