@@ -44,7 +44,7 @@ from brake_squeal.transient_kernels import (BANK_LANES, LANE_CONSTANTS, SCHEMES,
                                             rk4_blocks)
 from brake_squeal.validation import check_positive, check_range
 
-__all__ = ["Method", "method_scheme", "check_bank_method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "reference_frequency_hz",
+__all__ = ["Method", "method_scheme", "method_value", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "reference_frequency_hz",
            "default_dt", "initial_state", "reference_mode", "bank_default_dt", "SimResult",
            "BankResult", "Integrator", "BankIntegrator"]
 
@@ -82,14 +82,6 @@ class InitialState(str, enum.Enum):
     REST = "rest"                 #: X = Y = X' = Y' = 0 (the paper)
     EQUILIBRIUM = "equilibrium"   #: static equilibrium at mu(v), velocities 0
 
-
-
-def check_bank_method(bank, method):
-    """Raise ParameterError unless ``bank`` (Bank or ModelParams) can run ``method``: every
-    method runs one mode and banks (RK4 and ETD-RK4 have a bank kernel each); an unknown
-    method is refused in one line (:func:`method_value`)."""
-    Bank.of(bank)
-    method_value(method)
 
 
 def method_value(method):
@@ -467,7 +459,6 @@ class BankIntegrator:
         other mode steps at or below its own nominal step) and set the kernels' scheme: the
         single-mode stepper's, and for several modes the bank kernel of the scheme (ETD: with
         its blocks, :func:`~brake_squeal.transient_kernels.etd_bank_blocks`)."""
-        check_bank_method(self.bank, method)
         scheme = method_scheme(method, self.bank.modes[self.reference], self._dt)
         self._stepper.scheme = scheme
         self.method = Method(method)

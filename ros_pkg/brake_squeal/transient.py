@@ -33,8 +33,8 @@ from brake_squeal.errors import DivergenceError, ParameterError
 from brake_squeal.friction import check_inputs
 from brake_squeal.integrators import (DEFAULT_STEPS_PER_PERIOD, BankIntegrator, BankResult,
                                       InitialState, Integrator, Method, SimResult,
-                                      bank_default_dt, check_bank_method, default_dt,
-                                      initial_state, method_scheme, reference_frequency_hz,
+                                      bank_default_dt, default_dt,
+                                      initial_state, method_scheme, method_value, reference_frequency_hz,
                                       reference_mode)
 from brake_squeal.transient_kernels import (ENSEMBLE_LANES, PARAM_VECTOR_COLUMNS, param_vector, rhs,
                                             rk4_ensemble, rk4_lanes, rk4_segments, warm_up,
@@ -44,7 +44,7 @@ from brake_squeal.validation import check_nonnegative, check_positive
 __all__ = [  # the drivers, then what they re-export
     "simulate", "simulate_series", "simulate_ensemble", "simulate_bank", "steps_for",
     "run_ensemble_block", "MAX_STEPS", "MAX_SAMPLES",
-    "Method", "method_scheme", "check_bank_method", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "SimResult", "Integrator", "BankResult",
+    "Method", "method_scheme", "method_value", "InitialState", "DEFAULT_STEPS_PER_PERIOD", "SimResult", "Integrator", "BankResult",
     "BankIntegrator", "reference_frequency_hz", "default_dt", "initial_state", "reference_mode",
     "bank_default_dt", "rhs", "warm_up", "warm_up_bank", "param_vector", "PARAM_VECTOR_COLUMNS",
     "ENSEMBLE_LANES",

@@ -64,7 +64,6 @@ def _simulate_arguments(p):
 def _cmd_simulate(args):
     from brake_squeal import run_summary, transient
     bank = bank_from_args(args)
-    transient.check_bank_method(bank, args.integrator)
     if bank.n_modes > 1:
         return _simulate_bank(args, bank)
     p = bank.modes[0]

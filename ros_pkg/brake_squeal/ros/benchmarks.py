@@ -244,11 +244,14 @@ def _bench_kernel(quick=False):
     t_acc = 0.01 if quick else 0.02
     t_nonlinear = 0.02 if quick else 0.05      # into the limit cycle (|Y'| 0.44 m/s at 0.05 s)
 
-    def accuracy(res, modes, run):
-        """Y' error of the kernel's samples vs DOP853 (:data:`DOP853_REFERENCE`) over
-        ``t_acc``, the worst mode's, into the row beside the speed."""
+    def mode_errors(modes, run):
+        """Each mode's Y' error of a run's samples vs DOP853 (:data:`DOP853_REFERENCE`)."""
         ydot = run.states[1:, :, 3] if run.states.ndim == 3 else run.states[1:, None, 3]
-        errs = [rel_error(ydot[:, i], dop853_ydot(m, 2.5, run.t[1:])) for i, m in enumerate(modes)]
+        return [rel_error(ydot[:, i], dop853_ydot(m, 2.5, run.t[1:])) for i, m in enumerate(modes)]
+
+    def accuracy(res, modes, run):
+        """The Y' error over ``t_acc``, the worst mode's, into the row beside the speed."""
+        errs = mode_errors(modes, run)
         res.update({"rel_error_ydot_vs_dop853": max(errs), "accuracy_window_s": t_acc,
                     "accuracy_reference": f"DOP853 rtol {DOP853_REFERENCE['rtol']:g}, "
                                           f"atol {DOP853_REFERENCE['atol']:g}"})
@@ -258,18 +261,13 @@ def _bench_kernel(quick=False):
 
     def nonlinear_accuracy(res, p, **scheme):
         """The same error over ``t_nonlinear`` (the oscillation grown into the friction's
-        nonlinearity), one mode."""
-        run = T.simulate(p, 2.5, duration=t_nonlinear, **scheme)
-        res.update({"rel_error_ydot_vs_dop853_nonlinear": rel_error(
-            run.states[1:, 3], dop853_ydot(p, 2.5, run.t[1:])), "nonlinear_window_s": t_nonlinear})
-        return res
-
-    def nonlinear_bank_accuracy(res, bank, **scheme):
-        """The bank's worst-mode error over ``t_nonlinear``, as :func:`nonlinear_accuracy`."""
-        run = T.simulate_bank(bank, 2.5, duration=t_nonlinear, **scheme)
-        res.update({"rel_error_ydot_vs_dop853_nonlinear": max(
-            rel_error(run.states[1:, i, 3], dop853_ydot(m, 2.5, run.t[1:]))
-            for i, m in enumerate(bank.modes)), "nonlinear_window_s": t_nonlinear})
+        nonlinearity), of one mode ``p`` (ModelParams) or a bank's worst mode."""
+        if hasattr(p, "modes"):
+            run, modes = T.simulate_bank(p, 2.5, duration=t_nonlinear, **scheme), p.modes
+        else:
+            run, modes = T.simulate(p, 2.5, duration=t_nonlinear, **scheme), [p]
+        res.update({"rel_error_ydot_vs_dop853_nonlinear": max(mode_errors(modes, run)),
+                    "nonlinear_window_s": t_nonlinear})
         return res
 
     p = ModelParams()
@@ -291,7 +289,7 @@ def _bench_kernel(quick=False):
     b8 = accuracy(measure(T.BankIntegrator(bank), dec), bank.modes,
                   T.simulate_bank(bank, 2.5, duration=t_acc, decimation=dec))
     b8["frequencies_hz"] = [float(f) for f in T.BankIntegrator(bank).frequencies_hz]
-    b8 = nonlinear_bank_accuracy(b8, bank, decimation=dec)
+    b8 = nonlinear_accuracy(b8, bank, decimation=dec)
     # the same bank under ETD-RK4 at 24 steps per period of each mode (decimation 3: the same
     # 8 samples per period of the highest mode), both windows beside RK4's at 40
     edec = ETD_STEPS_PER_PERIOD // 8
@@ -300,8 +298,8 @@ def _bench_kernel(quick=False):
         measure(T.BankIntegrator(bank, ETD_STEPS_PER_PERIOD, method="etd4"), edec), bank.modes,
         T.simulate_bank(bank, 2.5, duration=t_acc, steps_per_period=ETD_STEPS_PER_PERIOD,
                         decimation=edec, method="etd4")))
-    b8_etd = nonlinear_bank_accuracy(b8_etd, bank, steps_per_period=ETD_STEPS_PER_PERIOD,
-                                     decimation=edec, method="etd4")
+    b8_etd = nonlinear_accuracy(b8_etd, bank, steps_per_period=ETD_STEPS_PER_PERIOD,
+                                decimation=edec, method="etd4")
     for row, ref in ((etd, single), (b8_etd, b8)):
         row["as_accurate_as_rk4_40"] = bool(
             row["rel_error_ydot_vs_dop853"] <= ref["rel_error_ydot_vs_dop853"]

@@ -26,7 +26,7 @@ from brake_squeal.bank import MODE_FIELDS, bank_from_values, mode_param_name
 from brake_squeal.errors import BrakeSquealError
 from brake_squeal.params import PARAM_SPECS
 from brake_squeal.sim.config import ALL_PARAM_SPECS, NodeConfig, split_values
-from brake_squeal.transient import check_bank_method, default_dt
+from brake_squeal.transient import default_dt, method_value
 
 __all__ = ["NodeParameters", "descriptor"]
 
@@ -47,11 +47,11 @@ _ARRAY_TYPES = {"string_array": Parameter.Type.STRING_ARRAY,
 
 
 def _check_integration(bank, config):
-    """Each mode has a reference frequency (its default step), and the bank can run the
-    configured integrator (ParameterError otherwise)."""
+    """Each mode has a reference frequency (its default step), and the configured integrator
+    is one the bank kernels run (every one runs one mode and banks; ParameterError otherwise)."""
     for p in bank.modes:
         default_dt(p, config.steps_per_period)
-    check_bank_method(bank, config.integrator)
+    method_value(config.integrator)
 
 
 def descriptor(spec):
