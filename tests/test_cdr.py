@@ -114,3 +114,38 @@ def test_one_joint_fast_path_is_the_general_packing(name):
         assert (m.header.stamp.sec, m.header.stamp.nanosec, list(m.name), list(m.velocity)) == \
             (sec, nsec, [name], [v])
         assert list(m.position) == [] and list(m.effort) == []
+
+
+def test_joint_state_layout_of_the_last_payload_is_checked():
+    """:func:`joint_state_layout` reuses the last full parse's offsets for a payload laid out
+    the same way; every other layout (names, frame_id, counts, size, byte order) is parsed in
+    full. Each payload of a mixed sequence, parsed after its predecessor, gives what rclpy
+    decodes (exact: the same float64 bytes)."""
+    import random
+    import numpy as np
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from brake_squeal.sim import cdr
+    rng = random.Random(7)
+    layouts = [([], [], [], [], ""), (["wheel"], [], [25.0], [], ""), (["wheel"], [], [25.0], [], "f"),
+               (["wheeL"], [], [25.0], [], ""), (["wheel"], [0.5], [25.0], [], ""),
+               (["wheel"], [], [25.0, 1.0], [], ""), (["wheel"], [], [25.0], [2.0], ""),
+               (["a", "wheel"], [1.0, 2.0], [3.0, 4.0], [5.0], "abc"), (["wheel"], [], [], [], "")]
+    seq = [rng.choice(layouts) for _ in range(300)]
+    for names, pos, vel, eff, fid in seq:
+        scale = rng.uniform(-2.0, 2.0)
+        js = JointState(name=names, position=[p * scale for p in pos],
+                        velocity=[v * scale for v in vel], effort=eff)
+        js.header.frame_id = fid
+        js.header.stamp.sec, js.header.stamp.nanosec = rng.randrange(1 << 30), rng.randrange(10**9)
+        raw = serialize_message(js)
+        want = js.header.stamp.sec * 10**9 + js.header.stamp.nanosec
+        for with_names in (True, False):
+            stamp, got_names, got_vel = cdr.parse_joint_state(raw, with_names)
+            assert stamp == want
+            assert got_names == (names if with_names else len(names))
+            assert np.array_equal(got_vel, js.velocity)
+    raw = cdr.pack_joint_state(1, 2, "wheel", 25.0)      # (no trailing bytes: rclpy's may have)
+    assert cdr.parse_joint_state(raw, False)[2] == (25.0,)
+    with pytest.raises(ValueError):                       # the same, truncated, right after it
+        cdr.parse_joint_state(raw[:-8], False)

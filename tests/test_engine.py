@@ -496,6 +496,33 @@ def test_one_window_summary_equals_the_many_window_path(n_modes, size):
         win.push(y)
 
 
+@pytest.mark.parametrize("n_modes,size", [(1, 8), (1, 37), (3, 8), (3, 37)])
+def test_push_states_is_push_of_the_rows(n_modes, size):
+    """YdotWindow.push_states (the engine's compiled push of the kernel's samples) leaves the
+    window that push of the rows (one mode: its Y'; a bank: numpy's sum over the modes, then
+    each mode) of the kept samples leaves: the same samples, oldest first, bit for bit, and
+    the same count; for pushes shorter and longer than the ring, with and without a mask."""
+    from brake_squeal.sim.window import YdotWindow
+    rng = np.random.default_rng(3 * size + n_modes)
+    a, b = YdotWindow(size, n_modes), YdotWindow(size, n_modes)
+    for _ in range(80):
+        k = int(rng.integers(1, 3 * size))
+        states = rng.normal(size=(k, n_modes, 4)) * 10.0 ** rng.integers(-6, 1, size=(k, n_modes, 1))
+        keep = None if rng.random() < 0.5 else rng.random(k) < 0.7
+        kept = states if keep is None else states[keep]
+        ydot = kept[:, :, 3]
+        if n_modes == 1:
+            y = ydot.T
+        else:
+            y = np.empty((n_modes + 1, ydot.shape[0]))
+            y[1:] = ydot.T
+            np.sum(y[1:], axis=0, out=y[0])
+        a.push(y)
+        b.push_states(states, keep)
+        assert a.count == b.count
+        assert np.array_equal(a.samples(), b.samples())
+
+
 def test_etd_integrator_in_the_engine():
     """integrator=etd4: the engine runs ETD-RK4 (at 24 steps per period, 8 samples per
     period as RK4's 40), whose window summary after 0.3 s agrees with RK4's at 40 steps per

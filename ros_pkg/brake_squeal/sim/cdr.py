@@ -211,6 +211,12 @@ def _f64_seq(b, off):
     return off, n, end
 
 
+#: The layout of the last JointState :func:`joint_state_layout` parsed in full, with and
+#: without names (a source publishes the same joints every time: each next payload is
+#: checked against it in a few byte compares, ~1 us, where the full parse takes ~6 us).
+_last_layout = {True: None, False: None}
+
+
 def joint_state_layout(b, want_names):
     """Where a serialized sensor_msgs/JointState's arrays are.
 
@@ -236,6 +242,11 @@ def joint_state_layout(b, want_names):
     if size < 16 or b[0] != 0 or b[1] != 1:
         raise ValueError("not CDR little endian")
     sec, nsec, slen = _HDR.unpack_from(b, 4)
+    last = _last_layout[want_names]
+    if last is not None and last[0] == size and b[12:last[1]] == last[2] and \
+            b[last[3]:last[3] + 4] == last[4] and b[last[5]:last[5] + 4] == last[6]:
+        # laid out as the last one (frame_id, names, the three counts): its offsets
+        return sec * 1_000_000_000 + nsec, (list(last[7]) if want_names else last[7]), last[8]
     off = (19 + slen) & ~3                   # (CDR alignment: relative to offset 4; 4 | 4)
     n = _U32.unpack_from(b, off)[0]
     off += 4
@@ -250,20 +261,30 @@ def joint_state_layout(b, want_names):
         off += ln
         if off > size:
             raise ValueError("truncated name")
-    arrays = []
+    arrays, counts = [], []
     for _k in range(3):                      # position, velocity, effort: float64[]
         off = (off + 3) & ~3
         if off + 4 > size:
             raise struct.error("truncated sequence")
+        count_at = off
         m = u32(b, off)[0]
         off += 4
         if m:
             off = 4 + ((off + 3) & ~7)       # 8-aligned relative to offset 4
         arrays.append((off, m))
+        counts.append(count_at)
         off += 8 * m
         if off > size:   # rclpy/RMW buffers may carry trailing padding, never less
             raise ValueError("truncated sequence")
-    return sec * 1_000_000_000 + nsec, (names if want_names else n), tuple(arrays)
+    arrays = tuple(arrays)
+    # what the next payload must repeat to have this layout: the bytes from the frame_id's
+    # length to the position count's end, and the velocity and effort counts
+    keep = tuple(names) if want_names else n
+    _last_layout[want_names] = (size, counts[0] + 4, bytes(b[12:counts[0] + 4]),
+                                counts[1], bytes(b[counts[1]:counts[1] + 4]),
+                                counts[2], bytes(b[counts[2]:counts[2] + 4]),
+                                keep, arrays)
+    return sec * 1_000_000_000 + nsec, (names if want_names else n), arrays
 
 
 def parse_joint_state(b, want_names):

@@ -535,21 +535,15 @@ class _StateIntegration:
         """The StateBlock of the ``due`` states ``(tick, j, ns)`` from the samples of the
         ``valid`` ticks (pushed into the window), with the window summaries that fall due."""
         n_modes, count0 = self.bank.n_modes, self.window.count
-        pushed, kept = [], 0                  # valid samples up to each tick's end
-        for i, ok in enumerate(valid):
-            if ok:
-                kept += first[i + 1] - first[i]
-            pushed.append(kept)
-        if kept == states.shape[0]:
-            ydot = states[:, :, 3]
+        if all(valid):                        # valid samples up to each tick's end
+            pushed, keep = first[1:], None
         else:
-            ydot = states[np.repeat(valid, np.diff(first))][:, :, 3]
-        if n_modes == 1:
-            y = ydot.T
-        else:                                 # rows: the sum, then each mode (push_modes)
-            y = np.empty((n_modes + 1, ydot.shape[0]))
-            y[1:] = ydot.T
-            np.sum(y[1:], axis=0, out=y[0])
+            pushed, kept = [], 0
+            for i, ok in enumerate(valid):
+                if ok:
+                    kept += first[i + 1] - first[i]
+                pushed.append(kept)
+            keep = np.repeat(valid, np.diff(first))
         summary_ends, latest, window = [], [], int(1e9 * self.config.summary_window)
         for tick, _j, ns in due:
             if ns >= self._next_summary_ns:
@@ -558,6 +552,13 @@ class _StateIntegration:
                 self._next_summary_ns = ns + window
             latest.append(len(summary_ends))
         if summary_ends:
+            ydot = (states if keep is None else states[keep])[:, :, 3]
+            if n_modes == 1:
+                y = ydot.T
+            else:                             # rows: the sum, then each mode (push_modes)
+                y = np.empty((n_modes + 1, ydot.shape[0]))
+                y[1:] = ydot.T
+                np.sum(y[1:], axis=0, out=y[0])
             summ = self.window.summaries_at(y, summary_ends, self.sample_rate_hz)
             total = np.empty((len(summary_ends) + 1, 3))
             modes = np.empty((len(summary_ends) + 1, n_modes, 3))
@@ -569,7 +570,7 @@ class _StateIntegration:
             self._summary_arrays = (total[-1].copy(), modes[-1].copy())
         else:                                 # the summaries held before, for every state
             total, modes = self._summary_arrays
-        self.window.push(y)
+        self.window.push_states(states, keep)
         if not summary_ends:                  # one row of summaries for every state (latest: 0)
             total, modes = total[None], modes[None]
         rows = [(t, first[t] + j, ns, pushed[t], lat) for (t, j, ns), lat in zip(due, latest)]

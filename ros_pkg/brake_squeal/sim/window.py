@@ -4,16 +4,58 @@ Owns: :class:`YdotWindow` (ring buffer of pad normal velocity samples [m/s] at t
 engine's output sample rate, for one mode or for every mode of a bank and their
 sum, and the peak / RMS / dominant frequency summaries over it, with the Hann
 window cached; a bank's rows, and the windows of many ticks (:meth:`YdotWindow.summaries_at`),
-are summarised in one FFT call).
+are summarised in one FFT call; the kernel's samples are pushed in one compiled pass,
+:meth:`YdotWindow.push_states`).
 
-May import: the core (:mod:`brake_squeal.signal_kernels`), numpy.
+May import: the core (:mod:`brake_squeal.signal_kernels`), numba, numpy.
 """
 
+import numba
 import numpy as np
 
 from brake_squeal import signal_kernels
 
 __all__ = ["YdotWindow"]
+
+#: ``keep`` of :func:`_push_states` that pushes every sample.
+_EVERY = np.zeros(0, dtype=np.bool_)
+
+
+@numba.njit(cache=True)
+def _push_states(ring, i, count, states, keep):
+    """Push Y' (column 3) of the kernel's samples ``states`` (K, n_modes, 4) whose ``keep``
+    (K,) is True (every sample when ``keep`` is empty) into ``ring`` (rows, w) at index ``i``:
+    one mode, its Y'; a bank, the modes' sum (added mode after mode, as numpy's sum over the
+    modes' rows) and then each mode. Only the last ``w`` kept samples are written. Returns
+    the new ``(i, count)``."""
+    w, n_modes = ring.shape[1], states.shape[1]
+    every = keep.shape[0] == 0
+    kept = states.shape[0]
+    if not every:
+        kept = 0
+        for k in range(states.shape[0]):
+            kept += keep[k]
+    skip = kept - w if kept > w else 0
+    for k in range(states.shape[0]):
+        if not (every or keep[k]):
+            continue
+        if skip:
+            skip -= 1
+            continue
+        if n_modes == 1:
+            ring[0, i] = states[k, 0, 3]
+        else:
+            acc = states[k, 0, 3]
+            ring[1, i] = acc
+            for q in range(1, n_modes):
+                yd = states[k, q, 3]
+                ring[1 + q, i] = yd
+                acc += yd
+            ring[0, i] = acc
+        i += 1
+        if i == w:
+            i = 0
+    return i, min(w, count + kept)
 
 
 class YdotWindow:
@@ -42,8 +84,10 @@ class YdotWindow:
 
     @staticmethod
     def warm_up():
-        """Compile (or load) the summary kernel before a real-time loop's first summary."""
+        """Compile (or load) the summary and push kernels before a real-time loop's first
+        step."""
         signal_kernels.warm_up()
+        _push_states(np.zeros((1, 4)), 0, 0, np.zeros((2, 1, 4)), _EVERY)
 
     @property
     def size(self):
@@ -66,6 +110,22 @@ class YdotWindow:
             ring[:, :k - first] = y[:, first:]
         self._i = (i + k) % w
         self.count = min(w, self.count + k)
+
+    def push_states(self, states, keep=None):
+        """Append the Y' of the kernel's samples (one compiled pass, the node's per-step push).
+
+        Parameters
+        ----------
+        states : ndarray, shape (K, n_modes, 4)
+            (X, Y, X', Y') [m, m, m/s, m/s] of each sample and mode.
+        keep : ndarray of bool, shape (K,), optional
+            Which samples to push (default: all).
+
+        The ring then holds what :meth:`push` of the rows (the sum, then each mode of a bank)
+        of the kept samples' Y' holds, value for value.
+        """
+        self._i, self.count = _push_states(self._ring, self._i, self.count, states,
+                                           _EVERY if keep is None else keep)
 
     def push_modes(self, y_dot):
         """Append each mode's samples ``y_dot`` (k, n_modes) [m/s] (and, for a bank, their sum)."""
