@@ -549,3 +549,36 @@ def test_etd_integrator_in_the_engine():
     assert Engine(two, NodeConfig().replace(integrator="etd4")).integrator.method.value == "etd4"
     with pytest.raises(ParameterError, match="integrator must be one of"):
         Engine(two, NodeConfig().replace(integrator="euler"))
+
+
+def test_take_reuses_what_peek_decoded(monkeypatch):
+    """InputTrack.take of a payload object that peek (Engine.moves) decoded uses that decoding
+    (one parse per sample at a wake-up and its step); another object, or the same payload under
+    another config, is decoded again; and what is held and counted is a fresh track's."""
+    from brake_squeal.sim.inputs import PEEKED_KEPT, WheelInput
+    calls = []
+    parse = WheelInput.parse
+    monkeypatch.setattr(WheelInput, "parse", staticmethod(
+        lambda raw, config: calls.append(raw) or parse(raw, config)))
+    config = NodeConfig()
+    track, fresh = WheelInput("/wheel"), WheelInput("/wheel")
+    raws = [wheel(k * MS, 20.0 + k)[1] for k in range(1, 4 + PEEKED_KEPT)]
+    for raw in raws:
+        assert track.peek(raw, config) == parse(raw, config)[2][0]
+    assert len(calls) == len(raws)
+    for k, raw in enumerate(raws):               # the oldest were dropped: decoded again
+        assert track.take(raw, 100 * MS, config) == fresh.take(raw, 100 * MS, config)
+        assert (track.value, track.accepted, track.received) == (fresh.value, fresh.accepted,
+                                                                  fresh.received)
+    again = len(raws) - PEEKED_KEPT
+    assert len(calls) == 2 * len(raws) + again   # fresh's takes, and the dropped ones
+    other = config.replace(wheel_joint="")
+    raw = wheel(50 * MS, 30.0)[1]
+    track.peek(raw, config)
+    n = len(calls)
+    assert track.take(raw, 200 * MS, other)      # another config: decoded again
+    assert len(calls) == n + 1 and track.value == 30.0
+    equal = bytes(bytearray(raw))                # equal bytes, another object: decoded again
+    track.peek(raw, config)
+    track.take(equal, 300 * MS, config)
+    assert len(calls) == n + 3

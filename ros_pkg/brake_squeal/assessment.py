@@ -506,8 +506,8 @@ class BankLinearisation:
         v, force = check_inputs(v, force)
         _linearise_rows(self.pv, v, force, self._mu, self._lam, self._growth, self._zeta, self._freq)
         mu, g, z, f = (a.tolist() for a in (self._mu, self._growth, self._zeta, self._freq))
-        lam, hm = self._lam, self._hopf_mu
-        return [OperatingPoint(speed=v, force=force, mu=mu[k], eigenvalues=lam[k].copy(),
+        lam, hm = self._lam.copy(), self._hopf_mu     # (each point's eigenvalues: a row of its own)
+        return [OperatingPoint(speed=v, force=force, mu=mu[k], eigenvalues=lam[k],
                                max_real_part=g[k], min_damping_ratio=z[k], freq_hz=f[k],
                                hopf_margin=hm[k] - abs(mu[k]))
                 for k in range(len(mu))]

@@ -479,6 +479,9 @@ class _StateIntegration:
         first = [0]                                        # each tick's first sample
         for n in steps:
             first.append(first[-1] + n // dec)
+        if not first[-1]:       # no whole sample to integrate (an input step soon after a step)
+            self.step_wall_s += time.perf_counter() - t0
+            return StateBlock.concatenate((), self.bank.n_modes)
         states, mus, valid = self._kernel_ticks(held, steps, first)
         if not all(valid):
             due = [d for d in due if valid[d[0]]]

@@ -9,7 +9,8 @@ struct fast path of :mod:`brake_squeal.sim.cdr`, with a full decoder handed in
 for anything else (the node passes rclpy's, ``resimulate`` the MCAP one). The public
 read-only view of a payload, :meth:`InputTrack.parse` (fast path) and
 :meth:`InputTrack.peek` (the value it would hold), is what both the take and the
-engine's wake-on-input check (``Engine.moves``) use. For a driver with many samples at once
+engine's wake-on-input check (``Engine.moves``) use (a payload peeked is decoded once: its
+take reuses the decoding). For a driver with many samples at once
 (``resimulate``), :meth:`InputTrack.all_accepted` tells in one pass whether taking them in
 turn would accept every one, and :meth:`InputTrack.hold_run` then counts and holds a run of
 them as :meth:`InputTrack.take` would one by one.
@@ -18,6 +19,7 @@ May import: ``sim.cdr``, the core (``temperature``); no ROS, no MCAP.
 """
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -31,6 +33,8 @@ __all__ = ["InputTrack", "PressureInput", "WheelInput", "TemperatureInput", "STA
 #: Stamps this far ahead of a clock that jumped back are stale; a stamp this close
 #: to the new clock re-synchronises the input's stamp order [ns].
 STAMP_RESYNC_NS = 500_000_000
+#: Payloads :meth:`InputTrack.peek` keeps decoded for :meth:`InputTrack.take` (per input).
+PEEKED_KEPT = 8
 
 
 def stamp_ns(stamp):
@@ -78,6 +82,10 @@ class InputTrack:
         self.last_stamp_ns = None
         self.last_reject = ""
         self.stamp_resyncs = 0
+        #: ``(raw, config, decoded)`` of the payloads :meth:`peek` decoded, newest last, for
+        #: :meth:`take` to use instead of decoding them again (a driver that wakes per input
+        #: peeks each sample on arrival and takes it at its next step).
+        self._peeked = deque(maxlen=PEEKED_KEPT)
 
     @property
     def rejected_total(self):
@@ -122,7 +130,7 @@ class InputTrack:
         """
         self.received += 1
         try:
-            decoded = self.parse(raw, config)
+            decoded = self._peeked_parse(raw, config) if self._peeked else self.parse(raw, config)
         except CdrError:
             try:
                 decoded = self._from_message(self.fallback(raw), config)
@@ -189,6 +197,9 @@ class InputTrack:
     def peek(self, raw, config):
         """The value a serialized sample carries, before any check; nothing is counted.
 
+        The decoded payload is kept (the last :data:`PEEKED_KEPT`): :meth:`take` of the same
+        payload object uses it instead of decoding it again.
+
         Parameters
         ----------
         raw : bytes
@@ -206,7 +217,21 @@ class InputTrack:
         CdrError
             The fast path does not take the payload.
         """
-        return self.select(*self.parse(raw, config)[1:], config)
+        decoded = self.parse(raw, config)
+        self._peeked.append((raw, config, decoded))
+        return self.select(*decoded[1:], config)
+
+    def _peeked_parse(self, raw, config):
+        """:meth:`parse` of ``raw``: what :meth:`peek` decoded of this very payload (the same
+        object, with the same ``config``; its entry and the older ones are dropped), else
+        decoded now."""
+        peeked = self._peeked
+        for i, (r, c, decoded) in enumerate(peeked):
+            if r is raw and c is config:
+                for _ in range(i + 1):
+                    peeked.popleft()
+                return decoded
+        return self.parse(raw, config)
 
     @staticmethod
     def parse(raw, config):

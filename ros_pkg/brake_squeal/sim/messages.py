@@ -116,16 +116,17 @@ class RiskReport:
             margins = (finite_or(op.max_real_part), finite_or(op.min_damping_ratio),
                        finite_or(op.freq_hz), finite_or(op.hopf_margin),
                        finite_or(abs(speed) - top.critical_speed))
-        ops = [m.op for m in modes]
+        rows = []                             # each mode's fields, in RISK_MODE_FIELDS order
+        for m in modes:
+            o, a = m.op, m.assessment
+            rows.append((m.name, int(a.level), bool(a.squeal),
+                         0.0 if o is None else finite_or(o.freq_hz),
+                         0.0 if o is None else finite_or(o.max_real_part),
+                         0.0 if o is None else finite_or(o.hopf_margin),
+                         finite_or(m.critical_speed)))
         return cls(int(now_ns), bool(assessment.squeal), int(assessment.level), *margins,
                    speed, force, assessment.reason,
-                   tuple(m.name for m in modes),
-                   tuple(int(m.assessment.level) for m in modes),
-                   tuple(bool(m.assessment.squeal) for m in modes),
-                   tuple(0.0 if o is None else finite_or(o.freq_hz) for o in ops),
-                   tuple(0.0 if o is None else finite_or(o.max_real_part) for o in ops),
-                   tuple(0.0 if o is None else finite_or(o.hopf_margin) for o in ops),
-                   tuple(finite_or(m.critical_speed) for m in modes))
+                   *(zip(*rows) if rows else ((),) * len(RISK_MODE_FIELDS)))
 
     def floats(self):
         """tuple of float: the :data:`RISK_FLOAT_FIELDS` values in message order."""

@@ -47,6 +47,7 @@ brake (F = 0) has no friction and is classified OK.
 """
 
 import enum
+import functools
 import math
 from dataclasses import dataclass
 
@@ -125,6 +126,14 @@ class RiskAssessment:
     reason: str
 
 
+@functools.lru_cache(maxsize=8)
+def _where(speed, force, _sign_v, _sign_f):
+    """The operating point of a reason, ``v = .. m/s, F = .. N`` (formatted once for every
+    mode of a bank: they share it; the signs are part of the key, as -0.0 == 0.0 prints
+    "-0")."""
+    return f"v = {speed:.3g} m/s, F = {force:.4g} N"
+
+
 class RiskClassifier:
     """Classify operating points with hysteresis so the flag does not chatter.
 
@@ -196,7 +205,8 @@ class RiskClassifier:
         else:
             level = RiskLevel.WARN if g > th.warn_on else RiskLevel.OK
         self.level = level
-        where = f"v = {op.speed:.3g} m/s, F = {op.force:.4g} N"
+        v, f = op.speed, op.force
+        where = _where(v, f, math.copysign(1.0, v), math.copysign(1.0, f))
         if level is RiskLevel.SQUEAL:
             reason = (f"mode-coupling flutter: growth {g:.3g} 1/s > "
                       f"{th.squeal_off if prev is RiskLevel.SQUEAL else th.squeal_on:g} 1/s "
