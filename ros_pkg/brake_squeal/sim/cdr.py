@@ -53,16 +53,25 @@ def _f64_array(out, values):
 
 def _u8_array(out, values):
     _pad(out, 4)
-    out += _U32.pack(len(values)) + bytes(int(v) for v in values)
+    out += _U32.pack(len(values)) + bytes(map(int, values))
 
 
 def _string_array(out, names):
+    out += _string_array_bytes(tuple(names), (len(out) - 4) % 4)
+
+
+@functools.lru_cache(maxsize=64)
+def _string_array_bytes(names, phase):
+    """The CDR of the string sequence ``names`` appended at an offset ``phase`` (mod 4) past
+    the encapsulation header, padding included (a bank's mode names: the same every report)."""
+    out = bytearray(b"\x00" * (4 + phase))
     _pad(out, 4)
     out += _U32.pack(len(names))
     for nm in names:
         nb = nm.encode("utf-8", "surrogatepass") + b"\x00"
         _pad(out, 4)
         out += _U32.pack(len(nb)) + nb
+    return bytes(out[4 + phase:])
 
 
 def pack_vibration(sec, nanosec, values, mode_values=((), (), ())):
