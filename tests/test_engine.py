@@ -496,7 +496,7 @@ def test_one_window_summary_equals_the_many_window_path(n_modes, size):
         win.push(y)
 
 
-@pytest.mark.parametrize("n_modes,size", [(1, 8), (1, 37), (3, 8), (3, 37)])
+@pytest.mark.parametrize("n_modes,size", [(1, 8), (1, 37), (3, 8), (3, 37), (8, 37)])
 def test_push_states_is_push_of_the_rows(n_modes, size):
     """YdotWindow.push_states (the engine's compiled push of the kernel's samples) leaves the
     window that push of the rows (one mode: its Y'; a bank: numpy's sum over the modes, then

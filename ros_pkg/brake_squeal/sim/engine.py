@@ -555,13 +555,7 @@ class _StateIntegration:
                 self._next_summary_ns = ns + window
             latest.append(len(summary_ends))
         if summary_ends:
-            ydot = (states if keep is None else states[keep])[:, :, 3]
-            if n_modes == 1:
-                y = ydot.T
-            else:                             # rows: the sum, then each mode (push_modes)
-                y = np.empty((n_modes + 1, ydot.shape[0]))
-                y[1:] = ydot.T
-                np.sum(y[1:], axis=0, out=y[0])
+            y = self.window.rows(states, keep)
             summ = self.window.summaries_at(y, summary_ends, self.sample_rate_hz)
             total = np.empty((len(summary_ends) + 1, 3))
             modes = np.empty((len(summary_ends) + 1, n_modes, 3))

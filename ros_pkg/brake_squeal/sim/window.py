@@ -75,7 +75,6 @@ class YdotWindow:
     def __init__(self, size, n_modes=1):
         self.n_modes = int(n_modes)
         self._ring = np.zeros((1 if self.n_modes == 1 else self.n_modes + 1, int(size)))
-        self._rows = np.empty((self._ring.shape[0], 0))     # push buffer (the sum and the modes)
         self._i = 0
         self.count = 0
         self._hann = None
@@ -121,24 +120,35 @@ class YdotWindow:
         keep : ndarray of bool, shape (K,), optional
             Which samples to push (default: all).
 
-        The ring then holds what :meth:`push` of the rows (the sum, then each mode of a bank)
-        of the kept samples' Y' holds, value for value.
+        The ring then holds what ``push(rows(states, keep))`` (:meth:`rows`) holds, value for
+        value.
         """
         self._i, self.count = _push_states(self._ring, self._i, self.count, states,
                                            _EVERY if keep is None else keep)
 
-    def push_modes(self, y_dot):
-        """Append each mode's samples ``y_dot`` (k, n_modes) [m/s] (and, for a bank, their sum)."""
+    def rows(self, states, keep=None):
+        """The Y' of the kernel's samples as :meth:`push` and :meth:`summaries_at` take them.
+
+        Parameters
+        ----------
+        states : ndarray, shape (K, n_modes, 4)
+            (X, Y, X', Y') [m, m, m/s, m/s] of each sample and mode.
+        keep : ndarray of bool, shape (K,), optional
+            Which samples (default: all).
+
+        Returns
+        -------
+        ndarray, shape (rows, k)
+            One mode: its Y' [m/s] (a view); a bank: the modes' sum (numpy's sum over the
+            modes), then each mode.
+        """
+        ydot = (states if keep is None else states[keep])[:, :, 3]
         if self.n_modes == 1:
-            self.push(y_dot[:, 0])
-            return
-        k = y_dot.shape[0]
-        if self._rows.shape[1] < k:
-            self._rows = np.empty((self._ring.shape[0], k))
-        rows = self._rows[:, :k]
-        rows[1:] = y_dot.T
-        np.sum(rows[1:], axis=0, out=rows[0])
-        self.push(rows)
+            return ydot.T
+        y = np.empty((self.n_modes + 1, ydot.shape[0]))
+        y[1:] = ydot.T
+        np.sum(y[1:], axis=0, out=y[0])
+        return y
 
     def samples(self):
         """ndarray (rows, count): the window, oldest first [m/s]."""
