@@ -65,6 +65,8 @@ def test_recording_holds_inputs_outputs_and_parameters(tmp_path):
     ends = 2 + node_counts["overruns"]
     assert 1000 * integrated - ends - 8 <= states <= 1000 * integrated + ends, (states, integrated)
     assert states - 5 <= counts["/brake_squeal/vibration"] <= states   # (a few at shutdown)
+    # no one subscribed to the state stream: none was handed to DDS, all were recorded
+    assert node_counts["states_unsubscribed"] == states, node_counts
     held = probe.held_s(t_start, t_stop, over=0.02)
     assert integrated + skipped >= BENCH_S and skipped <= 0.02 * (t_stop - t_start) + held, \
         (integrated, skipped, held)

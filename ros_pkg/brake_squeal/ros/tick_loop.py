@@ -23,7 +23,9 @@ the subscriptions the wait set found ready) and steps at once when it moves the 
 within half a period is taken at such a wake-up, so input wake-ups replace timer
 wake-ups. ``--periodic`` waits on the timer only (a step per ``block_period``). The
 thread holds the rcl handles it uses for its lifetime and publishes on the rcl
-publishers directly (no per-message handle context or type check). The regular executor (main thread) keeps the parameter
+publishers directly (no per-message handle context or type check). The 1 kHz state stream is
+handed to DDS only while it has a subscriber (volatile: a later subscriber would not get
+the earlier states anyway), and not even encoded when no recording takes it either. The regular executor (main thread) keeps the parameter
 services, /clock and the diagnostics timer, so neither side blocks the other.
 
 May import: ``ros.rcl_adapter``, ``sim.outputs``, ``sim.topics``; the standard library
@@ -40,7 +42,7 @@ from dataclasses import dataclass, field
 
 from brake_squeal.ros import rcl_adapter
 from brake_squeal.sim.outputs import RAW_PACKERS, step
-from brake_squeal.sim.topics import INPUT_DEPTH
+from brake_squeal.sim.topics import INPUT_DEPTH, TOPICS
 
 __all__ = ["TickLoop"]
 
@@ -75,6 +77,15 @@ def _name_os_thread(name):
             pass
 
 
+def _one():
+    return 1
+
+
+def _unencoded(stamp_ns, values, mode_values):
+    """The state packer of a step whose states no one takes (``TickLoop._emit``)."""
+    return b""
+
+
 class TickLoop:
     """Mixin: the real-time thread (see the module docstring).
 
@@ -94,6 +105,7 @@ class TickLoop:
         self._thread = None
         self._wake = None               # guard condition that ends the thread's wait
         self._clock_handle = self.get_clock().handle
+        self._state_subscribers = _one   # the state topic's subscriber count (set by _run)
         self.last_tick_mono = time.monotonic()
 
     def _reset_loop_counters(self):
@@ -102,6 +114,8 @@ class TickLoop:
         self.last_loop_error = ""
         self.ticks = 0
         self.published = {"vibration": 0, "risk": 0, "squeal": 0, "measured": 0}
+        self.states_unsubscribed = 0
+        self._states_heard = True
         self.tick_wall_max_s = 0.0
         self.tick_wall_sum_s = 0.0
         self.last_tick_mono = time.monotonic()
@@ -158,6 +172,13 @@ class TickLoop:
             # and a handle context per message): raw CDR or message objects, per _packers
             self._publish = {key: (p.handle.publish_raw if raw else p.handle.publish)
                              for key, p in self._pubs.items()}
+            # the state stream is skipped without subscribers only while it is volatile
+            volatile = TOPICS["vibration"].qos.durability == "volatile"
+            self._state_subscribers = (self._pubs["vibration"].handle.get_subscription_count
+                                       if volatile else _one)
+            # a step's states with no one to take them (no subscriber, no recording) are not
+            # encoded: the same messages, empty (see _emit)
+            self._unheard_packers = self._packers._replace(state=_unencoded)
             while self._running:      # cleared by stop() and on context shutdown
                 try:
                     if not self._pass(ws, handles, schedule):
@@ -265,11 +286,13 @@ class TickLoop:
             # the step's time is read after the queues are drained, so no sample counts as
             # accepted (its age, the input timeout) before it arrived
             now = clock().nanoseconds
+            self._states_heard = heard = self._state_subscribers() > 0
             rec = self.recorder
             if rec is not None:
                 for key, raw in samples:
                     rec.write(self.topics[key], raw, now)
-            self._record(step(self.engine, now, samples, self._emit, self._packers))
+            packers = self._packers if heard or rec is not None else self._unheard_packers
+            self._record(step(self.engine, now, samples, self._emit, packers))
         dtw = time.perf_counter() - t0
         self.ticks += 1
         self.tick_wall_sum_s += dtw
@@ -280,9 +303,20 @@ class TickLoop:
     def _emit(self, message):
         """Publish one :class:`~brake_squeal.sim.outputs.OutputMessage` of a step (its CDR:
         from the raw packers when they match this RMW, else rclpy's serialisation of a
-        message object: ``_packers``)."""
-        self._publish[message.key](message.data)
-        self.published[message.key] += 1
+        message object: ``_packers``).
+
+        The 1 kHz state stream is handed to DDS only while it has a subscriber (checked at
+        each step): its QoS is volatile, so a subscriber that matches later would not get
+        the earlier states anyway, and with none DDS would only queue and drop them. The
+        states are still counted as put out (and recorded: when neither a subscriber nor a
+        recording takes them, the step does not even encode them, ``_unheard_packers``);
+        ``states_unsubscribed`` counts those no subscriber was there for."""
+        key = message.key
+        if key != "vibration" or self._states_heard:
+            self._publish[key](message.data)
+        else:
+            self.states_unsubscribed += 1
+        self.published[key] += 1
 
     def _record(self, messages):
         """Record a step's messages in the file order :func:`~brake_squeal.sim.outputs.step`
