@@ -582,3 +582,55 @@ def test_take_reuses_what_peek_decoded(monkeypatch):
     track.peek(raw, config)
     track.take(equal, 300 * MS, config)
     assert len(calls) == n + 3
+
+
+
+@pytest.mark.parametrize("bank", [False, True])
+def test_steps_without_a_taker_for_their_states(bank):
+    """``advance(now, states=False)`` (the node with no state subscriber and no recording):
+    the integration, the window and the risk are those of steps that assemble their states
+    (bit for bit, two engines of the same run), the states are counted, not assembled;
+    meanwhile ``stats`` summarises the window as it is, and the first state assembled after
+    them carries a fresh summary (of the window at its step's end), the rest of every later
+    state as the other engine's."""
+    from brake_squeal.bank import load_bank
+    params = (load_bank(Path(__file__).parents[1] / "ros_pkg/params/bank_example.yaml")
+              if bank else ModelParams())
+    a, b = (Engine(params, NodeConfig()) for _ in range(2))
+    r = 1.0 / a.config.pad_radius
+    out = {"a": [], "b": []}
+    untaken = 0
+    for k in range(300):
+        now = (1_000 + 2 * k) * MS
+        speed = 2.5 if k < 150 else 3.5
+        smp = [pressure(now, 1e6), wheel(now, speed * r), pressure(now + MS, 1e6),
+               wheel(now + MS, speed * r)]
+        taken = not 40 <= k < 220                  # b's states have no taker for 180 steps
+        for name, e, want in (("a", a, True), ("b", b, taken)):
+            o = e.assess(now, smp)
+            o.states = e.advance(now, want).states
+            out[name].append(o)
+        assert np.array_equal(a.integrator.state, b.integrator.state)
+        assert np.array_equal(a.window.samples(), b.window.samples())
+        if not taken:
+            untaken += len(out["a"][-1].states)
+            assert out["b"][-1].states == []
+            assert b.stats(now).summary == b.window.summaries(b.sample_rate_hz)[0]
+        if k == 220:                               # the first step with states again
+            fresh = b.window.summaries(b.sample_rate_hz)
+    for oa, ob in zip(out["a"], out["b"]):
+        assert [dataclasses.astuple(x) for x in oa.risks] == \
+            [dataclasses.astuple(x) for x in ob.risks] and oa.squeal == ob.squeal
+    assert untaken > 300 and b.untaken_states == untaken == b.stats(0).states_untaken
+    assert b.emitted_states == a.emitted_states - untaken
+    sa = [s for o in out["a"][220:] for s in o.states]
+    sb = [s for o in out["b"][220:] for s in o.states]
+    assert len(sa) == len(sb) > 100
+    for i, ((na, va, ma), (nb, vb, mb)) in enumerate(zip(sa, sb)):
+        assert na == nb and va[:8] == vb[:8] and ma[0] == mb[0]   # stamp, state, inputs
+    # the first one's summary is the window's at its step's end (peak, RMS, frequency of the
+    # sum; each mode's peak and frequency)
+    total, modes = fresh
+    assert sb[0][1][8:11] == pytest.approx(total, rel=1e-12)
+    assert sb[0][2][1] == pytest.approx(tuple(m[0] for m in modes), rel=1e-12)
+    assert sb[0][2][2] == pytest.approx(tuple(m[2] for m in modes), rel=1e-12)

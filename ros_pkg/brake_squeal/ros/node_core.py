@@ -242,12 +242,15 @@ class NodeCore(NodeParameters, ParameterLock, TickLoop, MeasuredSide):
         """dict: what the run took and published (logged at shutdown as one JSON line;
         after a recording was closed, what it holds). ``states_published`` counts the
         states the node put out, ``states_unsubscribed`` those of them no subscriber was
-        there for (not handed to DDS: see ``TickLoop._emit``)."""
+        there for (not handed to DDS: see ``TickLoop._emit``), ``states_untaken`` the states
+        that fell due while neither a subscriber nor a recording took them (not
+        assembled)."""
         s = self.engine.stats(0)
         out = {"inputs_received": {i.topic: i.received for i in s.inputs},
                "inputs_accepted": {i.topic: i.accepted for i in s.inputs},
                "states_published": self.published["vibration"],
                "states_unsubscribed": self.states_unsubscribed,
+               "states_untaken": s.states_untaken,
                "risks_published": self.published["risk"],
                "measured_published": self.published.get("measured", 0),
                "scorecard": dict(self.scorecard.counts) if self.scorecard is not None else {},

@@ -25,7 +25,7 @@ wake-ups. ``--periodic`` waits on the timer only (a step per ``block_period``). 
 thread holds the rcl handles it uses for its lifetime and publishes on the rcl
 publishers directly (no per-message handle context or type check). The 1 kHz state stream is
 handed to DDS only while it has a subscriber (volatile: a later subscriber would not get
-the earlier states anyway), and not even encoded when no recording takes it either. The regular executor (main thread) keeps the parameter
+the earlier states anyway), and not even assembled when no recording takes it either. The regular executor (main thread) keeps the parameter
 services, /clock and the diagnostics timer, so neither side blocks the other.
 
 May import: ``ros.rcl_adapter``, ``sim.outputs``, ``sim.topics``; the standard library
@@ -79,11 +79,6 @@ def _name_os_thread(name):
 
 def _one():
     return 1
-
-
-def _unencoded(stamp_ns, values, mode_values):
-    """The state packer of a step whose states no one takes (``TickLoop._emit``)."""
-    return b""
 
 
 class TickLoop:
@@ -176,9 +171,6 @@ class TickLoop:
             volatile = TOPICS["vibration"].qos.durability == "volatile"
             self._state_subscribers = (self._pubs["vibration"].handle.get_subscription_count
                                        if volatile else _one)
-            # a step's states with no one to take them (no subscriber, no recording) are not
-            # encoded: the same messages, empty (see _emit)
-            self._unheard_packers = self._packers._replace(state=_unencoded)
             while self._running:      # cleared by stop() and on context shutdown
                 try:
                     if not self._pass(ws, handles, schedule):
@@ -291,8 +283,9 @@ class TickLoop:
             if rec is not None:
                 for key, raw in samples:
                     rec.write(self.topics[key], raw, now)
-            packers = self._packers if heard or rec is not None else self._unheard_packers
-            self._record(step(self.engine, now, samples, self._emit, packers))
+            # states no one takes (no subscriber, no recording) are not even assembled
+            self._record(step(self.engine, now, samples, self._emit, self._packers,
+                              states=heard or rec is not None))
         dtw = time.perf_counter() - t0
         self.ticks += 1
         self.tick_wall_sum_s += dtw
@@ -308,9 +301,10 @@ class TickLoop:
         The 1 kHz state stream is handed to DDS only while it has a subscriber (checked at
         each step): its QoS is volatile, so a subscriber that matches later would not get
         the earlier states anyway, and with none DDS would only queue and drop them. The
-        states are still counted as put out (and recorded: when neither a subscriber nor a
-        recording takes them, the step does not even encode them, ``_unheard_packers``);
-        ``states_unsubscribed`` counts those no subscriber was there for."""
+        states are still counted as put out and recorded (``states_unsubscribed`` counts
+        those no subscriber was there for); when neither a subscriber nor a recording takes
+        them, the step does not assemble them at all (``Engine.advance(now, states=False)``,
+        counted in the engine's ``states_untaken``)."""
         key = message.key
         if key != "vibration" or self._states_heard:
             self._publish[key](message.data)

@@ -129,6 +129,9 @@ class EngineStats:
         Step [s] and output sample rate [Hz].
     states_emitted, risks_emitted : int
         VibrationStates and SquealRisks handed to the driver (what it publishes).
+    states_untaken : int
+        VibrationStates that fell due in steps whose driver had no taker for them
+        (``Engine.advance(now_ns, states=False)``: not assembled).
     speed, force : float
         Held sliding speed [m/s] and brake force [N].
     state : tuple of float
@@ -188,6 +191,7 @@ class EngineStats:
     mode_summaries: tuple = ()
     modes: tuple = ()
     mode_dt_s: tuple = ()
+    states_untaken: int = 0
 
     def input(self, topic):
         """InputStats of ``topic``."""
@@ -305,6 +309,10 @@ class _Snapshots:
 
     def _snapshot(self, now_ns):
         r = self.risk
+        if self._summary_stale:       # steps without states since the last summary: of now
+            summary, mode_summaries = self.window.summaries(self.sample_rate_hz)
+        else:
+            summary, mode_summaries = self.summary, self.mode_summaries
         return EngineStats(
             now_ns=int(now_ns), sim_ns=self.sim_ns, integrated_s=self.integrated_s,
             skipped_s=self.skipped_s, overruns=self.overruns, capped_ticks=self.capped_ticks,
@@ -314,7 +322,7 @@ class _Snapshots:
             sim_time_s=self.integrator.time_s, dt_s=self.integrator.dt,
             sample_rate_hz=self.sample_rate_hz, states_emitted=self.emitted_states,
             risks_emitted=r.emitted, speed=self.speed, force=self.force,
-            state=tuple(float(v) for v in self.integrator.state.sum(axis=0)), summary=self.summary,
+            state=tuple(float(v) for v in self.integrator.state.sum(axis=0)), summary=summary,
             assessment=r.assessment, op=r.op, critical_speed=r.critical_speed,
             thresholds=r.thresholds, level_changes=r.level_changes,
             inputs=tuple(InputStats(i.topic, i.received, i.accepted, i.rejected_total,
@@ -323,8 +331,9 @@ class _Snapshots:
                          for i in self.inputs),
             mode_names=self.bank.names,
             mode_states=tuple(tuple(float(v) for v in row) for row in self.integrator.state),
-            mode_summaries=tuple(self.mode_summaries), modes=r.modes,
-            mode_dt_s=tuple(float(d) for d in self.integrator.mode_dts(self._dec)))
+            mode_summaries=tuple(mode_summaries), modes=r.modes,
+            mode_dt_s=tuple(float(d) for d in self.integrator.mode_dts(self._dec)),
+            states_untaken=self.untaken_states)
 
 
 class _StateIntegration:
@@ -452,7 +461,7 @@ class _StateIntegration:
             self.sim_ns = origin + int(round(last * dt * 1e9))
         return n.tolist(), due
 
-    def _integrate_ticks(self, ticks_ns, held):
+    def _integrate_ticks(self, ticks_ns, held, states=True):
         """Integrate up to each clock time ``ticks_ns[i]`` [ns] in turn with the inputs
         ``held[i]`` (speed [m/s], force [N]) held until then, and emit the states that fall
         due: the one integration path of :meth:`advance` (one tick) and :meth:`run`.
@@ -468,12 +477,15 @@ class _StateIntegration:
         ----------
         ticks_ns : sequence of int
         held : list of (float, float)
+        states : bool
+            Assemble the states that fall due (False: no summaries and no states, see
+            :meth:`advance`).
 
         Returns
         -------
         StateBlock
         """
-        dec, t0 = self._dec, time.perf_counter()
+        dec, t0, wanted = self._dec, time.perf_counter(), states
         plan = self._plan_ticks(ticks_ns) if len(ticks_ns) > 1 else None
         steps, due = plan if plan is not None else self._plan_each(ticks_ns)
         first = [0]                                        # each tick's first sample
@@ -482,10 +494,18 @@ class _StateIntegration:
         if not first[-1]:       # no whole sample to integrate (an input step soon after a step)
             self.step_wall_s += time.perf_counter() - t0
             return StateBlock.concatenate((), self.bank.n_modes)
-        states, mus, valid = self._kernel_ticks(held, steps, first)
+        samples, mus, valid = self._kernel_ticks(held, steps, first)
         if not all(valid):
             due = [d for d in due if valid[d[0]]]
-        block = self._emit(states, mus, first, valid, due, held)
+        if wanted:
+            block = self._emit(samples, mus, first, valid, due, held)
+        else:                   # no taker for the states: the window takes the samples only
+            self.window.push_states(samples, None if all(valid) else
+                                    np.repeat(valid, np.diff(first)))
+            self.untaken_states += len(due)
+            self._summary_stale = True
+            self._next_summary_ns = 0         # the next assembled state summarises afresh
+            block = StateBlock.concatenate((), self.bank.n_modes)
         self.step_wall_s += time.perf_counter() - t0
         return block
 
@@ -563,6 +583,7 @@ class _StateIntegration:
             total[1:] = summ[:, 0]
             modes[1:] = summ[:, 1:] if n_modes > 1 else summ[:, :1]
             self.summary = tuple(total[-1].tolist())
+            self._summary_stale = False
             self.mode_summaries = tuple(tuple(r) for r in modes[-1].tolist())
             self._summary_arrays = (total[-1].copy(), modes[-1].copy())
         else:                                 # the summaries held before, for every state
@@ -625,10 +646,12 @@ class Engine(_StateIntegration, _Snapshots):
         self.nonfinite_skipped = 0
         self.step_wall_s = 0.0
         self.emitted_states = 0
+        self.untaken_states = 0
         self.summary = (0.0, 0.0, 0.0)
         self.mode_summaries = ((0.0, 0.0, 0.0),) * bank.n_modes
         self._summary_arrays = (np.zeros(3), np.zeros((bank.n_modes, 3)))   # the two as arrays
         self._next_summary_ns = 0
+        self._summary_stale = False   # samples pushed without a summary (untaken states)
         self.window = None
         self.risk = None
         #: The latest risk reports (RiskReport), appended as they are made, for a consumer on
@@ -821,7 +844,7 @@ class Engine(_StateIntegration, _Snapshots):
             self.reports.extend(out.risks)
         self._assessed_inputs = (speed, force)
 
-    def advance(self, now_ns):
+    def advance(self, now_ns, states=True):
         """The second half of a step: integrate up to ``now_ns``, then hold the new inputs.
 
         Step 5 of the module docstring: the simulated time is integrated up to the clock
@@ -833,6 +856,13 @@ class Engine(_StateIntegration, _Snapshots):
         ----------
         now_ns : int
             Node clock [ns], as given to :meth:`assess`; ``<= 0`` does nothing.
+        states : bool
+            Assemble the states that fall due. False, for a driver with no taker for them
+            (the node when its state topic has no subscriber and nothing records): the
+            integration and the window are the same, the window summaries and the states
+            are not computed, and those states are counted (``states_untaken``); the next
+            assembled state has a fresh summary, and :meth:`stats` summarises the window as
+            it is meanwhile.
 
         Returns
         -------
@@ -844,7 +874,7 @@ class Engine(_StateIntegration, _Snapshots):
             return out
         with self._changing():
             # with the inputs held until now
-            block = self._integrate_ticks((now_ns,), [(self.speed, self.force)])
+            block = self._integrate_ticks((now_ns,), [(self.speed, self.force)], states)
             self._hold_assessed()
         out.states = block.tuples()
         return out

@@ -91,7 +91,7 @@ def encode(outputs, packers=RAW_PACKERS):
     return messages
 
 
-def step(engine, now_ns, samples, emit=None, packers=RAW_PACKERS):
+def step(engine, now_ns, samples, emit=None, packers=RAW_PACKERS, states=True):
     """One step of ``engine`` at clock time ``now_ns``, with its outputs encoded.
 
     :meth:`Engine.assess <brake_squeal.sim.engine.Engine.assess>`, the risk messages handed
@@ -109,6 +109,10 @@ def step(engine, now_ns, samples, emit=None, packers=RAW_PACKERS):
         ``emit(message)`` per :class:`OutputMessage`, in publish order (the node
         publishes).
     packers : Packers
+    states : bool
+        False: the driver has no taker for the step's states (the node with no subscriber
+        to them and no recording): they are not assembled (``Engine.advance``), so neither
+        handed over nor returned.
 
     Returns
     -------
@@ -119,7 +123,7 @@ def step(engine, now_ns, samples, emit=None, packers=RAW_PACKERS):
     if emit is not None:
         for message in risk:
             emit(message)
-    states = encode(engine.advance(now_ns), packers)
+    states = encode(engine.advance(now_ns, states), packers)
     if emit is not None:
         for message in states:
             emit(message)

@@ -160,14 +160,25 @@ class YdotWindow:
     def summaries(self, sample_rate_hz):
         """The summaries of the sum and of each mode over the window as it is.
 
+        Uses none of the window's scratch arrays: another thread may call it while the
+        pushing thread summarises (the engine's stats; a read torn by a push is the caller's
+        to retry).
+
         Returns
         -------
         ((float, float, float), tuple of (float, float, float))
             (peak |Ydot| [m/s], RMS [m/s], dominant frequency [Hz]) of the sum,
             and of each mode in bank order (one mode: the same as the sum's).
         """
-        summ = self.summaries_at(np.empty((self._ring.shape[0], 0)), np.zeros(1, dtype=np.int64),
-                                 sample_rate_hz)[0]
+        win = np.array(self.samples(), order="C")
+        n = win.shape[1]
+        if n == 0:
+            summ = np.zeros((win.shape[0], 3))
+        elif win.shape[0] > 1:
+            summ = signal_kernels.window_summaries(win, sample_rate_hz, np.hanning(n))
+        else:
+            summ = np.array([signal_kernels.window_summary(win[0], sample_rate_hz,
+                                                           np.hanning(n), np.empty(n))])
         rows = tuple(tuple(r) for r in summ.tolist())
         return rows[0], (rows[1:] if self.n_modes > 1 else rows)
 
