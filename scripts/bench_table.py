@@ -178,6 +178,14 @@ def rows(b):
                         f"{_f(nd.get('node_cpu_percent_one_core'), '.1f')} %", "",
                         f"same run, {mic.get('microphone_chunks', '-')} chunks of 1024; "
                         f"latency p50 / p99 {_p50_p99(mic.get('latency_ms', {}), '.1f')}"))
+        hs = nd.get("with_state_subscriber")
+        if hs:
+            out.append(("node CPU with a subscriber to its 1 kHz state stream / without",
+                        f"{_f(hs.get('node_cpu_percent_one_core'), '.1f')} % / "
+                        f"{_f(nd.get('node_cpu_percent_one_core'), '.1f')} %", "",
+                        f"same run, {_f(hs.get('states_received_hz'), '.0f')} states/s received "
+                        "(states are assembled only for a subscriber or a recording); latency "
+                        f"p50 / p99 {_p50_p99(hs.get('latency_ms', {}), '.2f')}"))
         fl = nd.get("latency_floor")
         if fl:
             flat = fl.get("latency_ms", {})

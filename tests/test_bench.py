@@ -32,7 +32,7 @@ NODE_RUN_KEYS = {"node_cpu_percent_one_core", "cpu_target_percent", "latency_ms"
                  "latency_target_ms", "machine_wakeup_lateness_ms", "lag_ms", "overruns",
                  "risk_rate_hz", "inputs_hz_each", "params_file", "node_args", "process",
                  "step_speeds_m_s", "duration_s", "placement", "microphone_hz", "microphone_chunks",
-                 "method"}
+                 "state_subscriber", "states_received_hz", "method"}
 SECTION_KEYS = {
     "fit": {"fit_fe_csv_4_modes_71_mu_s", "fit_fe_csv_target_s", "fit_direct_s", "fit_direct_target_s",
             "fit_rsm_pipeline_s", "fit_rsm_target_s", "cea_evaluations_per_s",
@@ -54,7 +54,8 @@ SECTION_KEYS = {
                           "resimulate_bank8_end_to_end_x_realtime", "method"},
     "node": NODE_RUN_KEYS | {"bank8", "bank8_cpu_ratio", "bank8_cpu_ratio_target", "periodic",
                              "periodic_cpu_ratio", "latency_floor", "microphone_48k",
-                             "microphone_cpu_delta_percent", "targets", "met"},
+                             "microphone_cpu_delta_percent", "with_state_subscriber",
+                             "state_subscriber_cpu_delta_percent", "targets", "met"},
     "detector": {"audio_s", "sample_rate_hz", "detect_audio_s_per_s", "stream_audio_s_per_s",
                  "stream_cpu_percent_at_real_time", "method"},
     "matrix": {"schedule", "applications", "simulated_s", "squealing", "occurrence_percent", "workers",
@@ -106,7 +107,8 @@ NESTED_KEYS.update({("kernel", "bank_8_modes"): _BANK_RUN | ACCURACY_KEYS | NONL
                     ("simulate_end_to_end", "30s"): NESTED_KEYS[("simulate_end_to_end", "10s")]})
 NESTED_KEYS.update({("recording", c): {"messages_per_s", "MB_per_s", "file_MB"} for c in ("zstd", "lz4", "none")})
 NESTED_KEYS.update({("node", k): NODE_RUN_KEYS
-                    for k in ("bank8", "periodic", "latency_floor", "microphone_48k")})
+                    for k in ("bank8", "periodic", "latency_floor", "microphone_48k",
+                              "with_state_subscriber")})
 NESTED_KEYS.update({("node", "targets"): {"cpu_percent_one_core", "latency_p50_ms", "latency_p99_ms",
                                           "bank8_cpu_ratio"},
                     ("node", "met"): {"cpu_percent_one_core", "cpu_not_above_periodic", "latency_p50_ms",
@@ -255,7 +257,8 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     assert out["replay_resimulate"]["resimulate_bank8_params_file"].endswith("bank_example.yaml")
     nd = out["node"]
     runs = {"node": nd, "bank8": nd["bank8"], "periodic": nd["periodic"],
-            "latency_floor": nd["latency_floor"], "microphone_48k": nd["microphone_48k"]}
+            "latency_floor": nd["latency_floor"], "microphone_48k": nd["microphone_48k"],
+            "with_state_subscriber": nd["with_state_subscriber"]}
     for key, run in runs.items():
         assert run["duration_s"] == bench.NODE_RUN_QUICK_S, key
         assert run["latency_ms"]["n"] >= 1 and run["flag_latency_ms"]["n"] >= 1, (key, run["latency_ms"])
@@ -263,6 +266,10 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     assert nd["periodic"]["node_args"] == ["--periodic"] and nd["node_args"] == []
     assert set(nd["met"].values()) <= {True, False}
     assert nd["microphone_48k"]["microphone_hz"] == 48000.0 and nd["microphone_48k"]["microphone_chunks"] > 0
+    # the state subscriber gets the 1 kHz stream (3 s runs: discovery takes a part of it)
+    heard = nd["with_state_subscriber"]
+    assert heard["state_subscriber"] and not nd["state_subscriber"] and nd["states_received_hz"] == 0
+    assert heard["states_received_hz"] > 100
     assert out["detector"]["detect_audio_s_per_s"] > 0 and out["detector"]["stream_audio_s_per_s"] > 0
     assert nd["bank8"]["params_file"].endswith("bank_example.yaml")
     assert nd["latency_floor"]["process"].endswith("echo_floor") and nd["overruns"] is not None
@@ -291,7 +298,7 @@ def test_quick_run_exercises_every_section_with_its_json_keys(tmp_path):
     for row in rows:
         assert not any(missing.search(cell) for cell in row[1:]), row
     n_rows = {"fit": 6, "kernel": 3, "transient": 4, "simulate_end_to_end": 1, "recording": 1,
-              "replay_resimulate": 4, "node": 9, "detector": 1, "matrix": 2, "study": 3,
+              "replay_resimulate": 4, "node": 10, "detector": 1, "matrix": 2, "study": 3,
               "calibrate": 1, "scaling": 4}
     assert len(rows) == sum(n_rows.values()), [r[0] for r in rows]
     assert "A quick run" in table.render(out)

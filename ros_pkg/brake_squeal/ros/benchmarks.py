@@ -488,8 +488,9 @@ def _bench_detector(quick=False):
 def _bench_node(quick=False, domain_id=None):
     """The node at its defaults (wake on input) with the paper's mode and with the 8-mode
     example bank, the paper's mode with ``--periodic`` (a step per block_period only, the
-    default before issue 23) and with a 48 kHz microphone (its CPU with the J2521 detector
-    at work), and the latency floor (an rclpy echo in the node's place,
+    default before issue 23), with a 48 kHz microphone (its CPU with the J2521 detector
+    at work) and with a subscriber to its 1 kHz state stream (as a Foxglove plot; the node
+    assembles and publishes states only for a subscriber or a recording), and the latency floor (an rclpy echo in the node's place,
     :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one after the
     other, on ``domain_id`` if given). ``targets`` are issue 23's at defaults: CPU, p50 and
     p99 latency against the floor of the same run, and the bank's CPU ratio; ``met`` says
@@ -503,6 +504,7 @@ def _bench_node(quick=False, domain_id=None):
                       speeds=(6.0, 7.5), **kw)
     periodic = bench_node(node_args=["--periodic"], **kw)
     mic = bench_node(mic_rate_hz=48000.0, **kw)
+    heard = bench_node(state_subscriber=True, **kw)
     floor = bench_node(floor=True, **kw)
     cpu = single["node_cpu_percent_one_core"]
     targets = {"cpu_percent_one_core": NODE_CPU_TARGET_PERCENT,
@@ -525,6 +527,8 @@ def _bench_node(quick=False, domain_id=None):
             "periodic_cpu_ratio": periodic["node_cpu_percent_one_core"] / cpu,
             "microphone_48k": mic,
             "microphone_cpu_delta_percent": mic["node_cpu_percent_one_core"] - cpu,
+            "with_state_subscriber": heard,
+            "state_subscriber_cpu_delta_percent": heard["node_cpu_percent_one_core"] - cpu,
             "latency_floor": floor, "targets": targets, "met": met}
 
 

@@ -79,7 +79,8 @@ def _summary(xs):
 
 
 def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, params_file=None,
-               speeds=(2.5, 3.5), node_args=(), floor=False, mic_rate_hz=0.0):
+               speeds=(2.5, 3.5), node_args=(), floor=False, mic_rate_hz=0.0,
+               state_subscriber=False):
     """Run the node under load and return its figures.
 
     Parameters
@@ -103,6 +104,9 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     mic_rate_hz : float
         A microphone stream beside the inputs at this sample rate (S16LE mono, 1024-sample
         chunks; 0: none), for the node's CPU with its detector at work.
+    state_subscriber : bool
+        The driver also subscribes to the node's VibrationState stream (1 kHz; the node
+        assembles and publishes its states only for a subscriber or a recording).
 
     Returns
     -------
@@ -126,7 +130,7 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
                             preexec_fn=_cpus("node"))
     try:
         res, jitter, cpu_percent = _measure_load(node, python, env, duration, rate_hz, speeds,
-                                                 mic_rate_hz)
+                                                 mic_rate_hz, state_subscriber)
     finally:
         if node.poll() is None:
             node.send_signal(2)
@@ -154,6 +158,8 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
         "step_speeds_m_s": list(speeds),
         "microphone_hz": mic_rate_hz,
         "microphone_chunks": res.get("mic_chunks", 0),
+        "state_subscriber": bool(state_subscriber),
+        "states_received_hz": res.get("states", 0) / res["wall_s"],
         "duration_s": duration,
         "placement": "node on CPU 0, driver on the other CPUs" if _cpus("node") else "shared",
         "method": "node and driver in separate processes over DDS (loopback, UDPv4); CPU = "
@@ -166,7 +172,8 @@ def bench_node(duration=60.0, rate_hz=1000.0, domain_id=None, python=None, param
     }
 
 
-def _measure_load(node, python, env, duration, rate_hz, speeds, mic_rate_hz=0.0):
+def _measure_load(node, python, env, duration, rate_hz, speeds, mic_rate_hz=0.0,
+                  state_subscriber=False):
     """With the node process ``node`` started: run the input driver and the wake-up probe
     beside it for ``duration`` [s]; (the driver's result, the probe's lateness figures, the
     node's CPU over the load window [% of one core])."""
@@ -175,7 +182,8 @@ def _measure_load(node, python, env, duration, rate_hz, speeds, mic_rate_hz=0.0)
         raise RuntimeError(f"node did not start: {line.strip()}")
     threading.Thread(target=node.stderr.read, daemon=True).start()   # keep the pipe drained
     drv = subprocess.Popen([python, "-m", DRIVER_MODULE, str(duration + 2.0), str(rate_hz),
-                            str(STEP_PERIOD_S), *map(str, speeds), str(mic_rate_hz)], env=env,
+                            str(STEP_PERIOD_S), *map(str, speeds), str(mic_rate_hz),
+                            "1" if state_subscriber else "0"], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                            preexec_fn=_cpus("driver"))
     # lateness of 2 ms sleeps on the node's CPU: what any process there sees from the

@@ -21,15 +21,17 @@ May import: rclpy and the messages (it runs in its own interpreter), the core (`
 
 Command line::
 
-    python -m brake_squeal.ros.bench_programs.node_load DURATION RATE STEP [LOW HIGH [MIC_RATE]]
+    python -m brake_squeal.ros.bench_programs.node_load DURATION RATE STEP [LOW HIGH [MIC_RATE [STATES]]]
 
 DURATION [s], RATE [Hz] of each input, STEP [s] between speed steps, LOW and HIGH the two
 speeds [m/s] (the node must squeal at LOW and not at HIGH), MIC_RATE [Hz] a microphone
 stream beside the inputs (0: none): S16LE mono in chunks of :data:`MIC_CHUNK` samples, a
 2 kHz tone at 80 dB(A) over white noise, with its AudioInfo (latched), as audio_capture
-publishes it. Prints one JSON
+publishes it. STATES 1: the driver also subscribes to the node's VibrationState stream (as a
+plot in Foxglove does; the node assembles and publishes its states only for a subscriber or a
+recording) and counts them. Prints one JSON
 line: ``{"latency_ms": [...], "flag_latency_ms": [...], "diagnostics": [{"t", "lag_ms",
-"overruns", "cpu"}, ...], "risks": n, "samples": n, "wall_s": s}``.
+"overruns", "cpu"}, ...], "risks": n, "states": n, "samples": n, "wall_s": s}``.
 """
 
 import json
@@ -79,7 +81,7 @@ class _Microphone:
 class _Recorder:
     """Takes the node's risk and diagnostics and turns them into latency and lag figures."""
 
-    def __init__(self, node, t0):
+    def __init__(self, node, t0, states=False):
         from rclpy.qos import QoSProfile
         from diagnostic_msgs.msg import DiagnosticArray
         from std_msgs.msg import Bool
@@ -89,12 +91,21 @@ class _Recorder:
         self.pending = None          # (publish time [ns], expected squeal flag)
         self.pending_flag = None     # the same, for the Bool flag
         self.latency_ms, self.flag_latency_ms, self.diagnostics, self.risks = [], [], [], 0
+        self.states = 0
         self.subs = [(typ, raw_subscription(node, typ, topic, qos), fn)
                      for typ, topic, qos, fn in (
                          (SquealRisk, TOPICS["risk"].name, QoSProfile(depth=500), self._risk),
                          (Bool, TOPICS["squeal"].name, to_qos_profile(TOPICS["squeal"].qos), self._flag),
                          (DiagnosticArray, TOPICS["diagnostics"].name, QoSProfile(depth=500),
                           self._diag))]
+        if states:
+            from brake_squeal_msgs.msg import VibrationState
+            self.subs.append((VibrationState, raw_subscription(
+                node, VibrationState, TOPICS["vibration"].name,
+                to_qos_profile(TOPICS["vibration"].qos)), self._state))
+
+    def _state(self, _raw, _info, _typ):
+        self.states += 1
 
     def step(self, ns, squeal):
         """A speed step published at ``ns`` [ns] that should set the flag to ``squeal`` (one
@@ -138,6 +149,7 @@ def main(argv=None):
     duration, rate, step = float(argv[0]), float(argv[1]), float(argv[2])
     low, high = (float(argv[3]), float(argv[4])) if len(argv) >= 5 else (2.5, 3.5)
     mic_rate = float(argv[5]) if len(argv) >= 6 else 0.0
+    states = len(argv) >= 7 and argv[6] == "1"
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import FluidPressure, JointState
@@ -147,7 +159,7 @@ def main(argv=None):
     node = rclpy.create_node("bench_driver")
     pp = node.create_publisher(FluidPressure, TOPICS["pressure"].name, qos_profile_sensor_data)
     pw = node.create_publisher(JointState, TOPICS["wheel"].name, qos_profile_sensor_data)
-    rec = _Recorder(node, time.monotonic())
+    rec = _Recorder(node, time.monotonic(), states)
     t_end = time.monotonic() + 10
     wait_for_subscribers((pp, pw), 1, 10.0)
     while node.count_publishers(TOPICS["risk"].name) == 0 and time.monotonic() < t_end:
@@ -178,7 +190,8 @@ def main(argv=None):
     rec.poll()
     print(json.dumps(dict(latency_ms=rec.latency_ms, flag_latency_ms=rec.flag_latency_ms,
                           diagnostics=rec.diagnostics,
-                          risks=rec.risks, samples=k, wall_s=time.monotonic() - t0,
+                          risks=rec.risks, states=rec.states, samples=k,
+                          wall_s=time.monotonic() - t0,
                           mic_chunks=0 if mic is None else mic.sent // MIC_CHUNK)))
     node.destroy_node()
     rclpy.try_shutdown()
