@@ -490,8 +490,8 @@ def _bench_node(quick=False, domain_id=None):
     example bank, the paper's mode with ``--periodic`` (a step per block_period only, the
     default before issue 23), with a 48 kHz microphone (its CPU with the J2521 detector
     at work) and with a subscriber to its 1 kHz state stream (as a Foxglove plot; the node
-    assembles and publishes states only for a subscriber or a recording), and the latency floor (an rclpy echo in the node's place,
-    :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one after the
+    assembles and publishes states only for a subscriber or a recording), and the latency
+    floor (an rclpy echo in the node's place, :mod:`brake_squeal.ros.bench_programs.echo_floor`), in the same run (one after the
     other, on ``domain_id`` if given). ``targets`` are issue 23's at defaults: CPU, p50 and
     p99 latency against the floor of the same run, and the bank's CPU ratio; ``met`` says
     which hold in this run."""

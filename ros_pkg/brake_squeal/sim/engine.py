@@ -485,7 +485,7 @@ class _StateIntegration:
         -------
         StateBlock
         """
-        dec, t0, wanted = self._dec, time.perf_counter(), states
+        dec, t0 = self._dec, time.perf_counter()
         plan = self._plan_ticks(ticks_ns) if len(ticks_ns) > 1 else None
         steps, due = plan if plan is not None else self._plan_each(ticks_ns)
         first = [0]                                        # each tick's first sample
@@ -497,15 +497,7 @@ class _StateIntegration:
         samples, mus, valid = self._kernel_ticks(held, steps, first)
         if not all(valid):
             due = [d for d in due if valid[d[0]]]
-        if wanted:
-            block = self._emit(samples, mus, first, valid, due, held)
-        else:                   # no taker for the states: the window takes the samples only
-            self.window.push_states(samples, None if all(valid) else
-                                    np.repeat(valid, np.diff(first)))
-            self.untaken_states += len(due)
-            self._summary_stale = True
-            self._next_summary_ns = 0         # the next assembled state summarises afresh
-            block = StateBlock.concatenate((), self.bank.n_modes)
+        block = self._emit(samples, mus, first, valid, due, held, states)
         self.step_wall_s += time.perf_counter() - t0
         return block
 
@@ -554,9 +546,11 @@ class _StateIntegration:
             self.last_divergence = str(exc)
             self.integrator.state[:] = 0.0   # restart from rest; the state is never published non-finite
 
-    def _emit(self, states, mus, first, valid, due, held):
+    def _emit(self, states, mus, first, valid, due, held, wanted=True):
         """The StateBlock of the ``due`` states ``(tick, j, ns)`` from the samples of the
-        ``valid`` ticks (pushed into the window), with the window summaries that fall due."""
+        ``valid`` ticks (pushed into the window), with the window summaries that fall due;
+        not ``wanted`` (no taker for the states): the samples are pushed, the states counted
+        as untaken, and no summary or state is computed."""
         n_modes, count0 = self.bank.n_modes, self.window.count
         if all(valid):                        # valid samples up to each tick's end
             pushed, keep = first[1:], None
@@ -567,6 +561,12 @@ class _StateIntegration:
                     kept += first[i + 1] - first[i]
                 pushed.append(kept)
             keep = np.repeat(valid, np.diff(first))
+        if not wanted:                        # the window takes the samples only
+            self.window.push_states(states, keep)
+            self.untaken_states += len(due)
+            self._summary_stale = True
+            self._next_summary_ns = 0         # the next assembled state summarises afresh
+            return StateBlock.concatenate((), n_modes)
         summary_ends, latest, window = [], [], int(1e9 * self.config.summary_window)
         for tick, _j, ns in due:
             if ns >= self._next_summary_ns:

@@ -172,13 +172,7 @@ class YdotWindow:
         """
         win = np.array(self.samples(), order="C")
         n = win.shape[1]
-        if n == 0:
-            summ = np.zeros((win.shape[0], 3))
-        elif win.shape[0] > 1:
-            summ = signal_kernels.window_summaries(win, sample_rate_hz, np.hanning(n))
-        else:
-            summ = np.array([signal_kernels.window_summary(win[0], sample_rate_hz,
-                                                           np.hanning(n), np.empty(n))])
+        summ = self._summarise(win, sample_rate_hz, np.hanning(n), np.empty(n))
         rows = tuple(tuple(r) for r in summ.tolist())
         return rows[0], (rows[1:] if self.n_modes > 1 else rows)
 
@@ -252,18 +246,20 @@ class YdotWindow:
             win[:, from_ring:] = y[:, end - from_y:end]
         return win
 
-    def _summarise(self, windows, sample_rate_hz):
-        """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached): the compiled
+    def _summarise(self, windows, sample_rate_hz, hann=None, work=None):
+        """(m, 3) summaries of ``windows`` (m, n) (the Hann window of n cached, or ``hann``
+        and the scratch ``work`` of a caller that must not share them): the compiled
         :func:`brake_squeal.signal_kernels.window_summary` (three calls where
         :func:`~brake_squeal.signals.window_summary` makes fifteen) for one window (a node's
         tick, one mode), its row-wise form
         :func:`~brake_squeal.signal_kernels.window_summaries` (the same values, three calls
         for all the rows) for a bank's rows and a batch's windows."""
-        n = windows.shape[1]
-        if self._hann is None or self._hann.size != n:
-            self._hann = np.hanning(n)
-            self._work = np.empty(n)
+        if hann is None:
+            n = windows.shape[1]
+            if self._hann is None or self._hann.size != n:
+                self._hann = np.hanning(n)
+                self._work = np.empty(n)
+            hann, work = self._hann, self._work
         if windows.shape[0] > 1:                # a bank's rows, a batch: three calls for all
-            return signal_kernels.window_summaries(windows, sample_rate_hz, self._hann)
-        return np.array([signal_kernels.window_summary(windows[0], sample_rate_hz, self._hann,
-                                                       self._work)])
+            return signal_kernels.window_summaries(windows, sample_rate_hz, hann)
+        return np.array([signal_kernels.window_summary(windows[0], sample_rate_hz, hann, work)])
